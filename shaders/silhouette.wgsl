@@ -1,0 +1,176 @@
+// silhouette.wgsl - label images of posed bodies by ray casting (exact under perspective).
+//
+// Each pixel centre casts a ray from the camera centre through Minv * (x, y, 1);
+// the nearest hit among the 7 capsules of the pose, the torso box and the head
+// ellipsoid decides the label: 0 background, 1 left-arm skin, 2 right-arm skin,
+// 3 face (head, neck), 4 shirt (torso and upper arm up to the sleeve length).
+// NumPy reference: src/armpose_gpu/reference/silhouette.py (same formulas).
+//
+// Bindings (group 0):
+//   0  uniform            params : Params
+//   1  read-only storage  poses  : array<vec4<f32>>, POSE_VEC4 per pose:
+//                          [2k]   = (a.xyz, radius)   of capsule k (k = 0..6)
+//                          [2k+1] = (b.xyz, sleeve)
+//                          [14]   = (x0, y0, 0, 0)    window offset in pixels
+//                          [15]   = unused
+//   2  storage            labels : array<u32>, per pose win_h rows of
+//                          words_per_row words; 4 labels of 8 bits per word,
+//                          pixel x = 4 * word + k in bits 8k..8k+7.
+// Workgroup: 8 x 8 x 1; one invocation labels 4 horizontally adjacent pixels.
+// Dispatch:  (ceil(words_per_row / 8), ceil(win_h / 8), n_poses).
+
+struct Params {
+    minv0: vec4<f32>,   // rows of the inverse of C[:, :3]
+    minv1: vec4<f32>,
+    minv2: vec4<f32>,
+    origin: vec4<f32>,  // camera centre (world metres)
+    box_min: vec4<f32>, // torso box
+    box_max: vec4<f32>,
+    head_c: vec4<f32>,  // head ellipsoid centre
+    head_r: vec4<f32>,  // head ellipsoid semi-axes
+    dims: vec4<u32>,    // win_w, win_h, words_per_row, n_poses
+};
+
+const POSE_VEC4: u32 = 16u;
+const N_CAPS: u32 = 7u;
+const FAR: f32 = 3.0e38;
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> poses: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read_write> labels: array<u32>;
+
+fn capsule_t(ro: vec3<f32>, rd: vec3<f32>, pa: vec3<f32>, pb: vec3<f32>, r: f32) -> f32 {
+    let ba = pb - pa;
+    let oa = ro - pa;
+    let baba = dot(ba, ba);
+    let bard = dot(ba, rd);
+    let baoa = dot(ba, oa);
+    let rdoa = dot(rd, oa);
+    let oaoa = dot(oa, oa);
+    let a = baba - bard * bard;
+    let b = baba * rdoa - baoa * bard;
+    let c = baba * oaoa - baoa * baoa - r * r * baba;
+    let h = b * b - a * c;
+    if (h < 0.0) {
+        return FAR;
+    }
+    let t = (-b - sqrt(h)) / a;
+    let y = baoa + t * bard;
+    if (y > 0.0 && y < baba && t > 0.0) {
+        return t;
+    }
+    if (y > 0.0 && y < baba) {
+        return FAR;
+    }
+    var oc = ro - pb;
+    if (y <= 0.0) {
+        oc = oa;
+    }
+    let b2 = dot(rd, oc);
+    let c2 = dot(oc, oc) - r * r;
+    let h2 = b2 * b2 - c2;
+    if (h2 > 0.0) {
+        let t2 = -b2 - sqrt(h2);
+        if (t2 > 0.0) {
+            return t2;
+        }
+    }
+    return FAR;
+}
+
+fn box_t(ro: vec3<f32>, rd: vec3<f32>) -> f32 {
+    let tiny = vec3<f32>(1e-12);
+    let safe = select(rd, select(-tiny, tiny, rd >= vec3<f32>(0.0)), abs(rd) < tiny);
+    let inv = 1.0 / safe;
+    let t0 = (params.box_min.xyz - ro) * inv;
+    let t1 = (params.box_max.xyz - ro) * inv;
+    let lo = min(t0, t1);
+    let hi = max(t0, t1);
+    let tmin = max(max(lo.x, lo.y), lo.z);
+    let tmax = min(min(hi.x, hi.y), hi.z);
+    if (tmax >= max(tmin, 0.0) && tmin > 0.0) {
+        return tmin;
+    }
+    return FAR;
+}
+
+fn head_t(ro: vec3<f32>, rd: vec3<f32>) -> f32 {
+    let o = (ro - params.head_c.xyz) / params.head_r.xyz;
+    let d = rd / params.head_r.xyz;
+    let a = dot(d, d);
+    let b = dot(d, o);
+    let c = dot(o, o) - 1.0;
+    let h = b * b - a * c;
+    if (h < 0.0) {
+        return FAR;
+    }
+    let t = (-b - sqrt(h)) / a;
+    if (t > 0.0) {
+        return t;
+    }
+    return FAR;
+}
+
+fn cap_label(k: u32) -> u32 {
+    if (k == 0u) {
+        return 3u;
+    }
+    if (k <= 3u) {
+        return 1u;
+    }
+    return 2u;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let win_w = params.dims.x;
+    let win_h = params.dims.y;
+    let words = params.dims.z;
+    let word = gid.x;
+    let row = gid.y;
+    let pose = gid.z;
+    if (word >= words || row >= win_h || pose >= params.dims.w) {
+        return;
+    }
+    let base = pose * POSE_VEC4;
+    let off = poses[base + 14u];
+    let ro = params.origin.xyz;
+    let py = off.y + f32(row);
+    var packed = 0u;
+    for (var k = 0u; k < 4u; k = k + 1u) {
+        let col = word * 4u + k;
+        if (col >= win_w) {
+            break;
+        }
+        let px = off.x + f32(col);
+        let hom = vec3<f32>(px, py, 1.0);
+        let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
+        let rd = normalize(dir);
+        var best = box_t(ro, rd);
+        var label = 4u;
+        if (best >= FAR) {
+            label = 0u;
+        }
+        let th = head_t(ro, rd);
+        if (th < best) {
+            best = th;
+            label = 3u;
+        }
+        for (var c = 0u; c < N_CAPS; c = c + 1u) {
+            let a = poses[base + 2u * c];
+            let b = poses[base + 2u * c + 1u];
+            let t = capsule_t(ro, rd, a.xyz, b.xyz, a.w);
+            if (t < best) {
+                best = t;
+                label = cap_label(c);
+                // the sleeve: shirt closer to the shoulder than b.w along the axis
+                let axis = normalize(b.xyz - a.xyz);
+                if (dot(ro + t * rd - a.xyz, axis) < b.w) {
+                    label = 4u;
+                }
+            }
+        }
+        packed = packed | (label << (8u * k));
+    }
+    labels[(pose * win_h + row) * words + word] = packed;
+}

@@ -1,0 +1,142 @@
+"""The machinery that every kernel wrapper shares.
+
+* :class:`Kernel` owns one compute pipeline with an explicit bind group layout
+  (auto layouts silently drop unused bindings), made once per device.
+* :class:`GrowBuffer` is a long-lived buffer that is only reallocated when a
+  bigger size is needed; its ``generation`` tells a wrapper when a bind group
+  must be rebuilt.
+* :class:`Readback` is a reusable MAP_READ staging buffer. Mapping it is how
+  this package waits for the GPU (see :mod:`armpose_gpu.gpu.device`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import wgpu
+
+from .device import Gpu, get_gpu
+from .shaders import compile_shader
+
+__all__ = ["Kernel", "GrowBuffer", "Readback", "UNIFORM", "STORAGE_RO", "STORAGE_RW"]
+
+UNIFORM = "uniform"
+STORAGE_RO = "read-only-storage"
+STORAGE_RW = "storage"
+
+_BUFFER_TYPES = {
+    UNIFORM: wgpu.BufferBindingType.uniform,
+    STORAGE_RO: wgpu.BufferBindingType.read_only_storage,
+    STORAGE_RW: wgpu.BufferBindingType.storage,
+}
+
+
+class GrowBuffer:
+    """A GPU buffer reused across calls and grown (never shrunk) on demand."""
+
+    def __init__(self, device, usage, *, label: str, min_size: int = 256) -> None:
+        self.device = device
+        self.usage = usage
+        self.label = label
+        self.buffer = None
+        self.size = 0
+        self.generation = 0
+        self.ensure(min_size)
+
+    def ensure(self, nbytes: int) -> bool:
+        """Make room for ``nbytes``; True if a new buffer was made."""
+        nbytes = max(16, -(-int(nbytes) // 16) * 16)
+        if nbytes <= self.size:
+            return False
+        size = max(nbytes, self.size + self.size // 2)
+        if self.buffer is not None:
+            self.buffer.destroy()
+        self.buffer = self.device.create_buffer(label=self.label, size=size, usage=self.usage)
+        self.size = size
+        self.generation += 1
+        return True
+
+    def write(self, data: np.ndarray) -> None:
+        data = np.ascontiguousarray(data)
+        self.ensure(data.nbytes)
+        self.device.queue.write_buffer(self.buffer, 0, data)
+
+
+class Readback:
+    """Copies GPU buffers into one reusable staging buffer and maps it."""
+
+    def __init__(self, device, *, label: str = "readback") -> None:
+        self.device = device
+        self.staging = GrowBuffer(device, wgpu.BufferUsage.MAP_READ | wgpu.BufferUsage.COPY_DST, label=label)
+
+    def copy(self, encoder, src, nbytes: int, *, src_offset: int = 0, dst_offset: int = 0) -> None:
+        """Record a copy of ``nbytes`` of ``src`` into the staging buffer (call :meth:`prepare` first)."""
+        encoder.copy_buffer_to_buffer(src, src_offset, self.staging.buffer, dst_offset, -(-nbytes // 4) * 4)
+
+    def prepare(self, nbytes: int) -> None:
+        self.staging.ensure(nbytes)
+
+    def read(self, nbytes: int) -> bytes:
+        """Wait for the GPU and return the first ``nbytes`` of the staging buffer."""
+        n4 = -(-nbytes // 4) * 4
+        buf = self.staging.buffer
+        buf.map_sync(wgpu.MapMode.READ, 0, n4)
+        try:
+            data = bytes(buf.read_mapped(0, n4, copy=True))
+        finally:
+            buf.unmap()
+        return data[:nbytes]
+
+
+class Kernel:
+    """One WGSL compute kernel: a pipeline and its explicit bind group layout.
+
+    Subclasses set ``shader`` (the file name in shaders/ without ``.wgsl``) and
+    ``bindings`` (binding types in binding order), and call :meth:`_bind` to
+    get (cached) bind groups.
+    """
+
+    shader: str = ""
+    bindings: tuple[str, ...] = ()
+    entry_point: str = "main"
+
+    def __init__(self, gpu: Gpu | None = None, *, constants: dict | None = None) -> None:
+        self.gpu = gpu or get_gpu()
+        self.device = self.gpu.device
+        self.module = compile_shader(self.device, self.shader)
+        entries = [
+            {"binding": i, "visibility": wgpu.ShaderStage.COMPUTE, "buffer": {"type": _BUFFER_TYPES[t]}}
+            for i, t in enumerate(self.bindings)
+        ]
+        self.layout = self.device.create_bind_group_layout(label=self.shader, entries=entries)
+        pipeline_layout = self.device.create_pipeline_layout(bind_group_layouts=[self.layout])
+        compute = {"module": self.module, "entry_point": self.entry_point}
+        if constants:
+            compute["constants"] = constants
+        self.pipeline = self.device.create_compute_pipeline(label=self.shader, layout=pipeline_layout, compute=compute)
+        self._bind_cache: dict = {}
+
+    def _bind(self, key, buffers: list) -> object:
+        """A bind group for ``buffers`` (GrowBuffer or GPUBuffer), rebuilt only when one changed."""
+        stamp = tuple(
+            (id(b), b.generation) if isinstance(b, GrowBuffer) else (id(b), 0) for b in buffers
+        )
+        hit = self._bind_cache.get(key)
+        if hit is not None and hit[0] == stamp:
+            return hit[1]
+        entries = []
+        for i, b in enumerate(buffers):
+            buf = b.buffer if isinstance(b, GrowBuffer) else b
+            entries.append({"binding": i, "resource": {"buffer": buf, "offset": 0, "size": buf.size}})
+        group = self.device.create_bind_group(layout=self.layout, entries=entries)
+        self._bind_cache[key] = (stamp, group)
+        return group
+
+    def _dispatch(self, encoder, group, x: int, y: int = 1, z: int = 1) -> None:
+        limit = self.device.limits["max-compute-workgroups-per-dimension"]
+        if max(x, y, z) > limit:
+            raise ValueError(f"{self.shader}: dispatch ({x}, {y}, {z}) exceeds the adapter's limit {limit}; use smaller batches")
+        pass_ = encoder.begin_compute_pass(label=self.shader)
+        pass_.set_pipeline(self.pipeline)
+        pass_.set_bind_group(0, group)
+        pass_.dispatch_workgroups(x, y, z)
+        pass_.end()

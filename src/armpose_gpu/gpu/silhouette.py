@@ -1,0 +1,113 @@
+"""Wrapper of shaders/silhouette.wgsl: label images of many posed bodies in one dispatch."""
+
+from __future__ import annotations
+
+import numpy as np
+import wgpu
+
+from ..body import BodyModel
+from ..camera import Camera
+from ..primitives import N_CAPSULES, capsules, static_solids
+from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
+
+__all__ = ["SilhouetteKernel", "PARAMS_DTYPE"]
+
+POSE_VEC4 = 16
+
+PARAMS_DTYPE = np.dtype(
+    [
+        ("minv0", "<f4", 4),
+        ("minv1", "<f4", 4),
+        ("minv2", "<f4", 4),
+        ("origin", "<f4", 4),
+        ("box_min", "<f4", 4),
+        ("box_max", "<f4", 4),
+        ("head_c", "<f4", 4),
+        ("head_r", "<f4", 4),
+        ("dims", "<u4", 4),
+    ]
+)
+
+
+class SilhouetteKernel(Kernel):
+    """Ray-cast label images (see :mod:`armpose_gpu.reference.silhouette`) on the GPU.
+
+    Buffers, bind groups and the pipeline are kept between calls; a call
+    uploads the pose rows, records one dispatch and reads the packed labels back.
+    """
+
+    shader = "silhouette"
+    bindings = (UNIFORM, STORAGE_RO, STORAGE_RW)
+
+    def __init__(self, gpu=None) -> None:
+        super().__init__(gpu)
+        d = self.device
+        self.params = d.create_buffer(label="silhouette.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST)
+        self.poses = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST, label="silhouette.poses")
+        self.labels = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC, label="silhouette.labels")
+        self.readback = Readback(d, label="silhouette.readback")
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """One tiny dispatch: lavapipe compiles the shader on first use."""
+        cam = Camera.look_at(eye=(0.0, 0.4, 2.5), image_size=(8, 8))
+        self.render(cam, BodyModel(), np.array([[1.0, 0, 0, 0, 1, 0, 0, 0, 0, 0]]), size=(8, 8))
+
+    # -- host-side packing, shared with tests -------------------------------------
+    @staticmethod
+    def pack_params(camera: Camera, body: BodyModel, size: tuple[int, int], n_poses: int) -> np.ndarray:
+        solids = static_solids(body)
+        p = np.zeros((), dtype=PARAMS_DTYPE)
+        minv = np.linalg.inv(camera.C[:, :3])
+        for i in range(3):
+            p[f"minv{i}"][:3] = minv[i]
+        p["origin"][:3] = camera.center
+        p["box_min"][:3] = solids.box_min
+        p["box_max"][:3] = solids.box_max
+        p["head_c"][:3] = solids.head_centre
+        p["head_r"][:3] = solids.head_radii
+        w, h = size
+        p["dims"] = (w, h, -(-w // 4), n_poses)
+        return p
+
+    @staticmethod
+    def pack_poses(body: BodyModel, poses, offsets=None) -> np.ndarray:
+        caps = capsules(body, poses)
+        n = len(caps)
+        rows = np.zeros((n, POSE_VEC4, 4), dtype=np.float32)
+        rows[:, : 2 * N_CAPSULES] = caps.reshape(n, N_CAPSULES * 2, 4)
+        if offsets is not None:
+            rows[:, 14, :2] = np.asarray(offsets, dtype=np.float32).reshape(n, 2)
+        return rows
+
+    # -- the call ------------------------------------------------------------------------
+    def encode(self, encoder, camera: Camera, body: BodyModel, poses, *, size, offsets=None) -> tuple[int, int]:
+        """Upload and record the dispatch into ``encoder``; returns (n_poses, labels nbytes).
+
+        The labels stay on the GPU in ``self.labels`` for kernels that follow.
+        """
+        w, h = int(size[0]), int(size[1])
+        if w <= 0 or h <= 0:
+            raise ValueError(f"size must be positive (width, height), got {size}")
+        rows = self.pack_poses(body, poses, offsets)
+        n = len(rows)
+        words = -(-w // 4)
+        nbytes = n * h * words * 4
+        self.device.queue.write_buffer(self.params, 0, self.pack_params(camera, body, (w, h), n).tobytes())
+        self.poses.write(rows)
+        self.labels.ensure(nbytes)
+        group = self._bind("main", [self.params, self.poses, self.labels])
+        self._dispatch(encoder, group, -(-words // 8), -(-h // 8), n)
+        return n, nbytes
+
+    def render(self, camera: Camera, body: BodyModel, poses, *, size, offsets=None) -> np.ndarray:
+        """Label images ``(N, h, w)`` uint8, equal to the NumPy reference's ``render_labels``."""
+        encoder = self.device.create_command_encoder()
+        w, h = int(size[0]), int(size[1])
+        n, nbytes = self.encode(encoder, camera, body, poses, size=(w, h), offsets=offsets)
+        self.readback.prepare(nbytes)
+        self.readback.copy(encoder, self.labels.buffer, nbytes)
+        self.device.queue.submit([encoder.finish()])
+        words = -(-w // 4)
+        data = np.frombuffer(self.readback.read(nbytes), dtype=np.uint8)
+        return data.reshape(n, h, words * 4)[:, :, :w].copy()

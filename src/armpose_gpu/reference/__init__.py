@@ -1,0 +1,1 @@
+"""Pure-NumPy reference of every WGSL kernel: the test oracle and the CPU baseline."""
