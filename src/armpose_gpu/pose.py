@@ -113,13 +113,16 @@ class JointLimits:
 
     The shoulder is limited by its swing-twist decomposition about the rest
     axis (-Y): ``twist`` is the rotation about the upper arm's own axis. The
-    swing (where the upper arm points) is free.
+    swing (where the upper arm points) is free. Swing-twist is singular with
+    the arm straight up, so the twist is only limited while the swing is below
+    ``twist_swing_max``.
     """
 
     elbow_min: float = np.radians(-5.0)
     elbow_max: float = np.radians(160.0)
     twist_min: float = np.radians(-135.0)
     twist_max: float = np.radians(135.0)
+    twist_swing_max: float = np.radians(135.0)
 
     def contains(self, poses) -> np.ndarray:
         """(N,) bool: which poses are inside the limits."""
@@ -127,8 +130,8 @@ class JointLimits:
         ok = np.ones(len(p), dtype=bool)
         for k, e in ((0, 8), (4, 9)):
             ok &= (p[:, e] >= self.elbow_min) & (p[:, e] <= self.elbow_max)
-            _, twist = swing_twist(p[:, k : k + 4])
-            ok &= (twist >= self.twist_min) & (twist <= self.twist_max)
+            swing, twist = swing_twist(p[:, k : k + 4])
+            ok &= (swing >= self.twist_swing_max) | ((twist >= self.twist_min) & (twist <= self.twist_max))
         return ok
 
     def clip(self, poses) -> np.ndarray:

@@ -1,0 +1,49 @@
+"""Shared fixtures. GPU tests run on whatever adapter wgpu finds (lavapipe in CI)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from armpose_gpu import quaternion as quat
+
+
+@pytest.fixture(scope="session")
+def gpu():
+    from armpose_gpu.gpu import GPUUnavailableError, get_gpu
+
+    try:
+        return get_gpu()
+    except GPUUnavailableError as exc:
+        if require_lavapipe():
+            pytest.fail(f"CI must run the GPU tests, but: {exc}")
+        pytest.skip(f"no wgpu adapter: {exc}")
+
+
+def require_lavapipe() -> bool:
+    """CI (CI=true) or ARMPOSE_GPU_REQUIRE_LAVAPIPE=1 demand the software adapter."""
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes") or os.environ.get("ARMPOSE_GPU_REQUIRE_LAVAPIPE") == "1"
+
+
+def pytest_report_header(config):
+    try:
+        from armpose_gpu.gpu import get_gpu
+
+        info = get_gpu().info
+        return f"wgpu adapter: {info.get('device')} ({info.get('backend_type')}, {info.get('description')})"
+    except Exception as exc:  # the header must never break collection
+        return f"wgpu adapter: none ({exc})"
+
+
+def random_poses(n: int, seed: int = 0, *, max_elbow: float = 2.4) -> np.ndarray:
+    """(n, 10) random poses: uniform shoulder rotations, elbows in [0, max_elbow]."""
+    rng = np.random.default_rng(seed)
+    q = quat.canonical(rng.normal(size=(n, 2, 4)))
+    return np.concatenate([q.reshape(n, 8), rng.uniform(0, max_elbow, (n, 2))], axis=1)
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.logical_or(a, b).sum()
+    return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
