@@ -12,12 +12,16 @@
 //                          [2k]   = (a.xyz, radius)   of capsule k (k = 0..6)
 //                          [2k+1] = (b.xyz, sleeve)
 //                          [14]   = (x0, y0, 0, 0)    window offset in pixels
-//                          [15]   = unused
-//   2  storage            labels : array<u32>, per pose win_h rows of
-//                          words_per_row words; 4 labels of 8 bits per word,
-//                          pixel x = 4 * word + k in bits 8k..8k+7.
-// Workgroup: 8 x 8 x 1; one invocation labels 4 horizontally adjacent pixels.
-// Dispatch:  (ceil(words_per_row / 8), ceil(win_h / 8), n_poses).
+//                          [15]   = (label, 0, 0, 0)  the label entry point `mask` keeps
+//   2  storage            out    : array<u32>, per pose win_h rows of
+//                          words_per_row words (dims.z).
+// Entry points:
+//   main  4 labels of 8 bits per word: pixel x = 4 * word + k in bits 8k..8k+7;
+//         one invocation per word (4 pixels), words_per_row = ceil(win_w / 4).
+//   mask  a bitmask of the pixels whose label is poses[15].x: pixel x = 32 * word + k
+//         in bit k; one invocation per word (32 pixels), words_per_row = ceil(win_w / 32).
+// Workgroup: 8 x 8 x 1.
+// Dispatch:  (ceil(words_per_row / 8), ceil(win_h / 8), n_poses) for either entry point.
 
 struct Params {
     minv0: vec4<f32>,   // rows of the inverse of C[:, :3]
@@ -37,7 +41,7 @@ const FAR: f32 = 3.0e38;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> poses: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read_write> labels: array<u32>;
+@group(0) @binding(2) var<storage, read_write> out: array<u32>;
 
 fn capsule_t(ro: vec3<f32>, rd: vec3<f32>, pa: vec3<f32>, pb: vec3<f32>, r: f32) -> f32 {
     let ba = pb - pa;
@@ -121,6 +125,38 @@ fn cap_label(k: u32) -> u32 {
     return 2u;
 }
 
+fn label_at(base: u32, px: f32, py: f32) -> u32 {
+    let ro = params.origin.xyz;
+    let hom = vec3<f32>(px, py, 1.0);
+    let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
+    let rd = normalize(dir);
+    var best = box_t(ro, rd);
+    var label = 4u;
+    if (best >= FAR) {
+        label = 0u;
+    }
+    let th = head_t(ro, rd);
+    if (th < best) {
+        best = th;
+        label = 3u;
+    }
+    for (var c = 0u; c < N_CAPS; c = c + 1u) {
+        let a = poses[base + 2u * c];
+        let b = poses[base + 2u * c + 1u];
+        let t = capsule_t(ro, rd, a.xyz, b.xyz, a.w);
+        if (t < best) {
+            best = t;
+            label = cap_label(c);
+            // the sleeve: shirt closer to the shoulder than b.w along the axis
+            let axis = normalize(b.xyz - a.xyz);
+            if (dot(ro + t * rd - a.xyz, axis) < b.w) {
+                label = 4u;
+            }
+        }
+    }
+    return label;
+}
+
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let win_w = params.dims.x;
@@ -134,7 +170,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let base = pose * POSE_VEC4;
     let off = poses[base + 14u];
-    let ro = params.origin.xyz;
     let py = off.y + f32(row);
     var packed = 0u;
     for (var k = 0u; k < 4u; k = k + 1u) {
@@ -142,35 +177,35 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (col >= win_w) {
             break;
         }
-        let px = off.x + f32(col);
-        let hom = vec3<f32>(px, py, 1.0);
-        let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
-        let rd = normalize(dir);
-        var best = box_t(ro, rd);
-        var label = 4u;
-        if (best >= FAR) {
-            label = 0u;
-        }
-        let th = head_t(ro, rd);
-        if (th < best) {
-            best = th;
-            label = 3u;
-        }
-        for (var c = 0u; c < N_CAPS; c = c + 1u) {
-            let a = poses[base + 2u * c];
-            let b = poses[base + 2u * c + 1u];
-            let t = capsule_t(ro, rd, a.xyz, b.xyz, a.w);
-            if (t < best) {
-                best = t;
-                label = cap_label(c);
-                // the sleeve: shirt closer to the shoulder than b.w along the axis
-                let axis = normalize(b.xyz - a.xyz);
-                if (dot(ro + t * rd - a.xyz, axis) < b.w) {
-                    label = 4u;
-                }
-            }
-        }
-        packed = packed | (label << (8u * k));
+        packed = packed | (label_at(base, off.x + f32(col), py) << (8u * k));
     }
-    labels[(pose * win_h + row) * words + word] = packed;
+    out[(pose * win_h + row) * words + word] = packed;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn mask(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let win_w = params.dims.x;
+    let win_h = params.dims.y;
+    let words = params.dims.z;
+    let word = gid.x;
+    let row = gid.y;
+    let pose = gid.z;
+    if (word >= words || row >= win_h || pose >= params.dims.w) {
+        return;
+    }
+    let base = pose * POSE_VEC4;
+    let off = poses[base + 14u];
+    let want = u32(poses[base + 15u].x);
+    let py = off.y + f32(row);
+    var bits = 0u;
+    for (var k = 0u; k < 32u; k = k + 1u) {
+        let col = word * 32u + k;
+        if (col >= win_w) {
+            break;
+        }
+        if (label_at(base, off.x + f32(col), py) == want) {
+            bits = bits | (1u << k);
+        }
+    }
+    out[(pose * win_h + row) * words + word] = bits;
 }

@@ -97,7 +97,7 @@ class Kernel:
 
     shader: str = ""
     bindings: tuple[str, ...] = ()
-    entry_point: str = "main"
+    entry_points: tuple[str, ...] = ("main",)
 
     def __init__(self, gpu: Gpu | None = None, *, constants: dict | None = None) -> None:
         self.gpu = gpu or get_gpu()
@@ -109,10 +109,15 @@ class Kernel:
         ]
         self.layout = self.device.create_bind_group_layout(label=self.shader, entries=entries)
         pipeline_layout = self.device.create_pipeline_layout(bind_group_layouts=[self.layout])
-        compute = {"module": self.module, "entry_point": self.entry_point}
-        if constants:
-            compute["constants"] = constants
-        self.pipeline = self.device.create_compute_pipeline(label=self.shader, layout=pipeline_layout, compute=compute)
+        self.pipelines = {}
+        for entry in self.entry_points:
+            compute = {"module": self.module, "entry_point": entry}
+            if constants:
+                compute["constants"] = constants
+            self.pipelines[entry] = self.device.create_compute_pipeline(
+                label=f"{self.shader}.{entry}", layout=pipeline_layout, compute=compute
+            )
+        self.pipeline = self.pipelines[self.entry_points[0]]
         self._bind_cache: dict = {}
 
     def _bind(self, key, buffers: list) -> object:
@@ -131,12 +136,12 @@ class Kernel:
         self._bind_cache[key] = (stamp, group)
         return group
 
-    def _dispatch(self, encoder, group, x: int, y: int = 1, z: int = 1) -> None:
+    def _dispatch(self, encoder, group, x: int, y: int = 1, z: int = 1, *, entry: str | None = None) -> None:
         limit = self.device.limits["max-compute-workgroups-per-dimension"]
         if max(x, y, z) > limit:
             raise ValueError(f"{self.shader}: dispatch ({x}, {y}, {z}) exceeds the adapter's limit {limit}; use smaller batches")
         pass_ = encoder.begin_compute_pass(label=self.shader)
-        pass_.set_pipeline(self.pipeline)
+        pass_.set_pipeline(self.pipeline if entry is None else self.pipelines[entry])
         pass_.set_bind_group(0, group)
         pass_.dispatch_workgroups(x, y, z)
         pass_.end()

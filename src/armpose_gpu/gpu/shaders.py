@@ -62,8 +62,15 @@ def struct_layout(source: str, struct: str) -> list[tuple[str, int, int]]:
         raise ValueError(f"struct {struct} not found")
     fields = []
     offset = 0
-    for name, typ in re.findall(r"(\w+)\s*:\s*([\w<>]+)\s*,?", m.group(1)):
-        size, align = _WGSL_TYPES[typ]
+    body = re.sub(r"//[^\n]*", "", m.group(1))
+    for name, typ in re.findall(r"(\w+)\s*:\s*(array<[\w<>]+,\s*\d+>|[\w<>]+)\s*,?", body):
+        arr = re.fullmatch(r"array<([\w<>]+),\s*(\d+)>", typ)
+        if arr:
+            esize, align = _WGSL_TYPES[arr.group(1)]
+            stride = -(-esize // align) * align
+            size = stride * int(arr.group(2))
+        else:
+            size, align = _WGSL_TYPES[typ]
         offset = -(-offset // align) * align
         fields.append((name, offset, size))
         offset += size

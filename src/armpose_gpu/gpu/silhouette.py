@@ -38,6 +38,7 @@ class SilhouetteKernel(Kernel):
 
     shader = "silhouette"
     bindings = (UNIFORM, STORAGE_RO, STORAGE_RW)
+    entry_points = ("main", "mask")
 
     def __init__(self, gpu=None) -> None:
         super().__init__(gpu)
@@ -55,7 +56,7 @@ class SilhouetteKernel(Kernel):
 
     # -- host-side packing, shared with tests -------------------------------------
     @staticmethod
-    def pack_params(camera: Camera, body: BodyModel, size: tuple[int, int], n_poses: int) -> np.ndarray:
+    def pack_params(camera: Camera, body: BodyModel, size: tuple[int, int], n_poses: int, words: int) -> np.ndarray:
         solids = static_solids(body)
         p = np.zeros((), dtype=PARAMS_DTYPE)
         minv = np.linalg.inv(camera.C[:, :3])
@@ -67,38 +68,54 @@ class SilhouetteKernel(Kernel):
         p["head_c"][:3] = solids.head_centre
         p["head_r"][:3] = solids.head_radii
         w, h = size
-        p["dims"] = (w, h, -(-w // 4), n_poses)
+        p["dims"] = (w, h, words, n_poses)
         return p
 
     @staticmethod
-    def pack_poses(body: BodyModel, poses, offsets=None) -> np.ndarray:
+    def pack_poses(body: BodyModel, poses, offsets=None, mask_labels=None) -> np.ndarray:
         caps = capsules(body, poses)
         n = len(caps)
         rows = np.zeros((n, POSE_VEC4, 4), dtype=np.float32)
         rows[:, : 2 * N_CAPSULES] = caps.reshape(n, N_CAPSULES * 2, 4)
         if offsets is not None:
             rows[:, 14, :2] = np.asarray(offsets, dtype=np.float32).reshape(n, 2)
+        if mask_labels is not None:
+            rows[:, 15, 0] = np.broadcast_to(np.asarray(mask_labels, dtype=np.float32), (n,))
         return rows
 
     # -- the call ------------------------------------------------------------------------
-    def encode(self, encoder, camera: Camera, body: BodyModel, poses, *, size, offsets=None) -> tuple[int, int]:
-        """Upload and record the dispatch into ``encoder``; returns (n_poses, labels nbytes).
+    def encode(self, encoder, camera: Camera, body: BodyModel, poses, *, size, offsets=None, mask_labels=None) -> tuple[int, int]:
+        """Upload and record the dispatch into ``encoder``; returns (n_poses, output nbytes).
 
-        The labels stay on the GPU in ``self.labels`` for kernels that follow.
+        Without ``mask_labels`` the output is packed labels (4 per u32); with
+        it, one bitmask per pose of the pixels whose label is
+        ``mask_labels[i]`` (32 per u32, the layout of the morphology kernels).
+        The output stays on the GPU in ``self.labels`` for kernels that follow.
         """
         w, h = int(size[0]), int(size[1])
         if w <= 0 or h <= 0:
             raise ValueError(f"size must be positive (width, height), got {size}")
-        rows = self.pack_poses(body, poses, offsets)
+        rows = self.pack_poses(body, poses, offsets, mask_labels)
         n = len(rows)
-        words = -(-w // 4)
+        words = -(-w // 32) if mask_labels is not None else -(-w // 4)
         nbytes = n * h * words * 4
-        self.device.queue.write_buffer(self.params, 0, self.pack_params(camera, body, (w, h), n).tobytes())
+        self.device.queue.write_buffer(self.params, 0, self.pack_params(camera, body, (w, h), n, words).tobytes())
         self.poses.write(rows)
         self.labels.ensure(nbytes)
         group = self._bind("main", [self.params, self.poses, self.labels])
-        self._dispatch(encoder, group, -(-words // 8), -(-h // 8), n)
+        entry = "mask" if mask_labels is not None else "main"
+        self._dispatch(encoder, group, -(-words // 8), -(-h // 8), n, entry=entry)
         return n, nbytes
+
+    def render_masks(self, camera: Camera, body: BodyModel, poses, mask_labels, *, size, offsets=None) -> np.ndarray:
+        """Bitmasks ``(N, h, ceil(w / 32))`` uint32 of the pixels with label ``mask_labels[i]``."""
+        encoder = self.device.create_command_encoder()
+        w, h = int(size[0]), int(size[1])
+        n, nbytes = self.encode(encoder, camera, body, poses, size=(w, h), offsets=offsets, mask_labels=mask_labels)
+        self.readback.prepare(nbytes)
+        self.readback.copy(encoder, self.labels.buffer, nbytes)
+        self.device.queue.submit([encoder.finish()])
+        return np.frombuffer(self.readback.read(nbytes), dtype=np.uint32).reshape(n, h, -(-w // 32)).copy()
 
     def render(self, camera: Camera, body: BodyModel, poses, *, size, offsets=None) -> np.ndarray:
         """Label images ``(N, h, w)`` uint8, equal to the NumPy reference's ``render_labels``."""

@@ -1,0 +1,147 @@
+// thin.wgsl - Zhang-Suen thinning of packed bitmasks, to convergence, one workgroup per window.
+//
+// Paper 2.4: the dilated region is thinned to a one-pixel skeleton. The window
+// (h rows of `words` u32, pixel x in bit x % 32 of word x / 32) is loaded into
+// workgroup memory; each sub-iteration decides all 32 pixels of a word at once
+// with bit-sliced logic (neighbour count B in 2..6, exactly one 0->1
+// transition A, and the sub-iteration's two products), then deletes; the
+// loop ends when an iteration deletes nothing. NumPy reference:
+// src/armpose_gpu/reference/morphology.py::thin (identical decisions).
+//
+// Bindings (group 0):
+//   0  uniform            params : Params
+//   1  read-only storage  src    : array<u32>   n windows of h * words
+//   2  storage            dst    : array<u32>   same layout
+// Workgroup: 256 x 1 x 1, one workgroup per window; words * h <= MAX_WORDS.
+// Dispatch:  (1, 1, n).
+
+struct Params {
+    dims: vec4<u32>,   // words, h, n, max_iterations
+};
+
+const MAX_WORDS: u32 = 2048u;
+const WG: u32 = 256u;
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> src: array<u32>;
+@group(0) @binding(2) var<storage, read_write> dst: array<u32>;
+
+var<workgroup> img: array<u32, MAX_WORDS>;
+var<workgroup> del: array<u32, MAX_WORDS>;
+var<workgroup> changed: atomic<u32>;
+var<workgroup> flag: u32;
+
+fn word_at(y: i32, w: i32, words: i32, h: i32) -> u32 {
+    if (y < 0 || y >= h || w < 0 || w >= words) {
+        return 0u;
+    }
+    return img[u32(y * words + w)];
+}
+
+// the three words of a row around word w, shifted so that bit k holds pixel x + dx
+fn west(p: u32, c: u32) -> u32 { return (c << 1u) | (p >> 31u); }  // pixel x - 1
+fn east(c: u32, n: u32) -> u32 { return (c >> 1u) | (n << 31u); }  // pixel x + 1
+
+fn deletions(y: i32, w: i32, words: i32, h: i32, sub: u32) -> u32 {
+    let p1 = word_at(y, w, words, h);
+    if (p1 == 0u) {
+        return 0u;
+    }
+    let up_p = word_at(y - 1, w - 1, words, h);
+    let up_c = word_at(y - 1, w, words, h);
+    let up_n = word_at(y - 1, w + 1, words, h);
+    let md_p = word_at(y, w - 1, words, h);
+    let md_n = word_at(y, w + 1, words, h);
+    let dn_p = word_at(y + 1, w - 1, words, h);
+    let dn_c = word_at(y + 1, w, words, h);
+    let dn_n = word_at(y + 1, w + 1, words, h);
+    let p2 = up_c;                 // N
+    let p3 = east(up_c, up_n);     // NE
+    let p4 = east(p1, md_n);       // E
+    let p5 = east(dn_c, dn_n);     // SE
+    let p6 = dn_c;                 // S
+    let p7 = west(dn_p, dn_c);     // SW
+    let p8 = west(md_p, p1);       // W
+    let p9 = west(up_p, up_c);     // NW
+    // B = number of set neighbours, as 4 bit planes b3 b2 b1 b0
+    let s1 = p2 ^ p3 ^ p4;
+    let c1 = (p2 & p3) | (p4 & (p2 ^ p3));
+    let s2 = p5 ^ p6 ^ p7;
+    let c2 = (p5 & p6) | (p7 & (p5 ^ p6));
+    let s3 = p8 ^ p9;
+    let c3 = p8 & p9;
+    let b0 = s1 ^ s2 ^ s3;
+    let c4 = (s1 & s2) | (s3 & (s1 ^ s2));
+    let t1 = c1 ^ c2 ^ c3;
+    let d1 = (c1 & c2) | (c3 & (c1 ^ c2));
+    let b1 = t1 ^ c4;
+    let d2 = t1 & c4;
+    let b2 = d1 ^ d2;
+    let b3 = d1 & d2;
+    let b_ok = (b1 | b2 | b3) & ~(b3 | (b2 & b1 & b0));   // 2 <= B <= 6
+    // A = number of 0 -> 1 transitions in P2 P3 ... P9 P2: exactly one
+    var one = 0u;
+    var two = 0u;
+    var t = ~p2 & p3; two = two | (one & t); one = one | t;
+    t = ~p3 & p4; two = two | (one & t); one = one | t;
+    t = ~p4 & p5; two = two | (one & t); one = one | t;
+    t = ~p5 & p6; two = two | (one & t); one = one | t;
+    t = ~p6 & p7; two = two | (one & t); one = one | t;
+    t = ~p7 & p8; two = two | (one & t); one = one | t;
+    t = ~p8 & p9; two = two | (one & t); one = one | t;
+    t = ~p9 & p2; two = two | (one & t); one = one | t;
+    let a_ok = one & ~two;
+    var c_ok: u32;
+    if (sub == 0u) {
+        c_ok = ~(p2 & p4 & p6) & ~(p4 & p6 & p8);
+    } else {
+        c_ok = ~(p2 & p4 & p8) & ~(p2 & p6 & p8);
+    }
+    return p1 & b_ok & a_ok & c_ok;
+}
+
+@compute @workgroup_size(256, 1, 1)
+fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>) {
+    let words = params.dims.x;
+    let h = params.dims.y;
+    let total = words * h;
+    let base = wid.z * total;
+    for (var i = lid; i < total; i = i + WG) {
+        img[i] = src[base + i];
+    }
+    workgroupBarrier();
+    for (var iter = 0u; iter < params.dims.w; iter = iter + 1u) {
+        if (lid == 0u) {
+            atomicStore(&changed, 0u);
+        }
+        for (var sub = 0u; sub < 2u; sub = sub + 1u) {
+            workgroupBarrier();
+            var any = 0u;
+            for (var i = lid; i < total; i = i + WG) {
+                let d = deletions(i32(i / words), i32(i % words), i32(words), i32(h), sub);
+                del[i] = d;
+                any = any | d;
+            }
+            if (any != 0u) {
+                atomicOr(&changed, 1u);
+            }
+            workgroupBarrier();
+            for (var i = lid; i < total; i = i + WG) {
+                img[i] = img[i] & ~del[i];
+            }
+        }
+        workgroupBarrier();
+        if (lid == 0u) {
+            flag = atomicLoad(&changed);
+        }
+        // all invocations see the same flag, so the loop (and its barriers) stays uniform
+        let again = workgroupUniformLoad(&flag);
+        if (again == 0u) {
+            break;
+        }
+    }
+    workgroupBarrier();
+    for (var i = lid; i < total; i = i + WG) {
+        dst[base + i] = img[i];
+    }
+}
