@@ -29,30 +29,22 @@ fn value_of(d2: u32) -> u32 {
     return (word >> (8u * (d2 % 4u))) & 255u;
 }
 
-// horizontal distance from pixel x to the nearest set bit of row `row`, or 255
-fn row_distance(row: u32, x: u32, words: u32) -> u32 {
-    let w = x / 32u;
-    let b = x % 32u;
-    let c = src[row + w];
+// horizontal distance from bit b of word c (p, n: the words left and right of it)
+// to the nearest set bit, or 255; R <= 31 keeps the search inside p, c, n
+fn row_distance(p: u32, c: u32, n: u32, b: u32) -> u32 {
     var right = 255u;
     let rm = c >> b;
     if (rm != 0u) {
         right = countTrailingZeros(rm);
-    } else if (w + 1u < words) {
-        let n = src[row + w + 1u];
-        if (n != 0u) {
-            right = (32u - b) + countTrailingZeros(n);
-        }
+    } else if (n != 0u) {
+        right = (32u - b) + countTrailingZeros(n);
     }
     var left = 255u;
     let lm = c << (31u - b);
     if (lm != 0u) {
         left = countLeadingZeros(lm);
-    } else if (w > 0u) {
-        let p = src[row + w - 1u];
-        if (p != 0u) {
-            left = (b + 1u) + countLeadingZeros(p);
-        }
+    } else if (p != 0u) {
+        left = (b + 1u) + countLeadingZeros(p);
     }
     return min(left, right);
 }
@@ -74,22 +66,34 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var best = vec4<u32>(0xffffffffu);
     let y0 = max(i32(y) - i32(r), 0);
     let y1 = min(i32(y) + i32(r), i32(h) - 1);
+    // the 4 pixels share one word: x = 4q .. 4q + 3 lie in word (4q) / 32
+    let w = (q * 4u) / 32u;
+    let b0 = (q * 4u) % 32u;
     for (var yy = y0; yy <= y1; yy = yy + 1) {
         let row = base + u32(yy) * words;
+        let c = src[row + w];
+        var p = 0u;
+        if (w > 0u) {
+            p = src[row + w - 1u];
+        }
+        var n = 0u;
+        if (w + 1u < words) {
+            n = src[row + w + 1u];
+        }
+        if ((p | c | n) == 0u) {
+            continue;
+        }
         let dy = u32(abs(yy - i32(y)));
         for (var k = 0u; k < 4u; k = k + 1u) {
-            let x = q * 4u + k;
-            if (x < width) {
-                let dx = row_distance(row, x, words);
-                if (dx <= r) {
-                    best[k] = min(best[k], dx * dx + dy * dy);
-                }
+            let dx = row_distance(p, c, n, b0 + k);
+            if (dx <= r) {
+                best[k] = min(best[k], dx * dx + dy * dy);
             }
         }
     }
     var packed = 0u;
     for (var k = 0u; k < 4u; k = k + 1u) {
-        if (best[k] <= r * r) {
+        if (best[k] <= r * r && q * 4u + k < width) {
             packed = packed | (value_of(best[k]) << (8u * k));
         }
     }

@@ -2,7 +2,7 @@
 //
 // Each pixel centre casts a ray from the camera centre through Minv * (x, y, 1);
 // the nearest hit among the 7 capsules of the pose, the torso box and the head
-// ellipsoid decides the label: 0 background, 1 left-arm skin, 2 right-arm skin,
+// ellipsoid decides the label (pixels outside the image are background): 0 background, 1 left-arm skin, 2 right-arm skin,
 // 3 face (head, neck), 4 shirt (torso and upper arm up to the sleeve length).
 // NumPy reference: src/armpose_gpu/reference/silhouette.py (same formulas).
 //
@@ -18,8 +18,9 @@
 // Entry points:
 //   main  4 labels of 8 bits per word: pixel x = 4 * word + k in bits 8k..8k+7;
 //         one invocation per word (4 pixels), words_per_row = ceil(win_w / 4).
-//   mask  a bitmask of the pixels whose label is poses[15].x: pixel x = 32 * word + k
-//         in bit k; one invocation per word (32 pixels), words_per_row = ceil(win_w / 32).
+//   mask  a bitmask of the pixels whose label is poses[15].x (1 = left or 2 = right
+//         arm): pixel x = 32 * word + k in bit k; one invocation per word (32 pixels),
+//         words_per_row = ceil(win_w / 32).
 // Workgroup: 8 x 8 x 1.
 // Dispatch:  (ceil(words_per_row / 8), ceil(win_h / 8), n_poses) for either entry point.
 
@@ -33,6 +34,7 @@ struct Params {
     head_c: vec4<f32>,  // head ellipsoid centre
     head_r: vec4<f32>,  // head ellipsoid semi-axes
     dims: vec4<u32>,    // win_w, win_h, words_per_row, n_poses
+    image: vec4<u32>,   // image width, height (pixels outside are background), 0, 0
 };
 
 const POSE_VEC4: u32 = 16u;
@@ -126,6 +128,9 @@ fn cap_label(k: u32) -> u32 {
 }
 
 fn label_at(base: u32, px: f32, py: f32) -> u32 {
+    if (px < 0.0 || py < 0.0 || px >= f32(params.image.x) || py >= f32(params.image.y)) {
+        return 0u;
+    }
     let ro = params.origin.xyz;
     let hom = vec3<f32>(px, py, 1.0);
     let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
@@ -182,6 +187,30 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     out[(pose * win_h + row) * words + word] = packed;
 }
 
+// the label of a pixel for the mask entry point: a pixel whose ray misses the
+// wanted arm's three capsules cannot carry its label, so the other solids are
+// only tested for the pixels that do hit the arm (the same result as label_at).
+fn is_label(base: u32, px: f32, py: f32, want: u32) -> bool {
+    if (px < 0.0 || py < 0.0 || px >= f32(params.image.x) || py >= f32(params.image.y)) {
+        return false;
+    }
+    let ro = params.origin.xyz;
+    let hom = vec3<f32>(px, py, 1.0);
+    let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
+    let rd = normalize(dir);
+    let first = 1u + 3u * (want - 1u);
+    var arm = FAR;
+    for (var c = first; c < first + 3u; c = c + 1u) {
+        let a = poses[base + 2u * c];
+        let b = poses[base + 2u * c + 1u];
+        arm = min(arm, capsule_t(ro, rd, a.xyz, b.xyz, a.w));
+    }
+    if (arm >= FAR) {
+        return false;
+    }
+    return label_at(base, px, py) == want;
+}
+
 @compute @workgroup_size(8, 8, 1)
 fn mask(@builtin(global_invocation_id) gid: vec3<u32>) {
     let win_w = params.dims.x;
@@ -203,7 +232,7 @@ fn mask(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (col >= win_w) {
             break;
         }
-        if (label_at(base, off.x + f32(col), py) == want) {
+        if (is_label(base, off.x + f32(col), py, want)) {
             bits = bits | (1u << k);
         }
     }

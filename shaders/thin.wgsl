@@ -19,7 +19,9 @@ struct Params {
     dims: vec4<u32>,   // words, h, n, max_iterations
 };
 
-const MAX_WORDS: u32 = 2048u;
+// two arrays of 2000 words (16 000 bytes) keep workgroup memory under WebGPU's
+// 16 KiB minimum (deletions held in registers instead measured 1.7x slower on lavapipe)
+const MAX_WORDS: u32 = 2000u;
 const WG: u32 = 256u;
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -116,6 +118,7 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
         }
         for (var sub = 0u; sub < 2u; sub = sub + 1u) {
             workgroupBarrier();
+            // decide every pixel from the image as it is, then apply all deletions
             var any = 0u;
             for (var i = lid; i < total; i = i + WG) {
                 let d = deletions(i32(i / words), i32(i % words), i32(words), i32(h), sub);

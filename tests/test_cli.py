@@ -27,3 +27,19 @@ def test_demo_refuses_to_overwrite(tmp_path, capsys):
 def test_bad_arguments(capsys):
     assert main(["demo", "--frames", "0"]) == 2
     assert "--frames" in capsys.readouterr().err
+
+
+def test_poses_command_builds_a_pose_set(tmp_path, capsys):
+    from pathlib import Path
+
+    from armpose_gpu.poseset import PoseSet
+
+    data = Path(__file__).parent / "data"
+    out = tmp_path / "p.npz"
+    assert main(["poses", str(data / "daz_cmu94_04_first30.bvh"), "-o", str(out), "--n", "25"]) == 0
+    assert "25 poses" in capsys.readouterr().out
+    assert len(PoseSet.load(out)) == 25
+    assert main(["poses", str(data / "daz_cmu94_04_first30.bvh"), "-o", str(out)]) == 2  # no overwrite
+    assert "exists" in capsys.readouterr().err
+    assert main(["poses", str(tmp_path / "missing.bvh"), "-o", str(tmp_path / "q.npz")]) == 2
+    assert "no such file" in capsys.readouterr().err

@@ -94,6 +94,55 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_poses(args) -> int:
+    from .poseset import PoseSet
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise CliError(f"{out} exists; choose another -o or pass --force to replace it")
+    ps = PoseSet.from_clips(args.clips, n=args.n, mirror=not args.no_mirror, seed=args.seed)
+    ps.provenance["generator"] = "armpose-gpu poses"
+    ps.save(out)
+    print(f"{len(ps)} poses from {len(args.clips)} clip(s) ({ps.provenance['candidates']} candidate frames) -> {out}")
+    if len(ps) < args.n:
+        print(f"note: only {len(ps)} distinct poses inside the joint limits, fewer than the {args.n} asked for")
+    return 0
+
+
+def _load_inputs(args):
+    from .body import BodyModel
+    from .camera import Camera
+    from .poseset import PoseSet
+
+    camera = Camera.load(args.camera)
+    if camera.image_size is None:
+        raise CliError(f"{args.camera} has no image_size; add \"image_size\": [width, height] to it")
+    body = BodyModel.load(args.body) if args.body else BodyModel()
+    poses = PoseSet.load(args.poses) if args.poses else PoseSet.default()
+    return camera, body, poses
+
+
+def _working_camera(camera, width: int | None):
+    if width is None or width == camera.image_size[0]:
+        return camera
+    return camera.scaled(width / camera.image_size[0])
+
+
+def cmd_build_library(args) -> int:
+    from .library import TemplateLibrary, default_cache_dir
+    from .progress import ProgressBar
+
+    camera, body, poses = _load_inputs(args)
+    cam = _working_camera(camera, args.width)
+    bar = ProgressBar("building templates", "templates")
+    lib, path, built = TemplateLibrary.load_or_build(cam, body, poses, cache_dir=args.cache_dir or default_cache_dir(), progress=bar)
+    size = path.stat().st_size
+    what = f"built in {lib.build_seconds:.1f} s ({len(lib) / max(lib.build_seconds, 1e-9):.0f} templates/s)" if built else "was already cached (same camera, body, poses and radii)"
+    print(f"{len(lib)} templates ({len(poses)} poses x 2 arms) at {cam.image_size[0]}x{cam.image_size[1]} {what}")
+    print(f"library: {path} ({size / 1e6:.1f} MB on disk, {lib.nbytes / 1e6:.1f} MB in memory)")
+    return 0
+
+
 def cmd_info(args) -> int:
     from .gpu.device import print_info
 
@@ -113,6 +162,23 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--force", action="store_true", help="write into a non-empty output folder")
     d.set_defaults(func=cmd_demo)
+
+    ps = sub.add_parser("poses", help="build a pose set from BVH motion-capture clips")
+    ps.add_argument("clips", nargs="+", help="BVH files")
+    ps.add_argument("-o", "--out", required=True, help="output .npz")
+    ps.add_argument("--n", type=int, default=4796, help="number of poses (default 4796, as in the paper)")
+    ps.add_argument("--no-mirror", action="store_true", help="do not add the left-right mirror of each frame")
+    ps.add_argument("--seed", type=int, default=0)
+    ps.add_argument("--force", action="store_true", help="replace an existing output file")
+    ps.set_defaults(func=cmd_poses)
+
+    bl = sub.add_parser("build-library", help="render and grade the template library (cached)")
+    bl.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
+    bl.add_argument("--body", help="body.json (default: adult defaults)")
+    bl.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
+    bl.add_argument("--width", type=int, help="working width in pixels (default: the camera's full width)")
+    bl.add_argument("--cache-dir", help="where libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
+    bl.set_defaults(func=cmd_build_library)
 
     i = sub.add_parser("info", help="print the wgpu adapter in use")
     i.set_defaults(func=cmd_info)

@@ -18,7 +18,7 @@ from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readbac
 __all__ = ["DilateKernel", "ThinKernel", "GradeKernel", "GradedChain", "MAX_WINDOW_WORDS",
            "DILATE_PARAMS", "THIN_PARAMS", "GRADE_PARAMS"]
 
-MAX_WINDOW_WORDS = 2048  # thin.wgsl's workgroup memory: words * h per window
+MAX_WINDOW_WORDS = 2000  # thin.wgsl's workgroup memory: words * h per window
 MAX_RADIUS = 31
 
 DILATE_PARAMS = np.dtype([("dims", "<u4", 4), ("extra", "<u4", 4)])

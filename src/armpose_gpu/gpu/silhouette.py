@@ -25,8 +25,16 @@ PARAMS_DTYPE = np.dtype(
         ("head_c", "<f4", 4),
         ("head_r", "<f4", 4),
         ("dims", "<u4", 4),
+        ("image", "<u4", 4),
     ]
 )
+
+
+def _image_size(camera: Camera, size) -> tuple[int, int]:
+    """The image bounds: the camera's image size, or (if it has none) unbounded."""
+    if camera.image_size is None:
+        return (1 << 30, 1 << 30)
+    return camera.image_size
 
 
 class SilhouetteKernel(Kernel):
@@ -69,6 +77,7 @@ class SilhouetteKernel(Kernel):
         p["head_r"][:3] = solids.head_radii
         w, h = size
         p["dims"] = (w, h, words, n_poses)
+        p["image"][:2] = _image_size(camera, size)
         return p
 
     @staticmethod

@@ -120,7 +120,8 @@ def render_labels(
 ) -> np.ndarray:
     """Label images ``(N, h, w)`` uint8 of posed bodies.
 
-    ``camera`` projects to the working resolution. Each pose renders the window
+    ``camera`` projects to the working resolution; pixels outside its
+    ``image_size`` (if set) are background. Each pose renders the window
     of ``size = (w, h)`` pixels whose top-left pixel is ``offsets[i] = (x0, y0)``
     (default: the image's top-left corner).
     """
@@ -132,7 +133,12 @@ def render_labels(
     ro = camera.center
     out = np.empty((n, h, w), dtype=np.uint8)
     for i in range(n):
-        rd = camera.pixel_rays(w, h, int(offs[i, 0]), int(offs[i, 1])).reshape(-1, 3)
+        x0, y0 = int(offs[i, 0]), int(offs[i, 1])
+        rd = camera.pixel_rays(w, h, x0, y0).reshape(-1, 3)
         _, label, _ = cast_rays(ro, rd, caps[i], solids)
         out[i] = label.reshape(h, w)
+        if camera.image_size is not None:  # pixels outside the image are background
+            iw, ih = camera.image_size
+            ys, xs = np.mgrid[y0 : y0 + h, x0 : x0 + w]
+            out[i][(xs < 0) | (ys < 0) | (xs >= iw) | (ys >= ih)] = Label.BACKGROUND
     return out

@@ -1,0 +1,254 @@
+"""The template library: graded CG model images of each arm for every pose (paper 2.2).
+
+For N poses there are 2N templates (the paper: 4796 poses, 9592 arm images).
+Each template is its graded arm image (u8) cropped to its bounding box, with
+what the prefilter (eq.3-7) and eq.(2) need: the bbox, its aspect ratio and
+centre, the sum of m^2, the arm and the pose index.
+
+Storage: all crops are concatenated in one flat u8 array ``data``; template
+``i`` is ``data[offset[i] : offset[i] + h[i] * w[i]]`` reshaped to ``(h, w)``.
+A library is valid for one camera (at its working resolution), one body, one
+pose set and one set of operator radii; its ``key`` hashes all of them, and
+:meth:`TemplateLibrary.load` refuses a file whose key or checksum differs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .body import BodyModel
+from .camera import Camera
+from .model_image import ChainParams, ModelImageRenderer
+from .poseset import PoseSet
+
+__all__ = ["TemplateLibrary", "LibraryError", "library_key", "default_cache_dir", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+
+
+class LibraryError(ValueError):
+    """A library file that cannot be used (missing, stale, corrupt)."""
+
+
+def library_key(camera: Camera, body: BodyModel, poses: PoseSet, params: ChainParams) -> str:
+    """Hash of everything a library depends on."""
+    h = hashlib.sha256()
+    C = camera.C / np.linalg.norm(camera.C)
+    h.update(np.round(C, 12).astype("<f8").tobytes())
+    h.update(json.dumps({
+        "format": FORMAT_VERSION,
+        "image_size": list(camera.image_size),
+        "body": body.to_dict(),
+        "poses": poses.digest,
+        "dilate_radius": params.dilate_radius,
+        "grade_radius": params.grade_radius,
+    }, sort_keys=True).encode())
+    return h.hexdigest()[:32]
+
+
+def default_cache_dir() -> Path:
+    base = os.environ.get("ARMPOSE_GPU_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "armpose-gpu"
+    )
+    return Path(base)
+
+
+@dataclass
+class TemplateLibrary:
+    """Graded, cropped templates of both arms for a pose set (see module docstring)."""
+
+    key: str
+    image_size: tuple[int, int]  # working resolution (w, h)
+    params: ChainParams
+    arm: np.ndarray  # (T,) uint8: 0 left, 1 right
+    pose_index: np.ndarray  # (T,) int32 into poses
+    bbox: np.ndarray  # (T, 4) int32 x0, y0, x1, y1 (exclusive), working pixels
+    sum_m2: np.ndarray  # (T,) float64: sum of squared graded values
+    offset: np.ndarray  # (T,) int64 into data
+    data: np.ndarray  # (S,) uint8
+    poses: np.ndarray  # (N, 10) the pose set
+    build_seconds: float = 0.0
+
+    # -- derived per-template quantities for the prefilter ------------------------------
+    @property
+    def size(self) -> np.ndarray:
+        """(T, 2) width, height."""
+        return self.bbox[:, 2:] - self.bbox[:, :2]
+
+    @property
+    def aspect(self) -> np.ndarray:
+        """(T,) width / height (0 for an empty template)."""
+        s = self.size.astype(np.float64)
+        return np.divide(s[:, 0], s[:, 1], out=np.zeros(len(s)), where=s[:, 1] > 0)
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(T, 2) bbox centre in working pixels."""
+        return (self.bbox[:, :2] + self.bbox[:, 2:] - 1) / 2.0
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(T,) the arm is visible in the template."""
+        return np.all(self.size > 0, axis=1)
+
+    def __len__(self) -> int:
+        return len(self.arm)
+
+    def template(self, i: int) -> np.ndarray:
+        """The graded crop (h, w) uint8 of template ``i``."""
+        w, h = self.size[i]
+        o = self.offset[i]
+        return self.data[o : o + w * h].reshape(h, w)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.arm, self.pose_index, self.bbox, self.sum_m2, self.offset, self.data, self.poses))
+
+    # -- building ----------------------------------------------------------------------
+    @classmethod
+    def build(
+        cls,
+        camera: Camera,
+        body: BodyModel,
+        poses: PoseSet,
+        *,
+        params: ChainParams | None = None,
+        backend: str = "wgpu",
+        batch: int = 128,
+        progress: Callable[[int, int], None] | None = None,
+        gpu=None,
+    ) -> "TemplateLibrary":
+        """Render and grade both arms of every pose. ``camera`` is at the working resolution."""
+        if camera.image_size is None:
+            raise ValueError("the camera needs image_size=(width, height) (the working resolution)")
+        t0 = time.perf_counter()
+        renderer = ModelImageRenderer(camera, body, params, backend=backend, gpu=gpu)
+        params = renderer.params
+        n = len(poses)
+        pose_idx = np.concatenate([np.arange(n), np.arange(n)])
+        arm = np.concatenate([np.zeros(n, np.uint8), np.ones(n, np.uint8)])
+        windows = np.concatenate([renderer.windows(poses.poses, 0), renderer.windows(poses.poses, 1)])
+        wh = windows[:, 2:] - windows[:, :2]
+        # batches of similar window size: a batch renders at its largest window
+        order = np.lexsort((wh[:, 0], wh[:, 1]))
+        total = len(order)
+        crops = [None] * total
+        done = 0
+        for start in range(0, total, batch):
+            sel = order[start : start + batch]
+            for i, crop in zip(sel, renderer.render(poses.poses[pose_idx[sel]], arm[sel])):
+                crops[i] = crop
+            done += len(sel)
+            if progress is not None:
+                progress(done, total)
+        sizes = np.array([(c.image.shape[1], c.image.shape[0]) for c in crops], dtype=np.int64)
+        offset = np.concatenate([[0], np.cumsum(sizes[:, 0] * sizes[:, 1])[:-1]]).astype(np.int64)
+        data = np.concatenate([c.image.ravel() for c in crops]) if total else np.zeros(0, np.uint8)
+        bbox = np.array([c.bbox for c in crops], dtype=np.int32).reshape(total, 4)
+        sum_m2 = np.array([np.sum(c.image.astype(np.float64) ** 2) for c in crops])
+        return cls(
+            key=library_key(camera, body, poses, params),
+            image_size=tuple(camera.image_size),
+            params=params,
+            arm=arm,
+            pose_index=pose_idx.astype(np.int32),
+            bbox=bbox,
+            sum_m2=sum_m2,
+            offset=offset,
+            data=data.astype(np.uint8),
+            poses=poses.poses.copy(),
+            build_seconds=time.perf_counter() - t0,
+        )
+
+    # -- files ---------------------------------------------------------------------------
+    def _checksum(self) -> str:
+        h = hashlib.sha256()
+        for a in (self.arm, self.pose_index, self.bbox, self.sum_m2, self.offset, self.data, self.poses):
+            h.update(np.ascontiguousarray(a).tobytes())
+        return h.hexdigest()
+
+    def save(self, path: str | Path) -> Path:
+        """Write the library (.npz); written to a temporary name first, then renamed."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {
+            "format": FORMAT_VERSION,
+            "key": self.key,
+            "image_size": list(self.image_size),
+            "dilate_radius": self.params.dilate_radius,
+            "grade_radius": self.params.grade_radius,
+            "checksum": self._checksum(),
+            "build_seconds": self.build_seconds,
+        }
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        with open(tmp, "wb") as f:
+            np.savez_compressed(
+                f, meta=np.array(json.dumps(meta)), arm=self.arm, pose_index=self.pose_index, bbox=self.bbox,
+                sum_m2=self.sum_m2, offset=self.offset, data=self.data, poses=self.poses,
+            )
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, *, expect_key: str | None = None) -> "TemplateLibrary":
+        """Read a library; raises :class:`LibraryError` if it is missing, stale (other key) or corrupt."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                arrays = {k: z[k] for k in ("arm", "pose_index", "bbox", "sum_m2", "offset", "data", "poses")}
+        except FileNotFoundError:
+            raise LibraryError(f"template library {path} does not exist") from None
+        except Exception as exc:  # zip, npy and JSON errors all mean: not a usable file
+            raise LibraryError(f"template library {path} is corrupt or not a library ({type(exc).__name__}: {exc})") from None
+        if meta.get("format") != FORMAT_VERSION:
+            raise LibraryError(f"template library {path} has format {meta.get('format')}, this version reads {FORMAT_VERSION}")
+        if expect_key is not None and meta.get("key") != expect_key:
+            raise LibraryError(f"template library {path} was built for another camera, body, pose set or radii")
+        lib = cls(
+            key=meta["key"],
+            image_size=tuple(meta["image_size"]),
+            params=ChainParams(meta["dilate_radius"], meta["grade_radius"]),
+            build_seconds=float(meta.get("build_seconds", 0.0)),
+            **arrays,
+        )
+        if lib._checksum() != meta.get("checksum"):
+            raise LibraryError(f"template library {path} is corrupt (checksum mismatch)")
+        return lib
+
+    @classmethod
+    def load_or_build(
+        cls,
+        camera: Camera,
+        body: BodyModel,
+        poses: PoseSet,
+        *,
+        params: ChainParams | None = None,
+        cache_dir: str | Path | None = None,
+        backend: str = "wgpu",
+        progress: Callable[[int, int], None] | None = None,
+        gpu=None,
+    ) -> tuple["TemplateLibrary", Path, bool]:
+        """The cached library for these inputs, built (and cached) if missing, stale or corrupt.
+
+        Returns (library, path, built).
+        """
+        params = params or ChainParams.for_width(camera.image_size[0])
+        key = library_key(camera, body, poses, params)
+        path = Path(cache_dir or default_cache_dir()) / f"library-{key}.npz"
+        if path.exists():
+            try:
+                return cls.load(path, expect_key=key), path, False
+            except LibraryError:
+                pass  # rebuilt below, and the bad file replaced
+        lib = cls.build(camera, body, poses, params=params, backend=backend, progress=progress, gpu=gpu)
+        lib.save(path)
+        return lib, path, True

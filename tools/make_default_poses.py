@@ -1,0 +1,52 @@
+#!/usr/bin/env python3
+"""Generate the pose set that ships inside the package (src/armpose_gpu/data/poses_default.npz).
+
+    python tools/make_default_poses.py [--clips ../shared/data/mocap/train] [--n 4796]
+
+Retargets every BVH clip of the folder (real CMU motion capture; see
+SOURCES.md there), mirrors each frame, drops poses outside the joint limits
+and farthest-point samples N poses. The provenance (clips with their SHA-256,
+counts, parameters, the CMU acknowledgement) is stored in the file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+from pathlib import Path
+
+from armpose_gpu.poseset import CMU_ACKNOWLEDGEMENT, DEFAULT_POSE_COUNT, PoseSet
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--clips", type=Path, default=ROOT.parent / "shared" / "data" / "mocap" / "train")
+    ap.add_argument("--n", type=int, default=DEFAULT_POSE_COUNT)
+    ap.add_argument("-o", "--out", type=Path, default=ROOT / "src" / "armpose_gpu" / "data" / "poses_default.npz")
+    args = ap.parse_args()
+    clips = sorted(args.clips.glob("*.bvh"))
+    if not clips:
+        print(f"no .bvh files in {args.clips}", file=sys.stderr)
+        return 2
+    ps = PoseSet.from_clips(clips, n=args.n, mirror=True)
+    ps.provenance.update({
+        "generator": "tools/make_default_poses.py",
+        "data": "CMU Graphics Lab Motion Capture Database, BVH conversions (see SOURCES.md beside the clips)",
+        "acknowledgement": CMU_ACKNOWLEDGEMENT,
+        "licence": "CMU: free for research and commercial use; may not be resold directly, even in converted form",
+    })
+    sources = args.clips.parent / "SOURCES.md"
+    if sources.exists():
+        ps.provenance["sources_md_sha256"] = hashlib.sha256(sources.read_bytes()).hexdigest()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    ps.save(args.out)
+    print(f"{len(ps)} poses from {len(clips)} clips ({ps.provenance['candidates']} candidates) -> {args.out} "
+          f"({args.out.stat().st_size / 1e3:.0f} kB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
