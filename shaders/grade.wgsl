@@ -1,9 +1,10 @@
 // grade.wgsl - graded "bone" image from a packed skeleton bitmask (paper 2.4: "expand 10 px with a gradient").
 //
 // For every pixel, d^2 = the squared Euclidean distance to the nearest
-// skeleton pixel within R (rows y-R..y+R; per row the nearest set bit left
-// and right of x is found with countLeadingZeros / countTrailingZeros), and
-// the output is table[d^2] = round(255 (R + 1 - d) / (R + 1)), 0 beyond R.
+// skeleton pixel within R, separably: per row the nearest set bit left and
+// right of x (countLeadingZeros / countTrailingZeros), then the minimum of
+// dx^2 + dy^2 over the rows y-R..y+R. The output is table[d^2] =
+// round(255 (R + 1 - d) / (R + 1)), 0 beyond R.
 // NumPy reference: src/armpose_gpu/reference/morphology.py::grade.
 //
 // Bindings (group 0):
@@ -11,8 +12,10 @@
 //   1  read-only storage  src    : array<u32>   n windows of h * words bitmask words
 //   2  storage            dst    : array<u32>   n windows of h * qwords u32, 4 u8 values each
 //                                                (pixel x in byte x % 4 of word x / 4)
-// Workgroup: 8 x 8 x 1; one invocation per 4 output pixels.
-// Dispatch:  (ceil(qwords / 8), ceil(h / 8), n), qwords = ceil(width / 4).
+// Workgroup: 8 x 32 x 1 covers a strip of 32 pixels (one bitmask word) and 32 rows:
+// first each row's horizontal distance (rows y - R .. y + 31 + R) goes to workgroup
+// memory, then each invocation takes the vertical minimum for 4 pixels of one row.
+// Dispatch:  (words, ceil(h / 32), n); qwords = ceil(width / 4).
 
 struct Params {
     dims: vec4<u32>,          // words, h, n, radius R (1..31)
@@ -49,52 +52,80 @@ fn row_distance(p: u32, c: u32, n: u32, b: u32) -> u32 {
     return min(left, right);
 }
 
-@compute @workgroup_size(8, 8, 1)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+const TILE_H: u32 = 32u;           // output rows per workgroup
+const MAX_ROWS: u32 = 94u;         // TILE_H + 2 * 31: rows of horizontal distances a tile needs
+
+// horizontal distance to the nearest skeleton pixel of each (row, column) of the
+// tile's 32-pixel strip, rows y_top - R .. y_top + TILE_H - 1 + R
+var<workgroup> hd: array<u32, 3008>;  // MAX_ROWS * 32
+var<workgroup> tile_any: atomic<u32>;  // does any skeleton pixel reach this tile?
+
+@compute @workgroup_size(8, 32, 1)
+fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let words = params.dims.x;
     let h = params.dims.y;
     let r = params.dims.w;
     let width = params.extra.x;
     let qwords = params.extra.y;
-    let q = gid.x;
-    let y = gid.y;
-    let win = gid.z;
-    if (q >= qwords || y >= h || win >= params.dims.z) {
-        return;
-    }
+    let w = wid.x;              // the strip: pixels 32 w .. 32 w + 31
+    let y_top = wid.y * TILE_H;
+    let win = wid.z;
     let base = win * h * words;
-    var best = vec4<u32>(0xffffffffu);
-    let y0 = max(i32(y) - i32(r), 0);
-    let y1 = min(i32(y) + i32(r), i32(h) - 1);
-    // the 4 pixels share one word: x = 4q .. 4q + 3 lie in word (4q) / 32
-    let w = (q * 4u) / 32u;
-    let b0 = (q * 4u) % 32u;
-    for (var yy = y0; yy <= y1; yy = yy + 1) {
-        let row = base + u32(yy) * words;
-        let c = src[row + w];
-        var p = 0u;
-        if (w > 0u) {
-            p = src[row + w - 1u];
-        }
-        var n = 0u;
-        if (w + 1u < words) {
-            n = src[row + w + 1u];
-        }
-        if ((p | c | n) == 0u) {
-            continue;
-        }
-        let dy = u32(abs(yy - i32(y)));
-        for (var k = 0u; k < 4u; k = k + 1u) {
-            let dx = row_distance(p, c, n, b0 + k);
-            if (dx <= r) {
-                best[k] = min(best[k], dx * dx + dy * dy);
+    let lane = lid.y * 8u + lid.x;
+    // pass 1: horizontal distances (capped at 255) for every row the tile can reach
+    let rows = TILE_H + 2u * r;
+    if (lane == 0u) {
+        atomicStore(&tile_any, 0u);
+    }
+    workgroupBarrier();
+    var seen = 0u;
+    for (var i = lane; i < rows * 32u; i = i + 256u) {
+        let ty = i / 32u;
+        let col = i % 32u;
+        let yy = i32(y_top) - i32(r) + i32(ty);
+        var dist = 255u;
+        if (yy >= 0 && yy < i32(h)) {
+            let row = base + u32(yy) * words;
+            let c = src[row + w];
+            var p = 0u;
+            if (w > 0u) {
+                p = src[row + w - 1u];
+            }
+            var n = 0u;
+            if (w + 1u < words) {
+                n = src[row + w + 1u];
+            }
+            if ((p | c | n) != 0u) {
+                dist = row_distance(p, c, n, col);
+                seen = 1u;
             }
         }
+        hd[i] = dist;
+    }
+    if (seen != 0u) {
+        atomicOr(&tile_any, 1u);
+    }
+    workgroupBarrier();
+    let tile_has_bone = atomicLoad(&tile_any) != 0u;
+    // pass 2: d^2 = min over dy of hd^2 + dy^2, for the lane's 4 pixels of one row
+    let y = y_top + lid.y;
+    let q = w * 8u + lid.x;     // output word: pixels 4 q .. 4 q + 3
+    if (win >= params.dims.z || y >= h || q >= qwords) {
+        return;
     }
     var packed = 0u;
-    for (var k = 0u; k < 4u; k = k + 1u) {
-        if (best[k] <= r * r && q * 4u + k < width) {
-            packed = packed | (value_of(best[k]) << (8u * k));
+    for (var k = 0u; k < 4u && tile_has_bone; k = k + 1u) {
+        let col = lid.x * 4u + k;
+        var best = 0xffffffffu;
+        for (var dy = 0u; dy <= 2u * r; dy = dy + 1u) {
+            let dx = hd[(lid.y + dy) * 32u + col];
+            if (dx <= r) {
+                let ddy = i32(dy) - i32(r);
+                best = min(best, dx * dx + u32(ddy * ddy));
+            }
+        }
+        if (best <= r * r && q * 4u + k < width) {
+            packed = packed | (value_of(best) << (8u * k));
         }
     }
     dst[(win * h + y) * qwords + q] = packed;

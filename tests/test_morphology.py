@@ -38,7 +38,7 @@ def chain(gpu):
     return GradedChain(gpu)
 
 
-@pytest.mark.parametrize("name,dtype", [("dilate", "DILATE_PARAMS"), ("thin", "THIN_PARAMS"), ("grade", "GRADE_PARAMS")])
+@pytest.mark.parametrize("name,dtype", [("thin", "THIN_PARAMS"), ("grade", "GRADE_PARAMS")])
 def test_uniform_layouts(name, dtype):
     from armpose_gpu.gpu import morphology
 
@@ -58,6 +58,8 @@ def test_thin_kernel_equals_reference_zhang_suen(chain, masks):
     want = M.thin(M.dilate(masks, 5))
     np.testing.assert_array_equal(got, want)
     assert want.sum() > 0
+    # without the dilation prologue: thinning alone
+    np.testing.assert_array_equal(chain.run(masks, dilate_radius=0, grade_radius=1, stop_after="thin"), M.thin(masks))
 
 
 @pytest.mark.parametrize("masks", [random_masks(), rendered_arms()], ids=["random", "arms"])

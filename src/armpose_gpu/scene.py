@@ -51,6 +51,8 @@ class SceneRenderer:
     body : the rendered subject (may differ from the matcher's model)
     noise_sigma : sensor noise, grey levels (Gaussian, per channel)
     seed : fixes the background texture and the noise
+    blobs : per frame, this many random bright false-foreground blobs on the background
+    holes : per frame, this many random dark holes punched into the skin
     """
 
     def __init__(
@@ -63,6 +65,8 @@ class SceneRenderer:
         skin_bgr=(135, 165, 215),
         shirt_bgr=(22, 22, 26),
         light_dir=(-0.3, 0.6, 0.75),
+        blobs: int = 0,
+        holes: int = 0,
     ) -> None:
         if camera.image_size is None:
             raise ValueError("the scene camera needs image_size=(width, height)")
@@ -74,6 +78,8 @@ class SceneRenderer:
         self.shirt = np.asarray(shirt_bgr, dtype=np.float64)
         light = np.asarray(light_dir, dtype=np.float64)
         self.light = light / np.linalg.norm(light)
+        self.blobs = int(blobs)
+        self.holes = int(holes)
         self._clean_background = self._make_background(seed)
         self.background = self._noisy(self._clean_background)
 
@@ -142,6 +148,7 @@ class SceneRenderer:
             win[hit] = color[hit]
             img[y0:y1, x0:x1] = win.reshape(y1 - y0, x1 - x0, 3)
             labels[y0:y1, x0:x1] = lab.reshape(y1 - y0, x1 - x0)
+        self._clutter(img, labels)
         joints3d = forward_kinematics(self.body, p)[0]
         return SceneFrame(
             frame=self._noisy(img),
@@ -151,6 +158,18 @@ class SceneRenderer:
             labels=labels,
             index=index,
         )
+
+    def _clutter(self, img: np.ndarray, labels: np.ndarray) -> None:
+        """False-foreground blobs (bright, 1-5 px) off the body and dark holes (1-3 px) in the skin."""
+        h, w = labels.shape
+        for _ in range(self.blobs):
+            x, y = int(self.rng.integers(0, w)), int(self.rng.integers(0, h))
+            if labels[y, x] == Label.BACKGROUND:
+                cv2.circle(img, (x, y), int(self.rng.integers(1, 6)), self.skin.tolist(), -1)
+        skin = np.flatnonzero((labels == Label.LEFT) | (labels == Label.RIGHT) | (labels == Label.FACE))
+        for _ in range(self.holes if len(skin) else 0):
+            k = skin[int(self.rng.integers(0, len(skin)))]
+            cv2.circle(img, (int(k % w), int(k // w)), int(self.rng.integers(1, 4)), self.shirt.tolist(), -1)
 
     def render_sequence(self, poses):
         """Yield a :class:`SceneFrame` per pose of an (N, 10) pose array."""

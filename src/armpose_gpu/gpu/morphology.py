@@ -1,9 +1,9 @@
-"""Wrappers of the section-2.4 kernels: shaders/dilate.wgsl, thin.wgsl, grade.wgsl.
+"""Wrappers of the section-2.4 kernels: shaders/thin.wgsl (dilate, then thin) and grade.wgsl.
 
-All three work on batches of equally sized windows in the packed bitmask
-layout of :mod:`armpose_gpu.bitmask`; the grade kernel writes u8 values, 4
-per u32. :class:`GradedChain` records dilate -> thin -> grade into one command
-encoder so that a batch costs one submit and one readback.
+Both work on batches of equally sized windows in the packed bitmask layout
+of :mod:`armpose_gpu.bitmask`; the grade kernel writes u8 values, 4 per u32.
+:class:`GradedChain` records dilate+thin -> grade into one command encoder so
+that a batch costs one submit and one readback.
 """
 
 from __future__ import annotations
@@ -15,14 +15,12 @@ from .. import bitmask
 from ..reference.morphology import grade_value_table
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["DilateKernel", "ThinKernel", "GradeKernel", "GradedChain", "MAX_WINDOW_WORDS",
-           "DILATE_PARAMS", "THIN_PARAMS", "GRADE_PARAMS"]
+__all__ = ["ThinKernel", "GradeKernel", "GradedChain", "MAX_WINDOW_WORDS", "THIN_PARAMS", "GRADE_PARAMS"]
 
 MAX_WINDOW_WORDS = 2000  # thin.wgsl's workgroup memory: words * h per window
 MAX_RADIUS = 31
 
-DILATE_PARAMS = np.dtype([("dims", "<u4", 4), ("extra", "<u4", 4)])
-THIN_PARAMS = np.dtype([("dims", "<u4", 4)])
+THIN_PARAMS = np.dtype([("dims", "<u4", 4), ("extra", "<u4", 4)])
 GRADE_PARAMS = np.dtype([("dims", "<u4", 4), ("extra", "<u4", 4), ("table", "<u4", (256, 4))])
 
 _STORAGE = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST | wgpu.BufferUsage.COPY_SRC
@@ -48,29 +46,18 @@ class _WindowKernel(Kernel):
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
 
 
-class DilateKernel(_WindowKernel):
-    """Dilation by the digital disk ``dx^2 + dy^2 <= r^2`` (reference: ``morphology.dilate``)."""
-
-    shader = "dilate"
-    params_dtype = DILATE_PARAMS
-
-    def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int, radius: int) -> None:
-        words = bitmask.words_for(width)
-        dst.ensure(n * height * words * 4)
-        p = np.zeros((), self.params_dtype)
-        p["dims"] = (words, height, n, _check_radius("dilate radius", radius))
-        p["extra"][0] = width
-        self._write_params(p)
-        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), -(-words // 8), -(-height // 8), n)
-
-
 class ThinKernel(_WindowKernel):
-    """Zhang-Suen thinning to convergence, one workgroup per window (reference: ``morphology.thin``)."""
+    """Dilation by a disk, then Zhang-Suen thinning to convergence, one workgroup per window.
+
+    References: ``morphology.dilate`` then ``morphology.thin``. ``max_iterations=0``
+    returns the dilated mask; ``dilate_radius=0`` thins the input as it is.
+    """
 
     shader = "thin"
     params_dtype = THIN_PARAMS
 
-    def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int, max_iterations: int = 256) -> None:
+    def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int,
+               dilate_radius: int, max_iterations: int = 256) -> None:
         words = bitmask.words_for(width)
         if words * height > MAX_WINDOW_WORDS:
             raise ValueError(
@@ -80,6 +67,7 @@ class ThinKernel(_WindowKernel):
         dst.ensure(n * height * words * 4)
         p = np.zeros((), self.params_dtype)
         p["dims"] = (words, height, n, max_iterations)
+        p["extra"][:2] = (width, _check_radius("dilate radius", dilate_radius))
         self._write_params(p)
         self._dispatch(encoder, self._bind("main", [self.params, src, dst]), 1, 1, n)
 
@@ -106,12 +94,12 @@ class GradeKernel(_WindowKernel):
         table[: len(values)] = values
         p["table"] = table.view("<u4").reshape(256, 4)
         self._write_params(p)
-        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), -(-qwords // 8), -(-height // 8), n)
+        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), words, -(-height // 32), n)
         return qwords
 
 
 class GradedChain:
-    """dilate -> thin -> grade over a batch of bitmask windows, one submit.
+    """dilate+thin -> grade over a batch of bitmask windows, one submit.
 
     ``run`` takes bool masks (n, h, w) and returns the graded u8 images (n, h, w);
     ``encode`` chains after a kernel that left bitmasks in a GPU buffer (the
@@ -119,13 +107,11 @@ class GradedChain:
     """
 
     def __init__(self, gpu=None) -> None:
-        self.dilate = DilateKernel(gpu)
-        self.gpu = self.dilate.gpu
-        self.device = self.dilate.device
-        self.thin = ThinKernel(self.gpu)
+        self.thin = ThinKernel(gpu)
+        self.gpu = self.thin.gpu
+        self.device = self.thin.device
         self.grade = GradeKernel(self.gpu)
         self.masks = GrowBuffer(self.device, _STORAGE, label="chain.masks")
-        self.dilated = GrowBuffer(self.device, _STORAGE, label="chain.dilated")
         self.skeleton = GrowBuffer(self.device, _STORAGE, label="chain.skeleton")
         self.graded = GrowBuffer(self.device, _STORAGE, label="chain.graded")
         self.readback = Readback(self.device, label="chain.readback")
@@ -134,10 +120,10 @@ class GradedChain:
     def encode(self, encoder, src, *, width: int, height: int, n: int, dilate_radius: int, grade_radius: int, stop_after: str = "grade"):
         """Record the chain on bitmasks in ``src``; returns (buffer, nbytes, row stride in u32)."""
         words = bitmask.words_for(width)
-        self.dilate.encode(encoder, src, self.dilated, width=width, height=height, n=n, radius=dilate_radius)
         if stop_after == "dilate":
-            return self.dilated, n * height * words * 4, words
-        self.thin.encode(encoder, self.dilated, self.skeleton, width=width, height=height, n=n)
+            self.thin.encode(encoder, src, self.skeleton, width=width, height=height, n=n, dilate_radius=dilate_radius, max_iterations=0)
+            return self.skeleton, n * height * words * 4, words
+        self.thin.encode(encoder, src, self.skeleton, width=width, height=height, n=n, dilate_radius=dilate_radius)
         if stop_after == "thin":
             return self.skeleton, n * height * words * 4, words
         qwords = self.grade.encode(encoder, self.skeleton, self.graded, width=width, height=height, n=n, radius=grade_radius)

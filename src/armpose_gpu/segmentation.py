@@ -1,0 +1,452 @@
+"""Extracting the face and both arms from the camera image (paper 2.3-2.4).
+
+The user wears a black short-sleeved shirt, so the skin (face, forearms,
+hands, the lower upper arms) is what differs from the background AND is
+bright. Per frame, at the working resolution:
+
+1. foreground: the largest channel difference to the background model above
+   ``diff_threshold`` (default: from the background's noise statistics);
+2. skin: foreground pixels brighter than ``brightness_threshold`` (default:
+   Otsu's threshold over the foreground's grey levels, which separates the
+   black shirt from the skin);
+3. clean-up: a 3x3 median against salt noise, a closing against holes;
+4. regions: the paper's expansion by ``dilate_radius`` (5 px at 640) joins
+   fragments that noise split; connected components (OpenCV) give each
+   region's bounding box, centre of gravity and area; small ones are dropped;
+5. assignment: the camera and the body model say where the head and the
+   shoulders project. The face is the region at the head; an arm is the
+   region whose skin comes closest to its shoulder within the reach of the
+   sleeve's end. A region that is the best for both shoulders is both arms
+   MERGED; a face region much larger than a face, reaching toward a shoulder,
+   is that arm MERGED with the face; no region near a shoulder is MISSING;
+6. graded input: each arm's mask goes through the same dilate -> thin ->
+   grade chain as the templates (GPU kernels, or their NumPy references).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import cv2
+import numpy as np
+
+from ._checks import check_image
+from .body import BodyModel
+from .camera import Camera
+from .model_image import ChainParams
+
+__all__ = [
+    "BackgroundModel",
+    "SegmentationConfig",
+    "Status",
+    "Region",
+    "ArmInput",
+    "Segmentation",
+    "Segmenter",
+    "estimate_noise_sigma",
+]
+
+
+class Status(str, Enum):
+    FOUND = "found"
+    MISSING = "missing"
+    MERGED = "merged"
+
+
+def estimate_noise_sigma(gray: np.ndarray) -> float:
+    """Sensor noise sigma of one grey image (Immerkaer 1996: a Laplacian-difference mask)."""
+    g = np.asarray(gray, dtype=np.float64)
+    if g.shape[0] < 3 or g.shape[1] < 3:
+        return 0.0
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+    conv = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
+    h, w = conv.shape
+    return float(np.sqrt(np.pi / 2) * np.abs(conv).sum() / (6.0 * w * h))
+
+
+class BackgroundModel:
+    """The scene without the subject: one frame or the median of several.
+
+    ``adapt_rate`` > 0 lets the model follow slow lighting drift while the
+    subject is present: only pixels outside the (dilated) foreground are
+    blended in, so the subject is never learned into the background.
+    """
+
+    def __init__(self, frames, *, adapt_rate: float = 0.0) -> None:
+        if isinstance(frames, np.ndarray) and frames.ndim == 3:
+            frames = [frames]
+        frames = list(frames)
+        if not frames:
+            raise ValueError("the background needs at least one frame without the subject")
+        first = check_image(frames[0], "background")
+        for i, f in enumerate(frames[1:], 1):
+            check_image(f, f"background frame {i}", size=(first.shape[1], first.shape[0]))
+        stack = np.stack(frames)
+        self.image = np.median(stack, axis=0).astype(np.uint8) if len(frames) > 1 else first.copy()
+        if len(frames) > 2:
+            self.noise_sigma = float(np.median(stack.astype(np.float32).std(axis=0)))
+        else:
+            self.noise_sigma = estimate_noise_sigma(cv2.cvtColor(first, cv2.COLOR_BGR2GRAY))
+        if not (0.0 <= adapt_rate <= 1.0):
+            raise ValueError(f"adapt_rate must be in [0, 1], got {adapt_rate}")
+        self.adapt_rate = float(adapt_rate)
+        self._float = self.image.astype(np.float32)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.image.shape[1], self.image.shape[0])
+
+    def resized(self, size: tuple[int, int]) -> "BackgroundModel":
+        if size == self.size:
+            return self
+        out = BackgroundModel.__new__(BackgroundModel)
+        out.image = cv2.resize(self.image, size, interpolation=cv2.INTER_AREA)
+        scale = np.sqrt((self.size[0] * self.size[1]) / (size[0] * size[1]))
+        out.noise_sigma = self.noise_sigma / max(scale, 1.0)
+        out.adapt_rate = self.adapt_rate
+        out._float = out.image.astype(np.float32)
+        return out
+
+    def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
+        """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
+        if self.adapt_rate <= 0:
+            return
+        keep = cv2.dilate(foreground.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
+        blend = cv2.addWeighted(self._float, 1 - self.adapt_rate, frame.astype(np.float32), self.adapt_rate, 0)
+        self._float[keep] = blend[keep]
+        self.image = np.clip(np.rint(self._float), 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SegmentationConfig:
+    """Thresholds; ``None`` chooses automatically (see the module docstring)."""
+
+    diff_threshold: float | None = None  # grey levels, largest channel difference
+    brightness_threshold: float | None = None  # grey level separating skin from the black shirt
+    min_area_at_640: float = 60.0  # pixels at 640 px width, scaled by (width/640)^2
+    noise_factor: float = 4.5  # auto diff threshold = max(min_diff, noise_factor * sigma)
+    min_diff: float = 18.0
+    face_area_factor: float = 1.4  # a face region this much larger than the head is merged with an arm
+    reach_factor: float = 1.6  # how far (x the sleeve end's projected distance) an arm may start from its shoulder
+
+
+@dataclass
+class Region:
+    """A connected skin region (working pixels)."""
+
+    mask: np.ndarray  # (h, w) bool, cropped to bbox
+    bbox: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
+    cog: np.ndarray  # (2,) centre of gravity
+    area: int
+    _pixels: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def full_mask(self, size: tuple[int, int]) -> np.ndarray:
+        m = np.zeros((size[1], size[0]), bool)
+        x0, y0, x1, y1 = self.bbox
+        m[y0:y1, x0:x1] = self.mask
+        return m
+
+
+@dataclass
+class ArmInput:
+    """One arm of the input, ready for the prefilter (eq.3-7) and eq.(2)."""
+
+    side: int  # 0 left, 1 right
+    status: Status
+    region: Region | None = None
+    graded: np.ndarray | None = None  # (h, w) uint8 cropped to its nonzero bbox
+    bbox: tuple[int, int, int, int] | None = None  # of graded, working pixels
+    sum_p2: float = 0.0
+
+    @property
+    def found(self) -> bool:
+        return self.status == Status.FOUND
+
+    @property
+    def aspect(self) -> float:
+        if self.bbox is None:
+            return 0.0
+        x0, y0, x1, y1 = self.bbox
+        return (x1 - x0) / max(y1 - y0, 1)
+
+    @property
+    def centre(self) -> np.ndarray | None:
+        if self.bbox is None:
+            return None
+        x0, y0, x1, y1 = self.bbox
+        return np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0])
+
+
+@dataclass
+class Segmentation:
+    """What the matcher needs from one frame."""
+
+    left: ArmInput
+    right: ArmInput
+    face: Region | None
+    skin: np.ndarray  # (h, w) bool skin mask at the working resolution
+    regions: list[Region]
+    thresholds: dict
+    timings: dict = field(default_factory=dict)
+
+    @property
+    def arms(self) -> tuple[ArmInput, ArmInput]:
+        return (self.left, self.right)
+
+
+class Segmenter:
+    """Segments frames of one calibrated camera.
+
+    ``camera`` is the working-resolution camera (with ``image_size``); frames
+    of the background's size are resized to it.
+    """
+
+    def __init__(self, camera: Camera, body: BodyModel, *, config: SegmentationConfig | None = None,
+                 params: ChainParams | None = None, backend: str = "wgpu", gpu=None) -> None:
+        if camera.image_size is None:
+            raise ValueError("the camera needs image_size=(width, height) (the working resolution)")
+        if backend not in ("wgpu", "numpy"):
+            raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
+        self.camera = camera
+        self.body = body
+        self.config = config or SegmentationConfig()
+        self.params = params or ChainParams.for_width(camera.image_size[0])
+        self.backend = backend
+        self.background: BackgroundModel | None = None
+        self._bg_work: BackgroundModel | None = None
+        if backend == "wgpu":
+            from .gpu.morphology import GradedChain
+
+            self.chain = GradedChain(gpu)
+        self._geometry()
+
+    # -- where the body projects ------------------------------------------------------
+    def _geometry(self) -> None:
+        cam, b = self.camera, self.body
+        K, _, _ = cam.decompose()
+        self._f = float(max(K[0, 0], K[1, 1]))
+        head = np.array(b.head_centre)
+        self.head_px = cam.project(head)
+        self.head_radius_px = self._f * max(b.head_width, b.head_height) / 2 / cam.depth(head)
+        self.shoulder_px = np.stack([cam.project(b.shoulder_position(s)) for s in ("left", "right")])
+        depth = np.array([cam.depth(b.shoulder_position(s)) for s in ("left", "right")])
+        reach = b.sleeve_length + b.upper_arm_radius
+        self.reach_px = self.config.reach_factor * self._f * reach / depth + 2 * self.params.dilate_radius + 4
+        # face + neck as seen: the head ellipse and the neck column
+        a = self._f * b.head_width / 2 / cam.depth(head)
+        c = self._f * b.head_height / 2 / cam.depth(head)
+        neck = (self._f / cam.depth(head)) ** 2 * (2 * b.neck_radius) * (b.neck_length + b.torso_top)
+        self.face_area_px = np.pi * a * c + neck
+        self.min_area = self.config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
+        r = self.params.dilate_radius
+        self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+    # -- background ------------------------------------------------------------------------
+    def set_background(self, background) -> None:
+        """One frame (H, W, 3) uint8 BGR without the subject, a list of them, or a BackgroundModel."""
+        bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+        self.background = bg
+        self._bg_work = bg.resized(self.camera.image_size)
+
+    def _working_frame(self, frame: np.ndarray) -> np.ndarray:
+        if self.background is None:
+            raise ValueError("no background set: call set_background(frame_without_subject) first")
+        check_image(frame, "frame", size=self.background.size)
+        if self.background.size != self.camera.image_size:
+            return cv2.resize(frame, self.camera.image_size, interpolation=cv2.INTER_AREA)
+        return frame
+
+    # -- the steps -------------------------------------------------------------------------------
+    def skin_mask(self, frame: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used."""
+        bg = self._bg_work
+        cfg = self.config
+        b, g, r = cv2.split(cv2.absdiff(frame, bg.image))
+        diff = cv2.max(cv2.max(b, g), r)
+        t_diff = cfg.diff_threshold if cfg.diff_threshold is not None else max(cfg.min_diff, cfg.noise_factor * bg.noise_sigma)
+        _, fg = cv2.threshold(diff, t_diff, 1, cv2.THRESH_BINARY)
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        t_b = float(cfg.brightness_threshold) if cfg.brightness_threshold is not None else self._otsu(gray, fg)
+        _, bright = cv2.threshold(gray, t_b, 1, cv2.THRESH_BINARY)
+        skin = cv2.medianBlur(cv2.bitwise_and(fg, bright), 3)
+        skin = cv2.morphologyEx(skin, cv2.MORPH_CLOSE, self._close_kernel)
+        return skin, {"diff": float(t_diff), "brightness": float(t_b)}
+
+    @staticmethod
+    def _otsu(gray: np.ndarray, mask: np.ndarray) -> float:
+        """Otsu's threshold of the grey levels under ``mask`` (shirt vs skin), clamped to 40..200."""
+        hist = cv2.calcHist([gray], [0], mask, [256], [0, 256]).ravel().astype(np.float64)
+        total = hist.sum()
+        if total < 16:
+            return 60.0
+        levels = np.arange(256)
+        w0 = np.cumsum(hist)
+        m0 = np.cumsum(hist * levels)
+        w1 = total - w0
+        mean0 = np.divide(m0, w0, out=np.zeros(256), where=w0 > 0)
+        mean1 = np.divide(m0[-1] - m0, w1, out=np.zeros(256), where=w1 > 0)
+        between = w0 * w1 * (mean0 - mean1) ** 2
+        return float(np.clip(np.argmax(between), 40, 200))
+
+    def regions(self, skin: np.ndarray) -> list[Region]:
+        """Connected regions after the paper's expansion; each holds its own skin pixels."""
+        bx, by, bw, bh = cv2.boundingRect(skin)  # work only where there is skin
+        if bw == 0 or bh == 0:
+            return []
+        r = self.params.dilate_radius + 1
+        ih, iw = skin.shape
+        ox, oy = max(bx - r, 0), max(by - r, 0)
+        roi = skin[oy : min(by + bh + r, ih), ox : min(bx + bw + r, iw)]
+        grown = cv2.dilate(roi, self._disk)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
+        skin = roi
+        out = []
+        for k in range(1, n):
+            x, y, w, h, _ = stats[k]
+            sub = (labels[y : y + h, x : x + w] == k) & (skin[y : y + h, x : x + w] > 0)
+            area = int(np.count_nonzero(sub))
+            if area < self.min_area:
+                continue
+            ys, xs = np.nonzero(sub)
+            x, y = x + ox, y + oy
+            region = Region(sub, (int(x), int(y), int(x + w), int(y + h)), np.array([xs.mean() + x, ys.mean() + y]), area)
+            region._pixels = np.stack([xs + x, ys + y], axis=1).astype(np.float64)
+            out.append(region)
+        return out
+
+    @staticmethod
+    def _distance_to(region: Region, point: np.ndarray) -> float:
+        """Distance from ``point`` to the region's nearest skin pixel."""
+        if region._pixels is None:
+            ys, xs = np.nonzero(region.mask)
+            region._pixels = np.stack([xs + region.bbox[0], ys + region.bbox[1]], axis=1).astype(np.float64)
+        d = region._pixels - point
+        return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+
+    def assign(self, regions: list[Region]) -> tuple[Region | None, list[Status], list[Region | None]]:
+        """Face region, and per arm (left, right) its status and region."""
+        status = [Status.MISSING, Status.MISSING]
+        arm_regions: list[Region | None] = [None, None]
+        face = None
+        if regions:
+            d_head = [self._distance_to(r, self.head_px) for r in regions]
+            k = int(np.argmin(d_head))
+            if d_head[k] <= 0.5 * self.head_radius_px:
+                face = regions[k]
+        others = [r for r in regions if r is not face]
+        # an arm merged with the face: the face region is far larger than a face
+        # and has skin near a shoulder that no other region is nearer to
+        face_merged = [False, False]
+        if face is not None and face.area > self.config.face_area_factor * self.face_area_px:
+            for s in range(2):
+                d = self._distance_to(face, self.shoulder_px[s])
+                if d <= self.reach_px[s] and not any(self._distance_to(r, self.shoulder_px[s]) < d for r in others):
+                    face_merged[s] = True
+        d = np.array([[self._distance_to(r, self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
+        cand = d <= self.reach_px[None, :]
+        best = [int(np.argmin(np.where(cand[:, s], d[:, s], np.inf))) if cand[:, s].any() else -1 for s in range(2)]
+        if best[0] >= 0 and best[0] == best[1]:
+            # one region is the nearest to both shoulders: both arms in one region, unless
+            # another region can take one side
+            k = best[0]
+            alt = [None, None]
+            for s in range(2):
+                c = np.flatnonzero(cand[:, s])
+                c = c[c != k]
+                if len(c):
+                    alt[s] = int(c[np.argmin(d[c, s])])
+            costs = []
+            if alt[1] is not None:
+                costs.append((d[k, 0] + d[alt[1], 1], (k, alt[1])))
+            if alt[0] is not None:
+                costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
+            if costs:
+                best = list(min(costs)[1])
+            else:
+                for s in range(2):
+                    status[s] = Status.MERGED
+                    arm_regions[s] = others[k]
+                return face, status, arm_regions
+        for s in range(2):
+            if face_merged[s] and (best[s] < 0 or d[best[s], s] > self._distance_to(face, self.shoulder_px[s])):
+                status[s] = Status.MERGED
+                arm_regions[s] = face
+            elif best[s] >= 0:
+                status[s] = Status.FOUND
+                arm_regions[s] = others[best[s]]
+        return face, status, arm_regions
+
+    def grade(self, regions: list[Region | None]) -> list[tuple[np.ndarray, tuple] | None]:
+        """Graded crops of regions (one GPU submit for all), same chain as the templates."""
+        todo = [i for i, r in enumerate(regions) if r is not None]
+        out: list = [None] * len(regions)
+        if not todo:
+            return out
+        m = self.params.margin
+        iw, ih = self.camera.image_size
+        wins = []
+        for i in todo:
+            x0, y0, x1, y1 = regions[i].bbox
+            wins.append((max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, iw), min(y1 + m, ih)))
+        wins = np.array(wins)
+        w = int((wins[:, 2] - wins[:, 0]).max())
+        h = int((wins[:, 3] - wins[:, 1]).max())
+        masks = np.zeros((len(todo), h, w), bool)
+        for j, i in enumerate(todo):
+            r = regions[i]
+            ox, oy = r.bbox[0] - wins[j, 0], r.bbox[1] - wins[j, 1]
+            masks[j, oy : oy + r.mask.shape[0], ox : ox + r.mask.shape[1]] = r.mask
+        graded = self._graded_chain(masks)
+        for j, i in enumerate(todo):
+            ww, wh = wins[j, 2] - wins[j, 0], wins[j, 3] - wins[j, 1]
+            g = graded[j, :wh, :ww]
+            ys = np.flatnonzero(g.any(axis=1))
+            if len(ys) == 0:
+                continue
+            xs = np.flatnonzero(g.any(axis=0))
+            crop = g[ys[0] : ys[-1] + 1, xs[0] : xs[-1] + 1].copy()
+            x0, y0 = int(wins[j, 0] + xs[0]), int(wins[j, 1] + ys[0])
+            out[i] = (crop, (x0, y0, x0 + crop.shape[1], y0 + crop.shape[0]))
+        return out
+
+    def _graded_chain(self, masks: np.ndarray) -> np.ndarray:
+        from .bitmask import words_for
+        from .gpu.morphology import MAX_WINDOW_WORDS
+
+        pr = self.params
+        n, h, w = masks.shape
+        if self.backend == "numpy" or words_for(w) * h > MAX_WINDOW_WORDS:
+            # windows beyond the GPU thinning kernel's workgroup memory (a region of both
+            # arms and the face at a high working resolution) use the reference chain
+            from .reference.morphology import graded_chain
+
+            return graded_chain(masks, pr.dilate_radius, pr.grade_radius)
+        return self.chain.run(masks, dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
+
+    def segment(self, frame: np.ndarray) -> Segmentation:
+        """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""
+        t0 = time.perf_counter()
+        work = self._working_frame(frame)
+        skin, thresholds = self.skin_mask(work)
+        t1 = time.perf_counter()
+        regions = self.regions(skin)
+        face, status, arm_regions = self.assign(regions)
+        t2 = time.perf_counter()
+        graded = self.grade(arm_regions)
+        t3 = time.perf_counter()
+        arms = []
+        for s in range(2):
+            a = ArmInput(side=s, status=status[s], region=arm_regions[s])
+            if graded[s] is not None:
+                a.graded, a.bbox = graded[s]
+                a.sum_p2 = float(np.sum(a.graded.astype(np.float64) ** 2))
+            elif a.status == Status.FOUND:
+                a.status = Status.MISSING
+            arms.append(a)
+        if self._bg_work is not None and self._bg_work.adapt_rate > 0:
+            self._bg_work.update(work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > thresholds["diff"]))
+        timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": (t2 - t1) * 1e3, "grade_ms": (t3 - t2) * 1e3}
+        return Segmentation(arms[0], arms[1], face, skin > 0, regions, thresholds, timings)

@@ -1,0 +1,186 @@
+"""Face and arm extraction on synthetic frames with known ground truth."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import armpose_gpu as ap
+from armpose_gpu.mocap import read_bvh, retarget
+from armpose_gpu.primitives import Label
+from armpose_gpu.reference.morphology import graded_chain
+from armpose_gpu.scene import SceneRenderer, default_camera
+from armpose_gpu.segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
+
+SIZE = (640, 480)
+CAMERA = default_camera(SIZE)
+BODY = ap.BodyModel()
+TRAIN = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap" / "train"
+DATA = Path(__file__).parent / "data"
+
+
+def mocap_poses(step: int) -> np.ndarray:
+    """Poses from every clip (arms above the head, crossing, hanging...), every step-th frame."""
+    clips = sorted(TRAIN.glob("*.bvh")) or sorted(DATA.glob("*.bvh"))
+    if not TRAIN.exists():
+        step = max(1, step // 20)
+    return np.concatenate([retarget(read_bvh(c))[::step] for c in clips])
+
+
+def touching(labels: np.ndarray, gap: int = 14) -> bool:
+    """Do the true arm / face skin regions come within ``gap`` px of each other (they merge)?"""
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (gap + 1, gap + 1))
+    d = [cv2.dilate((labels == lab).astype(np.uint8), k) > 0 for lab in (Label.LEFT, Label.RIGHT, Label.FACE)]
+    return bool((d[0] & d[1]).any() or (d[0] & d[2]).any() or (d[1] & d[2]).any())
+
+
+def evaluate(scene, seg, poses):
+    """(separate frames, correctly assigned, touching frames, touching frames never wrong, IoUs)."""
+    n_sep = ok_sep = n_touch = ok_touch = 0
+    ious = []
+    for p in poses:
+        fr = scene.render(p)
+        s = seg.segment(fr.frame)
+        merged_truth = touching(fr.labels)
+        right = True
+        for side, lab in ((0, Label.LEFT), (1, Label.RIGHT)):
+            truth = fr.labels == lab
+            arm = s.arms[side]
+            if truth.sum() < 30:  # hidden: it must not claim the other arm
+                if arm.found and (arm.region.full_mask(SIZE) & (fr.labels == 3 - lab)).sum() > 0.5 * arm.region.area:
+                    right = False
+                continue
+            if arm.status == Status.FOUND:
+                m = arm.region.full_mask(SIZE)
+                iou = (m & truth).sum() / (m | truth).sum()
+                right &= iou >= 0.5
+                if not merged_truth:
+                    ious.append(iou)
+            elif arm.status == Status.MISSING or not merged_truth:
+                right = False
+        if merged_truth:
+            n_touch += 1
+            ok_touch += right
+        else:
+            n_sep += 1
+            ok_sep += right
+    return n_sep, ok_sep, n_touch, ok_touch, np.array(ious)
+
+
+@pytest.fixture(scope="module")
+def segmenter(gpu):
+    return Segmenter(CAMERA, BODY)
+
+
+def test_clean_frames_masks_and_assignment(segmenter):
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=1)
+    segmenter.set_background(scene.background)
+    n_sep, ok_sep, n_touch, ok_touch, ious = evaluate(scene, segmenter, mocap_poses(45))
+    assert n_sep >= 50 and n_touch >= 5
+    assert ok_sep / n_sep >= 0.99
+    assert ok_touch == n_touch  # overlapping arms say merged (or are right), never wrong
+    assert np.percentile(ious, 1) >= 0.95 and ious.min() >= 0.95
+
+
+def test_heavy_noise_blobs_and_holes(segmenter):
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=8.0, seed=2, blobs=12, holes=12)
+    segmenter.set_background(scene.background)
+    n_sep, ok_sep, n_touch, ok_touch, _ = evaluate(scene, segmenter, mocap_poses(45))
+    assert (ok_sep + ok_touch) / (n_sep + n_touch) >= 0.97
+
+
+def test_left_arm_is_on_the_image_right_and_graded(segmenter):
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=3)
+    segmenter.set_background(scene.background)
+    pose = ap.Pose(np.array([0.8, 0, 0, 0.6]), np.array([0.8, 0, 0, -0.6]), 0.3, 0.3)  # both arms out sideways
+    s = segmenter.segment(scene.render(pose).frame)
+    assert s.left.found and s.right.found and s.face is not None
+    assert s.left.region.cog[0] > s.face.cog[0] > s.right.region.cog[0]
+    for arm in s.arms:
+        assert arm.graded.max() == 255 and arm.sum_p2 == pytest.approx(np.sum(arm.graded.astype(float) ** 2))
+        # the same chain as the reference on the same mask
+        x0, y0, x1, y1 = arm.bbox
+        m = arm.region.full_mask(SIZE)
+        ref = graded_chain(m, segmenter.params.dilate_radius, segmenter.params.grade_radius)
+        assert np.abs(ref[y0:y1, x0:x1].astype(int) - arm.graded.astype(int)).max() <= 1
+        assert arm.aspect > 0 and arm.centre is not None
+
+
+def test_gpu_and_numpy_backends_agree(segmenter):
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=3.0, seed=4)
+    ref = Segmenter(CAMERA, BODY, backend="numpy")
+    ref.set_background(scene.background)
+    segmenter.set_background(scene.background)
+    for p in mocap_poses(400)[:6]:
+        f = scene.render(p).frame
+        a, b = segmenter.segment(f), ref.segment(f)
+        for x, y in zip(a.arms, b.arms):
+            assert x.status == y.status and x.bbox == y.bbox
+            if x.graded is not None:
+                assert np.abs(x.graded.astype(int) - y.graded.astype(int)).max() <= 1
+
+
+def test_arm_out_of_view_is_missing(segmenter):
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=5)
+    segmenter.set_background(scene.background)
+    behind = ap.Pose(np.array([0.9659, 0.2588, 0, 0]), np.array([1.0, 0, 0, 0]), 0.2, 0.0)  # left arm behind the back
+    s = segmenter.segment(scene.render(behind).frame)
+    assert s.right.found
+    assert s.left.status in (Status.MISSING, Status.FOUND)
+    if s.left.found:  # what is visible of it must be its own skin
+        fr = scene.render(behind)
+        m = s.left.region.full_mask(SIZE)
+        assert (m & (fr.labels == Label.LEFT)).sum() > 0.5 * m.sum()
+
+
+def test_median_background_and_noise_estimate():
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=5.0, seed=6)
+    frames = [scene._noisy(scene._clean_background) for _ in range(5)]
+    bg = BackgroundModel(frames)
+    assert 3.5 < bg.noise_sigma < 6.5
+    single = BackgroundModel(frames[0])
+    assert 3.0 < single.noise_sigma < 7.0
+    assert estimate_noise_sigma(np.full((50, 50), 80.0)) == pytest.approx(0.0)
+
+
+def test_background_adaptation_never_learns_the_subject(gpu):
+    seg = Segmenter(CAMERA, BODY)
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=7)
+    seg.set_background(BackgroundModel(scene.background, adapt_rate=0.5))
+    fr = scene.render(ap.Pose.rest())
+    for _ in range(10):
+        s = seg.segment(fr.frame)
+    assert s.left.found and s.right.found  # still seen after many adaptive updates
+
+
+def test_bad_input_gives_clear_errors_or_missing(segmenter):
+    seg = Segmenter(CAMERA, BODY)
+    frame = np.zeros((480, 640, 3), np.uint8)
+    with pytest.raises(ValueError, match="no background set"):
+        seg.segment(frame)
+    seg.set_background(frame)
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        seg.segment(np.zeros((480, 640), np.uint8))
+    with pytest.raises(ValueError, match="uint8"):
+        seg.segment(np.zeros((480, 640, 3), np.float32))
+    with pytest.raises(ValueError, match="640x480 was expected"):
+        seg.segment(np.zeros((240, 320, 3), np.uint8))
+    with pytest.raises(ValueError, match="empty"):
+        seg.segment(np.zeros((0, 640, 3), np.uint8))
+    with pytest.raises(ValueError, match="numpy array"):
+        seg.segment([[1, 2, 3]])
+    s = seg.segment(frame)  # nothing in front of the background
+    assert s.left.status == s.right.status == Status.MISSING and s.face is None
+    s = seg.segment(np.full((480, 640, 3), 255, np.uint8))  # everything foreground and bright
+    assert all(a.status in (Status.MISSING, Status.MERGED) for a in s.arms)
+    with pytest.raises(ValueError, match="at least one frame"):
+        BackgroundModel([])
+
+
+def test_configured_thresholds_are_used(gpu):
+    seg = Segmenter(CAMERA, BODY, config=SegmentationConfig(diff_threshold=30, brightness_threshold=90))
+    scene = SceneRenderer(CAMERA, BODY, seed=8)
+    seg.set_background(scene.background)
+    s = seg.segment(scene.render(ap.Pose.rest()).frame)
+    assert s.thresholds == {"diff": 30.0, "brightness": 90.0}
