@@ -4,9 +4,13 @@
     python tools/make_default_poses.py [--clips ../shared/data/mocap/train] [--n 4796]
 
 Retargets every BVH clip of the folder (real CMU motion capture; see
-SOURCES.md there), mirrors each frame, drops poses outside the joint limits
-and farthest-point samples N poses. The provenance (clips with their SHA-256,
-counts, parameters, the CMU acknowledgement) is stored in the file.
+SOURCES.md there) except the held-out ones, mirrors each frame, drops poses
+outside the joint limits and farthest-point samples N poses. The held-out
+clips (one per motion family) are never in the pose set: the accuracy
+benchmark and the demo play them, so they measure motion the library has not
+seen. The provenance (clips with their SHA-256, counts, parameters, the held-out
+clips, the CMU acknowledgement) is stored in the file. It also writes the
+first 150 frames of the demo's held-out clip to src/armpose_gpu/data/.
 """
 
 from __future__ import annotations
@@ -19,6 +23,14 @@ from pathlib import Path
 from armpose_gpu.poseset import CMU_ACKNOWLEDGEMENT, DEFAULT_POSE_COUNT, PoseSet
 
 ROOT = Path(__file__).resolve().parents[1]
+HELD_OUT = [
+    "cmu94_14_indian_dance.bvh",
+    "cmu_salsaA13_salsa.bvh",
+    "cmu05_19_modern_dance.bvh",
+    "cmu06_15_basketball_dribble_shoot.bvh",
+]
+DEMO_CLIP = "cmu94_14_indian_dance.bvh"
+DEMO_FRAMES = 150
 
 
 def main() -> int:
@@ -27,11 +39,13 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=DEFAULT_POSE_COUNT)
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "src" / "armpose_gpu" / "data" / "poses_default.npz")
     args = ap.parse_args()
-    clips = sorted(args.clips.glob("*.bvh"))
+    every = sorted(args.clips.glob("*.bvh"))
+    clips = [c for c in every if c.name not in HELD_OUT]
     if not clips:
         print(f"no .bvh files in {args.clips}", file=sys.stderr)
         return 2
     ps = PoseSet.from_clips(clips, n=args.n, mirror=True)
+    ps.provenance["held_out"] = [c.name for c in every if c.name in HELD_OUT]
     ps.provenance.update({
         "generator": "tools/make_default_poses.py",
         "data": "CMU Graphics Lab Motion Capture Database, BVH conversions (see SOURCES.md beside the clips)",
@@ -43,6 +57,13 @@ def main() -> int:
         ps.provenance["sources_md_sha256"] = hashlib.sha256(sources.read_bytes()).hexdigest()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     ps.save(args.out)
+    demo = args.clips / DEMO_CLIP
+    if demo.exists():
+        head, motion = demo.read_text().split("MOTION\n", 1)
+        lines = motion.splitlines()
+        out = args.out.parent / "demo_heldout.bvh"
+        out.write_text(head + "MOTION\n" + f"Frames: {DEMO_FRAMES}\n" + lines[1] + "\n" + "\n".join(lines[2 : 2 + DEMO_FRAMES]) + "\n")
+        print(f"demo clip: first {DEMO_FRAMES} frames of held-out {DEMO_CLIP} -> {out}")
     print(f"{len(ps)} poses from {len(clips)} clips ({ps.provenance['candidates']} candidates) -> {args.out} "
           f"({args.out.stat().st_size / 1e3:.0f} kB)")
     return 0

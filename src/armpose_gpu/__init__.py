@@ -6,13 +6,23 @@ See DESIGN.md for the conventions; the public API::
     import armpose_gpu as ap
     camera = ap.Camera(C)
     body = ap.BodyModel(upper_arm_length=0.29)
+    matcher = ap.Matcher(camera, body)
+    matcher.set_background(background)
+    result = matcher.match_frame(frame)
 """
 
 from .body import BodyModel
 from .camera import Camera
+from .matcher import ArmResult, FrameResult, Matcher, match_frame, set_background
+from .matching import MatchConfig
 from .pose import JointLimits, Pose, forward_kinematics, mirror_poses
+from .poseset import PoseSet
 from .primitives import Label
+from .segmentation import SegmentationConfig
 
 __version__ = "0.1.0"
 
-__all__ = ["BodyModel", "Camera", "Pose", "JointLimits", "Label", "forward_kinematics", "mirror_poses", "__version__"]
+__all__ = [
+    "BodyModel", "Camera", "Pose", "JointLimits", "Label", "PoseSet", "Matcher", "MatchConfig", "SegmentationConfig",
+    "FrameResult", "ArmResult", "match_frame", "set_background", "forward_kinematics", "mirror_poses", "__version__",
+]

@@ -155,3 +155,60 @@ class ModelImageRenderer:
         rb.copy(enc, buf.buffer, nbytes)
         self.silhouette.device.queue.submit([enc.finish()])
         return np.frombuffer(rb.read(nbytes), np.uint8).reshape(n, h, stride * 4)[:, :, :w]
+
+
+class PoseScorer:
+    """Renders, grades and scores (eq.2) arm images of poses against the current inputs.
+
+    The GPU path records silhouette -> thin -> grade -> score into one submit
+    and reads back only the scores (refinement and tracking); the NumPy path
+    uses the reference kernels.
+    """
+
+    def __init__(self, renderer: ModelImageRenderer, score_kernel=None) -> None:
+        self.renderer = renderer
+        self.kernel = score_kernel
+        self._inputs = None
+
+    def set_inputs(self, arms) -> None:
+        self._inputs = arms
+        if self.kernel is not None:
+            self.kernel.set_inputs(arms)
+
+    def score(self, poses, sides) -> np.ndarray:
+        """eq.(2) of arm ``sides[i]`` rendered in ``poses[i]`` against that arm's input (N,)."""
+        from .reference.score import cross_term, eq2
+
+        r = self.renderer
+        p = as_pose_array(poses)
+        sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
+        if r.backend == "numpy" or self.kernel is None:
+            crops = r.render(p, sides)
+            out = np.empty(len(p))
+            for i, c in enumerate(crops):
+                a = self._inputs[sides[i]]
+                m2 = float(np.sum(c.image.astype(np.float64) ** 2))
+                cross = cross_term(a.graded, a.bbox, c.image, c.bbox) if c.image.size and a.graded is not None else 0.0
+                out[i] = eq2(cross, a.sum_p2 if a.graded is not None else 0.0, m2)
+            return out
+        win = np.empty((len(p), 4), dtype=np.int64)
+        for s in (0, 1):
+            sel = sides == s
+            if sel.any():
+                win[sel] = r.windows(p[sel], s)
+        size = np.maximum(win[:, 2:] - win[:, :2], 1).max(axis=0)
+        w, h = int(size[0]), int(size[1])
+        labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
+        pr = r.params
+        enc = r.silhouette.device.create_command_encoder()
+        n, _ = r.silhouette.encode(enc, r.camera, r.body, p, size=(w, h), offsets=win[:, :2], mask_labels=labels)
+        buf, _, qwords = r.chain.encode(enc, r.silhouette.labels, width=w, height=h, n=n,
+                                        dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
+        # the window's pixels beyond its own (smaller) extent are still inside the image
+        # and hold only this arm's bone, so scoring the padded window is exact
+        nbytes = self.kernel.encode_windows(enc, buf, win[:, :2], sides, width=w, height=h, qwords=qwords)
+        rb = self.kernel.readback
+        rb.prepare(nbytes)
+        rb.copy(enc, self.kernel.scores.buffer, nbytes)
+        r.silhouette.device.queue.submit([enc.finish()])
+        return np.frombuffer(rb.read(nbytes), np.float32).astype(np.float64)

@@ -17,11 +17,14 @@ import wgpu
 from .device import Gpu, get_gpu
 from .shaders import compile_shader
 
-__all__ = ["Kernel", "GrowBuffer", "Readback", "UNIFORM", "STORAGE_RO", "STORAGE_RW"]
+__all__ = ["Kernel", "GrowBuffer", "Readback", "UNIFORM", "STORAGE_RO", "STORAGE_RW", "TEXTURE_U32", "TEXTURE_U32_ARRAY"]
 
 UNIFORM = "uniform"
 STORAGE_RO = "read-only-storage"
 STORAGE_RW = "storage"
+TEXTURE_U32 = "texture-uint-2d"  # texture_2d<u32>, read with textureLoad
+TEXTURE_U32_ARRAY = "texture-uint-2d-array"  # texture_2d_array<u32>
+_TEXTURES = {TEXTURE_U32: wgpu.TextureViewDimension.d2, TEXTURE_U32_ARRAY: wgpu.TextureViewDimension.d2_array}
 
 _BUFFER_TYPES = {
     UNIFORM: wgpu.BufferBindingType.uniform,
@@ -103,10 +106,14 @@ class Kernel:
         self.gpu = gpu or get_gpu()
         self.device = self.gpu.device
         self.module = compile_shader(self.device, self.shader)
-        entries = [
-            {"binding": i, "visibility": wgpu.ShaderStage.COMPUTE, "buffer": {"type": _BUFFER_TYPES[t]}}
-            for i, t in enumerate(self.bindings)
-        ]
+        entries = []
+        for i, t in enumerate(self.bindings):
+            entry = {"binding": i, "visibility": wgpu.ShaderStage.COMPUTE}
+            if t in _TEXTURES:
+                entry["texture"] = {"sample_type": wgpu.TextureSampleType.uint, "view_dimension": _TEXTURES[t], "multisampled": False}
+            else:
+                entry["buffer"] = {"type": _BUFFER_TYPES[t]}
+            entries.append(entry)
         self.layout = self.device.create_bind_group_layout(label=self.shader, entries=entries)
         pipeline_layout = self.device.create_pipeline_layout(bind_group_layouts=[self.layout])
         self.pipelines = {}
@@ -121,7 +128,7 @@ class Kernel:
         self._bind_cache: dict = {}
 
     def _bind(self, key, buffers: list) -> object:
-        """A bind group for ``buffers`` (GrowBuffer or GPUBuffer), rebuilt only when one changed."""
+        """A bind group for ``buffers`` (GrowBuffer, GPUBuffer or GPUTextureView), rebuilt only when one changed."""
         stamp = tuple(
             (id(b), b.generation) if isinstance(b, GrowBuffer) else (id(b), 0) for b in buffers
         )
@@ -130,6 +137,9 @@ class Kernel:
             return hit[1]
         entries = []
         for i, b in enumerate(buffers):
+            if self.bindings[i] in _TEXTURES:
+                entries.append({"binding": i, "resource": b})
+                continue
             buf = b.buffer if isinstance(b, GrowBuffer) else b
             entries.append({"binding": i, "resource": {"buffer": buf, "offset": 0, "size": buf.size}})
         group = self.device.create_bind_group(layout=self.layout, entries=entries)

@@ -1,0 +1,161 @@
+"""Wrapper of shaders/score.wgsl: eq.(2) for every candidate of both arms in one dispatch.
+
+The library's crops live on the GPU as an r8uint texture atlas (2D array,
+shelf-packed rows of templates, made once per library); textureLoad of
+u8 texels was measured several times faster on lavapipe than loads from a
+storage buffer at per-lane addresses for this access pattern. Each frame
+uploads the two graded input crops into a small r8uint texture.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import wgpu
+
+from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIFORM, GrowBuffer, Kernel, Readback
+
+__all__ = ["ScoreKernel", "PARAMS_DTYPE", "pack_atlas"]
+
+PARAMS_DTYPE = np.dtype([("ibox0", "<i4", 4), ("ibox1", "<i4", 4), ("org", "<i4", 4), ("sums", "<f4", 4), ("dims", "<u4", 4)])
+MAX_GROUPS_X = 65535
+
+
+def pack_atlas(sizes: np.ndarray, layer_size: int) -> tuple[np.ndarray, int]:
+    """Shelf-pack (w, h) rectangles into square layers; returns (x, y, layer) per rectangle and the layer count."""
+    pos = np.zeros((len(sizes), 3), dtype=np.int64)
+    order = np.argsort(-sizes[:, 1], kind="stable")  # tallest first: tight shelves
+    x = y = shelf = layer = 0
+    for i in order:
+        w, h = int(sizes[i, 0]), int(sizes[i, 1])
+        if w == 0 or h == 0:
+            continue
+        if w > layer_size or h > layer_size:
+            raise ValueError(f"a template of {w}x{h} does not fit an atlas layer of {layer_size}")
+        if x + w > layer_size:
+            x, y, shelf = 0, y + shelf, 0
+        if y + h > layer_size:
+            x, y, shelf, layer = 0, 0, 0, layer + 1
+        pos[i] = (x, y, layer)
+        x += w
+        shelf = max(shelf, h)
+    return pos, layer + 1
+
+
+class ScoreKernel(Kernel):
+    """eq.(2) against a :class:`~armpose_gpu.library.TemplateLibrary` (entry ``main``) or
+    against graded windows still on the GPU (entry ``windows_main``, for refinement)."""
+
+    shader = "score"
+    bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO)
+    entry_points = ("main", "windows_main")
+
+    def __init__(self, library, gpu=None) -> None:
+        super().__init__(gpu)
+        d = self.device
+        usage_s = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST
+        self.params = d.create_buffer(label="score.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST)
+        self.table = GrowBuffer(d, usage_s, label="score.table")
+        self.window_table = GrowBuffer(d, usage_s, label="score.window_table")
+        self.cand = GrowBuffer(d, usage_s, label="score.candidates")
+        self.sum_m2 = GrowBuffer(d, usage_s, label="score.sum_m2")
+        self.scores = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC, label="score.scores")
+        self.dummy = GrowBuffer(d, usage_s, label="score.dummy")
+        self.readback = Readback(d, label="score.readback")
+        self._input_tex = None
+        self._input_size = (0, 0)
+        self._upload_library(library)
+
+    # -- the library on the GPU ------------------------------------------------------------
+    def _upload_library(self, library) -> None:
+        d = self.device
+        layer_size = int(min(4096, d.limits["max-texture-dimension-2d"]))
+        sizes = library.size.astype(np.int64)
+        pos, layers = pack_atlas(sizes, layer_size)
+        if layers > d.limits["max-texture-array-layers"]:
+            raise ValueError(f"the template library needs {layers} atlas layers, the adapter allows {d.limits['max-texture-array-layers']}")
+        used_h = layer_size if layers > 1 else int(max(1, (pos[:, 1] + sizes[:, 1]).max()))
+        self.atlas = d.create_texture(
+            label="score.atlas", size=(layer_size, used_h, layers), format=wgpu.TextureFormat.r8uint,
+            usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
+        )
+        host = np.zeros((layers, used_h, layer_size), np.uint8)
+        for i in np.flatnonzero(library.valid):
+            x, y, l = pos[i]
+            w, h = sizes[i]
+            host[l, y : y + h, x : x + w] = library.template(i)
+        for l in range(layers):
+            d.queue.write_texture({"texture": self.atlas, "origin": (0, 0, l)}, host[l], {"bytes_per_row": layer_size, "rows_per_image": used_h}, (layer_size, used_h, 1))
+        self.atlas_view = self.atlas.create_view(dimension=wgpu.TextureViewDimension.d2_array)
+        table = np.zeros((len(sizes), 2, 4), np.int32)
+        table[:, 0, :3] = pos
+        table[:, 0, 3] = library.arm
+        table[:, 1] = library.bbox
+        self.table.write(table)
+        self.sum_m2.write(library.sum_m2.astype(np.float32))
+        self.atlas_bytes = host.nbytes
+        self.n_templates = len(sizes)
+
+    # -- per frame: the two graded input crops ------------------------------------------------
+    def set_inputs(self, arms) -> None:
+        """Upload the graded crops of ``arms`` (two :class:`~armpose_gpu.segmentation.ArmInput`-like
+        objects with ``graded``, ``bbox``, ``sum_p2``; ``graded`` None for none)."""
+        crops = [a.graded if a is not None and a.graded is not None else np.zeros((1, 1), np.uint8) for a in arms]
+        w = max(c.shape[1] for c in crops)
+        h = crops[0].shape[0] + crops[1].shape[0]
+        if self._input_tex is None or w > self._input_size[0] or h > self._input_size[1]:
+            size = (max(w, self._input_size[0], 64), max(h, self._input_size[1], 64))
+            self._input_tex = self.device.create_texture(
+                label="score.inputs", size=(size[0], size[1], 1), format=wgpu.TextureFormat.r8uint,
+                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
+            )
+            self._input_view = self._input_tex.create_view()
+            self._input_size = size
+        host = np.zeros((h, w), np.uint8)
+        host[: crops[0].shape[0], : crops[0].shape[1]] = crops[0]
+        host[crops[0].shape[0] :, : crops[1].shape[1]] = crops[1]
+        self.device.queue.write_texture({"texture": self._input_tex}, np.ascontiguousarray(host), {"bytes_per_row": w, "rows_per_image": h}, (w, h, 1))
+        p = np.zeros((), PARAMS_DTYPE)
+        for k, a in enumerate(arms):
+            box = a.bbox if a is not None and a.graded is not None else (0, 0, 0, 0)
+            p[f"ibox{k}"] = box
+            p["sums"][k] = a.sum_p2 if a is not None and a.graded is not None else 0.0
+        p["org"] = (0, 0, 0, crops[0].shape[0])
+        self._params = p
+
+    def _groups(self, n: int) -> tuple[int, int]:
+        return min(n, MAX_GROUPS_X), -(-n // MAX_GROUPS_X)
+
+    def score(self, candidates: np.ndarray) -> np.ndarray:
+        """eq.(2) (float32) of each library template index in ``candidates`` against its arm's input."""
+        cand = np.ascontiguousarray(candidates, dtype=np.uint32)
+        n = len(cand)
+        if n == 0:
+            return np.zeros(0, np.float32)
+        p = self._params.copy()
+        p["dims"] = (n, 0, 0, 0)
+        self.device.queue.write_buffer(self.params, 0, p.tobytes())
+        self.cand.write(cand)
+        self.scores.ensure(4 * n)
+        group = self._bind("main", [self.params, self._input_view, self.atlas_view, self.table, self.cand, self.sum_m2, self.scores, self.dummy])
+        enc = self.device.create_command_encoder()
+        self._dispatch(enc, group, *self._groups(n), entry="main")
+        self.readback.prepare(4 * n)
+        self.readback.copy(enc, self.scores.buffer, 4 * n)
+        self.device.queue.submit([enc.finish()])
+        return np.frombuffer(self.readback.read(4 * n), np.float32).copy()
+
+    def encode_windows(self, encoder, windows: GrowBuffer, offsets: np.ndarray, arms: np.ndarray, *, width: int, height: int, qwords: int) -> int:
+        """Record eq.(2) of graded windows (grade kernel output, window i at ``offsets[i]``,
+        arm ``arms[i]``) against the inputs; returns the byte count of the scores."""
+        n = len(offsets)
+        table = np.zeros((n, 2, 4), np.int32)
+        table[:, 0, :2] = offsets
+        table[:, 0, 2] = arms
+        self.window_table.write(table)
+        p = self._params.copy()
+        p["dims"] = (n, width, height, qwords)
+        self.device.queue.write_buffer(self.params, 0, p.tobytes())
+        self.scores.ensure(4 * n)
+        group = self._bind("windows", [self.params, self._input_view, self.atlas_view, self.window_table, self.dummy, self.dummy, self.scores, windows])
+        self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
+        return 4 * n

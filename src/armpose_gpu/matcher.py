@@ -1,0 +1,330 @@
+"""The public entry point: ``Matcher(camera, body).match_frame(frame) -> FrameResult`` (DESIGN.md).
+
+Per frame: segmentation (host) and grading (GPU) of both arms; the eq.(3)-(7)
+prefilter (host, vectorised over the library); eq.(2) for every candidate of
+both arms in one dispatch; the best template's pose, or the previous frame's
+refined pose when tracking finds it still good; refinement (paper 2.6), each
+iteration one batched submit. ``backend="numpy"`` runs the same algorithm on
+the NumPy reference kernels.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._checks import check_image
+from .body import BodyModel
+from .camera import Camera
+from .library import TemplateLibrary
+from .matching import MatchConfig, prefilter
+from .model_image import ChainParams, ModelImageRenderer, PoseScorer
+from .pose import JOINTS, JointLimits, forward_kinematics
+from .poseset import PoseSet
+from .refinement import refine
+from .segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status
+
+__all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
+
+SIDE_NAMES = ("left", "right")
+
+
+@dataclass
+class ArmResult:
+    """One arm's estimate. Pose fields are None when ``found`` is False."""
+
+    side: str
+    found: bool
+    status: str  # found, missing, merged
+    shoulder_quat: np.ndarray | None = None  # (4,) w, x, y, z
+    elbow_angle: float | None = None  # radians
+    joints3d: dict = field(default_factory=dict)  # name -> (3,) world metres
+    joints2d: dict = field(default_factory=dict)  # name -> (2,) pixels of the input frame
+    score: float | None = None  # eq.(2) of the final pose
+    template_score: float | None = None  # eq.(2) of the first estimate
+    source: str | None = None  # "template" or "tracking"
+    candidates: int = 0
+    iterations: int = 0
+
+    def to_dict(self) -> dict:
+        return {
+            "side": self.side,
+            "found": self.found,
+            "status": self.status,
+            "shoulder_quat": None if self.shoulder_quat is None else [float(v) for v in self.shoulder_quat],
+            "elbow_angle": None if self.elbow_angle is None else float(self.elbow_angle),
+            "joints3d": {k: [float(x) for x in v] for k, v in self.joints3d.items()},
+            "joints2d": {k: [float(x) for x in v] for k, v in self.joints2d.items()},
+            "score": None if self.score is None else float(self.score),
+            "template_score": None if self.template_score is None else float(self.template_score),
+            "source": self.source,
+            "candidates": int(self.candidates),
+            "iterations": int(self.iterations),
+        }
+
+
+@dataclass
+class FrameResult:
+    """Both arms of one frame and the time each stage took (milliseconds)."""
+
+    left: ArmResult
+    right: ArmResult
+    timings: dict
+    frame_index: int = 0
+
+    @property
+    def arms(self) -> tuple[ArmResult, ArmResult]:
+        return (self.left, self.right)
+
+    def pose_array(self) -> np.ndarray:
+        """(10,) pose row of the estimate; NaN for an arm that was not found."""
+        row = np.full(10, np.nan)
+        for s, a in enumerate(self.arms):
+            if a.found:
+                row[4 * s : 4 * s + 4] = a.shoulder_quat
+                row[8 + s] = a.elbow_angle
+        return row
+
+    def to_dict(self) -> dict:
+        return {"frame": self.frame_index, "left": self.left.to_dict(), "right": self.right.to_dict(),
+                "timings": {k: float(v) for k, v in self.timings.items()}}
+
+
+class Matcher:
+    """Estimates both arms' joint angles from frames of one calibrated camera.
+
+    Parameters
+    ----------
+    camera : Camera, world metres -> pixels of the full frame
+    body : BodyModel of the subject
+    backend : "wgpu" (default) or "numpy" (the same algorithm on the reference kernels)
+    refine : run the section-2.6 refinement
+    track : start from the previous frame's pose when it still scores well
+    poses : PoseSet of the templates (default: the shipped CMU pose set)
+    working_width : processing width in pixels (default 640, or the frame's width if smaller)
+    config, segmentation : thresholds (MatchConfig, SegmentationConfig)
+    prefilter : False scores every template (exhaustive search)
+    cache_dir : where template libraries are cached
+    """
+
+    def __init__(self, camera: Camera, body: BodyModel | None = None, *, backend: str = "wgpu", refine: bool = True,
+                 track: bool = True, poses: PoseSet | None = None, working_width: int | None = 640,
+                 config: MatchConfig | None = None, segmentation: SegmentationConfig | None = None,
+                 prefilter: bool = True, cache_dir: str | Path | None = None, limits: JointLimits | None = None,
+                 progress=None, gpu=None) -> None:
+        if not isinstance(camera, Camera):
+            raise ValueError(f"camera must be an armpose_gpu.Camera, got {type(camera).__name__}")
+        if body is not None and not isinstance(body, BodyModel):
+            raise ValueError(f"body must be an armpose_gpu.BodyModel, got {type(body).__name__}")
+        if backend not in ("wgpu", "numpy"):
+            raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
+        if working_width is not None and (int(working_width) != working_width or working_width < 64):
+            raise ValueError(f"working_width must be an integer >= 64, got {working_width}")
+        self.camera = camera
+        self.body = body or BodyModel()
+        self.backend = backend
+        self.refine = bool(refine)
+        self.track = bool(track)
+        self.poses = poses or PoseSet.default()
+        self.working_width = working_width
+        self.config = config or MatchConfig()
+        self.segmentation_config = segmentation
+        self.use_prefilter = bool(prefilter)
+        self.cache_dir = cache_dir
+        self.limits = limits or JointLimits()
+        self._progress = progress
+        self._gpu = gpu
+        self._ready = False
+        self._previous: np.ndarray | None = None
+        self._frame_index = 0
+        self.library: TemplateLibrary | None = None
+        self.library_path: Path | None = None
+        if camera.image_size is not None:
+            self._setup(camera.image_size)
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def _setup(self, frame_size: tuple[int, int]) -> None:
+        full = self.camera if self.camera.image_size == tuple(frame_size) else Camera(self.camera.C, image_size=frame_size)
+        width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
+        self.frame_size = tuple(frame_size)
+        self.scale = width / frame_size[0]
+        self.full_camera = full
+        self.work_camera = full if self.scale == 1.0 else full.scaled(self.scale)
+        params = ChainParams.for_width(self.work_camera.image_size[0])
+        gpu = self._gpu
+        if self.backend == "wgpu":
+            from .gpu import get_gpu
+
+            gpu = gpu or get_gpu()
+        self.library, self.library_path, _ = TemplateLibrary.load_or_build(
+            self.work_camera, self.body, self.poses, params=params, cache_dir=self.cache_dir,
+            backend=self.backend, progress=self._progress, gpu=gpu)
+        self.segmenter = Segmenter(self.work_camera, self.body, config=self.segmentation_config, params=params, backend=self.backend, gpu=gpu)
+        renderer = ModelImageRenderer(self.work_camera, self.body, params, backend=self.backend, gpu=gpu)
+        score_kernel = None
+        if self.backend == "wgpu":
+            from .gpu.score import ScoreKernel
+
+            score_kernel = ScoreKernel(self.library, gpu)
+        self.scorer = PoseScorer(renderer, score_kernel)
+        self._ready = True
+
+    def set_background(self, background) -> None:
+        """The scene without the subject: (H, W, 3) uint8 BGR, a list of such frames (median), or a BackgroundModel."""
+        bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+        if not self._ready:
+            self._setup(bg.size)
+        elif bg.size != self.frame_size:
+            raise ValueError(
+                f"background is {bg.size[0]}x{bg.size[1]} but the camera is calibrated for "
+                f"{self.frame_size[0]}x{self.frame_size[1]}; use frames of the calibrated size"
+            )
+        self.segmenter.set_background(bg)
+        self._previous = None
+
+    def reset_tracking(self) -> None:
+        """Forget the previous frame (call between unrelated videos)."""
+        self._previous = None
+
+    # -- per frame -----------------------------------------------------------------------------------
+    def _score_templates(self, arms, inputs) -> tuple[list, list]:
+        """Best template index and score per arm (None if not searched)."""
+        cands = []
+        for s in arms:
+            c, _ = prefilter(self.library, s, inputs[s].bbox, self.config, enabled=self.use_prefilter)
+            cands.append(c)
+        best = [None, None]
+        counts = [0, 0]
+        if not arms:
+            return best, counts
+        allc = np.concatenate(cands)
+        if self.backend == "wgpu":
+            scores = self.scorer.kernel.score(allc).astype(np.float64)
+        else:
+            from .reference.score import score_library
+
+            scores = np.concatenate([score_library(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, self.library, c)
+                                     for s, c in zip(arms, cands)])
+        start = 0
+        for s, c in zip(arms, cands):
+            sc = scores[start : start + len(c)]
+            start += len(c)
+            if len(c):
+                k = int(np.argmin(sc))
+                best[s] = (int(c[k]), float(sc[k]))
+            counts[s] = len(c)
+        return best, counts
+
+    def match_frame(self, frame) -> FrameResult:
+        """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size)."""
+        t0 = time.perf_counter()
+        if not self._ready or self.segmenter.background is None:
+            raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
+        check_image(frame, "frame", size=self.frame_size)
+        seg = self.segmenter.segment(frame)
+        t1 = time.perf_counter()
+        inputs = seg.arms
+        self.scorer.set_inputs(inputs)
+        found = [a.status == Status.FOUND for a in inputs]
+        pose = self._previous.copy() if self._previous is not None else self.poses.poses[0].copy()
+        scores = np.ones(2)
+        template_scores: list = [None, None]
+        source: list = [None, None]
+        search = [s for s in (0, 1) if found[s]]
+        # tracking: the previous refined pose, scored against this frame
+        if self.track and self._previous is not None and search:
+            prev_scores = self.scorer.score(np.tile(self._previous, (len(search), 1)), search)
+            for s, sc in zip(list(search), prev_scores):
+                scores[s] = sc
+                if sc <= self.config.track_score:
+                    search.remove(s)
+                    source[s] = "tracking"
+                    template_scores[s] = float(sc)
+        t2 = time.perf_counter()
+        best, counts = self._score_templates(search, inputs)
+        t3 = time.perf_counter()
+        for s in search:
+            if best[s] is None:
+                continue
+            t, sc = best[s]
+            template_scores[s] = sc
+            if source[s] is None and (self._previous is None or not self.track or sc <= scores[s]):
+                arm = slice(4 * s, 4 * s + 4)
+                pose[arm] = self.library.poses[self.library.pose_index[t], arm]
+                pose[8 + s] = self.library.poses[self.library.pose_index[t], 8 + s]
+                scores[s] = sc
+                source[s] = "template"
+            elif source[s] is None:
+                source[s] = "tracking"
+        iterations = np.zeros(2, dtype=int)
+        if self.refine and any(found):
+            pose, scores, iterations, _ = refine(self.scorer, pose, scores, found, self.config, self.limits)
+        t4 = time.perf_counter()
+        result = self._result(pose, scores, inputs, template_scores, source, counts, iterations)
+        if any(found):
+            prev = self._previous if self._previous is not None else pose
+            self._previous = np.where(np.repeat([found[0], found[1], found[0], found[1]], [4, 4, 1, 1]), pose, prev)
+        t5 = time.perf_counter()
+        result.timings = {
+            "segment_ms": (t1 - t0) * 1e3, **{k: v for k, v in seg.timings.items()},
+            "tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3,
+            "total_ms": (t5 - t0) * 1e3,
+        }
+        result.frame_index = self._frame_index
+        self._frame_index += 1
+        return result
+
+    def _result(self, pose, scores, inputs, template_scores, source, counts, iterations) -> FrameResult:
+        joints = forward_kinematics(self.body, pose)[0]
+        px = self.full_camera.project(joints)
+        arms = []
+        for s, name in enumerate(SIDE_NAMES):
+            a = inputs[s]
+            if a.status != Status.FOUND:
+                arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
+                continue
+            arms.append(ArmResult(
+                side=name, found=True, status=a.status.value,
+                shoulder_quat=pose[4 * s : 4 * s + 4].copy(), elbow_angle=float(pose[8 + s]),
+                joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
+                joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
+                score=float(scores[s]), template_score=template_scores[s], source=source[s],
+                candidates=counts[s], iterations=int(iterations[s]),
+            ))
+        return FrameResult(arms[0], arms[1], {})
+
+
+# -- the module-level call on a default matcher -------------------------------------------------------
+_DEFAULT: Matcher | None = None
+
+
+def default_matcher() -> Matcher:
+    """The matcher behind :func:`match_frame`: the scene's front camera for the frame size, default body."""
+    global _DEFAULT
+    return _DEFAULT
+
+
+def set_background(background, *, camera: Camera | None = None, body: BodyModel | None = None, **options) -> Matcher:
+    """Make the default matcher for frames of the background's size and set its background.
+
+    Without ``camera`` the default front camera of :mod:`armpose_gpu.scene`
+    (2.2 m in front of the subject) is assumed; pass your calibrated camera.
+    """
+    global _DEFAULT
+    from .scene import default_camera
+
+    bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+    cam = camera or default_camera(bg.size)
+    _DEFAULT = Matcher(cam, body, **options)
+    _DEFAULT.set_background(bg)
+    return _DEFAULT
+
+
+def match_frame(frame) -> FrameResult:
+    """``Matcher.match_frame`` on the default matcher (see :func:`set_background`)."""
+    if _DEFAULT is None:
+        raise ValueError("no default matcher: call armpose_gpu.set_background(frame_without_subject[, camera=...]) first")
+    return _DEFAULT.match_frame(frame)

@@ -1,0 +1,126 @@
+#!/usr/bin/env python3
+"""Accuracy benchmark on real motion the pose set has never seen.
+
+    python tools/bench_accuracy.py [--frames-per-clip 12] [--step 2] [--scenarios clean,noisy,radii]
+                                   [--modes template,refine,track] [--json out.json]
+
+Plays the held-out CMU clips (see the default pose set's provenance:
+"held_out"), renders each frame with the synthetic scene (clean: noise 2;
+noisy: noise 8 with false-foreground blobs and holes; radii: a subject whose
+radii are 25 % larger than the model's), and runs match_frame with the best
+template alone, with refinement, and with refinement and tracking. Reports
+per arm the found rate, 2D elbow/wrist errors (px, median and p90), 3D
+errors (cm), the elbow-angle error (degrees), the frame rate, and the
+pose-set floor (the nearest library pose to the truth).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import armpose_gpu as ap
+from armpose_gpu.evaluation import ArmErrors, arm_errors, pose_set_floor, summarise
+from armpose_gpu.mocap import read_bvh, retarget
+from armpose_gpu.primitives import Label
+from armpose_gpu.scene import SceneRenderer, default_camera
+
+ROOT = Path(__file__).resolve().parents[1]
+CLIPS = ROOT.parent / "shared" / "data" / "mocap" / "train"
+MODES = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False), "track": dict(refine=True, track=True)}
+
+
+def held_out_sequences(frames_per_clip: int, step: int) -> list[np.ndarray]:
+    names = ap.PoseSet.default().provenance.get("held_out", [])
+    seqs = []
+    for n in names:
+        path = CLIPS / n
+        if not path.exists():
+            path = ROOT / "src" / "armpose_gpu" / "data" / "demo_heldout.bvh"
+            if n != "cmu94_14_indian_dance.bvh":
+                continue
+        seqs.append(retarget(read_bvh(path))[: frames_per_clip * step : step])
+    return seqs
+
+
+def run(args) -> dict:
+    size = (640, 480)
+    cam = default_camera(size)
+    model = ap.BodyModel()
+    scenarios = {
+        "clean": dict(body=model, noise_sigma=2.0),
+        "noisy": dict(body=model, noise_sigma=8.0, blobs=12, holes=12),
+        "radii": dict(body=model.scaled_radii(1.25), noise_sigma=2.0),
+    }
+    seqs = held_out_sequences(args.frames_per_clip, args.step)
+    out = {"frames": int(sum(len(s) for s in seqs)), "clips": len(seqs), "scenarios": {}}
+    matchers = {m: ap.Matcher(cam, model, **MODES[m]) for m in args.modes}
+    lib_poses = next(iter(matchers.values())).library.poses
+    for sc_name in args.scenarios:
+        sc = scenarios[sc_name]
+        scene = SceneRenderer(cam, sc["body"], noise_sigma=sc["noise_sigma"], seed=11, blobs=sc.get("blobs", 0), holes=sc.get("holes", 0))
+        rendered = [[scene.render(p) for p in seq] for seq in seqs]
+        res = {}
+        floor_err = [ArmErrors(), ArmErrors()]
+        for seq, frames in zip(seqs, rendered):
+            floor = pose_set_floor(lib_poses, seq)
+            for truth, est, fr in zip(seq, floor, frames):
+                vis = tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
+                arm_errors(floor_err, truth, est, model, cam, vis)
+        res["pose_set_floor"] = {side: summarise(floor_err[s]) for s, side in enumerate(("left", "right"))}
+        for mode, m in matchers.items():
+            m.set_background(scene.background)
+            errs = [ArmErrors(), ArmErrors()]
+            times = []
+            for seq, frames in zip(seqs, rendered):
+                m.reset_tracking()
+                for truth, fr in zip(seq, frames):
+                    t = time.perf_counter()
+                    r = m.match_frame(fr.frame)
+                    times.append(time.perf_counter() - t)
+                    vis = tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
+                    arm_errors(errs, truth, r.pose_array(), model, cam, vis)
+            res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
+            res[mode]["fps"] = float(1.0 / np.median(times))
+            res[mode]["ms_median"] = float(np.median(times) * 1e3)
+        out["scenarios"][sc_name] = res
+    return out
+
+
+def fmt(v):
+    return "  -  " if v is None else f"{v:5.1f}"
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--frames-per-clip", type=int, default=12)
+    p.add_argument("--step", type=int, default=2, help="take every step-th frame (30 fps clips)")
+    p.add_argument("--scenarios", default="clean,noisy,radii")
+    p.add_argument("--modes", default="template,refine,track")
+    p.add_argument("--json", type=Path)
+    args = p.parse_args()
+    args.scenarios = args.scenarios.split(",")
+    args.modes = args.modes.split(",")
+    res = run(args)
+    print(f"{res['frames']} held-out frames from {res['clips']} clips, 640x480")
+    for sc, rows in res["scenarios"].items():
+        print(f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  elbow3d cm  wrist3d cm  elbow-angle deg   fps")
+        for mode, r in rows.items():
+            for side in ("left", "right"):
+                a = r[side]
+                print(f"      {mode:15s} {side:5s}  {a['found_rate']:5.2f}  {fmt(a['elbow_2d_px']['median'])}/{fmt(a['elbow_2d_px']['p90'])}"
+                      f"    {fmt(a['wrist_2d_px']['median'])}/{fmt(a['wrist_2d_px']['p90'])}    {fmt(a['elbow_3d_cm']['median'])}"
+                      f"      {fmt(a['wrist_3d_cm']['median'])}      {fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
+                      + (f"   {r['fps']:5.1f}" if "fps" in r else ""))
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
