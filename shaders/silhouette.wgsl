@@ -13,16 +13,22 @@
 //                          [2k+1] = (b.xyz, sleeve)
 //                          [14]   = (x0, y0, 0, 0)    window offset in pixels
 //                          [15]   = (label, 0, 0, 0)  the label entry point `mask` keeps
+//                          [16+k] = (a'.xy, b'.xy)    projected ends of the wanted arm's capsule k (0..2)
+//                          [19]   = (R'0, R'1, R'2, 0) radii (px) of 2D stadiums around a'b' that
+//                                                      contain each capsule's image (host-made, conservative)
 //   2  storage            out    : array<u32>, per pose win_h rows of
 //                          words_per_row words (dims.z).
 // Entry points:
 //   main  4 labels of 8 bits per word: pixel x = 4 * word + k in bits 8k..8k+7;
 //         one invocation per word (4 pixels), words_per_row = ceil(win_w / 4).
 //   mask  a bitmask of the pixels whose label is poses[15].x (1 = left or 2 = right
-//         arm): pixel x = 32 * word + k in bit k; one invocation per word (32 pixels),
-//         words_per_row = ceil(win_w / 32).
-// Workgroup: 8 x 8 x 1.
-// Dispatch:  (ceil(words_per_row / 8), ceil(win_h / 8), n_poses) for either entry point.
+//         arm): pixel x = 32 * word + k in bit k, words_per_row = ceil(win_w / 32).
+//         One invocation per pixel, a workgroup of 32 x 8 is one word on 8 rows; the
+//         pose's data is read once into workgroup memory and bits are packed with
+//         atomicOr. A 2D stadium test first skips pixels the arm cannot reach.
+// Workgroup: main 8 x 8 x 1; mask 32 x 8 x 1.
+// Dispatch:  main (ceil(words_per_row / 8), ceil(win_h / 8), n_poses);
+//            mask (words_per_row, ceil(win_h / 8), n_poses).
 
 struct Params {
     minv0: vec4<f32>,   // rows of the inverse of C[:, :3]
@@ -37,7 +43,7 @@ struct Params {
     image: vec4<u32>,   // image width, height (pixels outside are background), 0, 0
 };
 
-const POSE_VEC4: u32 = 16u;
+const POSE_VEC4: u32 = 20u;
 const N_CAPS: u32 = 7u;
 const FAR: f32 = 3.0e38;
 
@@ -187,11 +193,61 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     out[(pose * win_h + row) * words + word] = packed;
 }
 
-// the label of a pixel for the mask entry point: a pixel whose ray misses the
-// wanted arm's three capsules cannot carry its label, so the other solids are
-// only tested for the pixels that do hit the arm (the same result as label_at).
-fn is_label(base: u32, px: f32, py: f32, want: u32) -> bool {
+// the wanted arm's stadiums, capsules and all solids of the workgroup's pose, loaded once
+var<workgroup> wg_pose: array<vec4<f32>, 20>;
+var<workgroup> wg_bits: array<atomic<u32>, 8>;
+
+fn wg_label(px: f32, py: f32) -> u32 {
+    let ro = params.origin.xyz;
+    let hom = vec3<f32>(px, py, 1.0);
+    let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
+    let rd = normalize(dir);
+    var best = box_t(ro, rd);
+    var label = 4u;
+    if (best >= FAR) {
+        label = 0u;
+    }
+    let th = head_t(ro, rd);
+    if (th < best) {
+        best = th;
+        label = 3u;
+    }
+    for (var c = 0u; c < N_CAPS; c = c + 1u) {
+        let a = wg_pose[2u * c];
+        let b = wg_pose[2u * c + 1u];
+        let t = capsule_t(ro, rd, a.xyz, b.xyz, a.w);
+        if (t < best) {
+            best = t;
+            label = cap_label(c);
+            let axis = normalize(b.xyz - a.xyz);
+            if (dot(ro + t * rd - a.xyz, axis) < b.w) {
+                label = 4u;
+            }
+        }
+    }
+    return label;
+}
+
+// is the pixel's label the wanted arm? Pixels outside the arm's three 2D stadiums
+// (host-made, conservative) cannot be, nor can rays that miss its three capsules;
+// only the rest run the full nearest-hit test (the same result as label_at).
+fn wg_is_label(px: f32, py: f32, want: u32) -> bool {
     if (px < 0.0 || py < 0.0 || px >= f32(params.image.x) || py >= f32(params.image.y)) {
+        return false;
+    }
+    let radii = wg_pose[19];
+    var inside = false;
+    for (var k = 0u; k < 3u; k = k + 1u) {
+        let seg = wg_pose[16u + k];
+        let pa = vec2<f32>(px, py) - seg.xy;
+        let ba = seg.zw - seg.xy;
+        let t = clamp(dot(pa, ba) / max(dot(ba, ba), 1e-6), 0.0, 1.0);
+        let d = pa - t * ba;
+        if (dot(d, d) <= radii[k] * radii[k]) {
+            inside = true;
+        }
+    }
+    if (!inside) {
         return false;
     }
     let ro = params.origin.xyz;
@@ -201,40 +257,44 @@ fn is_label(base: u32, px: f32, py: f32, want: u32) -> bool {
     let first = 1u + 3u * (want - 1u);
     var arm = FAR;
     for (var c = first; c < first + 3u; c = c + 1u) {
-        let a = poses[base + 2u * c];
-        let b = poses[base + 2u * c + 1u];
+        let a = wg_pose[2u * c];
+        let b = wg_pose[2u * c + 1u];
         arm = min(arm, capsule_t(ro, rd, a.xyz, b.xyz, a.w));
     }
     if (arm >= FAR) {
         return false;
     }
-    return label_at(base, px, py) == want;
+    return wg_label(px, py) == want;
 }
 
-@compute @workgroup_size(8, 8, 1)
-fn mask(@builtin(global_invocation_id) gid: vec3<u32>) {
+// one invocation per pixel: a workgroup is one 32-pixel word on each of 8 rows
+@compute @workgroup_size(32, 8, 1)
+fn mask(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let win_w = params.dims.x;
     let win_h = params.dims.y;
     let words = params.dims.z;
-    let word = gid.x;
-    let row = gid.y;
-    let pose = gid.z;
-    if (word >= words || row >= win_h || pose >= params.dims.w) {
-        return;
-    }
+    let pose = wid.z;
+    let lane = lid.y * 32u + lid.x;
     let base = pose * POSE_VEC4;
-    let off = poses[base + 14u];
-    let want = u32(poses[base + 15u].x);
-    let py = off.y + f32(row);
-    var bits = 0u;
-    for (var k = 0u; k < 32u; k = k + 1u) {
-        let col = word * 32u + k;
-        if (col >= win_w) {
-            break;
-        }
-        if (is_label(base, off.x + f32(col), py, want)) {
-            bits = bits | (1u << k);
+    if (lane < POSE_VEC4) {
+        wg_pose[lane] = poses[base + lane];
+    }
+    if (lane < 8u) {
+        atomicStore(&wg_bits[lane], 0u);
+    }
+    workgroupBarrier();
+    let word = wid.x;
+    let row = wid.y * 8u + lid.y;
+    let col = word * 32u + lid.x;
+    let off = wg_pose[14];
+    let want = u32(wg_pose[15].x);
+    if (col < win_w && row < win_h && pose < params.dims.w) {
+        if (wg_is_label(off.x + f32(col), off.y + f32(row), want)) {
+            atomicOr(&wg_bits[lid.y], 1u << lid.x);
         }
     }
-    out[(pose * win_h + row) * words + word] = bits;
+    workgroupBarrier();
+    if (lid.x == 0u && row < win_h && word < words && pose < params.dims.w) {
+        out[(pose * win_h + row) * words + word] = atomicLoad(&wg_bits[lid.y]);
+    }
 }

@@ -142,3 +142,17 @@ def test_occlusion_by_torso_and_other_arm():
 def test_empty_batch_and_bad_size(kernel):
     with pytest.raises(ValueError, match="size must be positive"):
         kernel.render(CAMERA, BODY, SPECIAL[:1], size=(0, 10))
+
+
+def test_mask_entry_point_equals_reference_labels(kernel):
+    from armpose_gpu import bitmask
+
+    p = poses()
+    offsets = np.array([[i * 3, i * 2] for i in range(len(p))])
+    size = (120, 100)
+    sides = np.arange(len(p)) % 2
+    want = np.where(sides == 0, Label.LEFT, Label.RIGHT)
+    masks = bitmask.unpack(kernel.render_masks(CAMERA, BODY, p, want, size=size, offsets=offsets), size[0])
+    ref = render_labels(CAMERA, BODY, p, size=size, offsets=offsets) == want[:, None, None]
+    for i in range(len(p)):
+        assert iou(masks[i], ref[i]) >= 0.999

@@ -12,7 +12,7 @@ from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readbac
 
 __all__ = ["SilhouetteKernel", "PARAMS_DTYPE"]
 
-POSE_VEC4 = 16
+POSE_VEC4 = 20
 
 PARAMS_DTYPE = np.dtype(
     [
@@ -35,6 +35,31 @@ def _image_size(camera: Camera, size) -> tuple[int, int]:
     if camera.image_size is None:
         return (1 << 30, 1 << 30)
     return camera.image_size
+
+
+def _stadiums(camera: Camera, caps: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(N, 4, 4): projected ends of the wanted arm's 3 capsules and conservative 2D radii.
+
+    A sphere of radius r at depth z projects inside a disk of about f r / z
+    around its projected centre, stretched by at most 1 / cos^2 of the angle
+    off the optical axis (under 1.5 inside a 90-degree field of view); 1.6 and
+    1.5 px of slack keep the stadium conservative. A capsule's image lies in
+    the stadium of its end spheres' largest radius.
+    """
+    n = len(caps)
+    first = np.where(labels == 2, 4, 1)
+    idx = first[:, None] + np.arange(3)[None]
+    c = caps[np.arange(n)[:, None], idx]  # (N, 3, 8)
+    ends = np.stack([c[..., 0:3], c[..., 4:7]], axis=2)  # (N, 3, 2, 3)
+    px = camera.project(ends)
+    depth = np.maximum(camera.depth(ends), 1e-3).min(axis=2)
+    K, _, _ = camera.decompose()
+    f = max(K[0, 0], K[1, 1])
+    out = np.zeros((n, 4, 4), np.float32)
+    out[:, :3, :2] = px[:, :, 0]
+    out[:, :3, 2:] = px[:, :, 1]
+    out[:, 3, :3] = f * c[..., 3] / depth * 1.6 + 1.5
+    return out
 
 
 class SilhouetteKernel(Kernel):
@@ -81,7 +106,7 @@ class SilhouetteKernel(Kernel):
         return p
 
     @staticmethod
-    def pack_poses(body: BodyModel, poses, offsets=None, mask_labels=None) -> np.ndarray:
+    def pack_poses(body: BodyModel, poses, offsets=None, mask_labels=None, camera: Camera | None = None) -> np.ndarray:
         caps = capsules(body, poses)
         n = len(caps)
         rows = np.zeros((n, POSE_VEC4, 4), dtype=np.float32)
@@ -89,7 +114,9 @@ class SilhouetteKernel(Kernel):
         if offsets is not None:
             rows[:, 14, :2] = np.asarray(offsets, dtype=np.float32).reshape(n, 2)
         if mask_labels is not None:
-            rows[:, 15, 0] = np.broadcast_to(np.asarray(mask_labels, dtype=np.float32), (n,))
+            labels = np.broadcast_to(np.asarray(mask_labels, dtype=np.int64), (n,))
+            rows[:, 15, 0] = labels
+            rows[:, 16:20] = _stadiums(camera, caps, labels)
         return rows
 
     # -- the call ------------------------------------------------------------------------
@@ -104,7 +131,7 @@ class SilhouetteKernel(Kernel):
         w, h = int(size[0]), int(size[1])
         if w <= 0 or h <= 0:
             raise ValueError(f"size must be positive (width, height), got {size}")
-        rows = self.pack_poses(body, poses, offsets, mask_labels)
+        rows = self.pack_poses(body, poses, offsets, mask_labels, camera)
         n = len(rows)
         words = -(-w // 32) if mask_labels is not None else -(-w // 4)
         nbytes = n * h * words * 4
@@ -112,8 +139,10 @@ class SilhouetteKernel(Kernel):
         self.poses.write(rows)
         self.labels.ensure(nbytes)
         group = self._bind("main", [self.params, self.poses, self.labels])
-        entry = "mask" if mask_labels is not None else "main"
-        self._dispatch(encoder, group, -(-words // 8), -(-h // 8), n, entry=entry)
+        if mask_labels is not None:
+            self._dispatch(encoder, group, words, -(-h // 8), n, entry="mask")
+        else:
+            self._dispatch(encoder, group, -(-words // 8), -(-h // 8), n, entry="main")
         return n, nbytes
 
     def render_masks(self, camera: Camera, body: BodyModel, poses, mask_labels, *, size, offsets=None) -> np.ndarray:
