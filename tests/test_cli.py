@@ -3,16 +3,40 @@ import json
 from armpose_gpu.cli import main
 
 
-def test_demo_writes_video_frames_and_truth(tmp_path, gpu, capsys):
+def test_demo_runs_the_main_job_on_held_out_motion(tmp_path, gpu, capsys):
     out = tmp_path / "demo"
-    assert main(["demo", "-o", str(out), "--frames", "3", "--size", "160x120"]) == 0
+    args = ["demo", "-o", str(out), "--frames", "3", "--size", "320x240", "--width", "320", "--cache-dir", str(tmp_path / "cache")]
+    assert main(args) == 0
     text = capsys.readouterr().out
-    assert "wrote:" in text and "IoU" in text
-    assert (out / "demo.mp4").stat().st_size > 0
-    assert sorted(p.name for p in (out / "frames").iterdir()) == ["00000.png", "00001.png", "00002.png"]
-    rows = [json.loads(line) for line in (out / "truth.jsonl").read_text().splitlines()]
-    assert len(rows) == 3 and set(rows[0]["joints3d"]) == {"left", "right"}
-    assert (out / "body.glb").stat().st_size > 0
+    assert "accuracy on 3 frames" in text and "frames/s" in text and "wrote:" in text
+    for name in ("demo.mkv", "overlay.mp4", "background.png", "camera.json", "body.json", "body.glb"):
+        assert (out / name).stat().st_size > 0
+    truth = [json.loads(line) for line in (out / "truth.jsonl").read_text().splitlines()]
+    poses = [json.loads(line) for line in (out / "poses.jsonl").read_text().splitlines()]
+    assert len(truth) == len(poses) == 3
+    assert set(poses[0]) >= {"frame", "time", "left", "right", "timings"}
+
+    # the same video through `armpose-gpu run`
+    run = ["run", str(out / "demo.mkv"), "--camera", str(out / "camera.json"), "--body", str(out / "body.json"),
+           "--background", str(out / "background.png"), "-o", str(tmp_path / "p.jsonl"), "--width", "320",
+           "--cache-dir", str(tmp_path / "cache"), "--no-refine"]
+    assert main(run) == 0
+    assert "3 frames" in capsys.readouterr().out
+    assert len((tmp_path / "p.jsonl").read_text().splitlines()) == 3
+    assert main(run) == 2  # refuses to overwrite its output
+    assert "exists" in capsys.readouterr().err
+
+
+def test_run_bad_inputs(tmp_path, capsys):
+    from armpose_gpu.scene import default_camera
+
+    default_camera((320, 240)).save(tmp_path / "camera.json")
+    (tmp_path / "bg.png").write_bytes(b"not a png")
+    base = ["run", str(tmp_path / "none.mp4"), "--camera", str(tmp_path / "camera.json"), "-o", str(tmp_path / "o.jsonl")]
+    assert main(base + ["--background", str(tmp_path / "bg.png")]) == 2
+    assert "not an image" in capsys.readouterr().err
+    assert main(base + ["--background", str(tmp_path / "missing.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
 
 
 def test_demo_refuses_to_overwrite(tmp_path, capsys):

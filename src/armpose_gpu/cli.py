@@ -35,61 +35,148 @@ def _prepare_output_dir(path: Path, force: bool) -> None:
     path.mkdir(parents=True, exist_ok=True)
 
 
+def _check_output_file(path: Path, force: bool) -> Path:
+    path = Path(path)
+    if path.exists() and not force:
+        raise CliError(f"{path} exists; choose another name or pass --force to replace it")
+    if not path.parent.exists():
+        raise CliError(f"folder {path.parent} does not exist")
+    return path
+
+
+def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, truth=None, label: str = "matching"):
+    """Run ``matcher`` over every frame of ``source``; returns (results, seconds per frame)."""
+    import cv2
+
+    from .overlay import draw_result
+    from .progress import ProgressBar
+
+    bar = ProgressBar(label, "frames")
+    results, times = [], []
+    writer = None
+    out = open(jsonl, "w") if jsonl else None
+    try:
+        for i, frame in enumerate(source):
+            t = time.perf_counter()
+            r = matcher.match_frame(frame)
+            times.append(time.perf_counter() - t)
+            results.append(r)
+            if out:
+                out.write(json.dumps({"time": i / source.fps, **r.to_dict()}) + "\n")
+            if overlay:
+                if writer is None:
+                    writer = cv2.VideoWriter(str(overlay), cv2.VideoWriter_fourcc(*"mp4v"), source.fps, (frame.shape[1], frame.shape[0]))
+                fps = 1.0 / np.median(times[-30:]) if times else None
+                writer.write(draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i]))
+            bar(i + 1, source.count or i + 1)
+    finally:
+        if out:
+            out.close()
+        if writer is not None:
+            writer.release()
+    if results and source.count is None:
+        bar(len(results), len(results))
+    return results, times
+
+
+def _make_matcher(args, camera, body, poses=None):
+    from .matcher import Matcher
+    from .progress import ProgressBar
+
+    return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses,
+                   working_width=args.width, cache_dir=args.cache_dir, progress=ProgressBar("building templates", "templates"))
+
+
+def cmd_run(args) -> int:
+    from .body import BodyModel
+    from .camera import Camera
+    from .poseset import PoseSet
+    from .video import FrameSource, read_image
+
+    jsonl = _check_output_file(args.out, args.force)
+    overlay = _check_output_file(args.overlay, args.force) if args.overlay else None
+    camera = Camera.load(args.camera)
+    body = BodyModel.load(args.body) if args.body else BodyModel()
+    poses = PoseSet.load(args.poses) if args.poses else None
+    background = read_image(args.background)
+    source = FrameSource(args.video)
+    matcher = _make_matcher(args, camera, body, poses)
+    matcher.set_background(background)
+    results, times = process_video(matcher, source, jsonl=jsonl, overlay=overlay)
+    source.close()
+    if not results:
+        raise CliError(f"{args.video} gave no frames")
+    found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
+    print(f"{len(results)} frames: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
+          f"{1.0 / np.median(times):.1f} frames/s (median)")
+    print(f"poses: {jsonl}" + (f"\noverlay: {overlay}" if overlay else ""))
+    return 0
+
+
 def cmd_demo(args) -> int:
+    from importlib import resources
+
     import cv2
 
     from .body import BodyModel
+    from .evaluation import ArmErrors, arm_errors, summarise
     from .gpu.device import get_gpu
-    from .gpu.silhouette import SilhouetteKernel
     from .mesh import body_mesh
+    from .mocap import read_bvh, retarget
     from .primitives import Label
-    from .scene import SceneRenderer, default_camera, procedural_motion
+    from .scene import SceneRenderer, default_camera
+    from .video import FrameSource
 
     out = Path(args.out)
     _prepare_output_dir(out, args.force)
     camera = default_camera(args.size)
     body = BodyModel()
-    scene = SceneRenderer(camera, body, noise_sigma=args.noise, seed=args.seed)
-    poses = procedural_motion(args.frames, seed=args.seed)
-
     gpu = get_gpu()
     print(f"adapter: {gpu.info.get('device')} ({gpu.info.get('backend_type')})")
-    kernel = SilhouetteKernel(gpu)
 
+    # 1. a synthetic video of held-out motion capture (not in the shipped pose set)
+    with resources.as_file(resources.files("armpose_gpu").joinpath("data/demo_heldout.bvh")) as clip:
+        truth = retarget(read_bvh(clip))[:: args.step][: args.frames]
+    scene = SceneRenderer(camera, body, noise_sigma=args.noise, seed=args.seed)
     camera.save(out / "camera.json")
     body.save(out / "body.json")
     cv2.imwrite(str(out / "background.png"), scene.background)
-    (out / "frames").mkdir(exist_ok=True)
-    video_path = out / "demo.mp4"
-    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, camera.image_size)
+    video = out / "demo.mkv"  # FFV1: lossless, so the matcher sees the rendered pixels
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), 30.0 / args.step, camera.image_size)
     if not writer.isOpened():
-        raise CliError(f"OpenCV cannot write {video_path} (no mp4v encoder); the PNG frames are still written")
-
-    t0 = time.perf_counter()
-    ious = []
-    with open(out / "truth.jsonl", "w") as truth:
-        for fr in scene.render_sequence(poses):
-            cv2.imwrite(str(out / "frames" / f"{fr.index:05d}.png"), fr.frame)
+        raise CliError(f"OpenCV cannot write {video} (no FFV1 encoder in this OpenCV build)")
+    truth2d, visible = [], []
+    with open(out / "truth.jsonl", "w") as f:
+        for fr in scene.render_sequence(truth):
             writer.write(fr.frame)
-            truth.write(json.dumps({
-                "frame": fr.index,
-                "pose": fr.pose.tolist(),
-                "joints3d": {side: {j: fr.joints3d[s, k].tolist() for k, j in enumerate(("shoulder", "elbow", "wrist", "hand_tip"))} for s, side in enumerate(("left", "right"))},
-                "joints2d": {side: {j: fr.joints2d[s, k].tolist() for k, j in enumerate(("shoulder", "elbow", "wrist", "hand_tip"))} for s, side in enumerate(("left", "right"))},
-            }) + "\n")
-            gpu_labels = kernel.render(camera, body, fr.pose, size=camera.image_size)[0]
-            for lab in (Label.LEFT, Label.RIGHT):
-                a, b = fr.labels == lab, gpu_labels == lab
-                union = np.logical_or(a, b).sum()
-                ious.append(np.logical_and(a, b).sum() / union if union else 1.0)
+            truth2d.append(fr.joints2d)
+            visible.append(tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT)))
+            f.write(json.dumps({"frame": fr.index, "pose": fr.pose.tolist(), "joints2d": fr.joints2d.tolist(),
+                                "joints3d": fr.joints3d.tolist()}) + "\n")
     writer.release()
-    elapsed = time.perf_counter() - t0
-    body_mesh(body, poses[0]).export(out / "body.glb")
+    body_mesh(body, truth[0]).export(out / "body.glb")
+    print(f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {video}")
 
-    print(f"rendered {len(poses)} frames at {camera.image_size[0]}x{camera.image_size[1]} in {elapsed:.1f} s")
-    print(f"GPU silhouette vs scene arms: mean IoU {np.mean(ious):.4f} (min {np.min(ious):.4f})")
+    # 2. the main job on it, exactly as `armpose-gpu run` does
+    matcher = _make_matcher(args, camera, body)
+    matcher.set_background(cv2.imread(str(out / "background.png")))
+    source = FrameSource(video)
+    results, times = process_video(matcher, source, jsonl=out / "poses.jsonl", overlay=out / "overlay.mp4", truth=truth2d)
+    source.close()
+
+    errors = [ArmErrors(), ArmErrors()]
+    for t, r, vis in zip(truth, results, visible):
+        arm_errors(errors, t, r.pose_array(), body, camera, vis)
+    print(f"accuracy on {len(results)} frames (refine={not args.no_refine}, track={not args.no_track}):")
+    for s, side in enumerate(("left", "right")):
+        m = summarise(errors[s])
+        print(f"  {side:5s} arm: found {m['found_rate']:.0%}, wrist error {m['wrist_2d_px']['median']:.1f} px median "
+              f"({m['wrist_2d_px']['p90']:.1f} p90), elbow error {m['elbow_2d_px']['median']:.1f} px, "
+              f"elbow angle error {m['elbow_angle_deg']['median']:.1f} deg median")
+    steady = times[1:] if len(times) > 1 else times
+    print(f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}")
     print("wrote:")
-    for name in ("demo.mp4", "frames/", "background.png", "truth.jsonl", "camera.json", "body.json", "body.glb"):
+    for name in ("demo.mkv", "background.png", "camera.json", "body.json", "truth.jsonl", "poses.jsonl", "overlay.mp4", "body.glb"):
         print(f"  {out / name}")
     return 0
 
@@ -154,14 +241,34 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="armpose-gpu", description="Arm pose estimation by GPU template matching.")
     sub = p.add_subparsers(dest="command", required=True)
 
-    d = sub.add_parser("demo", help="render a synthetic sequence (video + PNGs + ground truth) and check the GPU silhouettes")
+    def matching_options(p):
+        p.add_argument("--no-refine", action="store_true", help="best template only (no section-2.6 refinement)")
+        p.add_argument("--no-track", action="store_true", help="full search on every frame")
+        p.add_argument("--width", type=int, default=640, help="working width in pixels (default 640)")
+        p.add_argument("--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
+
+    d = sub.add_parser("demo", help="render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed")
     d.add_argument("-o", "--out", default="armpose-demo", help="output folder (default: ./armpose-demo)")
     d.add_argument("--frames", type=int, default=60, help="number of frames (default 60)")
+    d.add_argument("--step", type=int, default=2, help="take every step-th frame of the 30 fps clip (default 2)")
     d.add_argument("--size", type=_size, default=(640, 480), help="frame size WIDTHxHEIGHT (default 640x480)")
     d.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma in grey levels (default 2)")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--force", action="store_true", help="write into a non-empty output folder")
+    matching_options(d)
     d.set_defaults(func=cmd_demo)
+
+    r = sub.add_parser("run", help="estimate arm poses in a video file (or a folder of images)")
+    r.add_argument("video", help="video file or folder of images")
+    r.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
+    r.add_argument("--body", help="body.json (default: adult defaults)")
+    r.add_argument("--background", required=True, help="an image of the scene without the subject")
+    r.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
+    r.add_argument("-o", "--out", required=True, help="JSON lines output, one result per frame")
+    r.add_argument("--overlay", help="write a video with the fitted arms drawn on it (.mp4)")
+    r.add_argument("--force", action="store_true", help="replace existing output files")
+    matching_options(r)
+    r.set_defaults(func=cmd_run)
 
     ps = sub.add_parser("poses", help="build a pose set from BVH motion-capture clips")
     ps.add_argument("clips", nargs="+", help="BVH files")
@@ -189,9 +296,10 @@ def main(argv: list[str] | None = None) -> int:
     from .gpu.device import GPUUnavailableError
 
     args = build_parser().parse_args(argv)
-    if getattr(args, "frames", 1) <= 0:
-        print("armpose-gpu: error: --frames must be positive", file=sys.stderr)
-        return 2
+    for opt in ("frames", "step"):
+        if getattr(args, opt, 1) <= 0:
+            print(f"armpose-gpu: error: --{opt} must be positive", file=sys.stderr)
+            return 2
     try:
         return args.func(args)
     except (CliError, ValueError, GPUUnavailableError) as exc:

@@ -1,0 +1,43 @@
+"""Drawing what the matcher saw and found over a frame (for videos and the live page)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["draw_result"]
+
+_COLOURS = {"left": (60, 60, 255), "right": (60, 220, 60)}  # BGR: left arm red, right arm green
+_LINKS = (("shoulder", "elbow"), ("elbow", "wrist"), ("wrist", "hand_tip"))
+
+
+def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d: np.ndarray | None = None) -> np.ndarray:
+    """A copy of ``frame`` with the fitted arms, their angles and the frame rate drawn on it.
+
+    ``truth2d`` (2, 4, 2), if given, is drawn as thin white lines (synthetic runs).
+    """
+    img = frame.copy()
+    scale = max(1, round(img.shape[1] / 640))
+    if truth2d is not None:
+        for s in range(2):
+            for k in range(3):
+                a, b = truth2d[s, k], truth2d[s, k + 1]
+                cv2.line(img, tuple(int(v) for v in a), tuple(int(v) for v in b), (255, 255, 255), 1, cv2.LINE_AA)
+    y = 20 * scale
+    for arm in result.arms:
+        colour = _COLOURS[arm.side]
+        if arm.found:
+            for a, b in _LINKS:
+                pa = tuple(int(round(v)) for v in arm.joints2d[a])
+                pb = tuple(int(round(v)) for v in arm.joints2d[b])
+                cv2.line(img, pa, pb, colour, 3 * scale, cv2.LINE_AA)
+            for name in ("shoulder", "elbow", "wrist"):
+                cv2.circle(img, tuple(int(round(v)) for v in arm.joints2d[name]), 4 * scale, (255, 255, 255), -1, cv2.LINE_AA)
+            text = f"{arm.side}: elbow {np.degrees(arm.elbow_angle):5.1f} deg  eq2 {arm.score:.3f}"
+        else:
+            text = f"{arm.side}: {arm.status}"
+        cv2.putText(img, text, (8 * scale, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, colour, scale, cv2.LINE_AA)
+        y += 20 * scale
+    if fps is not None:
+        cv2.putText(img, f"{fps:5.1f} fps", (8 * scale, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+    return img
