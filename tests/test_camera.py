@@ -29,7 +29,7 @@ def test_projection_ray_round_trip():
 
 
 def test_decompose_recovers_krt():
-    c = cam()
+    c = ap.Camera(cam().C * 0.0123, image_size=(640, 480))  # the scale of C is free
     K, R, t = c.decompose()
     assert K[2, 2] == pytest.approx(1)
     assert np.all(np.diag(K) > 0)
@@ -38,6 +38,7 @@ def test_decompose_recovers_krt():
     np.testing.assert_allclose(-R.T @ t, c.center, atol=1e-9)
     again = ap.Camera.from_krt(K, R, t, image_size=c.image_size)
     assert again == c
+    np.testing.assert_allclose(K, cam().decompose()[0], atol=1e-9)
 
 
 def test_sign_and_scale_of_c_do_not_matter():

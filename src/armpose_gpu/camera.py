@@ -120,7 +120,7 @@ class Camera:
         D = np.diag(np.sign(np.diag(K)))
         K, R = K @ D, D @ R
         lam = K[2, 2]
-        t = np.linalg.solve(K, self._C[:, 3]) / lam
+        t = np.linalg.solve(K, self._C[:, 3])  # C = [K R | K t], before K is scaled to K[2,2] = 1
         K = K / lam
         if np.linalg.det(R) < 0:  # cannot happen with det(M) > 0, kept as a guard
             R, t = -R, -t

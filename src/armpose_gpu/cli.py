@@ -230,6 +230,69 @@ def cmd_build_library(args) -> int:
     return 0
 
 
+def cmd_calibration_target(args) -> int:
+    import cv2
+
+    from .calibration import CalibrationBox
+
+    out = Path(args.out)
+    _prepare_output_dir(out, args.force)
+    box = CalibrationBox(size=tuple(args.size), grid=tuple(args.grid), centre=tuple(args.centre), yaw_deg=args.yaw)
+    box.save(out / "box.json")
+    print(f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face")
+    for face in box.faces:
+        w, h = box.face_size(face)
+        path = out / f"face_{face}.png"
+        cv2.imwrite(str(path), box.page_image(face, args.dpi / 0.0254))
+        print(f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi} dpi) and glue on the {face} face")
+    print(f"  {out / 'box.json'}: the box description (edit centre / yaw_deg / placements to where the box stands)")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    import cv2
+
+    from .calibration import CalibrationBox, calibrate, calibrate_images, read_correspondences
+    from .video import read_image
+
+    out = _check_output_file(args.out, args.force)
+    if args.csv:
+        X, x = read_correspondences(args.csv)
+        size = tuple(args.image_size) if args.image_size else None
+        result = calibrate(X, x, image_size=size)
+        images, box = [], None
+    else:
+        if not args.box:
+            raise CliError("give --box BOX_FILE (from armpose-gpu calibration-target) or --csv POINTS")
+        if not args.images:
+            raise CliError("give at least one image of the calibration box")
+        box = CalibrationBox.load(args.box)
+        images = [read_image(p) for p in args.images]
+        result = calibrate_images(images, box)
+    print(result.summary())
+    if result.n_outliers:
+        bad = np.flatnonzero(result.outliers)
+        print(f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
+              f"{np.round(result.errors[bad][:20], 2).tolist()} px")
+    if result.rms > 1.0:
+        print("warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)")
+    result.camera.save(out)
+    print(f"camera: {out}")
+    if args.show:
+        img = images[0].copy() if images else np.zeros((result.camera.image_size[1], result.camera.image_size[0], 3), np.uint8)
+        for p, e in zip(result.camera.project(result.points3d), result.errors):
+            cv2.circle(img, tuple(int(round(v)) for v in p), 3, (0, 255, 0) if e < 1 else (0, 0, 255), 1, cv2.LINE_AA)
+        for q in result.points2d:
+            cv2.drawMarker(img, tuple(int(round(v)) for v in q), (255, 0, 0), cv2.MARKER_CROSS, 6, 1)
+        if box is not None:
+            for a, b in box.placed()[0].edges():
+                pa, pb = result.camera.project(np.stack([a, b]))
+                cv2.line(img, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pb), (0, 255, 255), 1, cv2.LINE_AA)
+        cv2.imwrite(str(args.show), img)
+        print(f"check image: {args.show} (blue: detected, green: reprojected, yellow: box edges)")
+    return 0
+
+
 def cmd_info(args) -> int:
     from .gpu.device import print_info
 
@@ -287,12 +350,33 @@ def build_parser() -> argparse.ArgumentParser:
     bl.add_argument("--cache-dir", help="where libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
     bl.set_defaults(func=cmd_build_library)
 
+    ct = sub.add_parser("calibration-target", help="write the printable pages and the description of a calibration box")
+    ct.add_argument("-o", "--out", default="calibration-box", help="output folder")
+    ct.add_argument("--size", type=float, nargs=3, default=(0.5, 0.5, 0.5), metavar=("W", "H", "D"), help="box size in metres (default 0.5 0.5 0.5)")
+    ct.add_argument("--grid", type=int, nargs=2, default=(3, 3), metavar=("COLS", "ROWS"), help="markers per face (default 3 3)")
+    ct.add_argument("--centre", type=float, nargs=3, default=(0.0, 0.25, 0.0), metavar=("X", "Y", "Z"), help="box centre in world metres")
+    ct.add_argument("--yaw", type=float, default=40.0, help="box rotation about +Y in degrees (default 40: two side faces seen)")
+    ct.add_argument("--dpi", type=float, default=150.0, help="resolution of the printable pages")
+    ct.add_argument("--force", action="store_true")
+    ct.set_defaults(func=cmd_calibration_target)
+
+    ca = sub.add_parser("calibrate", help="find the camera matrix C from images of the calibration box (or a CSV of 3D-2D points)")
+    ca.add_argument("images", nargs="*", help="image(s) of the box from the fixed camera")
+    ca.add_argument("--box", help="box.json from calibration-target")
+    ca.add_argument("--csv", help="instead of images: X,Y,Z,x,y correspondences measured by hand")
+    ca.add_argument("--image-size", type=int, nargs=2, metavar=("W", "H"), help="frame size for --csv")
+    ca.add_argument("-o", "--out", required=True, help="camera.json to write")
+    ca.add_argument("--show", help="write a check image with the detected and reprojected points")
+    ca.add_argument("--force", action="store_true")
+    ca.set_defaults(func=cmd_calibrate)
+
     i = sub.add_parser("info", help="print the wgpu adapter in use")
     i.set_defaults(func=cmd_info)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .calibration import CalibrationError
     from .gpu.device import GPUUnavailableError
 
     args = build_parser().parse_args(argv)
@@ -302,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
     try:
         return args.func(args)
-    except (CliError, ValueError, GPUUnavailableError) as exc:
+    except (CliError, ValueError, CalibrationError, GPUUnavailableError) as exc:
         print(f"armpose-gpu: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
