@@ -44,3 +44,18 @@ def test_shaders_are_loaded_from_the_installed_package():
     assert "@compute" in src and "Bindings" in src
     with pytest.raises(ShaderCompileError, match="not installed"):
         load_source("no_such_kernel")
+
+
+def test_grow_buffer_sizes_stay_bindable(gpu):
+    import wgpu
+
+    from armpose_gpu.gpu.kernel import GrowBuffer
+
+    b = GrowBuffer(gpu.device, wgpu.BufferUsage.STORAGE, label="t", min_size=16)
+    gens = set()
+    for n in (17, 100, 2484, 3000, 3727, 10_001):
+        b.ensure(n)
+        assert b.size >= n and b.size % 16 == 0
+        gens.add(b.generation)
+    size = b.size
+    assert not b.ensure(size - 1) and b.size == size  # never shrinks, no new buffer

@@ -48,7 +48,8 @@ def test_default_pose_set_ships_with_the_package():
     ps = PoseSet.default()
     assert len(ps) == 4796
     assert ps.provenance["acknowledgement"] == CMU_ACKNOWLEDGEMENT
-    assert len(ps.provenance["clips"]) == 20
+    assert len(ps.provenance["clips"]) == 16 and len(ps.provenance["held_out"]) == 4
+    assert not {c["file"] for c in ps.provenance["clips"]} & set(ps.provenance["held_out"])
     assert all(len(c["sha256"]) == 64 for c in ps.provenance["clips"])
 
 

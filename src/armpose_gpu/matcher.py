@@ -25,7 +25,7 @@ from .model_image import ChainParams, ModelImageRenderer, PoseScorer
 from .pose import JOINTS, JointLimits, forward_kinematics
 from .poseset import PoseSet
 from .refinement import refine
-from .segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status
+from .segmentation import BackgroundModel, SegmentationConfig, Segmenter
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
 
@@ -37,7 +37,7 @@ class ArmResult:
     """One arm's estimate. Pose fields are None when ``found`` is False."""
 
     side: str
-    found: bool
+    found: bool  # an estimate is given (status "found", or "merged" with the face: a best effort)
     status: str  # found, missing, merged
     shoulder_quat: np.ndarray | None = None  # (4,) w, x, y, z
     elbow_angle: float | None = None  # radians
@@ -170,6 +170,18 @@ class Matcher:
 
             score_kernel = ScoreKernel(self.library, gpu)
         self.scorer = PoseScorer(renderer, score_kernel)
+        # the coarse refinement stage: half the working resolution
+        self.coarse_scorer = None
+        if self.refine and self.config.coarse_iterations > 0 and self.work_camera.image_size[0] >= 256:
+            self.coarse_camera = self.work_camera.scaled(0.5)
+            self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
+            coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=self.backend, gpu=gpu)
+            coarse_kernel = None
+            if self.backend == "wgpu":
+                from .gpu.score import ScoreKernel
+
+                coarse_kernel = ScoreKernel(None, gpu)
+            self.coarse_scorer = PoseScorer(coarse, coarse_kernel)
         self._ready = True
 
     def set_background(self, background) -> None:
@@ -228,7 +240,7 @@ class Matcher:
         t1 = time.perf_counter()
         inputs = seg.arms
         self.scorer.set_inputs(inputs)
-        found = [a.status == Status.FOUND for a in inputs]
+        found = [a.usable for a in inputs]  # found, or merged with the face and separable
         pose = self._previous.copy() if self._previous is not None else self.poses.poses[0].copy()
         scores = np.ones(2)
         template_scores: list = [None, None]
@@ -261,7 +273,7 @@ class Matcher:
                 source[s] = "tracking"
         iterations = np.zeros(2, dtype=int)
         if self.refine and any(found):
-            pose, scores, iterations, _ = refine(self.scorer, pose, scores, found, self.config, self.limits)
+            pose, scores, iterations = self._refine(pose, scores, found, inputs)
         t4 = time.perf_counter()
         result = self._result(pose, scores, inputs, template_scores, source, counts, iterations)
         if any(found):
@@ -277,13 +289,43 @@ class Matcher:
         self._frame_index += 1
         return result
 
+    def _refine(self, pose, scores, found, inputs):
+        """Section 2.6, coarse to fine: the first iterations at half resolution, the rest at full."""
+        cfg = self.config
+        n_coarse = cfg.coarse_iterations if self.coarse_scorer is not None else 0
+        iterations = np.zeros(2, dtype=int)
+        steps = None
+        if n_coarse:
+            coarse_inputs = []
+            regions = [self.segmenter.half_resolution(a.region) if found[s] else None for s, a in enumerate(inputs)]
+            graded = self.segmenter.grade(regions, params=self.coarse_params, image_size=self.coarse_camera.image_size)
+            for s in range(2):
+                g = graded[s]
+                coarse_inputs.append(_Input(*g, float(np.sum(g[0].astype(np.float64) ** 2))) if g is not None else _Input(None, None, 0.0))
+            self.coarse_scorer.set_inputs(coarse_inputs)
+            pose, _, done, _, steps, _ = refine(self.coarse_scorer, pose, None, found, cfg, self.limits, iterations=n_coarse)
+            iterations += done
+            scores = None  # the fine stage scores the coarse result first
+            floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
+            steps = np.maximum(steps, floor)
+        n_fine = cfg.refine_iterations - n_coarse
+        if n_fine > 0:
+            pose, scores, done, _, _, _ = refine(self.scorer, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps)
+            iterations += done
+        elif scores is None:
+            arms = [s for s in (0, 1) if found[s]]
+            fine = self.scorer.score(np.tile(pose, (len(arms), 1)), arms)
+            scores = np.ones(2)
+            scores[arms] = fine
+        return pose, scores, iterations
+
     def _result(self, pose, scores, inputs, template_scores, source, counts, iterations) -> FrameResult:
         joints = forward_kinematics(self.body, pose)[0]
         px = self.full_camera.project(joints)
         arms = []
         for s, name in enumerate(SIDE_NAMES):
             a = inputs[s]
-            if a.status != Status.FOUND:
+            if not a.usable:
                 arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
                 continue
             arms.append(ArmResult(
@@ -295,6 +337,15 @@ class Matcher:
                 candidates=counts[s], iterations=int(iterations[s]),
             ))
         return FrameResult(arms[0], arms[1], {})
+
+
+@dataclass
+class _Input:
+    """A graded arm input for a PoseScorer (the coarse stage's inputs)."""
+
+    graded: np.ndarray | None
+    bbox: tuple | None
+    sum_p2: float
 
 
 # -- the module-level call on a default matcher -------------------------------------------------------

@@ -31,8 +31,10 @@ class MatchConfig:
     relax_factor: float = 1.6
     max_relax_steps: int = 8
     min_candidates: int = 8
-    # refinement (paper 2.6)
+    # refinement (paper 2.6): at most refine_iterations, the first coarse_iterations of
+    # them at half the working resolution (4x fewer pixels), the rest at full
     refine_iterations: int = 5
+    coarse_iterations: int = 4
     shoulder_step: float = 0.10  # radians about each axis
     elbow_step: float = 0.05  # radians; the 8 elbow steps are +-1..4 of it
     step_shrink: float = 0.5
@@ -52,6 +54,8 @@ class MatchConfig:
             raise ValueError("MatchConfig.step_shrink must be in (0, 1)")
         if self.refine_iterations < 0:
             raise ValueError("MatchConfig.refine_iterations must be >= 0")
+        if not 0 <= self.coarse_iterations <= self.refine_iterations:
+            raise ValueError("MatchConfig.coarse_iterations must be in 0..refine_iterations")
 
 
 def bbox_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:

@@ -35,38 +35,51 @@ def perturbations(pose: np.ndarray, side: int, shoulder_step: float, elbow_step:
     return out
 
 
-def refine(scorer, start: np.ndarray, scores: np.ndarray, active, config: MatchConfig, limits: JointLimits | None = None):
+def refine(scorer, start: np.ndarray, scores, active, config: MatchConfig, limits: JointLimits | None = None,
+           *, iterations: int | None = None, steps: np.ndarray | None = None):
     """Refine both arms of ``start`` (10,) from their current ``scores`` (2,).
 
-    ``active[s]`` says which arms to refine. Returns (pose, scores, iterations
-    per arm, evaluations).
+    ``active[s]`` says which arms to refine. ``scores`` None: the current pose
+    is scored in the first batch (the scorer changed resolution). ``steps``
+    (2, 2) continues a schedule (shoulder, elbow step per arm). Returns (pose,
+    scores, iterations per arm, evaluations, steps, still active).
     """
     limits = limits or JointLimits()
     pose = np.array(start, dtype=np.float64)
-    best = np.array(scores, dtype=np.float64)
+    best = np.full(2, np.inf) if scores is None else np.array(scores, dtype=np.float64)
     active = np.array(active, dtype=bool)
-    steps = np.array([[config.shoulder_step, config.elbow_step]] * 2)
-    iterations = np.zeros(2, dtype=int)
+    steps = np.array([[config.shoulder_step, config.elbow_step]] * 2) if steps is None else np.array(steps, dtype=np.float64)
+    done = np.zeros(2, dtype=int)
     evaluations = 0
-    for _ in range(config.refine_iterations):
+    rescore = scores is None
+    for _ in range(config.refine_iterations if iterations is None else iterations):
         arms = [s for s in (0, 1) if active[s]]
         if not arms:
             break
-        cands = np.concatenate([perturbations(pose, s, steps[s, 0], steps[s, 1], limits) for s in arms])
-        sides = np.repeat(arms, 16)
+        blocks = []
+        for s in arms:
+            p = perturbations(pose, s, steps[s, 0], steps[s, 1], limits)
+            blocks.append(np.concatenate([pose[None], p]) if rescore else p)
+        per = 17 if rescore else 16
+        cands = np.concatenate(blocks)
+        sides = np.repeat(arms, per)
         sc = scorer.score(cands, sides)
         evaluations += len(cands)
         for j, s in enumerate(arms):
-            block = sc[16 * j : 16 * (j + 1)]
+            block = sc[per * j : per * (j + 1)]
+            if rescore:
+                best[s] = block[0]
+                block = block[1:]
             k = int(np.argmin(block))
-            iterations[s] += 1
+            done[s] += 1
             if block[k] < best[s] - 1e-7:
                 best[s] = block[k]
-                arm_slice = slice(4 * s, 4 * s + 4)
-                pose[arm_slice] = cands[16 * j + k, arm_slice]
-                pose[8 + s] = cands[16 * j + k, 8 + s]
+                row = cands[per * j + (1 if rescore else 0) + k]
+                pose[4 * s : 4 * s + 4] = row[4 * s : 4 * s + 4]
+                pose[8 + s] = row[8 + s]
             else:
                 steps[s] *= config.step_shrink
                 if steps[s, 0] < config.min_step_fraction * config.shoulder_step:
                     active[s] = False
-    return pose, best, iterations, evaluations
+        rescore = False
+    return pose, best, done, evaluations, steps, active

@@ -159,10 +159,16 @@ class ArmInput:
     graded: np.ndarray | None = None  # (h, w) uint8 cropped to its nonzero bbox
     bbox: tuple[int, int, int, int] | None = None  # of graded, working pixels
     sum_p2: float = 0.0
+    best_effort: bool = False  # MERGED with the face, the face's expected pixels taken away
 
     @property
     def found(self) -> bool:
         return self.status == Status.FOUND
+
+    @property
+    def usable(self) -> bool:
+        """Found, or merged with the face but separable (a best effort): worth matching."""
+        return (self.found or self.best_effort) and self.graded is not None
 
     @property
     def aspect(self) -> float:
@@ -240,9 +246,42 @@ class Segmenter:
         neck = (self._f / cam.depth(head)) ** 2 * (2 * b.neck_radius) * (b.neck_length + b.torso_top)
         self.face_area_px = np.pi * a * c + neck
         self.min_area = self.config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
+        self._face_mask = self._expected_face_mask()
         r = self.params.dilate_radius
         self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+    def _expected_face_mask(self) -> np.ndarray:
+        """Where the model's head and neck are seen (the arms hanging), grown by the dilation radius plus 3 px."""
+        from .pose import Pose
+        from .primitives import Label
+        from .reference.silhouette import render_labels
+
+        iw, ih = self.camera.image_size
+        r = int(np.ceil(1.6 * self.head_radius_px)) + 4
+        x0, y0 = int(max(self.head_px[0] - r, 0)), int(max(self.head_px[1] - r, 0))
+        x1 = int(min(self.head_px[0] + r, iw))
+        neck = self.camera.project(self.body.neck_base)
+        y1 = int(min(max(self.head_px[1] + r, neck[1] + 4), ih))
+        mask = np.zeros((ih, iw), np.uint8)
+        if x1 > x0 and y1 > y0:
+            lab = render_labels(self.camera, self.body, Pose.rest(), size=(x1 - x0, y1 - y0), offsets=[(x0, y0)])[0]
+            mask[y0:y1, x0:x1] = lab == Label.FACE
+        g = self.params.dilate_radius + 3
+        return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
+
+    def _without_face(self, region: Region) -> Region | None:
+        """The part of a face-and-arm region outside the expected face, or None if too small."""
+        x0, y0, x1, y1 = region.bbox
+        keep = region.mask & ~self._face_mask[y0:y1, x0:x1]
+        ys, xs = np.nonzero(keep)
+        if len(ys) < self.min_area:
+            return None
+        bx0, by0 = int(xs.min()), int(ys.min())
+        sub = keep[by0 : ys.max() + 1, bx0 : xs.max() + 1]
+        out = Region(sub, (x0 + bx0, y0 + by0, x0 + int(xs.max()) + 1, y0 + int(ys.max()) + 1),
+                     np.array([xs.mean() + x0, ys.mean() + y0]), int(len(ys)))
+        return out
 
     # -- background ------------------------------------------------------------------------
     def set_background(self, background) -> None:
@@ -379,14 +418,19 @@ class Segmenter:
                 arm_regions[s] = others[best[s]]
         return face, status, arm_regions
 
-    def grade(self, regions: list[Region | None]) -> list[tuple[np.ndarray, tuple] | None]:
-        """Graded crops of regions (one GPU submit for all), same chain as the templates."""
+    def grade(self, regions: list[Region | None], *, params: ChainParams | None = None,
+              image_size: tuple[int, int] | None = None) -> list[tuple[np.ndarray, tuple] | None]:
+        """Graded crops of regions (one GPU submit for all), same chain as the templates.
+
+        ``params`` and ``image_size`` override the working ones (the coarse refinement stage).
+        """
+        params = params or self.params
         todo = [i for i, r in enumerate(regions) if r is not None]
         out: list = [None] * len(regions)
         if not todo:
             return out
-        m = self.params.margin
-        iw, ih = self.camera.image_size
+        m = params.margin
+        iw, ih = image_size or self.camera.image_size
         wins = []
         for i in todo:
             x0, y0, x1, y1 = regions[i].bbox
@@ -399,7 +443,7 @@ class Segmenter:
             r = regions[i]
             ox, oy = r.bbox[0] - wins[j, 0], r.bbox[1] - wins[j, 1]
             masks[j, oy : oy + r.mask.shape[0], ox : ox + r.mask.shape[1]] = r.mask
-        graded = self._graded_chain(masks)
+        graded = self._graded_chain(masks, params)
         for j, i in enumerate(todo):
             ww, wh = wins[j, 2] - wins[j, 0], wins[j, 3] - wins[j, 1]
             g = graded[j, :wh, :ww]
@@ -412,11 +456,11 @@ class Segmenter:
             out[i] = (crop, (x0, y0, x0 + crop.shape[1], y0 + crop.shape[0]))
         return out
 
-    def _graded_chain(self, masks: np.ndarray) -> np.ndarray:
+    def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None) -> np.ndarray:
         from .bitmask import words_for
         from .gpu.morphology import MAX_WINDOW_WORDS
 
-        pr = self.params
+        pr = params or self.params
         n, h, w = masks.shape
         if self.backend == "numpy" or words_for(w) * h > MAX_WINDOW_WORDS:
             # windows beyond the GPU thinning kernel's workgroup memory (a region of both
@@ -426,6 +470,23 @@ class Segmenter:
             return graded_chain(masks, pr.dilate_radius, pr.grade_radius)
         return self.chain.run(masks, dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
 
+    @staticmethod
+    def half_resolution(region: Region) -> Region:
+        """The region as a camera of half the resolution would see it (area-averaged mask >= 1/2)."""
+        x0, y0, x1, y1 = region.bbox
+        ex, ey = x0 - x0 % 2, y0 - y0 % 2
+        w = (x1 - ex + 1) // 2 * 2
+        h = (y1 - ey + 1) // 2 * 2
+        full = np.zeros((h, w), np.float32)
+        full[y0 - ey : y1 - ey, x0 - ex : x1 - ex] = region.mask
+        half = cv2.resize(full, (w // 2, h // 2), interpolation=cv2.INTER_AREA) >= 0.5
+        ys, xs = np.nonzero(half)
+        if len(ys) == 0:
+            return Region(np.zeros((1, 1), bool), (ex // 2, ey // 2, ex // 2 + 1, ey // 2 + 1), region.cog / 2, 0)
+        sub = half[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
+        bx, by = ex // 2 + int(xs.min()), ey // 2 + int(ys.min())
+        return Region(sub, (bx, by, bx + sub.shape[1], by + sub.shape[0]), np.array([xs.mean() + ex // 2, ys.mean() + ey // 2]), int(len(ys)))
+
     def segment(self, frame: np.ndarray) -> Segmentation:
         """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""
         t0 = time.perf_counter()
@@ -434,17 +495,26 @@ class Segmenter:
         t1 = time.perf_counter()
         regions = self.regions(skin)
         face, status, arm_regions = self.assign(regions)
+        best_effort = [False, False]
+        for side in range(2):
+            if status[side] == Status.MERGED and face is not None and arm_regions[side] is face and status[1 - side] != Status.MERGED:
+                part = self._without_face(face)
+                if part is not None:
+                    arm_regions[side] = part
+                    best_effort[side] = True
         t2 = time.perf_counter()
         graded = self.grade(arm_regions)
         t3 = time.perf_counter()
         arms = []
         for s in range(2):
-            a = ArmInput(side=s, status=status[s], region=arm_regions[s])
+            a = ArmInput(side=s, status=status[s], region=arm_regions[s], best_effort=best_effort[s])
             if graded[s] is not None:
                 a.graded, a.bbox = graded[s]
                 a.sum_p2 = float(np.sum(a.graded.astype(np.float64) ** 2))
             elif a.status == Status.FOUND:
                 a.status = Status.MISSING
+            else:
+                a.best_effort = False
             arms.append(a)
         if self._bg_work is not None and self._bg_work.adapt_rate > 0:
             self._bg_work.update(work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > thresholds["diff"]))

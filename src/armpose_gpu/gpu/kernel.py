@@ -50,7 +50,7 @@ class GrowBuffer:
         nbytes = max(16, -(-int(nbytes) // 16) * 16)
         if nbytes <= self.size:
             return False
-        size = max(nbytes, self.size + self.size // 2)
+        size = -(-max(nbytes, self.size + self.size // 2) // 16) * 16  # bindings need multiples of 4
         if self.buffer is not None:
             self.buffer.destroy()
         self.buffer = self.device.create_buffer(label=self.label, size=size, usage=self.usage)

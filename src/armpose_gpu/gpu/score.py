@@ -49,7 +49,8 @@ class ScoreKernel(Kernel):
     bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO)
     entry_points = ("main", "windows_main")
 
-    def __init__(self, library, gpu=None) -> None:
+    def __init__(self, library=None, gpu=None) -> None:
+        """``library`` None: only the ``windows_main`` entry point is of use (refinement)."""
         super().__init__(gpu)
         d = self.device
         usage_s = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST
@@ -65,9 +66,17 @@ class ScoreKernel(Kernel):
         self._input_size = (0, 0)
         self._upload_library(library)
 
+    @staticmethod
+    def _empty_library():
+        from types import SimpleNamespace
+
+        return SimpleNamespace(size=np.ones((1, 2), np.int64), valid=np.zeros(1, bool), arm=np.zeros(1, np.uint8),
+                               bbox=np.zeros((1, 4), np.int32), sum_m2=np.zeros(1), template=None)
+
     # -- the library on the GPU ------------------------------------------------------------
     def _upload_library(self, library) -> None:
         d = self.device
+        library = library if library is not None else self._empty_library()
         layer_size = int(min(4096, d.limits["max-texture-dimension-2d"]))
         sizes = library.size.astype(np.int64)
         pos, layers = pack_atlas(sizes, layer_size)
