@@ -293,6 +293,21 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from .bench import compare, print_report, run
+
+    if args.compare:
+        compare(*args.compare)
+        return 0
+    res = run(size=args.size, poses=args.poses, candidates=args.candidates, frames=args.frames, repeat=args.repeat,
+              quick=args.quick, progress=lambda m: print(m, file=sys.stderr))
+    print_report(res)
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+        print(f"json: {args.json}")
+    return 0
+
+
 def cmd_info(args) -> int:
     from .gpu.device import print_info
 
@@ -369,6 +384,17 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--show", help="write a check image with the detected and reprojected points")
     ca.add_argument("--force", action="store_true")
     ca.set_defaults(func=cmd_calibrate)
+
+    be = sub.add_parser("bench", help="time every kernel and match_frame against NumPy and the adapter's ceilings")
+    be.add_argument("--size", type=_size, default=(640, 480), help="working resolution (default 640x480)")
+    be.add_argument("--poses", type=int, default=64, help="poses per batch for the render and chain kernels")
+    be.add_argument("--candidates", type=int, default=512, help="candidates for the eq.(2) kernel")
+    be.add_argument("--frames", type=int, default=20, help="frames for match_frame")
+    be.add_argument("--repeat", type=int, default=5, help="timed repetitions per kernel (after one warm-up)")
+    be.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test (seconds)")
+    be.add_argument("--json", help="also write the results as JSON")
+    be.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs")
+    be.set_defaults(func=cmd_bench)
 
     i = sub.add_parser("info", help="print the wgpu adapter in use")
     i.set_defaults(func=cmd_info)
