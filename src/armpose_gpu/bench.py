@@ -103,8 +103,20 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     gbs = 2 * 16 * nv / (tc["median_ms"] * 1e6)
     out["ceiling"] = {"gflops": gflops, "bandwidth_gbs": gbs, "flops_timing": t, "copy_timing": tc}
 
-    def record(name, gpu_t, ref_t, units, unit, ops=None, bytes_=None):
-        row = {"gpu": gpu_t, "numpy": ref_t, "unit": unit, "units": units,
+    from .gpu.timing import GpuTimer
+
+    timer = GpuTimer(gpu) if gpu.has_timestamps else None
+
+    def gpu_time(fn) -> dict | None:
+        """GPU milliseconds per shader of one more call, from timestamp queries."""
+        if timer is None:
+            return None
+        with timer:
+            fn()
+        return timer.milliseconds()
+
+    def record(name, gpu_t, ref_t, units, unit, ops=None, bytes_=None, fn=None):
+        row = {"gpu": gpu_t, "numpy": ref_t, "unit": unit, "units": units, "timestamps_ms": gpu_time(fn) if fn else None,
                "gpu_rate": units / (gpu_t["median_ms"] / 1e3), "numpy_rate": ref_t["units_per_s"],
                "speedup": (units / (gpu_t["median_ms"] / 1e3)) / ref_t["units_per_s"]}
         if ops is not None:
@@ -124,10 +136,11 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     progress("kernels...")
     sk = SilhouetteKernel(gpu)
     w, h = size
-    ts = timeit(lambda: sk.render(cam, body, pose_rows, size=size), repeat=repeat)
+    sil = lambda: sk.render(cam, body, pose_rows, size=size)  # noqa: E731
+    ts = timeit(sil, repeat=repeat)
     k_ref = max(1, poses // 16)
     record("silhouette", ts, ref_rate(lambda: render_labels(cam, body, pose_rows[:k_ref], size=size), k_ref * w * h),
-           poses * w * h, "pixels", ops=poses * w * h * FLOPS_PER_RAY)
+           poses * w * h, "pixels", ops=poses * w * h * FLOPS_PER_RAY, fn=sil)
 
     # -- thin + grade on rendered arm windows -----------------------------------------------------------
     params = ChainParams.for_width(w)
@@ -143,7 +156,8 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     k_ref = max(1, poses // 8)
     iters = 2 * 14  # sub-iterations to converge on arm windows (typical)
     record("dilate+thin", t_thin, ref_rate(lambda: M.thin(M.dilate(lab[:k_ref], params.dilate_radius)), k_ref), poses, "windows",
-           ops=words * OPS_PER_THIN_WORD_PASS * iters)
+           ops=words * OPS_PER_THIN_WORD_PASS * iters,
+           fn=lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius))
     # grade alone: the whole chain minus dilate+thin (both end in a readback)
     t_grade = {k: max(t_all[k] - t_thin[k], 1e-6) if k.endswith("_ms") else t_all[k] for k in t_all}
     t_grade["p10_ms"], t_grade["p90_ms"] = sorted((t_grade["p10_ms"], t_grade["p90_ms"]))
@@ -167,7 +181,7 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     tsc = timeit(lambda: kern.score(cand), repeat=repeat)
     k_ref = max(1, candidates // 8)
     record("score eq.(2)", tsc, ref_rate(lambda: score_library(inp.graded, inp.bbox, inp.sum_p2, lib, cand[:k_ref]), k_ref), candidates, "candidates",
-           ops=macs * OPS_PER_MAC, bytes_=2 * macs)
+           ops=macs * OPS_PER_MAC, bytes_=2 * macs, fn=lambda: kern.score(cand))
     out["kernels"]["score eq.(2)"]["macs_per_s"] = macs / (tsc["median_ms"] / 1e3)
 
     # -- a refinement step: 32 perturbed poses rendered, graded, scored in one submit ----------------------------
@@ -179,7 +193,8 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     trs = timeit(lambda: scorer.score(batch, sides), repeat=repeat)
     ref_scorer = PoseScorer(ModelImageRenderer(cam, body, params, backend="numpy"), None)
     ref_scorer.set_inputs([inp, inp])
-    record("refinement step (32 poses)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps")
+    record("refinement step (32 poses)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
+           fn=lambda: scorer.score(batch, sides))
 
     # -- the whole frame ---------------------------------------------------------------------------------
     progress("match_frame...")
@@ -224,6 +239,11 @@ def print_report(res: dict) -> None:
         bw = k.get("fraction_of_bandwidth")
         print(f"{name:28s} {g['median_ms']:9.2f} ms {g['p10_ms']:6.2f}-{g['p90_ms']:6.2f} ms {k['gpu_rate']:10.4g} {k['unit'][:3]}/s "
               f"{k['numpy_rate']:10.4g}/s {k['speedup']:7.1f}x {'' if frac is None else f'{frac:8.1%}':>9s} {'' if bw is None else f'{bw:7.1%}':>8s}")
+    stamps = {name: k["timestamps_ms"] for name, k in res["kernels"].items() if k.get("timestamps_ms")}
+    if stamps:
+        print("GPU time from timestamp queries (one call, ms per shader):")
+        for name, d in stamps.items():
+            print(f"  {name:26s} " + ", ".join(f"{s} {v:.2f}" for s, v in d.items()))
     print("match_frame:")
     for name, f in res["frame"].items():
         line = f"  {name:24s} {f['fps']:6.1f} fps"

@@ -249,7 +249,33 @@ class Segmenter:
         self._face_mask = self._expected_face_mask()
         r = self.params.dilate_radius
         self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        self.roi = self._reach_roi()
         self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+    def _reach_roi(self) -> tuple[int, int, int, int]:
+        """The image box (x0, y0, x1, y1) that the head and the arms can reach: nothing else is segmented.
+
+        The hands reach at most ``arm_length`` (plus the hand's radius) from a
+        shoulder; the sphere of that radius around each shoulder, and the head,
+        are projected (sampled on their surface, with a margin of 1.3x the
+        projected radius and the operator chain's margin).
+        """
+        b = self.body
+        reach = b.arm_length + b.hand_radius
+        u, v = np.meshgrid(np.linspace(0, np.pi, 13), np.linspace(0, 2 * np.pi, 25))
+        sphere = np.stack([np.sin(u) * np.cos(v), np.cos(u), np.sin(u) * np.sin(v)], -1).reshape(-1, 3)
+        pts = [np.array(b.shoulder_position(s)) + reach * 1.05 * sphere for s in ("left", "right")]
+        pts.append(np.array(b.head_centre) + sphere * np.array([b.head_width, b.head_height, b.head_depth]))
+        pts = np.concatenate(pts)
+        iw, ih = self.camera.image_size
+        depth = self.camera.depth(pts)
+        if np.any(depth <= 0.05):  # the camera is inside the reach: segment everything
+            return (0, 0, iw, ih)
+        px = self.camera.project(pts)
+        m = self.params.margin + 8
+        x0, y0 = np.floor(px.min(axis=0)) - m
+        x1, y1 = np.ceil(px.max(axis=0)) + m
+        return (int(np.clip(x0, 0, iw)), int(np.clip(y0, 0, ih)), int(np.clip(x1, 0, iw)), int(np.clip(y1, 0, ih)))
 
     def _expected_face_mask(self) -> np.ndarray:
         """Where the model's head and neck are seen (the arms hanging), grown by the dilation radius plus 3 px."""
@@ -300,18 +326,28 @@ class Segmenter:
 
     # -- the steps -------------------------------------------------------------------------------
     def skin_mask(self, frame: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used."""
+        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used.
+
+        Only the box the body can reach (:meth:`_reach_roi`) is examined; the rest is 0.
+        """
         bg = self._bg_work
         cfg = self.config
-        b, g, r = cv2.split(cv2.absdiff(frame, bg.image))
-        diff = cv2.max(cv2.max(b, g), r)
+        x0, y0, x1, y1 = self.roi
+        skin = np.zeros(frame.shape[:2], np.uint8)
         t_diff = cfg.diff_threshold if cfg.diff_threshold is not None else max(cfg.min_diff, cfg.noise_factor * bg.noise_sigma)
-        _, fg = cv2.threshold(diff, t_diff, 1, cv2.THRESH_BINARY)
-        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if x1 <= x0 or y1 <= y0:
+            return skin, {"diff": float(t_diff), "brightness": float(cfg.brightness_threshold or 0.0)}
+        f = frame[y0:y1, x0:x1]
+        d = cv2.absdiff(f, bg.image[y0:y1, x0:x1])
+        # any channel's difference above the threshold: threshold each channel to 255, then
+        # their grey mix is nonzero exactly where one was (5x faster than a channel maximum)
+        _, d3 = cv2.threshold(d, t_diff, 255, cv2.THRESH_BINARY)
+        _, fg = cv2.threshold(cv2.cvtColor(d3, cv2.COLOR_BGR2GRAY), 0, 1, cv2.THRESH_BINARY)
+        gray = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
         t_b = float(cfg.brightness_threshold) if cfg.brightness_threshold is not None else self._otsu(gray, fg)
         _, bright = cv2.threshold(gray, t_b, 1, cv2.THRESH_BINARY)
-        skin = cv2.medianBlur(cv2.bitwise_and(fg, bright), 3)
-        skin = cv2.morphologyEx(skin, cv2.MORPH_CLOSE, self._close_kernel)
+        s = cv2.medianBlur(cv2.bitwise_and(fg, bright), 3)
+        skin[y0:y1, x0:x1] = cv2.morphologyEx(s, cv2.MORPH_CLOSE, self._close_kernel)
         return skin, {"diff": float(t_diff), "brightness": float(t_b)}
 
     @staticmethod

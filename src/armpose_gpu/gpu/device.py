@@ -47,6 +47,10 @@ class Gpu:
         return adapter_info(self.adapter)
 
     @property
+    def has_timestamps(self) -> bool:
+        return "timestamp-query" in self.device.features
+
+    @property
     def is_software(self) -> bool:
         name = (self.info.get("device", "") + " " + self.info.get("vendor", "")).lower()
         return "llvmpipe" in name or "lavapipe" in name or self.info.get("adapter_type", "").upper() == "CPU"
@@ -104,8 +108,10 @@ def get_gpu() -> Gpu:
         raise GPUUnavailableError(f"wgpu found no adapter ({exc}). " + INSTALL_HINT) from None
     if adapter is None:
         raise GPUUnavailableError("wgpu found no adapter. " + INSTALL_HINT)
+    # timestamp queries, where the adapter has them, let the benchmark read GPU time
+    features = [f for f in ("timestamp-query",) if f in adapter.features]
     try:
-        device = adapter.request_device_sync(required_limits={
+        device = adapter.request_device_sync(required_features=features, required_limits={
             "max-storage-buffer-binding-size": adapter.limits["max-storage-buffer-binding-size"],
             "max-buffer-size": adapter.limits["max-buffer-size"],
         })

@@ -101,6 +101,7 @@ class Kernel:
     shader: str = ""
     bindings: tuple[str, ...] = ()
     entry_points: tuple[str, ...] = ("main",)
+    timer = None  # a GpuTimer while one is active (armpose_gpu.gpu.timing)
 
     def __init__(self, gpu: Gpu | None = None, *, constants: dict | None = None) -> None:
         self.gpu = gpu or get_gpu()
@@ -150,7 +151,11 @@ class Kernel:
         limit = self.device.limits["max-compute-workgroups-per-dimension"]
         if max(x, y, z) > limit:
             raise ValueError(f"{self.shader}: dispatch ({x}, {y}, {z}) exceeds the adapter's limit {limit}; use smaller batches")
-        pass_ = encoder.begin_compute_pass(label=self.shader)
+        timer = Kernel.timer
+        if timer is not None and timer.device is self.device:
+            pass_ = encoder.begin_compute_pass(label=self.shader, timestamp_writes=timer.writes(self.shader))
+        else:
+            pass_ = encoder.begin_compute_pass(label=self.shader)
         pass_.set_pipeline(self.pipeline if entry is None else self.pipelines[entry])
         pass_.set_bind_group(0, group)
         pass_.dispatch_workgroups(x, y, z)
