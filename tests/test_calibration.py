@@ -29,10 +29,10 @@ def test_recovers_the_camera_from_rendered_box_images(size, eye):
     images = [render_box_image(b, truth, noise_sigma=2.0, blur_sigma=0.6, seed=i) for i, b in enumerate(box.placed())]
     r = calibrate_images(images, box)
     assert r.n_points >= 150
-    assert r.rms < 0.5
-    assert np.linalg.norm(r.camera.center - truth.center) < 0.015  # at 2.5 m
+    assert r.rms < 0.3
+    assert np.linalg.norm(r.camera.center - truth.center) < 0.01  # at 2.5 m
     err = np.linalg.norm(r.camera.project(working_volume()) - truth.project(working_volume()), axis=1)
-    assert np.median(err) < 0.25 and err.max() < 0.8
+    assert err.max() < 0.5  # every point of the arms' reach
     assert r.camera.image_size == size
 
 
