@@ -58,6 +58,7 @@ const MAX_ROWS: u32 = 94u;         // TILE_H + 2 * 31: rows of horizontal distan
 // horizontal distance to the nearest skeleton pixel of each (row, column) of the
 // tile's 32-pixel strip, rows y_top - R .. y_top + TILE_H - 1 + R
 var<workgroup> hd: array<u32, 3008>;  // MAX_ROWS * 32
+var<workgroup> words3: array<vec3<u32>, 94>;  // per row: the words left of, at and right of the strip
 var<workgroup> tile_any: atomic<u32>;  // does any skeleton pixel reach this tile?
 
 @compute @workgroup_size(8, 32, 1)
@@ -78,35 +79,37 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         atomicStore(&tile_any, 0u);
     }
     workgroupBarrier();
-    var seen = 0u;
-    for (var i = lane; i < rows * 32u; i = i + 256u) {
-        let ty = i / 32u;
-        let col = i % 32u;
-        let yy = i32(y_top) - i32(r) + i32(ty);
-        var dist = 255u;
+    // the skeleton words the tile needs, read once from the storage buffer (loads at
+    // per-lane addresses are slow on lavapipe; each word is used by 32 lanes)
+    if (lane < rows) {
+        let yy = i32(y_top) - i32(r) + i32(lane);
+        var v = vec3<u32>(0u);
         if (yy >= 0 && yy < i32(h)) {
             let row = base + u32(yy) * words;
-            let c = src[row + w];
-            var p = 0u;
+            v.y = src[row + w];
             if (w > 0u) {
-                p = src[row + w - 1u];
+                v.x = src[row + w - 1u];
             }
-            var n = 0u;
             if (w + 1u < words) {
-                n = src[row + w + 1u];
-            }
-            if ((p | c | n) != 0u) {
-                dist = row_distance(p, c, n, col);
-                seen = 1u;
+                v.z = src[row + w + 1u];
             }
         }
-        hd[i] = dist;
-    }
-    if (seen != 0u) {
-        atomicOr(&tile_any, 1u);
+        words3[lane] = v;
+        if ((v.x | v.y | v.z) != 0u) {
+            atomicOr(&tile_any, 1u);
+        }
     }
     workgroupBarrier();
     let tile_has_bone = atomicLoad(&tile_any) != 0u;
+    for (var i = lane; i < rows * 32u && tile_has_bone; i = i + 256u) {
+        let v = words3[i / 32u];
+        var dist = 255u;
+        if ((v.x | v.y | v.z) != 0u) {
+            dist = row_distance(v.x, v.y, v.z, i % 32u);
+        }
+        hd[i] = dist;
+    }
+    workgroupBarrier();
     // pass 2: d^2 = min over dy of hd^2 + dy^2, for the lane's 4 pixels of one row
     let y = y_top + lid.y;
     let q = w * 8u + lid.x;     // output word: pixels 4 q .. 4 q + 3
