@@ -193,6 +193,11 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     out[(pose * win_h + row) * words + word] = packed;
 }
 
+// The mask entry point's copy of label_at reads the pose from workgroup memory. WGSL
+// cannot pass pointers to storage and workgroup memory interchangeably, and a shared
+// version taking a function-space copy of the capsules measured 3x slower on
+// lavapipe (the per-pixel copy spills), so the nearest-hit loop is written twice.
+
 // the wanted arm's stadiums, capsules and all solids of the workgroup's pose, loaded once
 var<workgroup> wg_pose: array<vec4<f32>, 20>;
 var<workgroup> wg_bits: array<atomic<u32>, 8>;

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import statistics
 import sys
 import tempfile
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
+from armpose_gpu.bench import metadata
 from armpose_gpu.gpu import get_gpu
 from armpose_gpu.library import TemplateLibrary
 from armpose_gpu.poseset import PoseSet
@@ -76,14 +76,10 @@ def main() -> int:
         "speedup_vs_numpy": gpu_rate / np_rate,
         "memory_mb": lib.nbytes / 1e6,
         "disk_mb": disk / 1e6,
-        "adapter": gpu.info.get("device"),
-        "driver": gpu.info.get("description"),
-        "cpu": platform.processor() or platform.machine(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
+        "meta": metadata(gpu),
         "armpose_gpu": ap.__version__,
     }
-    print(f"adapter: {result['adapter']} ({result['driver']})")
+    print(f"adapter: {result['meta']['adapter']} ({result['meta']['driver']})")
     print(f"library {w}x{h}: {len(poses)} poses, {len(lib)} templates")
     print(f"  GPU build   {med:7.2f} s median of {args.repeat} (spread {min(times):.2f}-{max(times):.2f})  {gpu_rate:8.1f} templates/s")
     print(f"  NumPy ref   {np_time:7.2f} s for {len(ref)} templates                 {np_rate:8.1f} templates/s")

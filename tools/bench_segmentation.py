@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
+from armpose_gpu.bench import metadata
 from armpose_gpu.gpu import get_gpu
 from armpose_gpu.scene import SceneRenderer, default_camera, procedural_motion
 from armpose_gpu.segmentation import Segmenter
@@ -39,10 +39,8 @@ def main() -> int:
     scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1)
     frames = [scene.render(q).frame for q in procedural_motion(args.frames, seed=3)]
     gpu = get_gpu()
-    out = {"benchmark": "segmentation", "size": [w, h], "frames": len(frames), "adapter": gpu.info.get("device"),
-           "driver": gpu.info.get("description"), "cpu": platform.processor() or platform.machine(),
-           "numpy": np.__version__, "armpose_gpu": ap.__version__}
-    print(f"adapter: {out['adapter']} ({out['driver']}); {len(frames)} frames at {w}x{h}")
+    out = {"benchmark": "segmentation", "size": [w, h], "frames": len(frames), "meta": metadata(gpu), "armpose_gpu": ap.__version__}
+    print(f"adapter: {out['meta']['adapter']} ({out['meta']['driver']}); {len(frames)} frames at {w}x{h}")
     for backend in ("wgpu", "numpy"):
         seg = Segmenter(cam, body, backend=backend)
         seg.set_background(scene.background)

@@ -19,7 +19,7 @@ from .camera import Camera
 from .pose import as_pose_array
 from .primitives import Label, capsules
 
-__all__ = ["ChainParams", "GradedCrop", "arm_windows", "ModelImageRenderer"]
+__all__ = ["ChainParams", "GradedCrop", "arm_windows", "crop_nonzero", "ModelImageRenderer", "PoseScorer"]
 
 REFERENCE_WIDTH = 640
 
@@ -80,7 +80,8 @@ def arm_windows(camera: Camera, body: BodyModel, poses, side: int, margin: int) 
     return win.astype(np.int64)
 
 
-def _crop(graded: np.ndarray, x0: int, y0: int) -> GradedCrop:
+def crop_nonzero(graded: np.ndarray, x0: int, y0: int) -> GradedCrop:
+    """``graded`` (placed at x0, y0) cropped to the bounding box of its nonzero values."""
     ys = np.flatnonzero(graded.any(axis=1))
     if len(ys) == 0:
         return GradedCrop(np.zeros((0, 0), np.uint8), x0, y0)
@@ -134,7 +135,7 @@ class ModelImageRenderer:
         for i in range(len(p)):
             x0, y0, x1, y1 = win[i]
             g = graded[i, : max(y1 - y0, 0), : max(x1 - x0, 0)]
-            out.append(_crop(g, int(x0), int(y0)))
+            out.append(crop_nonzero(g, int(x0), int(y0)))
         return out
 
     def _render_windows(self, poses, labels, offsets, w: int, h: int) -> np.ndarray:

@@ -35,7 +35,7 @@ import numpy as np
 from ._checks import check_image
 from .body import BodyModel
 from .camera import Camera
-from .model_image import ChainParams
+from .model_image import ChainParams, crop_nonzero
 
 __all__ = [
     "BackgroundModel",
@@ -483,13 +483,9 @@ class Segmenter:
         for j, i in enumerate(todo):
             ww, wh = wins[j, 2] - wins[j, 0], wins[j, 3] - wins[j, 1]
             g = graded[j, :wh, :ww]
-            ys = np.flatnonzero(g.any(axis=1))
-            if len(ys) == 0:
-                continue
-            xs = np.flatnonzero(g.any(axis=0))
-            crop = g[ys[0] : ys[-1] + 1, xs[0] : xs[-1] + 1].copy()
-            x0, y0 = int(wins[j, 0] + xs[0]), int(wins[j, 1] + ys[0])
-            out[i] = (crop, (x0, y0, x0 + crop.shape[1], y0 + crop.shape[0]))
+            crop = crop_nonzero(g, int(wins[j, 0]), int(wins[j, 1]))
+            if crop.image.size:
+                out[i] = (crop.image, crop.bbox)
         return out
 
     def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None) -> np.ndarray:
