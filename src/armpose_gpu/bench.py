@@ -215,6 +215,21 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
         out["frame"][name] = {"fps": 1e3 / float(np.median(times)), "median_ms": float(np.median(times)),
                               "p10_ms": float(np.percentile(times, 10)), "p90_ms": float(np.percentile(times, 90)),
                               "stages_ms": {k: float(np.median(v)) for k, v in stages.items()}}
+        if timer is not None:
+            # one frame with every dispatch timestamped: GPU time per shader, the rest is host
+            # work (segmentation on the CPU, packing, uploads, submits, readbacks, Python)
+            per = []
+            for im in imgs[: min(5, len(imgs))]:
+                with timer:
+                    t1 = time.perf_counter()
+                    m.match_frame(im)
+                    wall = (time.perf_counter() - t1) * 1e3
+                per.append((wall, timer.milliseconds(), len(timer.labels)))
+            gpu_ms = {k: float(np.median([p[1].get(k, 0.0) for p in per])) for k in set().union(*[p[1] for p in per])}
+            wall = float(np.median([p[0] for p in per]))
+            out["frame"][name]["gpu_ms_per_shader"] = gpu_ms
+            out["frame"][name]["dispatches"] = int(np.median([p[2] for p in per]))
+            out["frame"][name]["host_and_overhead_ms"] = max(wall - sum(gpu_ms.values()), 0.0)
         progress(f"  match_frame {name}: {out['frame'][name]['fps']:.1f} fps")
     m = ap.Matcher(cam, body, backend="numpy", refine=False, track=False)
     m.set_background(scene.background)
@@ -250,9 +265,14 @@ def print_report(res: dict) -> None:
         if "median_ms" in f:
             line += f"  ({f['median_ms']:.1f} ms median, p10-p90 {f['p10_ms']:.1f}-{f['p90_ms']:.1f})"
         print(line)
-    budget = res["frame"].get("refine+track", {}).get("stages_ms")
-    if budget:
-        print("frame budget (refine+track, median ms): " + ", ".join(f"{k[:-3]} {v:.1f}" for k, v in budget.items()))
+    for name, f in res["frame"].items():
+        if "stages_ms" not in f:
+            continue
+        print(f"frame budget ({name}, median ms): " + ", ".join(f"{k[:-3]} {v:.1f}" for k, v in f["stages_ms"].items()))
+        if "gpu_ms_per_shader" in f:
+            gpu = ", ".join(f"{k} {v:.1f}" for k, v in sorted(f["gpu_ms_per_shader"].items(), key=lambda kv: -kv[1]))
+            print(f"  GPU by timestamps ({f['dispatches']} dispatches): {gpu}; host, uploads, submits, readbacks and Python: "
+                  f"{f['host_and_overhead_ms']:.1f}")
 
 
 def compare(a_path: str, b_path: str) -> None:
