@@ -8,7 +8,8 @@
 # Installs what is missing, from nothing: Mesa's software Vulkan driver
 # (lavapipe, Debian package mesa-vulkan-drivers) when no Vulkan driver is
 # installed, python3-venv when venv is missing, a virtual environment in
-# .venv (ARMPOSE_VENV overrides) and the package with its test extras.
+# .venv (ARMPOSE_VENV overrides) and the package with its test extras; for
+# the test job also Debian's chromium (the live page's end-to-end test).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 job=${1:-setup}
@@ -42,6 +43,12 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
 "$venv/bin/python" -m pip install -q --disable-pip-version-check ".[test]"
+
+if [ "$job" = test ] && ! command -v chromium >/dev/null 2>&1; then
+    # the serve tests load the live page in headless Chromium (Debian's package)
+    echo "armpose-gpu setup: installing chromium for the end-to-end page test" >&2
+    apt_install chromium || echo "armpose-gpu setup: chromium not installed; its test will be skipped" >&2
+fi
 
 case "$job" in
     setup) echo "armpose-gpu is installed in $venv (run $venv/bin/armpose-gpu --help)" ;;

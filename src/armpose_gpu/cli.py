@@ -67,7 +67,8 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
                 if writer is None:
                     writer = cv2.VideoWriter(str(overlay), cv2.VideoWriter_fourcc(*"mp4v"), source.fps, (frame.shape[1], frame.shape[0]))
                 fps = 1.0 / np.median(times[-30:]) if times else None
-                writer.write(draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i]))
+                writer.write(draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i],
+                                         segmentation=matcher.last_segmentation))
             bar(i + 1, source.count or i + 1)
     finally:
         if out:
@@ -308,6 +309,75 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _default_source() -> str:
+    """Camera 0 when one is attached, else the synthetic scene."""
+    import cv2
+
+    cap = cv2.VideoCapture(0)
+    ok = cap.isOpened()
+    cap.release()
+    return "0" if ok else "synthetic"
+
+
+def cmd_serve(args) -> int:
+    from .body import BodyModel
+    from .camera import Camera
+    from .capture import CaptureThread, SyntheticSource
+    from .exports import Recorder
+    from .filters import PoseFilter
+    from .matcher import Matcher
+    from .poseset import PoseSet
+    from .serve import ServerState, run_server
+    from .video import read_image
+
+    source = args.source or _default_source()
+    if source != "synthetic" and not args.camera:
+        raise CliError("--camera camera.json is needed for a real source (only --source synthetic has its own)")
+    for opt in ("record_jsonl", "record_csv", "record_bvh", "record_video"):
+        if getattr(args, opt):
+            _check_output_file(getattr(args, opt), args.force)
+    body = BodyModel.load(args.body) if args.body else BodyModel()
+    background = None
+    if source == "synthetic":
+        synth = SyntheticSource()
+        camera = Camera.load(args.camera) if args.camera else synth.camera
+        background = synth.background
+        capture = CaptureThread(source, opener=lambda spec, loop: synth)
+    else:
+        camera = Camera.load(args.camera)
+        capture = CaptureThread(source, loop=not args.no_loop)
+    if args.background:
+        background = read_image(args.background)
+    poses = PoseSet.load(args.poses) if args.poses else None
+
+    def factory():
+        return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses,
+                       working_width=args.width, cache_dir=args.cache_dir)
+
+    recorder = None
+    if any(getattr(args, o) for o in ("record_jsonl", "record_csv", "record_bvh", "record_video")):
+        recorder = Recorder(body=body, fps=args.fps, jsonl=args.record_jsonl, csv_path=args.record_csv,
+                            bvh=args.record_bvh, video=args.record_video)
+    state = ServerState(matcher_factory=factory, capture=capture, recorder=recorder,
+                        pose_filter=PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta) if args.smooth else None,
+                        token=args.token, max_frames=args.max_frames)
+    print("preparing the matcher (the first run builds the template library)...", file=sys.stderr)
+    state.matcher = factory()
+    if background is not None:
+        state.set_background(background)
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: serving on {args.host}: anyone who can reach this machine can watch the camera"
+              + ("" if args.token else "; consider --token"), file=sys.stderr)
+
+    def ready(port):
+        print(f"serving http://{args.host}:{port}/ (source {source}; Ctrl-C stops)", flush=True)
+
+    run_server(state, host=args.host, port=args.port, ready=ready)
+    if recorder is not None:
+        print(f"recorded {recorder.count} frames", file=sys.stderr)
+    return 0
+
+
 def cmd_info(args) -> int:
     from .gpu.device import print_info
 
@@ -395,6 +465,29 @@ def build_parser() -> argparse.ArgumentParser:
     be.add_argument("--json", help="also write the results as JSON")
     be.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs")
     be.set_defaults(func=cmd_bench)
+
+    sv = sub.add_parser("serve", help="live camera to arm poses: a web page, a WebSocket stream of results, exports")
+    sv.add_argument("--source", help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)")
+    sv.add_argument("--camera", help="camera.json (needed for a real source)")
+    sv.add_argument("--body", help="body.json (default: adult defaults)")
+    sv.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
+    sv.add_argument("--background", help="an image of the scene without the subject (or POST /background later)")
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
+    sv.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
+    sv.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
+    sv.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
+    sv.add_argument("--record-jsonl", help="record the results as JSON lines")
+    sv.add_argument("--record-csv", help="record the joint angles as CSV")
+    sv.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
+    sv.add_argument("--record-video", help="record the overlay video (.mp4)")
+    sv.add_argument("--fps", type=float, default=30.0, help="frame rate written into the BVH and video (default 30)")
+    sv.add_argument("--smooth", action="store_true", help="One Euro filter the estimates (off: the raw stream)")
+    sv.add_argument("--smooth-cutoff", type=float, default=1.0, help="One Euro min cut-off in Hz (default 1)")
+    sv.add_argument("--smooth-beta", type=float, default=0.05, help="One Euro speed coefficient (default 0.05)")
+    sv.add_argument("--max-frames", type=int, help="stop after this many results (tests, benchmarks)")
+    sv.add_argument("--force", action="store_true", help="replace existing recording files")
+    matching_options(sv)
+    sv.set_defaults(func=cmd_serve)
 
     i = sub.add_parser("info", help="print the wgpu adapter in use")
     i.set_defaults(func=cmd_info)

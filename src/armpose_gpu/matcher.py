@@ -141,6 +141,7 @@ class Matcher:
         self._previous: np.ndarray | None = None
         self._frame_index = 0
         self.library: TemplateLibrary | None = None
+        self.last_segmentation = None
         self.library_path: Path | None = None
         if camera.image_size is not None:
             self._setup(camera.image_size)
@@ -237,6 +238,7 @@ class Matcher:
             raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
         check_image(frame, "frame", size=self.frame_size)
         seg = self.segmenter.segment(frame)
+        self.last_segmentation = seg  # for overlays: the extracted regions
         t1 = time.perf_counter()
         inputs = seg.arms
         self.scorer.set_inputs(inputs)

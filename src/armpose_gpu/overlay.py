@@ -11,13 +11,27 @@ _COLOURS = {"left": (60, 60, 255), "right": (60, 220, 60)}  # BGR: left arm red,
 _LINKS = (("shoulder", "elbow"), ("elbow", "wrist"), ("wrist", "hand_tip"))
 
 
-def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d: np.ndarray | None = None) -> np.ndarray:
+def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d: np.ndarray | None = None,
+                segmentation=None) -> np.ndarray:
     """A copy of ``frame`` with the fitted arms, their angles and the frame rate drawn on it.
 
-    ``truth2d`` (2, 4, 2), if given, is drawn as thin white lines (synthetic runs).
+    ``segmentation`` (the matcher's ``last_segmentation``), if given, outlines the
+    extracted arm and face regions; ``truth2d`` (2, 4, 2) is drawn as thin white
+    lines (synthetic runs).
     """
     img = frame.copy()
     scale = max(1, round(img.shape[1] / 640))
+    if segmentation is not None:
+        work_w = segmentation.skin.shape[1]
+        k = img.shape[1] / work_w
+        regions = [(a.region, _COLOURS["left" if a.side == 0 else "right"]) for a in segmentation.arms if a.region is not None]
+        if segmentation.face is not None:
+            regions.append((segmentation.face, (220, 180, 120)))
+        for region, colour in regions:
+            contours, _ = cv2.findContours(region.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            for c in contours:
+                pts = ((c.reshape(-1, 2) + np.array(region.bbox[:2])) * k).astype(np.int32)
+                cv2.polylines(img, [pts], True, tuple(int(v * 0.6) for v in colour), scale, cv2.LINE_AA)
     if truth2d is not None:
         for s in range(2):
             for k in range(3):
