@@ -19,10 +19,13 @@ def test_demo_runs_the_main_job_on_held_out_motion(tmp_path, gpu, capsys):
     # the same video through `armpose-gpu run`
     run = ["run", str(out / "demo.mkv"), "--camera", str(out / "camera.json"), "--body", str(out / "body.json"),
            "--background", str(out / "background.png"), "-o", str(tmp_path / "p.jsonl"), "--width", "320",
-           "--cache-dir", str(tmp_path / "cache"), "--no-refine"]
+           "--cache-dir", str(tmp_path / "cache"), "--no-refine", "--csv", str(tmp_path / "p.csv"),
+           "--bvh", str(tmp_path / "p.bvh"), "--smooth"]
     assert main(run) == 0
     assert "3 frames" in capsys.readouterr().out
     assert len((tmp_path / "p.jsonl").read_text().splitlines()) == 3
+    assert len((tmp_path / "p.csv").read_text().splitlines()) == 4  # header + 3 frames
+    assert "Frames: 3" in (tmp_path / "p.bvh").read_text()
     assert main(run) == 2  # refuses to overwrite its output
     assert "exists" in capsys.readouterr().err
 

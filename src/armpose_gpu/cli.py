@@ -44,37 +44,33 @@ def _check_output_file(path: Path, force: bool) -> Path:
     return path
 
 
-def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, truth=None, label: str = "matching"):
+def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, truth=None, label: str = "matching",
+                  csv_path: Path | None = None, bvh: Path | None = None, smooth=None):
     """Run ``matcher`` over every frame of ``source``; returns (results, seconds per frame)."""
-    import cv2
-
+    from .exports import Recorder
     from .overlay import draw_result
     from .progress import ProgressBar
 
     bar = ProgressBar(label, "frames")
     results, times = [], []
-    writer = None
-    out = open(jsonl, "w") if jsonl else None
+    rec = Recorder(body=matcher.body, fps=source.fps, jsonl=jsonl, csv_path=csv_path, bvh=bvh, video=overlay)
     try:
         for i, frame in enumerate(source):
             t = time.perf_counter()
             r = matcher.match_frame(frame)
             times.append(time.perf_counter() - t)
+            if smooth is not None:
+                r = smooth(r, i / source.fps, matcher.body, matcher.full_camera)
             results.append(r)
-            if out:
-                out.write(json.dumps({"time": i / source.fps, **r.to_dict()}) + "\n")
+            drawn = None
             if overlay:
-                if writer is None:
-                    writer = cv2.VideoWriter(str(overlay), cv2.VideoWriter_fourcc(*"mp4v"), source.fps, (frame.shape[1], frame.shape[0]))
                 fps = 1.0 / np.median(times[-30:]) if times else None
-                writer.write(draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i],
-                                         segmentation=matcher.last_segmentation))
+                drawn = draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i],
+                                    segmentation=matcher.last_segmentation)
+            rec.write(r, time=i / source.fps, overlay=drawn)
             bar(i + 1, source.count or i + 1)
     finally:
-        if out:
-            out.close()
-        if writer is not None:
-            writer.release()
+        rec.close()
     if results and source.count is None:
         bar(len(results), len(results))
     return results, times
@@ -96,6 +92,8 @@ def cmd_run(args) -> int:
 
     jsonl = _check_output_file(args.out, args.force)
     overlay = _check_output_file(args.overlay, args.force) if args.overlay else None
+    csv_path = _check_output_file(args.csv, args.force) if args.csv else None
+    bvh = _check_output_file(args.bvh, args.force) if args.bvh else None
     camera = Camera.load(args.camera)
     body = BodyModel.load(args.body) if args.body else BodyModel()
     poses = PoseSet.load(args.poses) if args.poses else None
@@ -103,14 +101,19 @@ def cmd_run(args) -> int:
     source = FrameSource(args.video)
     matcher = _make_matcher(args, camera, body, poses)
     matcher.set_background(background)
-    results, times = process_video(matcher, source, jsonl=jsonl, overlay=overlay)
+    smooth = None
+    if args.smooth:
+        from .filters import PoseFilter
+
+        smooth = PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta)
+    results, times = process_video(matcher, source, jsonl=jsonl, overlay=overlay, csv_path=csv_path, bvh=bvh, smooth=smooth)
     source.close()
     if not results:
         raise CliError(f"{args.video} gave no frames")
     found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
     print(f"{len(results)} frames: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
           f"{1.0 / np.median(times):.1f} frames/s (median)")
-    print(f"poses: {jsonl}" + (f"\noverlay: {overlay}" if overlay else ""))
+    print(f"poses: {jsonl}" + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v))
     return 0
 
 
@@ -414,6 +417,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
     r.add_argument("-o", "--out", required=True, help="JSON lines output, one result per frame")
     r.add_argument("--overlay", help="write a video with the fitted arms drawn on it (.mp4)")
+    r.add_argument("--csv", help="also write the joint angles as CSV")
+    r.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
+    r.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
+    r.add_argument("--smooth-cutoff", type=float, default=1.0, help="One Euro min cut-off in Hz (default 1)")
+    r.add_argument("--smooth-beta", type=float, default=0.05, help="One Euro speed coefficient (default 0.05)")
     r.add_argument("--force", action="store_true", help="replace existing output files")
     matching_options(r)
     r.set_defaults(func=cmd_run)
