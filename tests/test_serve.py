@@ -25,7 +25,7 @@ def server(tmp_path_factory, gpu):
     """`armpose-gpu serve --source synthetic` in its own process; yields (base url, folder, process)."""
     d = tmp_path_factory.mktemp("serve")
     cmd = [sys.executable, "-m", "armpose_gpu.cli", "serve", "--source", "synthetic", "--port", "0", "--token", TOKEN,
-           "--width", "320", "--no-refine", "--cache-dir", str(d / "cache"), "--max-frames", "400",
+           "--width", "320", "--no-refine", "--cache-dir", str(d / "cache"), "--max-frames", "600",
            "--record-jsonl", str(d / "r.jsonl"), "--record-bvh", str(d / "r.bvh"), "--record-csv", str(d / "r.csv")]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     url = None
@@ -106,6 +106,28 @@ def test_websocket_streams_results(server):
                 await s.ws_connect(url.replace("http", "ws") + "/ws?token=wrong")
 
     asyncio.run(refused())
+
+
+def test_a_client_that_stops_reading_is_dropped(server):
+    import socket
+
+    url, _, _ = server
+    host, port = re.match(r"http://([\d.]+):(\d+)", url).groups()
+    before = json.loads(_get(f"{url}/metrics?token={TOKEN}")[1])["clients_dropped"]
+    raw = socket.create_connection((host, int(port)))
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    raw.sendall((f"GET /ws?token={TOKEN} HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                 "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+    try:
+        deadline = time.time() + 120
+        dropped = before
+        while time.time() < deadline and dropped == before:
+            time.sleep(1.0)
+            dropped = json.loads(_get(f"{url}/metrics?token={TOKEN}")[1])["clients_dropped"]
+        assert dropped > before  # never read: dropped, while the server goes on
+        assert json.loads(_get(url + "/health")[1])["source"] == "ok"
+    finally:
+        raw.close()
 
 
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed")
@@ -236,3 +258,46 @@ def test_slow_websocket_client_is_dropped():
     state, fast, slow = asyncio.run(scenario())
     assert slow not in state.clients and slow.dropped and slow.ws.closed
     assert fast in state.clients and state.clients_dropped == 1
+
+
+def test_matching_thread_survives_errors_and_recreates_a_lost_device(monkeypatch):
+    import wgpu
+
+    from armpose_gpu.serve import ServerState
+
+    made = []
+
+    class FakeMatcher:
+        def __init__(self):
+            made.append(self)
+            self.calls = 0
+
+        def set_background(self, bg):
+            pass
+
+        def match_frame(self, frame):
+            self.calls += 1
+            if len(made) == 1:
+                raise wgpu.GPUError("device lost")  # the first matcher's device dies
+            raise ValueError("frame is 1x1 but 640x480 was expected")
+
+    class OneFrame:
+        def __init__(self):
+            self.n = 0
+
+        def latest(self, timeout=0.5):
+            from armpose_gpu.capture import FrameSlot
+
+            self.n += 1
+            if self.n > 3:
+                state.stop.set()
+                return None
+            return FrameSlot(np.zeros((1, 1, 3), np.uint8), self.n, 0.0)
+
+    resets = []
+    monkeypatch.setattr("armpose_gpu.gpu.reset_gpu", lambda: resets.append(1))
+    state = ServerState(matcher_factory=FakeMatcher, capture=OneFrame())
+    state.background = np.zeros((1, 1, 3), np.uint8)
+    state.run_matching()
+    assert state.gpu_resets == 1 and resets == [1] and len(made) == 2
+    assert state.errors == 3 and "640x480" in state.last_error

@@ -64,7 +64,11 @@ async def viewers_phase(url: str, n: int, seconds: float) -> dict:
 
     # the slow client: a raw WebSocket handshake, then it never reads
     host, port = re.match(r"http://([\d.]+):(\d+)", url).groups()
-    reader, writer = await asyncio.open_connection(host, int(port), limit=1024)
+    import socket
+
+    raw = socket.create_connection((host, int(port)))
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # a small window, like a slow network
+    reader, writer = await asyncio.open_connection(sock=raw, limit=1024)
     writer.write((f"GET /ws HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                   "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
     await writer.drain()
@@ -77,7 +81,8 @@ async def viewers_phase(url: str, n: int, seconds: float) -> dict:
         await asyncio.gather(*tasks, return_exceptions=True)
     m = await loop.run_in_executor(None, metrics, url)
     writer.close()
-    return {"fps": fps, "received_min": min(received), "received_max": max(received), "clients_dropped": m["clients_dropped"]}
+    return {"fps": fps, "received_min": min(received), "received_max": max(received), "clients_dropped": m["clients_dropped"],
+            "viewers_connected_at_end": m["clients"]}
 
 
 def main() -> int:

@@ -29,6 +29,7 @@ import numpy as np
 __all__ = ["ServerState", "run_server", "make_app", "PAGE"]
 
 QUEUE_SIZE = 8  # results a WebSocket client may fall behind before it is dropped
+SEND_BUFFER = 32 * 1024  # bytes of kernel send buffer per WebSocket client
 
 
 @dataclass
@@ -96,15 +97,19 @@ class ServerState:
                 self.last_error = str(exc)
                 self.status = f"error: {exc}"
                 continue
-            except Exception as exc:  # a lost GPU device: make a new one and a new matcher
-                from .gpu import reset_gpu
-
+            except Exception as exc:
                 self.errors += 1
-                self.gpu_resets += 1
                 self.last_error = f"{type(exc).__name__}: {exc}"
-                self.status = "recreating the GPU device"
-                reset_gpu()
-                self.matcher = None
+                if type(exc).__module__.split(".")[0] == "wgpu":  # a lost GPU device: a new one, a new matcher
+                    from .gpu import reset_gpu
+
+                    self.gpu_resets += 1
+                    self.status = "recreating the GPU device"
+                    reset_gpu()
+                    self.matcher = None
+                else:
+                    self.status = f"error: {self.last_error}"
+                    self.stop.wait(0.5)  # not a hot loop on a persistent fault
                 continue
             if self.pose_filter is not None:
                 result = self.pose_filter(result, slot.time, self.matcher.body, self.matcher.full_camera)
@@ -225,6 +230,14 @@ def make_app(state: ServerState):
 
     async def websocket(request):
         ws = web.WebSocketResponse(heartbeat=20)
+        sock = request.transport.get_extra_info("socket") if request.transport else None
+        if sock is not None:
+            import socket
+
+            # a small kernel send buffer makes a client that stops reading visible within
+            # seconds (writes wait for it, its queue fills, it is dropped) instead of after
+            # megabytes of loopback autotuned buffer
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
         await ws.prepare(request)
         client = _Client(ws)
         state.clients.add(client)
