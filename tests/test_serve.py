@@ -301,3 +301,50 @@ def test_matching_thread_survives_errors_and_recreates_a_lost_device(monkeypatch
     state.run_matching()
     assert state.gpu_resets == 1 and resets == [1] and len(made) == 2
     assert state.errors == 3 and "640x480" in state.last_error
+
+
+def test_server_survives_a_source_that_fails_every_few_seconds(gpu, tmp_path):
+    """The whole server in-process with a source that dies every ~1.5 s: it reconnects and goes on."""
+    import armpose_gpu as ap
+    from armpose_gpu.capture import SyntheticSource
+    from armpose_gpu.serve import ServerState, run_server
+
+    synth = SyntheticSource(size=(320, 240), fps=15)
+
+    class Dying:
+        def __init__(self):
+            self.n = 0
+
+        def isOpened(self):
+            return True
+
+        def read(self):
+            self.n += 1
+            if self.n > 20:  # about 1.5 s of frames, then the cable is pulled
+                raise OSError("camera disconnected")
+            return synth.read()
+
+        def release(self):
+            pass
+
+    capture = CaptureThread("dying", opener=lambda spec, loop: Dying(), max_backoff=0.5)
+    state = ServerState(matcher_factory=lambda: ap.Matcher(synth.camera, synth.body, refine=False, cache_dir=tmp_path),
+                        capture=capture, max_frames=60)
+    state.matcher = state.matcher_factory()
+    state.set_background(synth.background)
+    ports = []
+    t = threading.Thread(target=run_server, args=(state,), kwargs={"port": 0, "ready": ports.append}, daemon=True)
+    t.start()
+    health = []
+    deadline = time.time() + 120
+    while t.is_alive() and time.time() < deadline:
+        if ports:
+            try:
+                health.append(json.loads(_get(f"http://127.0.0.1:{ports[0]}/health")[1]))
+            except OSError:
+                pass
+        time.sleep(0.3)
+    t.join(timeout=30)
+    assert state.frames_processed >= 60  # it kept matching across the failures
+    assert capture.reconnects >= 2
+    assert any(h["status"] == "degraded" for h in health) and any(h["status"] == "ok" for h in health)
