@@ -28,8 +28,12 @@ apt_install() {
 }
 
 have_vulkan_driver() {
-    ls /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json ${VK_DRIVER_FILES:-} ${VK_ICD_FILENAMES:-} >/dev/null 2>&1 \
-        && ldconfig -p 2>/dev/null | grep -q 'libvulkan.so.1'
+    ldconfig -p 2>/dev/null | grep -q 'libvulkan.so.1' || return 1
+    local f
+    for f in /usr/share/vulkan/icd.d/*.json /etc/vulkan/icd.d/*.json ${VK_DRIVER_FILES:-} ${VK_ICD_FILENAMES:-}; do
+        [ -e "$f" ] && return 0
+    done
+    return 1
 }
 if ! have_vulkan_driver; then
     echo "armpose-gpu setup: no Vulkan driver found; installing lavapipe (mesa-vulkan-drivers)" >&2
