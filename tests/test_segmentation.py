@@ -184,3 +184,24 @@ def test_configured_thresholds_are_used(gpu):
     seg.set_background(scene.background)
     s = seg.segment(scene.render(ap.Pose.rest()).frame)
     assert s.thresholds == {"diff": 30.0, "brightness": 90.0}
+
+
+def test_arms_merged_with_each_other_are_split_by_a_previous_pose(gpu):
+    # both forearms raised in front of the chest, the hands touching: one region
+    from armpose_gpu import quaternion as quat
+
+    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    pose = np.concatenate([q_l, q_r, [1.9, 1.9]])
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=9)
+    seg = Segmenter(CAMERA, BODY)
+    seg.set_background(scene.background)
+    fr = scene.render(pose)
+    s = seg.segment(fr.frame)
+    if not (s.left.status == s.right.status == Status.MERGED):
+        pytest.skip("this pose did not merge the arms in this scene")
+    assert seg.split_merged(s, CAMERA.project(ap.forward_kinematics(BODY, pose)[0]))
+    for arm, lab in ((s.left, Label.LEFT), (s.right, Label.RIGHT)):
+        assert arm.best_effort and arm.usable and arm.graded.max() == 255
+        m = arm.region.full_mask(SIZE)
+        assert (m & (fr.labels == lab)).sum() > 0.8 * m.sum()  # mostly its own skin

@@ -239,6 +239,10 @@ class Matcher:
         check_image(frame, "frame", size=self.frame_size)
         seg = self.segmenter.segment(frame)
         self.last_segmentation = seg  # for overlays: the extracted regions
+        if self.track and self._previous is not None:
+            # both arms in one region (hands together, arms crossed): split it by the previous pose
+            prev2d = self.work_camera.project(forward_kinematics(self.body, self._previous)[0])
+            self.segmenter.split_merged(seg, prev2d)
         t1 = time.perf_counter()
         inputs = seg.arms
         self.scorer.set_inputs(inputs)

@@ -202,6 +202,15 @@ class Segmentation:
         return (self.left, self.right)
 
 
+def _crop_region(mask: np.ndarray, bbox: tuple) -> Region:
+    """A Region of the True pixels of ``mask`` (placed at ``bbox``'s corner), cropped to them."""
+    ys, xs = np.nonzero(mask)
+    x0, y0 = int(xs.min()), int(ys.min())
+    sub = mask[y0 : ys.max() + 1, x0 : xs.max() + 1]
+    bx, by = bbox[0] + x0, bbox[1] + y0
+    return Region(sub, (bx, by, bx + sub.shape[1], by + sub.shape[0]), np.array([xs.mean() + bbox[0], ys.mean() + bbox[1]]), int(len(ys)))
+
+
 class Segmenter:
     """Segments frames of one calibrated camera.
 
@@ -501,6 +510,47 @@ class Segmenter:
 
             return graded_chain(masks, pr.dilate_radius, pr.grade_radius)
         return self.chain.run(masks, dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
+
+    def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
+        """Best effort for both arms in one region: split it by a previous estimate.
+
+        ``joints2d`` (2, 4, 2): the previous pose's joints in working pixels. Each
+        pixel of the shared region goes to the arm whose projected links
+        (shoulder-elbow-wrist-hand) are nearer. Returns True if both halves are
+        usable; the arms then carry ``best_effort`` with their graded halves.
+        """
+        a, b = seg.left, seg.right
+        if not (a.status == b.status == Status.MERGED and a.region is not None and a.region is b.region):
+            return False
+        region = self._without_face(a.region)  # the face may be in the same region
+        if region is None:
+            return False
+        ys, xs = np.nonzero(region.mask)
+        pts = np.stack([xs + region.bbox[0], ys + region.bbox[1]], axis=1).astype(np.float64)
+        dist = np.full((2, len(pts)), np.inf)
+        for s in range(2):
+            for k in range(3):
+                p0, p1 = joints2d[s, k], joints2d[s, k + 1]
+                d = p1 - p0
+                t = np.clip(((pts - p0) @ d) / max(d @ d, 1e-9), 0, 1)
+                dist[s] = np.minimum(dist[s], np.linalg.norm(pts - (p0 + t[:, None] * d), axis=1))
+        mine = dist[0] <= dist[1]
+        parts = []
+        for keep in (mine, ~mine):
+            if keep.sum() < self.min_area:
+                return False
+            m = np.zeros_like(region.mask)
+            m[ys[keep], xs[keep]] = True
+            parts.append(_crop_region(m, region.bbox))
+        graded = self.grade(parts)
+        if graded[0] is None or graded[1] is None:
+            return False
+        for arm, part, g in zip((a, b), parts, graded):
+            arm.region = part
+            arm.graded, arm.bbox = g
+            arm.sum_p2 = float(np.sum(arm.graded.astype(np.float64) ** 2))
+            arm.best_effort = True
+        return True
 
     @staticmethod
     def half_resolution(region: Region) -> Region:
