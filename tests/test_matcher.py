@@ -146,3 +146,15 @@ def test_memory_stays_flat_over_a_long_run(matcher, frames):
             matcher.match_frame(img)
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - start) / 1024
     assert grown_mb < 20
+
+
+def test_a_close_camera_lowers_the_working_resolution(gpu, tmp_path):
+    # arms this large would not fit the thinning kernel's workgroup memory at 640 px
+    cam = ap.Camera.look_at(eye=(0, 0.55, 1.3), target=(0, 0.5, 0), image_size=(1280, 960), fov_y_deg=60)
+    m = ap.Matcher(cam, BODY, poses=ap.PoseSet(ap.PoseSet.default().poses[::20]), cache_dir=tmp_path, refine=False)
+    assert m.work_camera.image_size[0] < 640
+    scene = SceneRenderer(cam, BODY, seed=2)
+    m.set_background(scene.background)
+    r = m.match_frame(scene.render(ap.PoseSet.default().poses[20]).frame)
+    assert r.left.found and r.right.found
+    assert r.left.joints2d["shoulder"][0] > 640  # reported in pixels of the 1280-wide frame

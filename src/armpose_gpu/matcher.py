@@ -151,10 +151,8 @@ class Matcher:
         full = self.camera if self.camera.image_size == tuple(frame_size) else Camera(self.camera.C, image_size=frame_size)
         width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
         self.frame_size = tuple(frame_size)
-        self.scale = width / frame_size[0]
         self.full_camera = full
-        self.work_camera = full if self.scale == 1.0 else full.scaled(self.scale)
-        params = ChainParams.for_width(self.work_camera.image_size[0])
+        self.scale, self.work_camera, params = self._fit_working_resolution(full, width / frame_size[0])
         gpu = self._gpu
         if self.backend == "wgpu":
             from .gpu import get_gpu
@@ -184,6 +182,32 @@ class Matcher:
                 coarse_kernel = ScoreKernel(None, gpu)
             self.coarse_scorer = PoseScorer(coarse, coarse_kernel)
         self._ready = True
+
+    def _fit_working_resolution(self, full: Camera, scale: float):
+        """The working scale, lowered if the arms would look too large for the GPU thinning kernel.
+
+        A camera close to the subject makes an arm's window (its image plus the
+        chain's reach) larger than one workgroup's memory holds; the arms' shape
+        needs no more than about 200 pixels, so the working resolution is
+        reduced until every pose set window fits.
+        """
+        from .bitmask import words_for
+        from .gpu.morphology import MAX_WINDOW_WORDS
+        from .model_image import arm_windows
+
+        for _ in range(8):
+            cam = full if scale == 1.0 else full.scaled(scale)
+            params = ChainParams.for_width(cam.image_size[0])
+            sample = self.poses.poses[:: max(1, len(self.poses) // 400)]
+            worst = 0
+            for side in (0, 1):
+                w = arm_windows(cam, self.body, sample, side, params.margin)
+                wh = w[:, 2:] - w[:, :2]
+                worst = max(worst, int(np.max([words_for(a) * b for a, b in wh])))
+            if worst <= 0.9 * MAX_WINDOW_WORDS:
+                return scale, cam, params
+            scale *= np.sqrt(0.8 * MAX_WINDOW_WORDS / worst)
+        return scale, cam, params
 
     def set_background(self, background) -> None:
         """The scene without the subject: (H, W, 3) uint8 BGR, a list of such frames (median), or a BackgroundModel."""
