@@ -1,5 +1,5 @@
-"""NumPy references of the paper's section-2.4 operator chain (shaders/dilate.wgsl,
-thin.wgsl, grade.wgsl): dilate by a disk, thin to a one-pixel skeleton
+"""NumPy references of the paper's section-2.4 operator chain (shaders/thin.wgsl,
+which dilates then thins, and grade.wgsl): dilate by a disk, thin to a one-pixel skeleton
 (Zhang-Suen), and grade: 0 on background, the highest value on the skeleton
 ("bone"), falling linearly toward the edge.
 
