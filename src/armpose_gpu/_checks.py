@@ -4,7 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_array", "check_image", "check_finite_positive"]
+__all__ = ["as_array", "check_image", "check_finite_positive", "check_backend", "check_working_camera"]
+
+BACKENDS = ("wgpu", "numpy")
+
+
+def check_backend(backend: str) -> str:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
+    return backend
+
+
+def check_working_camera(camera) -> None:
+    if camera.image_size is None:
+        raise ValueError("the camera needs image_size=(width, height) (the working resolution)")
 
 
 def as_array(value, name: str, shape: tuple, *, dtype=np.float64) -> np.ndarray:

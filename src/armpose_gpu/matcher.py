@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._checks import check_image
+from ._checks import check_backend, check_image
 from .body import BodyModel
 from .camera import Camera
 from .library import TemplateLibrary
@@ -119,8 +119,7 @@ class Matcher:
             raise ValueError(f"camera must be an armpose_gpu.Camera, got {type(camera).__name__}")
         if body is not None and not isinstance(body, BodyModel):
             raise ValueError(f"body must be an armpose_gpu.BodyModel, got {type(body).__name__}")
-        if backend not in ("wgpu", "numpy"):
-            raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
+        check_backend(backend)
         if working_width is not None and (int(working_width) != working_width or working_width < 64):
             raise ValueError(f"working_width must be an integer >= 64, got {working_width}")
         self.camera = camera

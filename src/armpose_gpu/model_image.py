@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._checks import check_backend, check_working_camera
 from .body import BodyModel
 from .camera import Camera
 from .pose import as_pose_array
@@ -96,10 +97,8 @@ class ModelImageRenderer:
     """
 
     def __init__(self, camera: Camera, body: BodyModel, params: ChainParams | None = None, *, backend: str = "wgpu", gpu=None):
-        if camera.image_size is None:
-            raise ValueError("the camera needs image_size=(width, height) (the working resolution)")
-        if backend not in ("wgpu", "numpy"):
-            raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
+        check_working_camera(camera)
+        check_backend(backend)
         self.camera = camera
         self.body = body
         self.params = params or ChainParams.for_width(camera.image_size[0])

@@ -32,7 +32,7 @@ from enum import Enum
 import cv2
 import numpy as np
 
-from ._checks import check_image
+from ._checks import check_backend, check_image, check_working_camera
 from .body import BodyModel
 from .camera import Camera
 from .model_image import ChainParams, crop_nonzero
@@ -220,10 +220,8 @@ class Segmenter:
 
     def __init__(self, camera: Camera, body: BodyModel, *, config: SegmentationConfig | None = None,
                  params: ChainParams | None = None, backend: str = "wgpu", gpu=None) -> None:
-        if camera.image_size is None:
-            raise ValueError("the camera needs image_size=(width, height) (the working resolution)")
-        if backend not in ("wgpu", "numpy"):
-            raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
+        check_working_camera(camera)
+        check_backend(backend)
         self.camera = camera
         self.body = body
         self.config = config or SegmentationConfig()
