@@ -1,6 +1,5 @@
 """Calibration from rendered images of the box, with known cameras none of the tests chose C for."""
 
-import dataclasses
 import json
 
 import numpy as np

@@ -19,7 +19,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 
 import armpose_gpu as ap
 from armpose_gpu.bench import metadata

@@ -4,7 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_array", "check_image", "check_finite_positive", "check_backend", "check_working_camera"]
+__all__ = ["as_array", "check_image", "check_finite_positive", "check_backend", "check_working_camera", "read_json"]
+
+
+def read_json(path, what: str, missing_hint: str = ""):
+    """The JSON in ``path``; ``ValueError`` naming ``what`` when it is missing or not JSON."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{what} {path} does not exist{missing_hint}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"{what} {path} is not valid JSON: {exc}") from None
 
 BACKENDS = ("wgpu", "numpy")
 

@@ -23,7 +23,7 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ._checks import check_finite_positive
+from ._checks import check_finite_positive, read_json
 
 __all__ = ["BodyModel"]
 
@@ -126,14 +126,7 @@ class BodyModel:
 
     @classmethod
     def load(cls, path: str | Path) -> "BodyModel":
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"body model file {path} does not exist") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"body model file {path} is not valid JSON: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_json(path, "body model file"))
 
 
 def _side_sign(side: str) -> float:

@@ -25,6 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from ._checks import read_json
 from .camera import Camera
 
 __all__ = ["CalibrationBox", "CalibrationResult", "CalibrationError", "detect_box", "solve_dlt", "refine_krt",
@@ -203,11 +204,9 @@ class CalibrationBox:
     def load(cls, path: str | Path) -> "CalibrationBox":
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise CalibrationError(f"box file {path} does not exist; make one with `armpose-gpu calibration-target`") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CalibrationError(f"box file {path} is not valid JSON: {exc}") from None
+            data = read_json(path, "box file", "; make one with `armpose-gpu calibration-target`")
+        except ValueError as exc:
+            raise CalibrationError(str(exc)) from None
         if not isinstance(data, dict):
             raise CalibrationError(f"box file {path} must hold a JSON object")
         data.pop("_comment", None)

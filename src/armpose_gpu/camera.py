@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._checks import as_array
+from ._checks import as_array, read_json
 
 __all__ = ["Camera"]
 
@@ -48,6 +48,7 @@ class Camera:
         self._C = C
         self._C.setflags(write=False)
         self._Minv = np.linalg.inv(C[:, :3])
+        self._focal: float | None = None  # of decompose(), for sphere_radius_px
         if image_size is not None:
             w, h = (int(v) for v in image_size)
             if w <= 0 or h <= 0 or (w, h) != tuple(image_size):
@@ -110,6 +111,18 @@ class Camera:
         return Camera(C, image_size=size)
 
     # -- decomposition -----------------------------------------------------------
+    def sphere_radius_px(self, centres, radii) -> np.ndarray:
+        """A conservative bound (pixels) on how far the image of a sphere reaches from its projected centre.
+
+        ``f r / depth`` stretched by up to 1 / cos^2 of the angle off the optical
+        axis (under 1.5 inside a 90-degree field of view): 1.6 x, plus 1.5 px.
+        """
+        if self._focal is None:
+            K, _, _ = self.decompose()
+            self._focal = float(max(K[0, 0], K[1, 1]))
+        depth = np.maximum(self.depth(centres), 1e-3)
+        return self._focal * np.asarray(radii, dtype=np.float64) / depth * 1.6 + 1.5
+
     def decompose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``K, R, t`` with ``C ~ K [R | t]``, K upper triangular with positive diagonal and K[2,2] = 1."""
         M = self._C[:, :3]
@@ -182,14 +195,7 @@ class Camera:
 
     @classmethod
     def load(cls, path: str | Path) -> "Camera":
-        path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise ValueError(f"camera file {path} does not exist; make one with `armpose-gpu calibrate`") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ValueError(f"camera file {path} is not valid JSON: {exc}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_json(path, "camera file", "; make one with `armpose-gpu calibrate`"))
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Camera):

@@ -188,9 +188,7 @@ def cmd_demo(args) -> int:
 def cmd_poses(args) -> int:
     from .poseset import PoseSet
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise CliError(f"{out} exists; choose another -o or pass --force to replace it")
+    out = _check_output_file(args.out, args.force)
     ps = PoseSet.from_clips(args.clips, n=args.n, mirror=not args.no_mirror, seed=args.seed)
     ps.provenance["generator"] = "armpose-gpu poses"
     ps.save(out)

@@ -68,10 +68,7 @@ def arm_windows(camera: Camera, body: BodyModel, poses, side: int, margin: int) 
     pts = np.concatenate([caps[:, :, 0:3], caps[:, :, 4:7]], axis=1)  # (N, 6, 3)
     radii = np.concatenate([caps[:, :, 3], caps[:, :, 3]], axis=1)
     px = camera.project(pts)
-    depth = np.maximum(camera.depth(pts), 1e-3)
-    K, _, _ = camera.decompose()
-    f = max(K[0, 0], K[1, 1])
-    r = f * radii / depth * 1.25 + 2.0 + margin
+    r = camera.sphere_radius_px(pts, radii) + margin
     x0 = np.floor((px[..., 0] - r).min(1))
     y0 = np.floor((px[..., 1] - r).min(1))
     x1 = np.ceil((px[..., 0] + r).max(1)) + 1

@@ -115,9 +115,7 @@ class SceneRenderer:
         pts = np.concatenate(pts)
         radii = np.concatenate(radii)
         px = self.camera.project(pts)
-        K, _, _ = self.camera.decompose()
-        f = max(K[0, 0], K[1, 1])
-        r_px = f * radii / np.maximum(self.camera.depth(pts), 1e-3) * 1.3 + 3
+        r_px = self.camera.sphere_radius_px(pts, radii) + 1.5
         w, h = self.camera.image_size
         x0 = int(np.clip(np.floor((px[:, 0] - r_px).min()), 0, w))
         x1 = int(np.clip(np.ceil((px[:, 0] + r_px).max()) + 1, 0, w))

@@ -307,14 +307,9 @@ class Segmenter:
         """The part of a face-and-arm region outside the expected face, or None if too small."""
         x0, y0, x1, y1 = region.bbox
         keep = region.mask & ~self._face_mask[y0:y1, x0:x1]
-        ys, xs = np.nonzero(keep)
-        if len(ys) < self.min_area:
+        if np.count_nonzero(keep) < self.min_area:
             return None
-        bx0, by0 = int(xs.min()), int(ys.min())
-        sub = keep[by0 : ys.max() + 1, bx0 : xs.max() + 1]
-        out = Region(sub, (x0 + bx0, y0 + by0, x0 + int(xs.max()) + 1, y0 + int(ys.max()) + 1),
-                     np.array([xs.mean() + x0, ys.mean() + y0]), int(len(ys)))
-        return out
+        return _crop_region(keep, region.bbox)
 
     # -- background ------------------------------------------------------------------------
     def set_background(self, background) -> None:
@@ -560,12 +555,9 @@ class Segmenter:
         full = np.zeros((h, w), np.float32)
         full[y0 - ey : y1 - ey, x0 - ex : x1 - ex] = region.mask
         half = cv2.resize(full, (w // 2, h // 2), interpolation=cv2.INTER_AREA) >= 0.5
-        ys, xs = np.nonzero(half)
-        if len(ys) == 0:
+        if not half.any():
             return Region(np.zeros((1, 1), bool), (ex // 2, ey // 2, ex // 2 + 1, ey // 2 + 1), region.cog / 2, 0)
-        sub = half[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1]
-        bx, by = ex // 2 + int(xs.min()), ey // 2 + int(ys.min())
-        return Region(sub, (bx, by, bx + sub.shape[1], by + sub.shape[0]), np.array([xs.mean() + ex // 2, ys.mean() + ey // 2]), int(len(ys)))
+        return _crop_region(half, (ex // 2, ey // 2))
 
     def segment(self, frame: np.ndarray) -> Segmentation:
         """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""

@@ -40,11 +40,8 @@ def _image_size(camera: Camera, size) -> tuple[int, int]:
 def _stadiums(camera: Camera, caps: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """(N, 4, 4): projected ends of the wanted arm's 3 capsules and conservative 2D radii.
 
-    A sphere of radius r at depth z projects inside a disk of about f r / z
-    around its projected centre, stretched by at most 1 / cos^2 of the angle
-    off the optical axis (under 1.5 inside a 90-degree field of view); 1.6 and
-    1.5 px of slack keep the stadium conservative. A capsule's image lies in
-    the stadium of its end spheres' largest radius.
+    The radius is :meth:`Camera.sphere_radius_px` of the nearer end sphere. A
+    capsule's image lies in the stadium of its end spheres' largest radius.
     """
     n = len(caps)
     first = np.where(labels == 2, 4, 1)
@@ -52,13 +49,11 @@ def _stadiums(camera: Camera, caps: np.ndarray, labels: np.ndarray) -> np.ndarra
     c = caps[np.arange(n)[:, None], idx]  # (N, 3, 8)
     ends = np.stack([c[..., 0:3], c[..., 4:7]], axis=2)  # (N, 3, 2, 3)
     px = camera.project(ends)
-    depth = np.maximum(camera.depth(ends), 1e-3).min(axis=2)
-    K, _, _ = camera.decompose()
-    f = max(K[0, 0], K[1, 1])
+    r_px = camera.sphere_radius_px(ends, np.repeat(c[..., 3:4], 2, axis=2)).max(axis=2)
     out = np.zeros((n, 4, 4), np.float32)
     out[:, :3, :2] = px[:, :, 0]
     out[:, :3, 2:] = px[:, :, 1]
-    out[:, 3, :3] = f * c[..., 3] / depth * 1.6 + 1.5
+    out[:, 3, :3] = r_px
     return out
 
 
