@@ -14,7 +14,7 @@
 //                                                (pixel x in byte x % 4 of word x / 4)
 // Workgroup: 8 x 32 x 1 covers a strip of 32 pixels (one bitmask word) and 32 rows:
 // first each row's horizontal distance (rows y - R .. y + 31 + R) goes to workgroup
-// memory, then each invocation takes the vertical minimum for 4 pixels of one row.
+// memory, then each invocation takes the vertical minimum for 4 rows of one column.
 // Dispatch:  (words, ceil(h / 32), n); qwords = ceil(width / 4).
 
 struct Params {
@@ -110,26 +110,44 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         hd[i] = dist;
     }
     workgroupBarrier();
-    // pass 2: d^2 = min over dy of hd^2 + dy^2, for the lane's 4 pixels of one row
+    // pass 2: d^2 = min over dy of hd^2 + dy^2. Each invocation takes one column and 4
+    // consecutive rows, so a loaded hd serves up to 4 outputs (a third of the workgroup
+    // memory reads of one output per load); the values go back into hd (free after the
+    // barrier) and are packed 4 per u32 below
+    let col = lane % 32u;
+    let yy0 = (lane / 32u) * 4u;
+    // rows yy0 + t need hd rows yy0 + t .. yy0 + t + 2R (offset dy = k - t - R)
+    var b0 = 0xffffffffu;
+    var b1 = 0xffffffffu;
+    var b2 = 0xffffffffu;
+    var b3 = 0xffffffffu;
+    let ri = i32(r);
+    for (var k = 0u; k < 2u * r + 4u && tile_has_bone; k = k + 1u) {
+        let dx = hd[(yy0 + k) * 32u + col];
+        if (dx <= r) {
+            let dx2 = dx * dx;
+            let d0 = i32(k) - ri;
+            if (abs(d0) <= ri) { b0 = min(b0, dx2 + u32(d0 * d0)); }
+            let d1 = d0 - 1;
+            if (abs(d1) <= ri) { b1 = min(b1, dx2 + u32(d1 * d1)); }
+            let d2 = d0 - 2;
+            if (abs(d2) <= ri) { b2 = min(b2, dx2 + u32(d2 * d2)); }
+            let d3 = d0 - 3;
+            if (abs(d3) <= ri) { b3 = min(b3, dx2 + u32(d3 * d3)); }
+        }
+    }
+    workgroupBarrier();
+    let inside = w * 32u + col < width;
+    hd[yy0 * 32u + col] = select(0u, value_of(min(b0, 1023u)), inside && b0 <= r * r);
+    hd[(yy0 + 1u) * 32u + col] = select(0u, value_of(min(b1, 1023u)), inside && b1 <= r * r);
+    hd[(yy0 + 2u) * 32u + col] = select(0u, value_of(min(b2, 1023u)), inside && b2 <= r * r);
+    hd[(yy0 + 3u) * 32u + col] = select(0u, value_of(min(b3, 1023u)), inside && b3 <= r * r);
+    workgroupBarrier();
     let y = y_top + lid.y;
     let q = w * 8u + lid.x;     // output word: pixels 4 q .. 4 q + 3
     if (win >= params.dims.z || y >= h || q >= qwords) {
         return;
     }
-    var packed = 0u;
-    for (var k = 0u; k < 4u && tile_has_bone; k = k + 1u) {
-        let col = lid.x * 4u + k;
-        var best = 0xffffffffu;
-        for (var dy = 0u; dy <= 2u * r; dy = dy + 1u) {
-            let dx = hd[(lid.y + dy) * 32u + col];
-            if (dx <= r) {
-                let ddy = i32(dy) - i32(r);
-                best = min(best, dx * dx + u32(ddy * ddy));
-            }
-        }
-        if (best <= r * r && q * 4u + k < width) {
-            packed = packed | (value_of(best) << (8u * k));
-        }
-    }
-    dst[(win * h + y) * qwords + q] = packed;
+    let o = lid.y * 32u + lid.x * 4u;
+    dst[(win * h + y) * qwords + q] = hd[o] | (hd[o + 1u] << 8u) | (hd[o + 2u] << 16u) | (hd[o + 3u] << 24u);
 }

@@ -39,6 +39,10 @@ var<workgroup> img: array<u32, MAX_WORDS>;
 var<workgroup> del: array<u32, MAX_WORDS>;
 var<workgroup> changed: atomic<u32>;
 var<workgroup> flag: u32;
+// the box of nonzero words after the dilation (thinning only deletes, so it holds throughout):
+// row min, row max, word min, word max
+var<workgroup> box: array<atomic<u32>, 4>;
+var<workgroup> box_u: vec4<u32>;  // the same, read uniformly by every invocation
 
 fn word_at(y: i32, w: i32, words: i32, h: i32) -> u32 {
     if (y < 0 || y >= h || w < 0 || w >= words) {
@@ -116,10 +120,20 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
     let total = words * h;
     let base = wid.z * total;
     // the input goes to `del` (scratch), its dilation to `img`
+    if (lid == 0u) {
+        atomicStore(&box[0], 0xffffffffu);
+        atomicStore(&box[1], 0u);
+        atomicStore(&box[2], 0xffffffffu);
+        atomicStore(&box[3], 0u);
+    }
     for (var i = lid; i < total; i = i + WG) {
         del[i] = src[base + i];
     }
     workgroupBarrier();
+    var y_lo = 0xffffffffu;
+    var y_hi = 0u;
+    var w_lo = 0xffffffffu;
+    var w_hi = 0u;
     let r = i32(params.extra.y);
     let width = params.extra.x;
     for (var i = lid; i < total; i = i + WG) {
@@ -160,9 +174,36 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
             acc = acc & ((1u << (width - first)) - 1u);  // bits past the width stay 0
         }
         img[i] = acc;
+        if (acc != 0u) {
+            y_lo = min(y_lo, u32(y));
+            y_hi = max(y_hi, u32(y));
+            w_lo = min(w_lo, u32(w));
+            w_hi = max(w_hi, u32(w));
+        }
+    }
+    if (y_lo != 0xffffffffu) {
+        atomicMin(&box[0], y_lo);
+        atomicMax(&box[1], y_hi);
+        atomicMin(&box[2], w_lo);
+        atomicMax(&box[3], w_hi);
     }
     workgroupBarrier();
-    for (var iter = 0u; iter < params.dims.w; iter = iter + 1u) {
+    // thin only inside the box (the window's margin for the grade is empty here):
+    // 1.5-2x less work on the arm windows
+    if (lid == 0u) {
+        box_u = vec4<u32>(atomicLoad(&box[0]), atomicLoad(&box[1]), atomicLoad(&box[2]), atomicLoad(&box[3]));
+    }
+    let b = workgroupUniformLoad(&box_u);
+    let by0 = b.x;
+    let bw0 = b.z;
+    var bh = 0u;
+    var bw = 1u;
+    if (by0 != 0xffffffffu) {
+        bh = b.y - by0 + 1u;
+        bw = b.w - bw0 + 1u;
+    }
+    let btotal = bh * bw;
+    for (var iter = 0u; iter < params.dims.w && btotal > 0u; iter = iter + 1u) {
         if (lid == 0u) {
             atomicStore(&changed, 0u);
         }
@@ -170,17 +211,20 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
             workgroupBarrier();
             // decide every pixel from the image as it is, then apply all deletions
             var any = 0u;
-            for (var i = lid; i < total; i = i + WG) {
-                let d = deletions(i32(i / words), i32(i % words), i32(words), i32(h), sub);
-                del[i] = d;
+            for (var j = lid; j < btotal; j = j + WG) {
+                let y = by0 + j / bw;
+                let w = bw0 + j % bw;
+                let d = deletions(i32(y), i32(w), i32(words), i32(h), sub);
+                del[j] = d;
                 any = any | d;
             }
             if (any != 0u) {
                 atomicOr(&changed, 1u);
             }
             workgroupBarrier();
-            for (var i = lid; i < total; i = i + WG) {
-                img[i] = img[i] & ~del[i];
+            for (var j = lid; j < btotal; j = j + WG) {
+                let i = (by0 + j / bw) * words + bw0 + j % bw;
+                img[i] = img[i] & ~del[j];
             }
         }
         workgroupBarrier();

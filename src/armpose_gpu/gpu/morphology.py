@@ -77,6 +77,7 @@ class GradeKernel(_WindowKernel):
 
     shader = "grade"
     params_dtype = GRADE_PARAMS
+    _last = None
 
     def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int, radius: int) -> int:
         """Record the dispatch; returns the output row stride in u32 words."""
@@ -86,14 +87,17 @@ class GradeKernel(_WindowKernel):
         words = bitmask.words_for(width)
         qwords = -(-width // 4)
         dst.ensure(n * height * qwords * 4)
-        p = np.zeros((), self.params_dtype)
-        p["dims"] = (words, height, n, r)
-        p["extra"][:2] = (width, qwords)
-        table = np.zeros(4096, np.uint8)
-        values = grade_value_table(r)
-        table[: len(values)] = values
-        p["table"] = table.view("<u4").reshape(256, 4)
-        self._write_params(p)
+        key = (words, height, n, r, width)
+        if key != self._last:  # the 4 KiB of parameters change rarely (a frame's windows, a radius)
+            p = np.zeros((), self.params_dtype)
+            p["dims"] = (words, height, n, r)
+            p["extra"][:2] = (width, qwords)
+            table = np.zeros(4096, np.uint8)
+            values = grade_value_table(r)
+            table[: len(values)] = values
+            p["table"] = table.view("<u4").reshape(256, 4)
+            self._write_params(p)
+            self._last = key
         self._dispatch(encoder, self._bind("main", [self.params, src, dst]), words, -(-height // 32), n)
         return qwords
 
