@@ -9,7 +9,7 @@ import pytest
 import armpose_gpu as ap
 from armpose_gpu.mocap import read_bvh, retarget
 from armpose_gpu.primitives import Label
-from armpose_gpu.reference.morphology import graded_chain
+from armpose_gpu.reference.morphology import dilate, graded_chain
 from armpose_gpu.scene import SceneRenderer, default_camera
 from armpose_gpu.segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
 
@@ -104,6 +104,10 @@ def test_left_arm_is_on_the_image_right_and_graded(segmenter):
         m = arm.region.full_mask(SIZE)
         ref = graded_chain(m, segmenter.params.dilate_radius, segmenter.params.grade_radius)
         assert np.abs(ref[y0:y1, x0:x1].astype(int) - arm.graded.astype(int)).max() <= 1
+        # the GPU thinned the labeling's dilation: it must be the chain's own dilation
+        rx0, ry0, rx1, ry1 = arm.region.bbox
+        assert arm.region.dilated is not None
+        assert np.array_equal(dilate(m, segmenter.params.dilate_radius)[ry0:ry1, rx0:rx1], arm.region.dilated)
         assert arm.aspect > 0 and arm.centre is not None
 
 

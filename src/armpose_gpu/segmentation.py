@@ -141,6 +141,8 @@ class Region:
     cog: np.ndarray  # (2,) centre of gravity
     area: int
     _pixels: np.ndarray | None = field(default=None, repr=False, compare=False)
+    # the mask dilated by the chain's disk (same bbox), where labeling already made it
+    dilated: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def full_mask(self, size: tuple[int, int]) -> np.ndarray:
         m = np.zeros((size[1], size[0]), bool)
@@ -255,7 +257,10 @@ class Segmenter:
         self.min_area = self.config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
         self._face_mask = self._expected_face_mask()
         r = self.params.dilate_radius
-        self._disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        # the chain's digital disk dx^2 + dy^2 <= r^2 (cv2's MORPH_ELLIPSE is a little larger), so
+        # that a labeled region of the dilated skin is exactly the chain's dilated mask
+        yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+        self._disk = (xx * xx + yy * yy <= r * r).astype(np.uint8)
         self.roi = self._reach_roi()
         self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
@@ -382,24 +387,34 @@ class Segmenter:
         skin = roi
         out = []
         for k in range(1, n):
-            x, y, w, h, _ = stats[k]
-            sub = (labels[y : y + h, x : x + w] == k) & (skin[y : y + h, x : x + w] > 0)
-            area = int(np.count_nonzero(sub))
+            x, y, w, h, grown_area = stats[k]
+            if grown_area < self.min_area:  # the skin in it is smaller still
+                continue
+            grown_k = labels[y : y + h, x : x + w] == k
+            sub = grown_k & (skin[y : y + h, x : x + w] > 0)
+            mo = cv2.moments(sub.view(np.uint8), binaryImage=True)
+            area = int(mo["m00"])
             if area < self.min_area:
                 continue
-            ys, xs = np.nonzero(sub)
             x, y = x + ox, y + oy
-            region = Region(sub, (int(x), int(y), int(x + w), int(y + h)), np.array([xs.mean() + x, ys.mean() + y]), area)
-            region._pixels = np.stack([xs + x, ys + y], axis=1).astype(np.float64)
+            cog = np.array([mo["m10"] / area + x, mo["m01"] / area + y])
+            region = Region(sub, (int(x), int(y), int(x + w), int(y + h)), cog, area, dilated=grown_k)
             out.append(region)
         return out
 
     @staticmethod
     def _distance_to(region: Region, point: np.ndarray) -> float:
-        """Distance from ``point`` to the region's nearest skin pixel."""
+        """Distance from ``point`` to the region's nearest skin pixel (0 on the region)."""
+        x0, y0, x1, y1 = region.bbox
+        ix, iy = int(round(point[0])), int(round(point[1]))
+        if x0 <= ix < x1 and y0 <= iy < y1 and region.mask[iy - y0, ix - x0]:
+            return 0.0
         if region._pixels is None:
-            ys, xs = np.nonzero(region.mask)
-            region._pixels = np.stack([xs + region.bbox[0], ys + region.bbox[1]], axis=1).astype(np.float64)
+            # from outside, the nearest pixel is on the region's boundary: only those are kept
+            m = np.ascontiguousarray(region.mask).view(np.uint8)
+            inner = cv2.erode(m, None, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+            ys, xs = np.nonzero(m > inner)
+            region._pixels = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
         d = region._pixels - point
         return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
 
@@ -467,7 +482,11 @@ class Segmenter:
         out: list = [None] * len(regions)
         if not todo:
             return out
-        m = params.margin
+        # labeling dilated the regions already (at the working resolution, with the same disk):
+        # then the GPU only thins and grades, and as the skeleton lies inside the dilated box
+        # the window needs only the grade's reach around it
+        pre = params == self.params and all(regions[i].dilated is not None for i in todo)
+        m = params.grade_radius + 1 if pre else params.margin
         iw, ih = image_size or self.camera.image_size
         wins = []
         for i in todo:
@@ -480,8 +499,8 @@ class Segmenter:
         for j, i in enumerate(todo):
             r = regions[i]
             ox, oy = r.bbox[0] - wins[j, 0], r.bbox[1] - wins[j, 1]
-            masks[j, oy : oy + r.mask.shape[0], ox : ox + r.mask.shape[1]] = r.mask
-        graded = self._graded_chain(masks, params)
+            masks[j, oy : oy + r.mask.shape[0], ox : ox + r.mask.shape[1]] = r.dilated if pre else r.mask
+        graded = self._graded_chain(masks, params, dilated=pre)
         for j, i in enumerate(todo):
             ww, wh = wins[j, 2] - wins[j, 0], wins[j, 3] - wins[j, 1]
             g = graded[j, :wh, :ww]
@@ -490,19 +509,20 @@ class Segmenter:
                 out[i] = (crop.image, crop.bbox)
         return out
 
-    def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None) -> np.ndarray:
+    def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None, *, dilated: bool = False) -> np.ndarray:
         from .bitmask import words_for
         from .gpu.morphology import MAX_WINDOW_WORDS
 
         pr = params or self.params
+        dr = 0 if dilated else pr.dilate_radius
         n, h, w = masks.shape
         if self.backend == "numpy" or words_for(w) * h > MAX_WINDOW_WORDS:
             # windows beyond the GPU thinning kernel's workgroup memory (a region of both
             # arms and the face at a high working resolution) use the reference chain
             from .reference.morphology import graded_chain
 
-            return graded_chain(masks, pr.dilate_radius, pr.grade_radius)
-        return self.chain.run(masks, dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
+            return graded_chain(masks, dr, pr.grade_radius)
+        return self.chain.run(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
 
     def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
         """Best effort for both arms in one region: split it by a previous estimate.
