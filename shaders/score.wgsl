@@ -155,3 +155,91 @@ fn windows_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
         scores[c] = eq2(total.x, params.sums[arm], total.y);
     }
 }
+
+// refinement with drawn bones (src/armpose_gpu/bone.py): the model image of a pose is
+// graded from its bone, a polyline of 4 points, instead of a thinned render; sum m^2 is
+// taken over the pose's box. table, 4 per candidate: [x0, y0, x1, y1] (the box, clipped
+// to the image), [arm, R, 0, 0], and the points' pixels as f32 bits: [p0, p1], [p2, p3].
+// m = 255 (R + 1 - d) / (R + 1) within d <= R of the polyline (the chain's fall-off, not
+// rounded). NumPy reference: src/armpose_gpu/reference/bone.py.
+fn segment_d2(p: vec2<f32>, a: vec2<f32>, d: vec2<f32>, inv_len2: f32) -> f32 {
+    let e = p - a;
+    let t = clamp(dot(e, d) * inv_len2, 0.0, 1.0);
+    let v = e - t * d;
+    return dot(v, v);
+}
+
+// the columns (lo, hi) of row y within r of segment a + t d (t in 0..1), with a pixel to
+// spare; (1e9, -1e9) if none: the segment's points within r rows of y, widened by r
+fn band(a: vec2<f32>, d: vec2<f32>, y: f32, r: f32) -> vec2<f32> {
+    var t0 = 0.0;
+    var t1 = 1.0;
+    if (abs(d.y) > 1e-6) {
+        let u = (y - r - a.y) / d.y;
+        let v = (y + r - a.y) / d.y;
+        t0 = max(min(u, v), 0.0);
+        t1 = min(max(u, v), 1.0);
+    } else if (abs(y - a.y) > r) {
+        return vec2<f32>(1e9, -1e9);
+    }
+    if (t0 > t1) {
+        return vec2<f32>(1e9, -1e9);
+    }
+    let xa = a.x + t0 * d.x;
+    let xb = a.x + t1 * d.x;
+    return vec2<f32>(min(xa, xb) - r - 1.0, max(xa, xb) + r + 1.0);
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let c = candidate_index(wid);
+    let lane = lid.y * 8u + lid.x;
+    let valid = c < params.dims.x;
+    var cross = 0.0;
+    var m2 = 0.0;
+    var arm = 0;
+    if (valid) {
+        let box = table[4u * c];
+        let info = table[4u * c + 1u];
+        arm = info.x;
+        let r = f32(info.y);
+        let q01 = bitcast<vec4<f32>>(table[4u * c + 2u]);
+        let q23 = bitcast<vec4<f32>>(table[4u * c + 3u]);
+        let a0 = q01.xy;
+        let a1 = q01.zw;
+        let a2 = q23.xy;
+        let d0 = a1 - a0;
+        let d1 = a2 - a1;
+        let d2 = q23.zw - a2;
+        let i0 = 1.0 / max(dot(d0, d0), 1e-12);
+        let i1 = 1.0 / max(dot(d1, d1), 1e-12);
+        let i2 = 1.0 / max(dot(d2, d2), 1e-12);
+        let rr = r * r;
+        let scale = 255.0 / (r + 1.0);
+        let ib = input_box(arm);
+        // one row per invocation; in it only the columns that a segment's band can reach
+        for (var y = box.y + i32(lane); y < box.w; y = y + 64) {
+            let fy = f32(y);
+            let s0 = band(a0, d0, fy, r);
+            let s1 = band(a1, d1, fy, r);
+            let s2 = band(a2, d2, fy, r);
+            let x_lo = max(box.x, i32(floor(min(s0.x, min(s1.x, s2.x)))));
+            let x_hi = min(box.z - 1, i32(ceil(max(s0.y, max(s1.y, s2.y)))));
+            for (var x = x_lo; x <= x_hi; x = x + 1) {
+                let p = vec2<f32>(f32(x), fy);
+                let dd = min(segment_d2(p, a0, d0, i0), min(segment_d2(p, a1, d1, i1), segment_d2(p, a2, d2, i2)));
+                if (dd <= rr) {
+                    let m = (r + 1.0 - sqrt(dd)) * scale;
+                    m2 = m2 + m * m;
+                    if (x >= ib.x && x < ib.z && y >= ib.y && y < ib.w) {
+                        cross = cross + f32(p_at(arm, x, y)) * m;
+                    }
+                }
+            }
+        }
+    }
+    let total = reduce(lane, vec2<f32>(cross, m2));
+    if (valid && lane == 0u) {
+        scores[c] = eq2(total.x, params.sums[arm], total.y);
+    }
+}

@@ -66,16 +66,19 @@ def test_result_has_the_design_fields(matcher, frames):
 def test_refinement_improves_on_the_best_template(gpu, poses, scene, frames, tmp_path_factory):
     truth, imgs = frames
     errs = {}
-    for name, kw in {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False)}.items():
+    modes = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False),
+             "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette"))}
+    for name, kw in modes.items():
         m = make(poses, tmp_path_factory, **kw)
         m.set_background(scene.background)
         e = [ArmErrors(), ArmErrors()]
         for t, img in zip(truth, imgs):
             arm_errors(e, t, m.match_frame(img).pose_array(), BODY, CAMERA)
         errs[name] = np.mean([summarise(x)["wrist_2d_px"]["median"] for x in e])
-        if name == "refine":
+        if name != "template":
             assert all(summarise(x)["found_rate"] >= 0.9 for x in e)
-    assert errs["refine"] < errs["template"]
+    # both refinement models (drawn bones, the default; rendered silhouettes) beat the template
+    assert errs["refine"] < errs["template"] and errs["silhouette"] < errs["template"]
 
 
 def test_gpu_and_numpy_backends_pick_the_same_templates(gpu, poses, scene, frames, tmp_path_factory):

@@ -168,9 +168,16 @@ class Matcher:
 
             score_kernel = ScoreKernel(self.library, gpu)
         self.scorer = PoseScorer(renderer, score_kernel)
+        # refinement's scorer: drawn bones in one dispatch, or the rendered chain (PoseScorer)
+        self.refine_scorer = self.scorer
+        if self.refine and self.config.refine_model == "bone":
+            from .bone import BoneScorer
+
+            self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, backend=self.backend, kernel=score_kernel)
         # the coarse refinement stage: half the working resolution
         self.coarse_scorer = None
-        if self.refine and self.config.coarse_iterations > 0 and self.work_camera.image_size[0] >= 256:
+        if (self.refine and self.config.refine_model == "silhouette" and self.config.coarse_iterations > 0
+                and self.work_camera.image_size[0] >= 256):
             self.coarse_camera = self.work_camera.scaled(0.5)
             self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
             coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=self.backend, gpu=gpu)
@@ -268,7 +275,11 @@ class Matcher:
             self.segmenter.split_merged(seg, prev2d)
         t1 = time.perf_counter()
         inputs = seg.arms
-        self.scorer.set_inputs(inputs)
+        self.scorer.set_inputs(inputs)  # (the bone scorer shares the score kernel's inputs)
+        if self.refine_scorer is not self.scorer and self.backend == "numpy":
+            self.refine_scorer.set_inputs(inputs)
+        bones = self.refine_scorer is not self.scorer
+        track_scorer = self.refine_scorer if self.refine else self.scorer
         found = [a.usable for a in inputs]  # found, or merged with the face and separable
         pose = self._previous.copy() if self._previous is not None else self.poses.poses[0].copy()
         scores = np.ones(2)
@@ -277,7 +288,7 @@ class Matcher:
         search = [s for s in (0, 1) if found[s]]
         # tracking: the previous refined pose, scored against this frame
         if self.track and self._previous is not None and search:
-            prev_scores = self.scorer.score(np.tile(self._previous, (len(search), 1)), search)
+            prev_scores = track_scorer.score(np.tile(self._previous, (len(search), 1)), search)
             for s, sc in zip(list(search), prev_scores):
                 scores[s] = sc
                 if sc <= self.config.track_score:
@@ -287,12 +298,22 @@ class Matcher:
         t2 = time.perf_counter()
         best, counts = self._score_templates(search, inputs)
         t3 = time.perf_counter()
+        tracked = [s for s in search if best[s] is not None and source[s] is None and self.track and self._previous is not None]
+        compare = {}
+        if bones and tracked:
+            # the tracked pose was scored with bones: so is the best template before they compete
+            cand = np.tile(self._previous, (len(tracked), 1))
+            for i, s in enumerate(tracked):
+                row = self.library.poses[self.library.pose_index[best[s][0]]]
+                cand[i, 4 * s : 4 * s + 4] = row[4 * s : 4 * s + 4]
+                cand[i, 8 + s] = row[8 + s]
+            compare = dict(zip(tracked, track_scorer.score(cand, tracked)))
         for s in search:
             if best[s] is None:
                 continue
             t, sc = best[s]
             template_scores[s] = sc
-            if source[s] is None and (self._previous is None or not self.track or sc <= scores[s]):
+            if source[s] is None and (self._previous is None or not self.track or compare.get(s, sc) <= scores[s]):
                 arm = slice(4 * s, 4 * s + 4)
                 pose[arm] = self.library.poses[self.library.pose_index[t], arm]
                 pose[8 + s] = self.library.poses[self.library.pose_index[t], 8 + s]
@@ -321,6 +342,10 @@ class Matcher:
     def _refine(self, pose, scores, found, inputs):
         """Section 2.6, coarse to fine: the first iterations at half resolution, the rest at full."""
         cfg = self.config
+        if self.refine_scorer is not self.scorer:
+            # bones: every iteration at the working resolution; the start is rescored with bones
+            pose, scores, iterations, _, _, _ = refine(self.refine_scorer, pose, None, found, cfg, self.limits)
+            return pose, scores, iterations
         n_coarse = cfg.coarse_iterations if self.coarse_scorer is not None else 0
         iterations = np.zeros(2, dtype=int)
         steps = None

@@ -34,7 +34,11 @@ class MatchConfig:
     # refinement (paper 2.6): at most refine_iterations, the first coarse_iterations of
     # them at half the working resolution (4x fewer pixels), the rest at full
     refine_iterations: int = 5
-    coarse_iterations: int = 4
+    # the refinement's model image: "bone" draws each perturbed pose's bone (the skeleton
+    # thinning would leave, armpose_gpu.bone) and scores all 32 in one dispatch, 10x
+    # cheaper; "silhouette" renders, thins and grades them like the templates
+    refine_model: str = "bone"
+    coarse_iterations: int = 4  # "silhouette" only
     shoulder_step: float = 0.10  # radians about each axis
     elbow_step: float = 0.05  # radians; the 8 elbow steps are +-1..4 of it
     step_shrink: float = 0.5
@@ -44,6 +48,8 @@ class MatchConfig:
     track_score: float = 0.25
 
     def __post_init__(self) -> None:
+        if self.refine_model not in ("bone", "silhouette"):
+            raise ValueError(f"MatchConfig.refine_model must be 'bone' or 'silhouette', got {self.refine_model!r}")
         for name in ("min_iou", "max_aspect_diff", "max_centre_dist", "shoulder_step", "elbow_step", "track_score"):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:

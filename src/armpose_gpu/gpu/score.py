@@ -42,12 +42,13 @@ def pack_atlas(sizes: np.ndarray, layer_size: int) -> tuple[np.ndarray, int]:
 
 
 class ScoreKernel(Kernel):
-    """eq.(2) against a :class:`~armpose_gpu.library.TemplateLibrary` (entry ``main``) or
-    against graded windows still on the GPU (entry ``windows_main``, for refinement)."""
+    """eq.(2) against a :class:`~armpose_gpu.library.TemplateLibrary` (entry ``main``),
+    against graded windows still on the GPU (entry ``windows_main``, for refinement) or
+    against drawn bones (entry ``bones_main``, refinement's fast model, :mod:`armpose_gpu.bone`)."""
 
     shader = "score"
     bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO)
-    entry_points = ("main", "windows_main")
+    entry_points = ("main", "windows_main", "bones_main")
 
     def __init__(self, library=None, gpu=None) -> None:
         """``library`` None: only the ``windows_main`` entry point is of use (refinement)."""
@@ -57,6 +58,7 @@ class ScoreKernel(Kernel):
         self.params = d.create_buffer(label="score.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST)
         self.table = GrowBuffer(d, usage_s, label="score.table")
         self.window_table = GrowBuffer(d, usage_s, label="score.window_table")
+        self.bone_table = GrowBuffer(d, usage_s, label="score.bone_table")
         self.cand = GrowBuffer(d, usage_s, label="score.candidates")
         self.sum_m2 = GrowBuffer(d, usage_s, label="score.sum_m2")
         self.scores = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC, label="score.scores")
@@ -65,6 +67,15 @@ class ScoreKernel(Kernel):
         self._input_tex = None
         self._input_size = (0, 0)
         self._upload_library(library)
+        self.warm_up()
+
+    def warm_up(self) -> None:
+        """Dispatch the library and bone entry points once (lavapipe compiles a pipeline on its
+        first dispatch; ``windows_main`` needs graded windows and warms up with the first
+        silhouette refinement step)."""
+        self.set_inputs([None, None])
+        self.score(np.zeros(1, np.uint32))
+        self.score_bones(np.zeros((1, 4, 2)), np.array([[0, 0, 1, 1]]), np.zeros(1, np.int64), 1)
 
     @staticmethod
     def _empty_library():
@@ -168,3 +179,26 @@ class ScoreKernel(Kernel):
         group = self._bind("windows", [self.params, self._input_view, self.atlas_view, self.window_table, self.dummy, self.dummy, self.scores, windows])
         self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
         return 4 * n
+
+    def score_bones(self, points: np.ndarray, boxes: np.ndarray, arms: np.ndarray, radius: int) -> np.ndarray:
+        """eq.(2) (float32) of bones ``points`` (N, 4, 2) pixels graded in ``boxes`` (N, 4) against arm ``arms[i]``'s input."""
+        n = len(points)
+        if n == 0:
+            return np.zeros(0, np.float32)
+        table = np.zeros((n, 4, 4), np.int32)
+        table[:, 0] = boxes
+        table[:, 1, 0] = arms
+        table[:, 1, 1] = int(radius)
+        table[:, 2:] = np.ascontiguousarray(points, dtype=np.float32).reshape(n, 2, 4).view(np.int32)
+        self.bone_table.write(table)
+        p = self._params.copy()
+        p["dims"] = (n, 0, 0, 0)
+        self.device.queue.write_buffer(self.params, 0, p.tobytes())
+        self.scores.ensure(4 * n)
+        group = self._bind("bones", [self.params, self._input_view, self.atlas_view, self.bone_table, self.dummy, self.dummy, self.scores, self.dummy])
+        enc = self.device.create_command_encoder()
+        self._dispatch(enc, group, *self._groups(n), entry="bones_main")
+        self.readback.prepare(4 * n)
+        self.readback.copy(enc, self.scores.buffer, 4 * n)
+        self.device.queue.submit([enc.finish()])
+        return np.frombuffer(self.readback.read(4 * n), np.float32).copy()
