@@ -11,7 +11,8 @@
 // Bindings (group 0):
 //   0  uniform            params    : Params
 //   1  texture_2d<u32>    inputs    : r8uint; arm a's graded crop at texel (org[a].x, org[a].y)
-//   2  texture_2d_array<u32> atlas  : r8uint; the library's crops, shelf-packed in layers
+//   2  texture_2d_array<u32> atlas  : rgba8uint; the library's crops, shelf-packed in layers at x
+//                                     multiples of 4 pixels (texel u, byte k: pixel 4 u + k)
 //   3  read-only storage  table     : array<vec4<i32>>, 2 per entry:
 //                                     main:    [atlas x, atlas y, layer, arm], [x0, y0, x1, y1]
 //                                     windows: [x0, y0, arm, 0], unused
@@ -20,6 +21,9 @@
 //   6  storage            scores    : array<f32>, per candidate
 //   7  read-only storage  windows   : array<u32>, graded windows (4 u8 per u32) of the
 //                                     grade kernel, dims.y x dims.z each (windows entry point)
+//   8  texture_2d<u32>    inputs4   : rgba8uint; per arm 4 copies of its crop, copy s from row
+//                                     org4[arm][s], texel u holding crop columns 4 u - s .. 4 u - s + 3
+//                                     (0 outside the crop)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection.
 // Dispatch:  (min(n, 65535), ceil(n / 65535), 1).
 
@@ -29,6 +33,7 @@ struct Params {
     org: vec4<i32>,     // texel origin of arm 0's crop (x, y) and arm 1's (z, w) in `inputs`
     sums: vec4<f32>,    // sum p^2 of arm 0, of arm 1, 0, 0
     dims: vec4<u32>,    // n candidates, window width, window height, window qwords
+    org4: array<vec4<i32>, 2>,  // per arm, the texel row in `inputs4` of its copy shifted by s = 0..3
 };
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -39,6 +44,7 @@ struct Params {
 @group(0) @binding(5) var<storage, read> sum_m2: array<f32>;
 @group(0) @binding(6) var<storage, read_write> scores: array<f32>;
 @group(0) @binding(7) var<storage, read> windows: array<u32>;
+@group(0) @binding(8) var inputs4: texture_2d<u32>;
 
 var<workgroup> partial: array<vec2<f32>, 64>;
 
@@ -103,10 +109,22 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         let ib = input_box(arm);
         let lo = max(ib.xy, tb.xy);
         let hi = min(ib.zw, tb.zw);
+        // 4 template pixels per texel: groups g of template columns 4 g .. 4 g + 3 over the
+        // intersection; pixels of a group outside it are 0 on one side (the template's
+        // padding, or the input copy's zeros), so whole groups can be summed
+        let g0 = (lo.x - tb.x) / 4;
+        let g1 = (hi.x - tb.x + 3) / 4;
+        let col0 = tb.x - ib.x;                 // input column of template column 0
+        let s = (4 - (col0 % 4 + 4) % 4) % 4;   // the copy whose texels start where groups do
+        let row0 = params.org4[arm][s];
+        let ax = a.x / 4;
         for (var y = lo.y + i32(lid.y); y < hi.y; y = y + 8) {
-            for (var x = lo.x + i32(lid.x); x < hi.x; x = x + 8) {
-                let m = textureLoad(atlas, vec2<i32>(a.x + x - tb.x, a.y + y - tb.y), a.z, 0).r;
-                acc = acc + p_at(arm, x, y) * m;
+            let ay = a.y + y - tb.y;
+            let iy = row0 + y - ib.y;
+            for (var g = g0 + i32(lid.x); g < g1; g = g + 8) {
+                let m4 = textureLoad(atlas, vec2<i32>(ax + g, ay), a.z, 0);
+                let p4 = textureLoad(inputs4, vec2<i32>((col0 + 4 * g + s) / 4, iy), 0);
+                acc = acc + dot(m4, p4);
             }
         }
     }

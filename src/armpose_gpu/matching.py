@@ -74,23 +74,32 @@ def bbox_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return np.divide(inter, union, out=np.zeros(len(boxes)), where=union > 0)
 
 
+def _side_table(library, side: int):
+    """Per arm, made once per library: visible templates, their boxes, log aspect ratios, centres."""
+    cache = library.__dict__.setdefault("_prefilter_tables", {})
+    if side not in cache:
+        sel = np.flatnonzero((library.arm == side) & library.valid)
+        cache[side] = (sel, library.bbox[sel].astype(np.float64), np.log(np.maximum(library.aspect[sel], 1e-6)),
+                       library.centre[sel])
+    return cache[side]
+
+
 def prefilter(library, side: int, bbox, config: MatchConfig, *, enabled: bool = True) -> tuple[np.ndarray, int]:
     """Template indices of arm ``side`` whose boxes pass eq.(3)-(7) for the input ``bbox``.
 
     Returns (indices, relaxation steps used). With ``enabled=False`` every
     visible template of the arm is returned (exhaustive search).
     """
-    sel = np.flatnonzero((library.arm == side) & library.valid)
+    sel, boxes, log_aspect, centre = _side_table(library, side)
     if not enabled or len(sel) == 0:
         return sel, 0
     box = np.asarray(bbox, dtype=np.float64)
-    boxes = library.bbox[sel]
     iou = bbox_iou(box, boxes)
     a_in = (box[2] - box[0]) / max(box[3] - box[1], 1)
-    a_t = library.aspect[sel]
-    aspect = np.abs(np.log(np.maximum(a_t, 1e-6) / max(a_in, 1e-6)))
+    aspect = np.abs(log_aspect - np.log(max(a_in, 1e-6)))
     c_in = np.array([(box[0] + box[2] - 1) / 2, (box[1] + box[3] - 1) / 2])
-    dist = np.linalg.norm(library.centre[sel] - c_in, axis=1)
+    d = centre - c_in
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
     scale = library.image_size[0] / 640.0
     t_iou, t_asp, t_dist = config.min_iou, config.max_aspect_diff, config.max_centre_dist * scale
     for step in range(config.max_relax_steps + 1):

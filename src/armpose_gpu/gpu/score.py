@@ -1,10 +1,15 @@
 """Wrapper of shaders/score.wgsl: eq.(2) for every candidate of both arms in one dispatch.
 
-The library's crops live on the GPU as an r8uint texture atlas (2D array,
-shelf-packed rows of templates, made once per library); textureLoad of
-u8 texels was measured several times faster on lavapipe than loads from a
-storage buffer at per-lane addresses for this access pattern. Each frame
-uploads the two graded input crops into a small r8uint texture.
+The library's crops live on the GPU as an rgba8uint texture atlas (2D array,
+shelf-packed rows of templates at x multiples of 4 pixels, made once per
+library): one textureLoad brings 4 template pixels. Texture loads were
+measured several times faster on lavapipe than loads from a storage buffer at
+per-lane addresses for this access pattern, and 4 pixels per load another
+~3x over one (r8uint). Each frame uploads the two graded input crops as an
+r8uint texture (for the refinement's entry points) and, for the template
+search, as 4 rgba8uint copies shifted by 0..3 pixels, so that whatever a
+template's x offset from the input, one copy's texels line up with the
+template's.
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIF
 
 __all__ = ["ScoreKernel", "PARAMS_DTYPE", "pack_atlas"]
 
-PARAMS_DTYPE = np.dtype([("ibox0", "<i4", 4), ("ibox1", "<i4", 4), ("org", "<i4", 4), ("sums", "<f4", 4), ("dims", "<u4", 4)])
+PARAMS_DTYPE = np.dtype([("ibox0", "<i4", 4), ("ibox1", "<i4", 4), ("org", "<i4", 4), ("sums", "<f4", 4), ("dims", "<u4", 4),
+                         ("org4", "<i4", (2, 4))])
 MAX_GROUPS_X = 65535
 
 
@@ -47,7 +53,7 @@ class ScoreKernel(Kernel):
     against drawn bones (entry ``bones_main``, refinement's fast model, :mod:`armpose_gpu.bone`)."""
 
     shader = "score"
-    bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO)
+    bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO, TEXTURE_U32)
     entry_points = ("main", "windows_main", "bones_main")
 
     def __init__(self, library=None, gpu=None) -> None:
@@ -66,6 +72,8 @@ class ScoreKernel(Kernel):
         self.readback = Readback(d, label="score.readback")
         self._input_tex = None
         self._input_size = (0, 0)
+        self._input4_tex = None
+        self._input4_size = (0, 0)
         self._upload_library(library)
         self.warm_up()
 
@@ -90,12 +98,14 @@ class ScoreKernel(Kernel):
         library = library if library is not None else self._empty_library()
         layer_size = int(min(4096, d.limits["max-texture-dimension-2d"]))
         sizes = library.size.astype(np.int64)
-        pos, layers = pack_atlas(sizes, layer_size)
+        padded = sizes.copy()
+        padded[:, 0] = -(-padded[:, 0] // 4) * 4  # x positions stay multiples of 4: whole texels
+        pos, layers = pack_atlas(padded, layer_size)
         if layers > d.limits["max-texture-array-layers"]:
             raise ValueError(f"the template library needs {layers} atlas layers, the adapter allows {d.limits['max-texture-array-layers']}")
         used_h = layer_size if layers > 1 else int(max(1, (pos[:, 1] + sizes[:, 1]).max()))
         self.atlas = d.create_texture(
-            label="score.atlas", size=(layer_size, used_h, layers), format=wgpu.TextureFormat.r8uint,
+            label="score.atlas", size=(layer_size // 4, used_h, layers), format=wgpu.TextureFormat.rgba8uint,
             usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
         )
         host = np.zeros((layers, used_h, layer_size), np.uint8)
@@ -104,7 +114,8 @@ class ScoreKernel(Kernel):
             w, h = sizes[i]
             host[l, y : y + h, x : x + w] = library.template(i)
         for l in range(layers):
-            d.queue.write_texture({"texture": self.atlas, "origin": (0, 0, l)}, host[l], {"bytes_per_row": layer_size, "rows_per_image": used_h}, (layer_size, used_h, 1))
+            d.queue.write_texture({"texture": self.atlas, "origin": (0, 0, l)}, host[l], {"bytes_per_row": layer_size, "rows_per_image": used_h},
+                                  (layer_size // 4, used_h, 1))
         self.atlas_view = self.atlas.create_view(dimension=wgpu.TextureViewDimension.d2_array)
         table = np.zeros((len(sizes), 2, 4), np.int32)
         table[:, 0, :3] = pos
@@ -140,6 +151,26 @@ class ScoreKernel(Kernel):
             p[f"ibox{k}"] = box
             p["sums"][k] = a.sum_p2 if a is not None and a.graded is not None else 0.0
         p["org"] = (0, 0, 0, crops[0].shape[0])
+        # the packed copies: copy s of arm a holds input column 4 u - s + k in texel u, byte k
+        w4 = -(-(w + 3) // 4) + 1
+        h4 = 4 * h
+        if self._input4_tex is None or w4 > self._input4_size[0] or h4 > self._input4_size[1]:
+            size = (max(w4, self._input4_size[0], 16), max(h4, self._input4_size[1], 64))
+            self._input4_tex = self.device.create_texture(
+                label="score.inputs4", size=(size[0], size[1], 1), format=wgpu.TextureFormat.rgba8uint,
+                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
+            )
+            self._input4_view = self._input4_tex.create_view()
+            self._input4_size = size
+        host4 = np.zeros((h4, 4 * w4), np.uint8)
+        row = 0
+        for k, c in enumerate(crops):
+            ch, cw = c.shape
+            for shift in range(4):
+                host4[row : row + ch, shift : shift + cw] = c
+                p["org4"][k, shift] = row
+                row += ch
+        self.device.queue.write_texture({"texture": self._input4_tex}, host4, {"bytes_per_row": 4 * w4, "rows_per_image": h4}, (w4, h4, 1))
         self._params = p
 
     def _groups(self, n: int) -> tuple[int, int]:
@@ -156,7 +187,8 @@ class ScoreKernel(Kernel):
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.cand.write(cand)
         self.scores.ensure(4 * n)
-        group = self._bind("main", [self.params, self._input_view, self.atlas_view, self.table, self.cand, self.sum_m2, self.scores, self.dummy])
+        group = self._bind("main", [self.params, self._input_view, self.atlas_view, self.table, self.cand, self.sum_m2, self.scores, self.dummy,
+                                    self._input4_view])
         enc = self.device.create_command_encoder()
         self._dispatch(enc, group, *self._groups(n), entry="main")
         self.readback.prepare(4 * n)
@@ -176,7 +208,8 @@ class ScoreKernel(Kernel):
         p["dims"] = (n, width, height, qwords)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.scores.ensure(4 * n)
-        group = self._bind("windows", [self.params, self._input_view, self.atlas_view, self.window_table, self.dummy, self.dummy, self.scores, windows])
+        group = self._bind("windows", [self.params, self._input_view, self.atlas_view, self.window_table, self.dummy, self.dummy, self.scores, windows,
+                                       self._input4_view])
         self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
         return 4 * n
 
@@ -195,7 +228,8 @@ class ScoreKernel(Kernel):
         p["dims"] = (n, 0, 0, 0)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.scores.ensure(4 * n)
-        group = self._bind("bones", [self.params, self._input_view, self.atlas_view, self.bone_table, self.dummy, self.dummy, self.scores, self.dummy])
+        group = self._bind("bones", [self.params, self._input_view, self.atlas_view, self.bone_table, self.dummy, self.dummy, self.scores, self.dummy,
+                                     self._input4_view])
         enc = self.device.create_command_encoder()
         self._dispatch(enc, group, *self._groups(n), entry="bones_main")
         self.readback.prepare(4 * n)
