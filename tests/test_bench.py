@@ -27,7 +27,8 @@ def test_quick_bench_and_compare(gpu, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "ceiling:" in text and "match_frame:" in text and "frame budget" in text
     res = json.loads((tmp_path / "a.json").read_text())
-    assert {"silhouette", "dilate+thin", "grade", "score eq.(2)", "refinement step (32 poses)"} <= set(res["kernels"])
+    assert {"silhouette", "dilate+thin", "grade", "score eq.(2)", "refinement step (32 silhouettes)",
+            "refinement step (32 bones)"} <= set(res["kernels"])
     assert res["meta"]["adapter"] and res["ceiling"]["gflops"] > 0
     assert main(["bench", "--compare", str(tmp_path / "a.json"), str(tmp_path / "a.json")]) == 0
     assert "1.00x" in capsys.readouterr().out

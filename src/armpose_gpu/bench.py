@@ -193,8 +193,18 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     trs = timeit(lambda: scorer.score(batch, sides), repeat=repeat)
     ref_scorer = PoseScorer(ModelImageRenderer(cam, body, params, backend="numpy"), None)
     ref_scorer.set_inputs([inp, inp])
-    record("refinement step (32 poses)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
+    record("refinement step (32 silhouettes)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
            fn=lambda: scorer.score(batch, sides))
+    # the default refinement model: the same 32 poses as drawn bones, one dispatch
+    from .bone import BoneScorer
+
+    bones = BoneScorer(cam, body, params.grade_radius, kernel=kern)
+    bones.set_inputs([inp, inp])
+    ref_bones = BoneScorer(cam, body, params.grade_radius, backend="numpy")
+    ref_bones.set_inputs([inp, inp])
+    trb = timeit(lambda: bones.score(batch, sides), repeat=repeat)
+    record("refinement step (32 bones)", trb, ref_rate(lambda: ref_bones.score(batch, sides), 1), 1, "steps",
+           fn=lambda: bones.score(batch, sides))
 
     # -- the whole frame ---------------------------------------------------------------------------------
     progress("match_frame...")
@@ -231,13 +241,14 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
             out["frame"][name]["dispatches"] = int(np.median([p[2] for p in per]))
             out["frame"][name]["host_and_overhead_ms"] = max(wall - sum(gpu_ms.values()), 0.0)
         progress(f"  match_frame {name}: {out['frame'][name]['fps']:.1f} fps")
-    m = ap.Matcher(cam, body, backend="numpy", refine=False, track=False)
-    m.set_background(scene.background)
-    t1 = time.perf_counter()
     n_np = 2 if not quick else 1
-    for im in imgs[:n_np]:
-        m.match_frame(im)
-    out["frame"]["numpy, no refinement"] = {"fps": n_np / (time.perf_counter() - t1)}
+    for name, kw in {"numpy, refine+track": dict(refine=True, track=True), "numpy, no refinement": dict(refine=False, track=False)}.items():
+        m = ap.Matcher(cam, body, backend="numpy", **kw)
+        m.set_background(scene.background)
+        t1 = time.perf_counter()
+        for im in imgs[:n_np]:
+            m.match_frame(im)
+        out["frame"][name] = {"fps": n_np / (time.perf_counter() - t1)}
     return out
 
 

@@ -346,7 +346,7 @@ class Matcher:
             # bones: every iteration at the working resolution; the start is rescored with bones
             pose, scores, iterations, _, _, _ = refine(self.refine_scorer, pose, None, found, cfg, self.limits)
             return pose, scores, iterations
-        n_coarse = cfg.coarse_iterations if self.coarse_scorer is not None else 0
+        n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if self.coarse_scorer is not None else 0
         iterations = np.zeros(2, dtype=int)
         steps = None
         if n_coarse:

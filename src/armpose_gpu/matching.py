@@ -38,7 +38,7 @@ class MatchConfig:
     # thinning would leave, armpose_gpu.bone) and scores all 32 in one dispatch, 10x
     # cheaper; "silhouette" renders, thins and grades them like the templates
     refine_model: str = "bone"
-    coarse_iterations: int = 4  # "silhouette" only
+    coarse_iterations: int = 4  # "silhouette" only (at most refine_iterations of them)
     shoulder_step: float = 0.10  # radians about each axis
     elbow_step: float = 0.05  # radians; the 8 elbow steps are +-1..4 of it
     step_shrink: float = 0.5
@@ -60,8 +60,8 @@ class MatchConfig:
             raise ValueError("MatchConfig.step_shrink must be in (0, 1)")
         if self.refine_iterations < 0:
             raise ValueError("MatchConfig.refine_iterations must be >= 0")
-        if not 0 <= self.coarse_iterations <= self.refine_iterations:
-            raise ValueError("MatchConfig.coarse_iterations must be in 0..refine_iterations")
+        if self.coarse_iterations < 0:
+            raise ValueError("MatchConfig.coarse_iterations must be >= 0")
 
 
 def bbox_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
