@@ -55,19 +55,9 @@ fn word_at(y: i32, w: i32, words: i32, h: i32) -> u32 {
 fn west(p: u32, c: u32) -> u32 { return (c << 1u) | (p >> 31u); }  // pixel x - 1
 fn east(c: u32, n: u32) -> u32 { return (c >> 1u) | (n << 31u); }  // pixel x + 1
 
-fn deletions(y: i32, w: i32, words: i32, h: i32, sub: u32) -> u32 {
-    let p1 = word_at(y, w, words, h);
-    if (p1 == 0u) {
-        return 0u;
-    }
-    let up_p = word_at(y - 1, w - 1, words, h);
-    let up_c = word_at(y - 1, w, words, h);
-    let up_n = word_at(y - 1, w + 1, words, h);
-    let md_p = word_at(y, w - 1, words, h);
-    let md_n = word_at(y, w + 1, words, h);
-    let dn_p = word_at(y + 1, w - 1, words, h);
-    let dn_c = word_at(y + 1, w, words, h);
-    let dn_n = word_at(y + 1, w + 1, words, h);
+// the Zhang-Suen deletions of the 32 pixels of word p1, from its 3x3 neighbourhood of words
+// (up / md / dn rows; p = the word west of it, n = east)
+fn decide(up_p: u32, up_c: u32, up_n: u32, md_p: u32, p1: u32, md_n: u32, dn_p: u32, dn_c: u32, dn_n: u32, sub: u32) -> u32 {
     let p2 = up_c;                 // N
     let p3 = east(up_c, up_n);     // NE
     let p4 = east(p1, md_n);       // E
@@ -203,6 +193,10 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
         bw = b.w - bw0 + 1u;
     }
     let btotal = bh * bw;
+    let nchunks = max(1u, WG / bw);                      // row chunks per word column
+    let rows_per_chunk = (bh + nchunks - 1u) / nchunks;
+    let iw = i32(words);
+    let ih = i32(h);
     for (var iter = 0u; iter < params.dims.w && btotal > 0u; iter = iter + 1u) {
         if (lid == 0u) {
             atomicStore(&changed, 0u);
@@ -211,12 +205,38 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
             workgroupBarrier();
             // decide every pixel from the image as it is, then apply all deletions
             var any = 0u;
-            for (var j = lid; j < btotal; j = j + WG) {
-                let y = by0 + j / bw;
-                let w = bw0 + j % bw;
-                let d = deletions(i32(y), i32(w), i32(words), i32(h), sub);
-                del[j] = d;
-                any = any | d;
+            // each invocation walks down part of one word column of the box, keeping the
+            // 3x3 neighbourhood in registers: 3 workgroup-memory loads per word instead of 9
+            for (var task = lid; task < bw * nchunks; task = task + WG) {
+                let wc = task % bw;
+                let r0 = (task / bw) * rows_per_chunk;
+                let r1 = min(r0 + rows_per_chunk, bh);
+                let w = i32(bw0 + wc);
+                var y = i32(by0 + r0);
+                var up_p = word_at(y - 1, w - 1, iw, ih);
+                var up_c = word_at(y - 1, w, iw, ih);
+                var up_n = word_at(y - 1, w + 1, iw, ih);
+                var md_p = word_at(y, w - 1, iw, ih);
+                var md_c = word_at(y, w, iw, ih);
+                var md_n = word_at(y, w + 1, iw, ih);
+                for (var rr = r0; rr < r1; rr = rr + 1u) {
+                    let dn_p = word_at(y + 1, w - 1, iw, ih);
+                    let dn_c = word_at(y + 1, w, iw, ih);
+                    let dn_n = word_at(y + 1, w + 1, iw, ih);
+                    var d = 0u;
+                    if (md_c != 0u) {
+                        d = decide(up_p, up_c, up_n, md_p, md_c, md_n, dn_p, dn_c, dn_n, sub);
+                    }
+                    del[rr * bw + wc] = d;
+                    any = any | d;
+                    up_p = md_p;
+                    up_c = md_c;
+                    up_n = md_n;
+                    md_p = dn_p;
+                    md_c = dn_c;
+                    md_n = dn_n;
+                    y = y + 1;
+                }
             }
             if (any != 0u) {
                 atomicOr(&changed, 1u);
