@@ -2,13 +2,14 @@
 """Accuracy benchmark on real motion the pose set has never seen.
 
     python tools/bench_accuracy.py [--frames-per-clip 12] [--step 2] [--scenarios clean,noisy,radii]
-                                   [--modes template,refine,track] [--json out.json]
+                                   [--modes template,refine,track,silhouette] [--json out.json]
 
 Plays the held-out CMU clips (see the default pose set's provenance:
 "held_out"), renders each frame with the synthetic scene (clean: noise 2;
 noisy: noise 8 with false-foreground blobs and holes; radii: a subject whose
 radii are 25 % larger than the model's), and runs match_frame with the best
-template alone, with refinement, and with refinement and tracking. Reports
+template alone, with refinement (drawn bones, the default), with refinement
+and tracking, and with refinement on rendered silhouettes. Reports
 per arm the found rate, 2D elbow/wrist errors (px, median and p90), 3D
 errors (cm), the elbow-angle error (degrees), the frame rate, and the
 pose-set floor (the nearest library pose to the truth).
@@ -32,7 +33,9 @@ from armpose_gpu.scene import SceneRenderer, default_camera
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIPS = ROOT.parent / "shared" / "data" / "mocap" / "train"
-MODES = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False), "track": dict(refine=True, track=True)}
+MODES = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False), "track": dict(refine=True, track=True),
+         # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
+         "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette"))}
 
 
 def held_out_sequences(frames_per_clip: int, step: int) -> list[np.ndarray]:
@@ -101,7 +104,7 @@ def main() -> int:
     p.add_argument("--frames-per-clip", type=int, default=12)
     p.add_argument("--step", type=int, default=2, help="take every step-th frame (30 fps clips)")
     p.add_argument("--scenarios", default="clean,noisy,radii")
-    p.add_argument("--modes", default="template,refine,track")
+    p.add_argument("--modes", default="template,refine,track,silhouette")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     args.scenarios = args.scenarios.split(",")

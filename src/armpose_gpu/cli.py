@@ -80,8 +80,14 @@ def _make_matcher(args, camera, body, poses=None):
     from .matcher import Matcher
     from .progress import ProgressBar
 
-    return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses,
+    return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses, config=_match_config(args),
                    working_width=args.width, cache_dir=args.cache_dir, progress=ProgressBar("building templates", "templates"))
+
+
+def _match_config(args):
+    from .matching import MatchConfig
+
+    return MatchConfig(refine_model=args.refine_model)
 
 
 def cmd_run(args) -> int:
@@ -352,7 +358,7 @@ def cmd_serve(args) -> int:
     poses = PoseSet.load(args.poses) if args.poses else None
 
     def factory():
-        return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses,
+        return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses, config=_match_config(args),
                        working_width=args.width, cache_dir=args.cache_dir)
 
     recorder = None
@@ -393,6 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
     def matching_options(p):
         p.add_argument("--no-refine", action="store_true", help="best template only (no section-2.6 refinement)")
         p.add_argument("--no-track", action="store_true", help="full search on every frame")
+        p.add_argument("--refine-model", choices=("bone", "silhouette"), default="bone",
+                       help="refinement's model images: drawn bones (default, fast) or rendered silhouettes (6x slower)")
         p.add_argument("--width", type=int, default=640, help="working width in pixels (default 640)")
         p.add_argument("--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
 

@@ -43,7 +43,7 @@ class ArmResult:
     elbow_angle: float | None = None  # radians
     joints3d: dict = field(default_factory=dict)  # name -> (3,) world metres
     joints2d: dict = field(default_factory=dict)  # name -> (2,) pixels of the input frame
-    score: float | None = None  # eq.(2) of the final pose
+    score: float | None = None  # eq.(2) of the final pose (with the refinement's model image)
     template_score: float | None = None  # eq.(2) of the first estimate
     source: str | None = None  # "template" or "tracking"
     candidates: int = 0
