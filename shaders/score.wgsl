@@ -21,9 +21,9 @@
 //   6  storage            scores    : array<f32>, per candidate
 //   7  read-only storage  windows   : array<u32>, graded windows (4 u8 per u32) of the
 //                                     grade kernel, dims.y x dims.z each (windows entry point)
-//   8  texture_2d<u32>    inputs4   : rgba8uint; per arm 4 copies of its crop, copy s from row
-//                                     org4[arm][s], texel u holding crop columns 4 u - s .. 4 u - s + 3
-//                                     (0 outside the crop)
+//   8  texture_2d<u32>    inputs4   : rgba8uint; per arm 4 copies of its crop side by side, copy s
+//                                     from texel column org4[arm][s] (rows as in `inputs`), its
+//                                     texel u holding crop columns 4 u - s .. 4 u - s + 3 (0 outside)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection.
 // Dispatch:  (min(n, 65535), ceil(n / 65535), 1).
 
@@ -33,7 +33,7 @@ struct Params {
     org: vec4<i32>,     // texel origin of arm 0's crop (x, y) and arm 1's (z, w) in `inputs`
     sums: vec4<f32>,    // sum p^2 of arm 0, of arm 1, 0, 0
     dims: vec4<u32>,    // n candidates, window width, window height, window qwords
-    org4: array<vec4<i32>, 2>,  // per arm, the texel row in `inputs4` of its copy shifted by s = 0..3
+    org4: array<vec4<i32>, 2>,  // per arm, the texel column in `inputs4` of its copy shifted by s = 0..3
 };
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -116,14 +116,15 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         let g1 = (hi.x - tb.x + 3) / 4;
         let col0 = tb.x - ib.x;                 // input column of template column 0
         let s = (4 - (col0 % 4 + 4) % 4) % 4;   // the copy whose texels start where groups do
-        let row0 = params.org4[arm][s];
+        let copy_x = params.org4[arm][s];
+        let row0 = input_origin(arm).y;
         let ax = a.x / 4;
         for (var y = lo.y + i32(lid.y); y < hi.y; y = y + 8) {
             let ay = a.y + y - tb.y;
             let iy = row0 + y - ib.y;
             for (var g = g0 + i32(lid.x); g < g1; g = g + 8) {
                 let m4 = textureLoad(atlas, vec2<i32>(ax + g, ay), a.z, 0);
-                let p4 = textureLoad(inputs4, vec2<i32>((col0 + 4 * g + s) / 4, iy), 0);
+                let p4 = textureLoad(inputs4, vec2<i32>(copy_x + (col0 + 4 * g + s) / 4, iy), 0);
                 acc = acc + dot(m4, p4);
             }
         }

@@ -22,7 +22,7 @@ from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIF
 __all__ = ["ScoreKernel", "PARAMS_DTYPE", "pack_atlas"]
 
 PARAMS_DTYPE = np.dtype([("ibox0", "<i4", 4), ("ibox1", "<i4", 4), ("org", "<i4", 4), ("sums", "<f4", 4), ("dims", "<u4", 4),
-                         ("org4", "<i4", (2, 4))])
+                         ("org4", "<i4", (2, 4))])  # per arm, the texel column where each shifted copy starts
 MAX_GROUPS_X = 65535
 
 
@@ -151,26 +151,28 @@ class ScoreKernel(Kernel):
             p[f"ibox{k}"] = box
             p["sums"][k] = a.sum_p2 if a is not None and a.graded is not None else 0.0
         p["org"] = (0, 0, 0, crops[0].shape[0])
-        # the packed copies: copy s of arm a holds input column 4 u - s + k in texel u, byte k
+        # the packed copies, side by side (4 x ~w/4 texels wide, as tall as the r8uint inputs):
+        # copy s of arm a starts at texel column org4[a][s] and holds input column 4 u - s + k in
+        # its texel u, byte k (rows as in the r8uint texture)
         w4 = -(-(w + 3) // 4) + 1
-        h4 = 4 * h
-        if self._input4_tex is None or w4 > self._input4_size[0] or h4 > self._input4_size[1]:
-            size = (max(w4, self._input4_size[0], 16), max(h4, self._input4_size[1], 64))
+        if self._input4_tex is None or 4 * w4 > self._input4_size[0] or h > self._input4_size[1]:
+            size = (max(4 * w4, self._input4_size[0], 64), max(h, self._input4_size[1], 64))
             self._input4_tex = self.device.create_texture(
                 label="score.inputs4", size=(size[0], size[1], 1), format=wgpu.TextureFormat.rgba8uint,
                 usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
             )
             self._input4_view = self._input4_tex.create_view()
             self._input4_size = size
-        host4 = np.zeros((h4, 4 * w4), np.uint8)
+        host4 = np.zeros((h, 16 * w4), np.uint8)
         row = 0
         for k, c in enumerate(crops):
             ch, cw = c.shape
             for shift in range(4):
-                host4[row : row + ch, shift : shift + cw] = c
-                p["org4"][k, shift] = row
-                row += ch
-        self.device.queue.write_texture({"texture": self._input4_tex}, host4, {"bytes_per_row": 4 * w4, "rows_per_image": h4}, (w4, h4, 1))
+                x = 4 * w4 * shift + shift
+                host4[row : row + ch, x : x + cw] = c
+                p["org4"][k, shift] = w4 * shift
+            row += ch
+        self.device.queue.write_texture({"texture": self._input4_tex}, host4, {"bytes_per_row": 16 * w4, "rows_per_image": h}, (4 * w4, h, 1))
         self._params = p
 
     def _groups(self, n: int) -> tuple[int, int]:
