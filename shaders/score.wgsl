@@ -176,9 +176,10 @@ fn windows_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
 }
 
 // refinement with drawn bones (src/armpose_gpu/bone.py): the model image of a pose is
-// graded from its bone, a polyline of 4 points, instead of a thinned render; sum m^2 is
-// taken over the pose's box. table, 4 per candidate: [x0, y0, x1, y1] (the box, clipped
-// to the image), [arm, R, 0, 0], and the points' pixels as f32 bits: [p0, p1], [p2, p3].
+// graded from its bone, 3 segments (the links' visible stretches), instead of a thinned
+// render; sum m^2 is taken over the pose's box. table, 5 per candidate: [x0, y0, x1, y1]
+// (the box, clipped to the image), [arm, R, 0, 0], and per segment its ends' pixels as
+// f32 bits [start, end] (a hidden segment lies far outside, at (-1e6, -1e6)).
 // m = 255 (R + 1 - d) / (R + 1) within d <= R of the polyline (the chain's fall-off, not
 // rounded). NumPy reference: src/armpose_gpu/reference/bone.py.
 fn segment_d2(p: vec2<f32>, a: vec2<f32>, d: vec2<f32>, inv_len2: f32) -> f32 {
@@ -218,18 +219,19 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
     var m2 = 0.0;
     var arm = 0;
     if (valid) {
-        let box = table[4u * c];
-        let info = table[4u * c + 1u];
+        let box = table[5u * c];
+        let info = table[5u * c + 1u];
         arm = info.x;
         let r = f32(info.y);
-        let q01 = bitcast<vec4<f32>>(table[4u * c + 2u]);
-        let q23 = bitcast<vec4<f32>>(table[4u * c + 3u]);
-        let a0 = q01.xy;
-        let a1 = q01.zw;
-        let a2 = q23.xy;
-        let d0 = a1 - a0;
-        let d1 = a2 - a1;
-        let d2 = q23.zw - a2;
+        let s0 = bitcast<vec4<f32>>(table[5u * c + 2u]);
+        let s1 = bitcast<vec4<f32>>(table[5u * c + 3u]);
+        let s2 = bitcast<vec4<f32>>(table[5u * c + 4u]);
+        let a0 = s0.xy;
+        let a1 = s1.xy;
+        let a2 = s2.xy;
+        let d0 = s0.zw - a0;
+        let d1 = s1.zw - a1;
+        let d2 = s2.zw - a2;
         let i0 = 1.0 / max(dot(d0, d0), 1e-12);
         let i1 = 1.0 / max(dot(d1, d1), 1e-12);
         let i2 = 1.0 / max(dot(d2, d2), 1e-12);
@@ -239,11 +241,11 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
         // one row per invocation; in it only the columns that a segment's band can reach
         for (var y = box.y + i32(lane); y < box.w; y = y + 64) {
             let fy = f32(y);
-            let s0 = band(a0, d0, fy, r);
-            let s1 = band(a1, d1, fy, r);
-            let s2 = band(a2, d2, fy, r);
-            let x_lo = max(box.x, i32(floor(min(s0.x, min(s1.x, s2.x)))));
-            let x_hi = min(box.z - 1, i32(ceil(max(s0.y, max(s1.y, s2.y)))));
+            let c0 = band(a0, d0, fy, r);
+            let c1 = band(a1, d1, fy, r);
+            let c2 = band(a2, d2, fy, r);
+            let x_lo = max(box.x, i32(floor(min(c0.x, min(c1.x, c2.x)))));
+            let x_hi = min(box.z - 1, i32(ceil(max(c0.y, max(c1.y, c2.y)))));
             for (var x = x_lo; x <= x_hi; x = x + 1) {
                 let p = vec2<f32>(f32(x), fy);
                 let dd = min(segment_d2(p, a0, d0, i0), min(segment_d2(p, a1, d1, i1), segment_d2(p, a2, d2, i2)));

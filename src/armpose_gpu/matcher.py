@@ -343,8 +343,13 @@ class Matcher:
         """Section 2.6, coarse to fine: the first iterations at half resolution, the rest at full."""
         cfg = self.config
         if self.refine_scorer is not self.scorer:
-            # bones: every iteration at the working resolution; the start is rescored with bones
-            pose, scores, iterations, _, _, _ = refine(self.refine_scorer, pose, None, found, cfg, self.limits)
+            # bones: every iteration at the working resolution; the start is rescored with bones,
+            # and what hides each arm is found once, for the start
+            self.refine_scorer.hold_visibility(pose)
+            try:
+                pose, scores, iterations, _, _, _ = refine(self.refine_scorer, pose, None, found, cfg, self.limits)
+            finally:
+                self.refine_scorer.hold_visibility(None)
             return pose, scores, iterations
         n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if self.coarse_scorer is not None else 0
         iterations = np.zeros(2, dtype=int)

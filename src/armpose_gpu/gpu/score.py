@@ -83,7 +83,7 @@ class ScoreKernel(Kernel):
         silhouette refinement step)."""
         self.set_inputs([None, None])
         self.score(np.zeros(1, np.uint32))
-        self.score_bones(np.zeros((1, 4, 2)), np.array([[0, 0, 1, 1]]), np.zeros(1, np.int64), 1)
+        self.score_bones(np.zeros((1, 3, 2, 2)), np.array([[0, 0, 1, 1]]), np.zeros(1, np.int64), 1)
 
     @staticmethod
     def _empty_library():
@@ -215,16 +215,17 @@ class ScoreKernel(Kernel):
         self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
         return 4 * n
 
-    def score_bones(self, points: np.ndarray, boxes: np.ndarray, arms: np.ndarray, radius: int) -> np.ndarray:
-        """eq.(2) (float32) of bones ``points`` (N, 4, 2) pixels graded in ``boxes`` (N, 4) against arm ``arms[i]``'s input."""
-        n = len(points)
+    def score_bones(self, segments: np.ndarray, boxes: np.ndarray, arms: np.ndarray, radius: int) -> np.ndarray:
+        """eq.(2) (float32) of bones, ``segments`` (N, 3, 2, 2) pixels (start, end of each link;
+        ``reference.bone.EMPTY`` for a hidden one) graded in ``boxes`` (N, 4), against arm ``arms[i]``'s input."""
+        n = len(segments)
         if n == 0:
             return np.zeros(0, np.float32)
-        table = np.zeros((n, 4, 4), np.int32)
+        table = np.zeros((n, 5, 4), np.int32)
         table[:, 0] = boxes
         table[:, 1, 0] = arms
         table[:, 1, 1] = int(radius)
-        table[:, 2:] = np.ascontiguousarray(points, dtype=np.float32).reshape(n, 2, 4).view(np.int32)
+        table[:, 2:] = np.ascontiguousarray(segments, dtype=np.float32).reshape(n, 3, 4).view(np.int32)
         self.bone_table.write(table)
         p = self._params.copy()
         p["dims"] = (n, 0, 0, 0)

@@ -1,11 +1,12 @@
 """NumPy reference of score.wgsl's ``bones_main``: eq.(2) of a drawn bone against an input.
 
-The model image is graded from a polyline (the arm's bone, see
-:mod:`armpose_gpu.bone`) instead of a thinned silhouette:
-``m = 255 (R + 1 - d) / (R + 1)`` within ``d <= R`` of the polyline, ``d`` the
-Euclidean distance of the pixel centre (x, y) to it, 0 elsewhere (the grade of
-:mod:`armpose_gpu.reference.morphology` without its rounding to u8). Pixels
-are those of the pose's box (already clipped to the image).
+The model image is graded from segments (the arm's bone, its links' visible
+stretches, see :mod:`armpose_gpu.bone`) instead of a thinned silhouette:
+``m = 255 (R + 1 - d) / (R + 1)`` within ``d <= R`` of the nearest segment,
+``d`` the Euclidean distance of the pixel centre (x, y) to it, 0 elsewhere
+(the grade of :mod:`armpose_gpu.reference.morphology` without its rounding to
+u8). A segment at ``EMPTY`` is absent. Pixels are those of the pose's box
+(already clipped to the image).
 """
 
 from __future__ import annotations
@@ -14,20 +15,29 @@ import numpy as np
 
 from .score import eq2
 
-__all__ = ["grade_bone", "score_bone"]
+__all__ = ["grade_bone", "score_bone", "polyline", "EMPTY"]
+
+EMPTY = np.array([-1.0e6, -1.0e6])  # both ends of an absent (hidden) segment
 
 
-def grade_bone(points: np.ndarray, box, radius: int) -> np.ndarray:
-    """Graded image (float64, box-sized) of the polyline ``points`` (k, 2) in pixels."""
+def polyline(points: np.ndarray) -> np.ndarray:
+    """Segments (k - 1, 2, 2) joining consecutive points (k, 2)."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def grade_bone(segments: np.ndarray, box, radius: int) -> np.ndarray:
+    """Graded image (float64, box-sized) of ``segments`` (k, 2, 2): (start, end) pixels each."""
     x0, y0, x1, y1 = (int(v) for v in box)
     r = float(radius)
     if x1 <= x0 or y1 <= y0:
         return np.zeros((max(y1 - y0, 0), max(x1 - x0, 0)))
     ys, xs = np.mgrid[y0:y1, x0:x1]
     px = np.stack([xs, ys], axis=-1).astype(np.float64)
-    pts = np.asarray(points, dtype=np.float64)
     d2 = np.full(xs.shape, np.inf)
-    for a, b in zip(pts[:-1], pts[1:]):
+    for a, b in np.asarray(segments, dtype=np.float64):
+        if a[0] <= EMPTY[0] / 2:
+            continue
         d = b - a
         t = np.clip(((px - a) @ d) / max(float(d @ d), 1e-12), 0.0, 1.0)
         q = a + t[..., None] * d
@@ -36,9 +46,9 @@ def grade_bone(points: np.ndarray, box, radius: int) -> np.ndarray:
     return np.where(dist <= r, 255.0 * (r + 1.0 - dist) / (r + 1.0), 0.0)
 
 
-def score_bone(p: np.ndarray | None, p_box, sum_p2: float, points: np.ndarray, box, radius: int) -> float:
-    """eq.(2) of the input crop ``p`` at ``p_box`` against the bone ``points`` graded in ``box``."""
-    m = grade_bone(points, box, radius)
+def score_bone(p: np.ndarray | None, p_box, sum_p2: float, segments: np.ndarray, box, radius: int) -> float:
+    """eq.(2) of the input crop ``p`` at ``p_box`` against the bone ``segments`` graded in ``box``."""
+    m = grade_bone(segments, box, radius)
     sum_m2 = float(np.sum(m * m))
     if p is None or m.size == 0:
         return eq2(0.0, sum_p2 if p is not None else 0.0, sum_m2)
