@@ -66,36 +66,6 @@ def bone_points(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray:
     return camera.project(_bone_world(body, forward_kinematics(body, p)[np.arange(len(p)), sides]))
 
 
-def _capsule_rows_t(ro: np.ndarray, rd: np.ndarray, a: np.ndarray, b: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Nearest positive hit distance of rays rd (P, 3) from ro with one capsule per ray (a, b (P, 3), r (P,))."""
-    ba = b - a
-    oa = ro - a
-    baba = np.einsum("ij,ij->i", ba, ba)
-    bard = np.einsum("ij,ij->i", rd, ba)
-    baoa = np.einsum("ij,ij->i", oa, ba)
-    rdoa = np.einsum("ij,ij->i", rd, oa)
-    oaoa = np.einsum("ij,ij->i", oa, oa)
-    qa = baba - bard * bard
-    qb = baba * rdoa - baoa * bard
-    qc = baba * oaoa - baoa * baoa - r * r * baba
-    h = qb * qb - qa * qc
-    t = np.full(len(rd), np.inf)
-    hit = h >= 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tb = (-qb - np.sqrt(np.where(hit, h, 0.0))) / qa
-        y = baoa + tb * bard
-    body = hit & (y > 0) & (y < baba)
-    t[body] = tb[body]
-    cap = hit & ~body
-    oc = np.where((y <= 0)[:, None], oa, ro - b)
-    b2 = np.einsum("ij,ij->i", rd, oc)
-    h2 = b2 * b2 - (np.einsum("ij,ij->i", oc, oc) - r * r)
-    capped = cap & (h2 > 0)
-    t[capped] = -b2[capped] - np.sqrt(h2[capped])
-    t[t <= 0] = np.inf
-    return t
-
-
 def link_visibility(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray:
     """(N, 3, 2) the visible stretch (t0, t1), 0 <= t0 <= t1 <= 1 along each link of the bone
     (upper arm's skin, forearm, hand) of arm ``sides[i]`` in ``poses[i]``; NaN where a link is
@@ -142,8 +112,8 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     hand_end = ob[:, 3] - body.hand_radius * fore
     for ca, cb, r in ((ob[:, 0], ob[:, 1], body.upper_arm_radius), (ob[:, 1], ob[:, 2], body.forearm_radius),
                       (ob[:, 2], hand_end, body.hand_radius)):
-        nearest = np.minimum(nearest, _capsule_rows_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0),
-                                                      np.full(len(rd), r)))
+        nearest = np.minimum(nearest, _capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0),
+                                                 np.full(len(rd), r)))
     seen = (nearest >= front).reshape(n, 3, len(ts))
     if seen.all():
         return out

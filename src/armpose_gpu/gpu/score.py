@@ -191,8 +191,12 @@ class ScoreKernel(Kernel):
         self.scores.ensure(4 * n)
         group = self._bind("main", [self.params, self._input_view, self.atlas_view, self.table, self.cand, self.sum_m2, self.scores, self.dummy,
                                     self._input4_view])
+        return self._run(group, n, "main")
+
+    def _run(self, group, n: int, entry: str) -> np.ndarray:
+        """One submit: the dispatch of ``n`` candidates and the readback of their scores."""
         enc = self.device.create_command_encoder()
-        self._dispatch(enc, group, *self._groups(n), entry="main")
+        self._dispatch(enc, group, *self._groups(n), entry=entry)
         self.readback.prepare(4 * n)
         self.readback.copy(enc, self.scores.buffer, 4 * n)
         self.device.queue.submit([enc.finish()])
@@ -233,9 +237,4 @@ class ScoreKernel(Kernel):
         self.scores.ensure(4 * n)
         group = self._bind("bones", [self.params, self._input_view, self.atlas_view, self.bone_table, self.dummy, self.dummy, self.scores, self.dummy,
                                      self._input4_view])
-        enc = self.device.create_command_encoder()
-        self._dispatch(enc, group, *self._groups(n), entry="bones_main")
-        self.readback.prepare(4 * n)
-        self.readback.copy(enc, self.scores.buffer, 4 * n)
-        self.device.queue.submit([enc.finish()])
-        return np.frombuffer(self.readback.read(4 * n), np.float32).copy()
+        return self._run(group, n, "bones_main")

@@ -20,15 +20,23 @@ PRIM_BOX = N_CAPSULES  # primitive index of the torso box in cast_rays' output
 PRIM_HEAD = N_CAPSULES + 1
 
 
-def _capsule_t(ro: np.ndarray, rd: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
-    """Nearest positive hit distance of rays (P,) with one capsule; inf where none."""
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Row-wise dot products; a (3,) operand is shared by every row (a matrix product then)."""
+    if x.ndim == 1 or y.ndim == 1:
+        return x @ y if y.ndim == 1 else y @ x
+    return np.einsum("ij,ij->i", x, y)
+
+
+def _capsule_t(ro: np.ndarray, rd: np.ndarray, a: np.ndarray, b: np.ndarray, r) -> np.ndarray:
+    """Nearest positive hit distance of rays (P,) with one capsule (a, b (3,), r), or with one
+    capsule per ray (a, b (P, 3), r (P,)); inf where none."""
     ba = b - a
     oa = ro - a
-    baba = ba @ ba
-    bard = rd @ ba
-    baoa = oa @ ba
-    rdoa = rd @ oa
-    oaoa = oa @ oa
+    baba = _dot(ba, ba)
+    bard = _dot(rd, ba)
+    baoa = _dot(oa, ba)
+    rdoa = _dot(rd, oa)
+    oaoa = _dot(oa, oa)
     qa = baba - bard * bard
     qb = baba * rdoa - baoa * bard
     qc = baba * oaoa - baoa * baoa - r * r * baba
