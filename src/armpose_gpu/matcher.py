@@ -275,11 +275,11 @@ class Matcher:
             self.segmenter.split_merged(seg, prev2d)
         t1 = time.perf_counter()
         inputs = seg.arms
-        self.scorer.set_inputs(inputs)  # (the bone scorer shares the score kernel's inputs)
-        if self.refine_scorer is not self.scorer and self.backend == "numpy":
-            self.refine_scorer.set_inputs(inputs)
+        self.scorer.set_inputs(inputs)
         bones = self.refine_scorer is not self.scorer
-        track_scorer = self.refine_scorer if self.refine else self.scorer
+        if bones and self.backend == "numpy":  # on the GPU it shares the score kernel, inputs and all
+            self.refine_scorer.set_inputs(inputs)
+        track_scorer = self.refine_scorer  # the tracked pose is scored as the refinement will score it
         found = [a.usable for a in inputs]  # found, or merged with the face and separable
         pose = self._previous.copy() if self._previous is not None else self.poses.poses[0].copy()
         scores = np.ones(2)
@@ -340,7 +340,8 @@ class Matcher:
         return result
 
     def _refine(self, pose, scores, found, inputs):
-        """Section 2.6, coarse to fine: the first iterations at half resolution, the rest at full."""
+        """Section 2.6: with drawn bones at the working resolution; with silhouettes coarse to
+        fine, the first iterations at half resolution, the rest at full."""
         cfg = self.config
         if self.refine_scorer is not self.scorer:
             # bones: every iteration at the working resolution; the start is rescored with bones,

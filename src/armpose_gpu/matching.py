@@ -35,8 +35,8 @@ class MatchConfig:
     # them at half the working resolution (4x fewer pixels), the rest at full
     refine_iterations: int = 5
     # the refinement's model image: "bone" draws each perturbed pose's bone (the skeleton
-    # thinning would leave, armpose_gpu.bone) and scores all 32 in one dispatch, 10x
-    # cheaper; "silhouette" renders, thins and grades them like the templates
+    # thinning would leave, armpose_gpu.bone) and scores all 32 in one dispatch, about 20x
+    # cheaper a step; "silhouette" renders, thins and grades them like the templates
     refine_model: str = "bone"
     coarse_iterations: int = 4  # "silhouette" only (at most refine_iterations of them)
     shoulder_step: float = 0.10  # radians about each axis
