@@ -209,3 +209,37 @@ def test_arms_merged_with_each_other_are_split_by_a_previous_pose(gpu):
         assert arm.best_effort and arm.usable and arm.graded.max() == 255
         m = arm.region.full_mask(SIZE)
         assert (m & (fr.labels == lab)).sum() > 0.8 * m.sum()  # mostly its own skin
+
+
+def skin_blob(frame, centre, size=9):
+    """A bright speck (false foreground as bright as skin) of size x size pixels at ``centre``."""
+    out = frame.copy()
+    x, y = (int(round(v)) for v in centre)
+    out[y - size // 2 : y + size // 2 + 1, x - size // 2 : x + size // 2 + 1] = (200, 190, 230)
+    return out
+
+
+def test_a_speck_at_the_shoulder_does_not_take_the_arms_place(gpu):
+    seg = Segmenter(CAMERA, BODY, backend="numpy")
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=12)
+    seg.set_background(scene.background)
+    # the left arm hanging, a little away from the body; a speck of skin right at the shoulder
+    pose = ap.Pose(np.array([0.98, 0, 0, 0.2]), np.array([0.98, 0, 0, -0.2]), 0.4, 0.4)
+    fr = scene.render(pose)
+    shoulder = seg.shoulder_px[0] + np.array([0.0, -12.0])
+    s = seg.segment(skin_blob(fr.frame, shoulder))
+    assert any(r.area < 200 for r in s.regions)  # the speck is a region of its own
+    m = s.left.region.full_mask(SIZE)
+    truth = fr.labels == Label.LEFT
+    assert s.left.found and (m & truth).sum() / (m | truth).sum() > 0.9
+    # both arms in one region and a speck at one shoulder: merged, not split onto the speck
+    from armpose_gpu import quaternion as quat
+
+    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    fr = scene.render(np.concatenate([q_l, q_r, [1.9, 1.9]]))
+    clean = seg.segment(fr.frame)
+    if not (clean.left.status == clean.right.status == Status.MERGED):
+        pytest.skip("this pose did not merge the arms in this scene")
+    s = seg.segment(skin_blob(fr.frame, shoulder))
+    assert s.left.status == s.right.status == Status.MERGED

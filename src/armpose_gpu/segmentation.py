@@ -25,6 +25,7 @@ bright. Per frame, at the working resolution:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from enum import Enum
@@ -130,6 +131,21 @@ class SegmentationConfig:
     min_diff: float = 18.0
     face_area_factor: float = 1.4  # a face region this much larger than the head is merged with an arm
     reach_factor: float = 1.6  # how far (x the sleeve end's projected distance) an arm may start from its shoulder
+    # regions within reach of a shoulder compete by their distance to it minus this times the
+    # square root of their area, so that a speck of noise at the shoulder does not beat the arm
+    # a little farther away
+    size_weight: float = 0.5
+    # a region nearest to both shoulders holds both arms, unless another region of at least this
+    # fraction of a whole arm's skin (as the camera sees it) can take one side
+    split_area_fraction: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None and f.name in ("diff_threshold", "brightness_threshold"):
+                continue
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"SegmentationConfig.{f.name} must be a finite number >= 0, got {v!r}")
 
 
 @dataclass
@@ -255,6 +271,11 @@ class Segmenter:
         neck = (self._f / cam.depth(head)) ** 2 * (2 * b.neck_radius) * (b.neck_length + b.torso_top)
         self.face_area_px = np.pi * a * c + neck
         self.min_area = self.config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
+        # the skin of a whole arm as seen (below the sleeve: upper arm, forearm, hand side on)
+        depth = float(np.mean([cam.depth(b.shoulder_position(s)) for s in ("left", "right")]))
+        skin = (2 * b.upper_arm_radius * (b.upper_arm_length - b.sleeve_length) + 2 * b.forearm_radius * b.forearm_length
+                + 2 * b.hand_radius * b.hand_length)
+        self.arm_area_px = (self._f / depth) ** 2 * skin
         self._face_mask = self._expected_face_mask()
         r = self.params.dilate_radius
         # the chain's digital disk dx^2 + dy^2 <= r^2 (cv2's MORPH_ELLIPSE is a little larger), so
@@ -429,24 +450,28 @@ class Segmenter:
             if d_head[k] <= 0.5 * self.head_radius_px:
                 face = regions[k]
         others = [r for r in regions if r is not face]
+        w = self.config.size_weight
+        dist = np.array([[self._distance_to(r, self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
+        cand = dist <= self.reach_px[None, :]
+        d = dist - w * np.sqrt([[r.area] for r in others]).reshape(-1, 1)  # what the regions compete by
         # an arm merged with the face: the face region is far larger than a face
         # and has skin near a shoulder that no other region is nearer to
         face_merged = [False, False]
         if face is not None and face.area > self.config.face_area_factor * self.face_area_px:
             for s in range(2):
-                d = self._distance_to(face, self.shoulder_px[s])
-                if d <= self.reach_px[s] and not any(self._distance_to(r, self.shoulder_px[s]) < d for r in others):
+                df = self._distance_to(face, self.shoulder_px[s])
+                if df <= self.reach_px[s] and not np.any(dist[:, s] < df):
                     face_merged[s] = True
-        d = np.array([[self._distance_to(r, self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
-        cand = d <= self.reach_px[None, :]
         best = [int(np.argmin(np.where(cand[:, s], d[:, s], np.inf))) if cand[:, s].any() else -1 for s in range(2)]
         if best[0] >= 0 and best[0] == best[1]:
             # one region is the nearest to both shoulders: both arms in one region, unless
             # another region can take one side
             k = best[0]
             alt = [None, None]
+            # another region takes one side only if it could be an arm: not a speck of noise
+            big = np.array([r.area >= self.config.split_area_fraction * self.arm_area_px for r in others], dtype=bool)
             for s in range(2):
-                c = np.flatnonzero(cand[:, s])
+                c = np.flatnonzero(cand[:, s] & big)
                 c = c[c != k]
                 if len(c):
                     alt[s] = int(c[np.argmin(d[c, s])])
@@ -463,7 +488,7 @@ class Segmenter:
                     arm_regions[s] = others[k]
                 return face, status, arm_regions
         for s in range(2):
-            if face_merged[s] and (best[s] < 0 or d[best[s], s] > self._distance_to(face, self.shoulder_px[s])):
+            if face_merged[s] and (best[s] < 0 or dist[best[s], s] > self._distance_to(face, self.shoulder_px[s])):
                 status[s] = Status.MERGED
                 arm_regions[s] = face
             elif best[s] >= 0:
