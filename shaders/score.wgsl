@@ -1,21 +1,26 @@
-// score.wgsl - the paper's eq.(2) for many candidate templates in one dispatch.
+// score.wgsl - the paper's eq.(2) for many candidates in one dispatch.
 //
 //   eval = sum (p - m)^2 / sum (p^2 + m^2) = 1 - 2 sum(p m) / (sum p^2 + sum m^2)
 //
-// p is an arm's graded input image, m a graded template; both are 0 outside
+// p is an arm's graded input image, m a graded model image; both are 0 outside
 // their bounding boxes, so sum(p m) only runs over the intersection of the two
 // boxes (in working-image pixels). 0 = identical, 1 = no overlap; a candidate
-// with sum p^2 + sum m^2 = 0 scores 1. NumPy reference:
-// src/armpose_gpu/reference/score.py.
+// with sum p^2 + sum m^2 = 0 scores 1. Three entry points, by where m comes from:
+//   main          library templates in the atlas (the template search);
+//                 NumPy reference src/armpose_gpu/reference/score.py
+//   windows_main  graded windows the grade kernel just wrote (silhouette refinement)
+//   bones_main    bones drawn here from 3 segments per pose (the default refinement);
+//                 NumPy reference src/armpose_gpu/reference/bone.py
 //
 // Bindings (group 0):
 //   0  uniform            params    : Params
 //   1  texture_2d<u32>    inputs    : r8uint; arm a's graded crop at texel (org[a].x, org[a].y)
 //   2  texture_2d_array<u32> atlas  : rgba8uint; the library's crops, shelf-packed in layers at x
 //                                     multiples of 4 pixels (texel u, byte k: pixel 4 u + k)
-//   3  read-only storage  table     : array<vec4<i32>>, 2 per entry:
+//   3  read-only storage  table     : array<vec4<i32>>, per entry:
 //                                     main:    [atlas x, atlas y, layer, arm], [x0, y0, x1, y1]
 //                                     windows: [x0, y0, arm, 0], unused
+//                                     bones:   [box], [arm, R, 0, 0], 3 x [segment ends, f32 bits]
 //   4  read-only storage  cand      : array<u32>, template index per candidate (main)
 //   5  read-only storage  sum_m2    : array<f32>, per template (main)
 //   6  storage            scores    : array<f32>, per candidate
@@ -24,7 +29,8 @@
 //   8  texture_2d<u32>    inputs4   : rgba8uint; per arm 4 copies of its crop side by side, copy s
 //                                     from texel column org4[arm][s] (rows as in `inputs`), its
 //                                     texel u holding crop columns 4 u - s .. 4 u - s + 3 (0 outside)
-// Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection.
+// Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection
+// (bones_main: one row of the pose's box per lane).
 // Dispatch:  (min(n, 65535), ceil(n / 65535), 1).
 
 struct Params {
