@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.bone import BoneScorer, bone_boxes, bone_points, bone_segments
+from armpose_gpu.bone import BoneScorer, bone_boxes, bone_segments
 from armpose_gpu.model_image import ModelImageRenderer
 from armpose_gpu.reference.bone import EMPTY, grade_bone, polyline, score_bone
 from armpose_gpu.reference.morphology import grade, grade_value_table

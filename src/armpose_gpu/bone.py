@@ -34,7 +34,7 @@ from .primitives import static_solids
 from .reference.bone import EMPTY, score_bone
 from .reference.silhouette import _box_t, _capsule_t, _ellipsoid_t
 
-__all__ = ["bone_points", "bone_segments", "link_visibility", "bone_boxes", "BoneScorer", "START_RADII", "END_RADII",
+__all__ = ["bone_segments", "link_visibility", "bone_boxes", "BoneScorer", "START_RADII", "END_RADII",
            "SAMPLES_PER_LINK"]
 
 # where the skeleton of a thinned arm begins and ends, in radii: past the sleeve's end by
@@ -56,14 +56,6 @@ def _bone_world(body: BodyModel, j: np.ndarray) -> np.ndarray:
     fore = (tip - wr) / body.hand_length
     end = tip - fore * min(END_RADII * body.hand_radius, 0.9 * body.hand_length)
     return np.stack([start, el, wr, end], axis=1)
-
-
-def bone_points(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray:
-    """(N, 4, 2) pixels of the bone of arm ``sides[i]`` (0 left, 1 right; or one int for all)
-    in ``poses[i]``: past the sleeve's end, elbow, wrist, short of the finger tips."""
-    p = as_pose_array(poses)
-    sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
-    return camera.project(_bone_world(body, forward_kinematics(body, p)[np.arange(len(p)), sides]))
 
 
 def link_visibility(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray:
@@ -104,9 +96,7 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     solids = static_solids(body)
     nearest = np.minimum(_box_t(o, rd, solids.box_min, solids.box_max),
                          _ellipsoid_t(o, rd, solids.head_centre, solids.head_radii))
-    neck_a = np.array(body.neck_base) - np.array([0.0, body.neck_radius, 0.0])
-    neck_b = np.array(body.neck_base) + np.array([0.0, body.neck_length, 0.0])
-    nearest = np.minimum(nearest, _capsule_t(o, rd, neck_a, neck_b, body.neck_radius))
+    nearest = np.minimum(nearest, _capsule_t(o, rd, solids.neck_a, solids.neck_b, solids.neck_radius))
     per_ray = 3 * len(ts)
     fore = (ob[:, 3] - ob[:, 2]) / body.hand_length
     hand_end = ob[:, 3] - body.hand_radius * fore

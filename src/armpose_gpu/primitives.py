@@ -55,6 +55,9 @@ class StaticSolids:
     box_max: np.ndarray  # (3,)
     head_centre: np.ndarray  # (3,) ellipsoid
     head_radii: np.ndarray  # (3,) semi-axes
+    neck_a: np.ndarray  # (3,) the neck capsule's ends (capsule 0 of every pose)
+    neck_b: np.ndarray  # (3,)
+    neck_radius: float
 
 
 def static_solids(body: BodyModel) -> StaticSolids:
@@ -64,6 +67,9 @@ def static_solids(body: BodyModel) -> StaticSolids:
         box_max=np.array([hw, body.shoulder_height + body.torso_top, hd]),
         head_centre=np.array(body.head_centre),
         head_radii=np.array([body.head_width, body.head_height, body.head_depth]) / 2,
+        neck_a=np.array(body.neck_base) - np.array([0.0, body.neck_radius, 0.0]),
+        neck_b=np.array(body.neck_base) + np.array([0.0, body.neck_length, 0.0]),
+        neck_radius=body.neck_radius,
     )
 
 
@@ -73,9 +79,8 @@ def capsules(body: BodyModel, poses) -> np.ndarray:
     n = len(p)
     joints = forward_kinematics(body, p)  # (N, 2, 4, 3)
     out = np.empty((n, N_CAPSULES, 8))
-    neck_a = np.array(body.neck_base) - np.array([0.0, body.neck_radius, 0.0])
-    neck_b = np.array(body.neck_base) + np.array([0.0, body.neck_length, 0.0])
-    out[:, 0] = np.concatenate([neck_a, [body.neck_radius], neck_b, [NO_SLEEVE]])
+    st = static_solids(body)
+    out[:, 0] = np.concatenate([st.neck_a, [st.neck_radius], st.neck_b, [NO_SLEEVE]])
     for s in range(2):
         sh, el, wr, tip = (joints[:, s, j] for j in range(4))
         fore_dir = (tip - wr) / body.hand_length
