@@ -9,7 +9,9 @@
 // with bit-sliced logic (neighbour count B in 2..6, exactly one 0->1
 // transition A, and the sub-iteration's two products), then deletes; the
 // loop ends when an iteration deletes nothing (or after max_iterations; 0
-// returns the dilated mask). NumPy references:
+// returns the dilated mask). Thinning only visits the box of nonzero words after the
+// dilation (it only deletes), each invocation walking down part of one word column with
+// the 3x3 neighbourhood of words in registers. NumPy references:
 // src/armpose_gpu/reference/morphology.py::dilate and ::thin (identical decisions).
 // Fusing the dilation here saves a dispatch, about 0.5 ms per frame on lavapipe.
 //
