@@ -109,6 +109,24 @@ def test_tracking_uses_the_previous_pose(matcher, frames):
     assert r2.left.source == "tracking" and r2.left.score <= r1.left.score + 1e-6
 
 
+def test_touching_hands_are_found_in_a_single_frame(gpu, poses, scene, tmp_path_factory):
+    # both forearms raised in front of the chest, the hands touching: one skin region, no
+    # previous frame to split it by; a best effort for each arm, flagged "merged"
+    from armpose_gpu import quaternion as quat
+
+    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    truth = np.concatenate([q_l, q_r, [1.9, 1.9]])
+    m = make(poses, tmp_path_factory, track=False)
+    m.set_background(scene.background)
+    r = m.match_frame(scene.render(truth).frame)
+    errs = [ArmErrors(), ArmErrors()]
+    arm_errors(errs, truth, r.pose_array(), BODY, CAMERA)
+    for a, e in zip(r.arms, errs):
+        assert a.found and a.status == "merged"
+        assert e.wrist2d[0] < 12.0 and e.elbow2d[0] < 12.0, (e.wrist2d, e.elbow2d)
+
+
 def test_module_level_match_frame(gpu, poses, scene, frames, tmp_path_factory):
     truth, imgs = frames
     ap.set_background(scene.background, camera=CAMERA, body=BODY, poses=poses, working_width=320,

@@ -211,6 +211,48 @@ def test_arms_merged_with_each_other_are_split_by_a_previous_pose(gpu):
         assert (m & (fr.labels == lab)).sum() > 0.8 * m.sum()  # mostly its own skin
 
 
+def test_arms_merged_with_each_other_are_split_at_the_shoulders_without_a_pose(gpu):
+    # the same touching hands, with no estimate to split by (a first frame): grown from the shoulders
+    from armpose_gpu import quaternion as quat
+
+    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    pose = np.concatenate([q_l, q_r, [1.9, 1.9]])
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=9)
+    seg = Segmenter(CAMERA, BODY, backend="numpy")
+    seg.set_background(scene.background)
+    fr = scene.render(pose)
+    s = seg.segment(fr.frame)
+    assert s.left.status == s.right.status == Status.MERGED and not s.left.usable
+    assert seg.split_merged_at_shoulders(s)
+    for arm, lab in ((s.left, Label.LEFT), (s.right, Label.RIGHT)):
+        assert arm.best_effort and arm.usable and arm.status == Status.MERGED
+        m = arm.region.full_mask(SIZE)
+        truth = fr.labels == lab
+        assert (m & truth).sum() > 0.9 * m.sum()  # its own skin
+        assert (m & truth).sum() > 0.7 * truth.sum()  # most of it (the hands near the chin are the face's)
+    # and drawn again by the pose: the shared region is kept for it
+    assert s.shared is not None and seg.split_merged(s, CAMERA.project(ap.forward_kinematics(BODY, pose)[0]))
+
+
+def test_an_arm_across_the_face_is_not_taken_for_both_arms(gpu):
+    # the left arm raised across the face (one region with it), the right hand at the left
+    # shoulder: the right arm's region is nearest to both shoulders (a salsa frame, CMU A13)
+    pose = np.array([0.5904, -0.6335, -0.3402, 0.3666, 0.9037, -0.354, 0.2034, 0.129, 1.4863, 1.102])
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=11)
+    seg = Segmenter(CAMERA, BODY, backend="numpy")
+    seg.set_background(scene.background)
+    fr = scene.render(pose)
+    s = seg.segment(fr.frame)
+    assert touching(fr.labels)
+    assert s.left.status == Status.MERGED and s.left.best_effort and s.left.usable  # with the face
+    assert s.right.status == Status.FOUND
+    m = s.right.region.full_mask(SIZE)
+    assert (m & (fr.labels == Label.RIGHT)).sum() > 0.9 * m.sum()
+    m = s.left.region.full_mask(SIZE)
+    assert (m & (fr.labels == Label.LEFT)).sum() > 0.8 * m.sum()
+
+
 def skin_blob(frame, centre, size=9):
     """A bright speck (false foreground as bright as skin) of size x size pixels at ``centre``."""
     out = frame.copy()

@@ -269,26 +269,62 @@ class Matcher:
         check_image(frame, "frame", size=self.frame_size)
         seg = self.segmenter.segment(frame)
         self.last_segmentation = seg  # for overlays: the extracted regions
-        if self.track and self._previous is not None:
+        previous = self._previous if self.track else None
+        split = False
+        if previous is not None:
             # both arms in one region (hands together, arms crossed): split it by the previous pose
-            prev2d = self.work_camera.project(forward_kinematics(self.body, self._previous)[0])
-            self.segmenter.split_merged(seg, prev2d)
+            split = self.segmenter.split_merged(seg, self._project(previous))
+        first = None
+        if not split and self.segmenter.split_merged_at_shoulders(seg):
+            # no pose to split by: a first split at the shoulders, a first estimate from it, and
+            # the split drawn again by that estimate's links for the estimate that is kept
+            first = self._estimate(seg.arms, None)
+            self.segmenter.split_merged(seg, self._project(first.pose))
+            previous = first.pose
         t1 = time.perf_counter()
-        inputs = seg.arms
+        est = self._estimate(seg.arms, previous)
+        if first is not None:
+            est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
+            est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
+        result = self._result(est, seg.arms)
+        found = [a.usable for a in seg.arms]
+        if any(found):
+            prev = self._previous if self._previous is not None else est.pose
+            self._previous = np.where(np.repeat([found[0], found[1], found[0], found[1]], [4, 4, 1, 1]), est.pose, prev)
+        t5 = time.perf_counter()
+        result.timings = {
+            "segment_ms": (t1 - t0) * 1e3 - (first.total_ms if first is not None else 0.0), **{k: v for k, v in seg.timings.items()},
+            **est.timings, "total_ms": (t5 - t0) * 1e3,
+        }
+        result.frame_index = self._frame_index
+        self._frame_index += 1
+        return result
+
+    def _project(self, pose: np.ndarray) -> np.ndarray:
+        """(2, 4, 2) joints of ``pose`` in working pixels."""
+        return self.work_camera.project(forward_kinematics(self.body, pose)[0])
+
+    def _estimate(self, inputs, previous: np.ndarray | None) -> "_Estimate":
+        """Tracking, the template search (eq.3-7, eq.2) and the refinement of the usable arms of ``inputs``.
+
+        ``previous``: a pose to track from (the previous frame's), or None to search only.
+        """
+        t1 = time.perf_counter()
         self.scorer.set_inputs(inputs)
         bones = self.refine_scorer is not self.scorer
         if bones and self.backend == "numpy":  # on the GPU it shares the score kernel, inputs and all
             self.refine_scorer.set_inputs(inputs)
         track_scorer = self.refine_scorer  # the tracked pose is scored as the refinement will score it
-        found = [a.usable for a in inputs]  # found, or merged with the face and separable
-        pose = self._previous.copy() if self._previous is not None else self.poses.poses[0].copy()
+        found = [a.usable for a in inputs]  # found, or merged and separable
+        pose = previous.copy() if previous is not None else (
+            self._previous.copy() if self._previous is not None else self.poses.poses[0].copy())
         scores = np.ones(2)
         template_scores: list = [None, None]
         source: list = [None, None]
         search = [s for s in (0, 1) if found[s]]
         # tracking: the previous refined pose, scored against this frame
-        if self.track and self._previous is not None and search:
-            prev_scores = track_scorer.score(np.tile(self._previous, (len(search), 1)), search)
+        if previous is not None and search:
+            prev_scores = track_scorer.score(np.tile(previous, (len(search), 1)), search)
             for s, sc in zip(list(search), prev_scores):
                 scores[s] = sc
                 if sc <= self.config.track_score:
@@ -298,11 +334,11 @@ class Matcher:
         t2 = time.perf_counter()
         best, counts = self._score_templates(search, inputs)
         t3 = time.perf_counter()
-        tracked = [s for s in search if best[s] is not None and source[s] is None and self.track and self._previous is not None]
+        tracked = [s for s in search if best[s] is not None and source[s] is None and previous is not None]
         compare = {}
         if bones and tracked:
             # the tracked pose was scored with bones: so is the best template before they compete
-            cand = np.tile(self._previous, (len(tracked), 1))
+            cand = np.tile(previous, (len(tracked), 1))
             for i, s in enumerate(tracked):
                 row = self.library.poses[self.library.pose_index[best[s][0]]]
                 cand[i, 4 * s : 4 * s + 4] = row[4 * s : 4 * s + 4]
@@ -313,7 +349,7 @@ class Matcher:
                 continue
             t, sc = best[s]
             template_scores[s] = sc
-            if source[s] is None and (self._previous is None or not self.track or compare.get(s, sc) <= scores[s]):
+            if source[s] is None and (previous is None or compare.get(s, sc) <= scores[s]):
                 arm = slice(4 * s, 4 * s + 4)
                 pose[arm] = self.library.poses[self.library.pose_index[t], arm]
                 pose[8 + s] = self.library.poses[self.library.pose_index[t], 8 + s]
@@ -325,19 +361,8 @@ class Matcher:
         if self.refine and any(found):
             pose, scores, iterations = self._refine(pose, scores, found, inputs)
         t4 = time.perf_counter()
-        result = self._result(pose, scores, inputs, template_scores, source, counts, iterations)
-        if any(found):
-            prev = self._previous if self._previous is not None else pose
-            self._previous = np.where(np.repeat([found[0], found[1], found[0], found[1]], [4, 4, 1, 1]), pose, prev)
-        t5 = time.perf_counter()
-        result.timings = {
-            "segment_ms": (t1 - t0) * 1e3, **{k: v for k, v in seg.timings.items()},
-            "tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3,
-            "total_ms": (t5 - t0) * 1e3,
-        }
-        result.frame_index = self._frame_index
-        self._frame_index += 1
-        return result
+        timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
+        return _Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
 
     def _refine(self, pose, scores, found, inputs):
         """Section 2.6: with drawn bones at the working resolution; with silhouettes coarse to
@@ -379,7 +404,9 @@ class Matcher:
             scores[arms] = fine
         return pose, scores, iterations
 
-    def _result(self, pose, scores, inputs, template_scores, source, counts, iterations) -> FrameResult:
+    def _result(self, est: "_Estimate", inputs) -> FrameResult:
+        pose, scores, template_scores, source, counts, iterations = (
+            est.pose, est.scores, est.template_scores, est.source, est.counts, est.iterations)
         joints = forward_kinematics(self.body, pose)[0]
         px = self.full_camera.project(joints)
         arms = []
@@ -397,6 +424,20 @@ class Matcher:
                 candidates=counts[s], iterations=int(iterations[s]),
             ))
         return FrameResult(arms[0], arms[1], {})
+
+
+@dataclass
+class _Estimate:
+    """What :meth:`Matcher._estimate` found for both arms."""
+
+    pose: np.ndarray  # (10,)
+    scores: np.ndarray  # (2,) the final pose's score per arm
+    template_scores: list
+    source: list  # per arm "template", "tracking" or None
+    counts: list  # candidates searched per arm
+    iterations: np.ndarray  # refinement iterations per arm
+    timings: dict  # tracking_ms, match_ms, refine_ms
+    total_ms: float
 
 
 @dataclass

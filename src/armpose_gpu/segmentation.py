@@ -177,7 +177,7 @@ class ArmInput:
     graded: np.ndarray | None = None  # (h, w) uint8 cropped to its nonzero bbox
     bbox: tuple[int, int, int, int] | None = None  # of graded, working pixels
     sum_p2: float = 0.0
-    best_effort: bool = False  # MERGED with the face, the face's expected pixels taken away
+    best_effort: bool = False  # MERGED, and given its part of the shared region (face taken away, or split)
 
     @property
     def found(self) -> bool:
@@ -214,6 +214,7 @@ class Segmentation:
     regions: list[Region]
     thresholds: dict
     timings: dict = field(default_factory=dict)
+    shared: Region | None = None  # the region both arms were in, once it has been split
 
     @property
     def arms(self) -> tuple[ArmInput, ArmInput]:
@@ -480,8 +481,21 @@ class Segmenter:
                 costs.append((d[k, 0] + d[alt[1], 1], (k, alt[1])))
             if alt[0] is not None:
                 costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
+            # or the face region, far larger than a face, holds one arm (raised across the face)
+            # while the other arm's hand is near that arm's shoulder
+            if face is not None and face.area > self.config.face_area_factor * self.face_area_px:
+                extra = np.sqrt(face.area - self.face_area_px)
+                for s in range(2):
+                    df = self._distance_to(face, self.shoulder_px[s])
+                    if df <= self.reach_px[s]:
+                        costs.append((df - w * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
             if costs:
-                best = list(min(costs)[1])
+                best = list(min(costs, key=lambda c: c[0])[1])
+                if "face" in best:
+                    s = best.index("face")
+                    status[s], arm_regions[s] = Status.MERGED, face
+                    status[1 - s], arm_regions[1 - s] = Status.FOUND, others[k]
+                    return face, status, arm_regions
             else:
                 for s in range(2):
                     status[s] = Status.MERGED
@@ -549,18 +563,25 @@ class Segmenter:
             return graded_chain(masks, dr, pr.grade_radius)
         return self.chain.run(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
 
-    def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
-        """Best effort for both arms in one region: split it by a previous estimate.
-
-        ``joints2d`` (2, 4, 2): the previous pose's joints in working pixels. Each
-        pixel of the shared region goes to the arm whose projected links
-        (shoulder-elbow-wrist-hand) are nearer. Returns True if both halves are
-        usable; the arms then carry ``best_effort`` with their graded halves.
-        """
+    def _merged_region(self, seg: "Segmentation") -> Region | None:
+        """The region both arms are in (the face's expected pixels taken away), or None if they are apart."""
+        if seg.shared is not None:
+            return seg.shared
         a, b = seg.left, seg.right
         if not (a.status == b.status == Status.MERGED and a.region is not None and a.region is b.region):
-            return False
-        region = self._without_face(a.region)  # the face may be in the same region
+            return None
+        return self._without_face(a.region)  # the face may be in the same region
+
+    def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
+        """Best effort for both arms in one region: split it by an estimate of the pose.
+
+        ``joints2d`` (2, 4, 2): the pose's joints in working pixels (the previous
+        frame's, or a first estimate of this one). Each pixel of the shared
+        region goes to the arm whose projected links (shoulder-elbow-wrist-hand)
+        are nearer. Returns True if both halves are usable; the arms then carry
+        ``best_effort`` with their graded halves.
+        """
+        region = self._merged_region(seg)
         if region is None:
             return False
         ys, xs = np.nonzero(region.mask)
@@ -572,22 +593,72 @@ class Segmenter:
                 d = p1 - p0
                 t = np.clip(((pts - p0) @ d) / max(d @ d, 1e-9), 0, 1)
                 dist[s] = np.minimum(dist[s], np.linalg.norm(pts - (p0 + t[:, None] * d), axis=1))
-        mine = dist[0] <= dist[1]
+        mine = np.zeros(region.mask.shape, np.uint8)
+        mine[ys, xs] = np.where(dist[0] <= dist[1], 1, 2)
+        return self._use_split(seg, region, mine)
+
+    def split_merged_at_shoulders(self, seg: "Segmentation") -> bool:
+        """Best effort for both arms in one region with no estimate to split it by.
+
+        Each arm is grown from the region's pixels nearest its shoulder, one
+        pixel a step and only inside the region, so that a pixel goes to the
+        shoulder it is nearer to along the region (hands touching are cut where
+        they touch). A first split for matching; :meth:`split_merged` with the
+        estimate it gives draws the line again (crossed arms).
+        """
+        region = self._merged_region(seg)
+        if region is None:
+            return False
+        # grow through the whole region, the face included (an arm across the face goes on
+        # beyond it), from seeds outside the face; the face's pixels are dropped afterwards
+        whole = seg.left.region if seg.left.region is not None else region
+        x0, y0, x1, y1 = whole.bbox
+        mask = whole.mask.astype(np.uint8)
+        outside = np.zeros_like(mask, dtype=bool)
+        rx0, ry0, rx1, ry1 = region.bbox
+        outside[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0] = region.mask
+        ys, xs = np.nonzero(outside)
+        pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+        labels = np.zeros(mask.shape, np.uint8)
+        seed_r = max(2.0, self.params.dilate_radius)
+        for s in range(2):
+            d = np.linalg.norm(pts - self.shoulder_px[s], axis=1)
+            near = np.linalg.norm(pts - pts[np.argmin(d)], axis=1) <= seed_r
+            labels[ys[near], xs[near]] = np.where(labels[ys[near], xs[near]] == 0, s + 1, 255)
+        if (labels == 1).sum() == 0 or (labels == 2).sum() == 0 or np.any(labels == 255):
+            return False  # both shoulders reach the region at one place: nothing to grow from
+        kernel = np.ones((3, 3), np.uint8)
+        while True:
+            free = (labels == 0) & (mask > 0)
+            grow = [cv2.dilate((labels == s + 1).astype(np.uint8), kernel).astype(bool) & free for s in range(2)]
+            if not (grow[0].any() or grow[1].any()):
+                break
+            labels[grow[0] & ~grow[1]] = 1
+            labels[grow[1] & ~grow[0]] = 2
+            both = grow[0] & grow[1]
+            if both.any():  # equally near both: the first arm's, so that the fronts stop
+                labels[both] = 1
+        labels[~outside] = 0
+        labels = labels[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0]
+        return self._use_split(seg, region, labels)
+
+    def _use_split(self, seg: "Segmentation", region: Region, labels: np.ndarray) -> bool:
+        """Give each arm the pixels of ``region`` labelled 1 (left) and 2 (right), graded."""
         parts = []
-        for keep in (mine, ~mine):
-            if keep.sum() < self.min_area:
+        for lab in (1, 2):
+            keep = (labels == lab) & region.mask
+            if np.count_nonzero(keep) < self.min_area:
                 return False
-            m = np.zeros_like(region.mask)
-            m[ys[keep], xs[keep]] = True
-            parts.append(_crop_region(m, region.bbox))
+            parts.append(_crop_region(keep, region.bbox))
         graded = self.grade(parts)
         if graded[0] is None or graded[1] is None:
             return False
-        for arm, part, g in zip((a, b), parts, graded):
+        for arm, part, g in zip(seg.arms, parts, graded):
             arm.region = part
             arm.graded, arm.bbox = g
             arm.sum_p2 = float(np.sum(arm.graded.astype(np.float64) ** 2))
             arm.best_effort = True
+        seg.shared = region
         return True
 
     @staticmethod
