@@ -1,18 +1,26 @@
 #!/usr/bin/env python3
 """Accuracy benchmark on real motion the pose set has never seen.
 
-    python tools/bench_accuracy.py [--frames-per-clip 12] [--step 2] [--scenarios clean,noisy,radii]
+    python tools/bench_accuracy.py [--windows 4] [--frames-per-clip 12] [--step 2]
+                                   [--scenarios clean,noisy,radii,mesh]
                                    [--modes template,refine,track,silhouette] [--json out.json]
 
 Plays the held-out CMU clips (see the default pose set's provenance:
-"held_out"), renders each frame with the synthetic scene (clean: noise 2;
-noisy: noise 8 with false-foreground blobs and holes; radii: a subject whose
-radii are 25 % larger than the model's), and runs match_frame with the best
-template alone, with refinement (drawn bones, the default), with refinement
-and tracking, and with refinement on rendered silhouettes. Reports
-per arm the found rate, 2D elbow/wrist errors (px, median and p90), 3D
-errors (cm), the elbow-angle error (degrees), the frame rate, and the
-pose-set floor (the nearest library pose to the truth).
+"held_out"): from each, ``--windows`` stretches spread over the whole clip,
+each ``--frames-per-clip`` frames long at every ``--step``-th frame of the
+30 fps clip (tracking restarts at each stretch). Renders each frame with the
+synthetic scene (clean: noise 2; noisy: noise 8 with false-foreground blobs
+and holes; radii: a subject whose radii are 25 % larger than the model's) or
+with an independent renderer (mesh: tools/mesh_scene.py, a tapered
+triangle-mesh body with a longer sleeve, other light and colours), and runs
+match_frame with the best template alone, with refinement (drawn bones, the
+default), with refinement and tracking, and with refinement on rendered
+silhouettes. Reports per arm the found rate, 2D elbow/wrist errors (px,
+median and p90), 3D errors (cm), the elbow-angle error (degrees), the frame
+rate; the pose-set floor (the nearest library pose to the truth); and, with
+refinement, the depth-branch oracle: the refined estimate's depth branch
+nearest to the truth (armpose_gpu.depth_branches), the error left if the
+depth a silhouette cannot see were known.
 """
 
 from __future__ import annotations
@@ -26,10 +34,15 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
+from armpose_gpu.depth_branches import depth_branches
 from armpose_gpu.evaluation import ArmErrors, arm_errors, pose_set_floor, summarise
 from armpose_gpu.mocap import read_bvh, retarget
+from armpose_gpu.pose import forward_kinematics
 from armpose_gpu.primitives import Label
 from armpose_gpu.scene import SceneRenderer, default_camera
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from mesh_scene import MeshScene  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIPS = ROOT.parent / "shared" / "data" / "mocap" / "train"
@@ -38,7 +51,8 @@ MODES = {"template": dict(refine=False, track=False), "refine": dict(refine=True
          "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette"))}
 
 
-def held_out_sequences(frames_per_clip: int, step: int) -> list[np.ndarray]:
+def held_out_sequences(frames_per_clip: int, step: int, windows: int = 1) -> list[np.ndarray]:
+    """Stretches of the held-out clips: ``windows`` per clip, evenly spread from its start to its end."""
     names = ap.PoseSet.default().provenance.get("held_out", [])
     seqs = []
     for n in names:
@@ -47,7 +61,11 @@ def held_out_sequences(frames_per_clip: int, step: int) -> list[np.ndarray]:
             path = ROOT / "src" / "armpose_gpu" / "data" / "demo_heldout.bvh"
             if n != "cmu94_14_indian_dance.bvh":
                 continue
-        seqs.append(retarget(read_bvh(path))[: frames_per_clip * step : step])
+        clip = retarget(read_bvh(path))
+        span = frames_per_clip * step
+        last = max(len(clip) - span, 0)
+        starts = np.unique(np.linspace(0, last, max(int(windows), 1)).astype(int))
+        seqs += [clip[a : a + span : step] for a in starts]
     return seqs
 
 
@@ -59,14 +77,19 @@ def run(args) -> dict:
         "clean": dict(body=model, noise_sigma=2.0),
         "noisy": dict(body=model, noise_sigma=8.0, blobs=12, holes=12),
         "radii": dict(body=model.scaled_radii(1.25), noise_sigma=2.0),
+        # an independent renderer: a tapered triangle-mesh body, painted with OpenCV (tools/mesh_scene.py)
+        "mesh": dict(renderer="mesh", noise_sigma=3.0),
     }
-    seqs = held_out_sequences(args.frames_per_clip, args.step)
-    out = {"frames": int(sum(len(s) for s in seqs)), "clips": len(seqs), "scenarios": {}}
+    seqs = held_out_sequences(args.frames_per_clip, args.step, args.windows)
+    out = {"frames": int(sum(len(s) for s in seqs)), "stretches": len(seqs), "scenarios": {}}
     matchers = {m: ap.Matcher(cam, model, **MODES[m]) for m in args.modes}
     lib_poses = next(iter(matchers.values())).library.poses
     for sc_name in args.scenarios:
         sc = scenarios[sc_name]
-        scene = SceneRenderer(cam, sc["body"], noise_sigma=sc["noise_sigma"], seed=11, blobs=sc.get("blobs", 0), holes=sc.get("holes", 0))
+        if sc.get("renderer") == "mesh":
+            scene = MeshScene(cam, model, noise_sigma=sc["noise_sigma"], seed=11)
+        else:
+            scene = SceneRenderer(cam, sc["body"], noise_sigma=sc["noise_sigma"], seed=11, blobs=sc.get("blobs", 0), holes=sc.get("holes", 0))
         rendered = [[scene.render(p) for p in seq] for seq in seqs]
         res = {}
         floor_err = [ArmErrors(), ArmErrors()]
@@ -79,6 +102,7 @@ def run(args) -> dict:
         for mode, m in matchers.items():
             m.set_background(scene.background)
             errs = [ArmErrors(), ArmErrors()]
+            oracle = [ArmErrors(), ArmErrors()]
             times = []
             for seq, frames in zip(seqs, rendered):
                 m.reset_tracking()
@@ -87,11 +111,30 @@ def run(args) -> dict:
                     r = m.match_frame(fr.frame)
                     times.append(time.perf_counter() - t)
                     vis = tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
-                    arm_errors(errs, truth, r.pose_array(), model, cam, vis)
+                    est = r.pose_array()
+                    arm_errors(errs, truth, est, model, cam, vis)
+                    if mode == "refine":
+                        arm_errors(oracle, truth, nearest_branch(model, cam, est, truth), model, cam, vis)
             res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
             res[mode]["fps"] = float(1.0 / np.median(times))
             res[mode]["ms_median"] = float(np.median(times) * 1e3)
+            if mode == "refine":
+                res["branch_oracle"] = {side: summarise(oracle[s]) for s, side in enumerate(("left", "right"))}
         out["scenarios"][sc_name] = res
+    return out
+
+
+def nearest_branch(body, camera, est: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """Per found arm of ``est``, its depth branch (same 2D joints) nearest to the truth."""
+    out = est.copy()
+    for s in (0, 1):
+        if np.isnan(est[8 + s]):
+            continue
+        branches = depth_branches(body, camera, est, s)
+        jt = forward_kinematics(body, truth)[0, s]
+        jb = forward_kinematics(body, branches)[:, s]
+        k = int(np.argmin(np.linalg.norm(jb[:, 1:3] - jt[1:3], axis=-1).sum(axis=1)))
+        out[4 * s : 4 * s + 4], out[8 + s] = branches[k, 4 * s : 4 * s + 4], branches[k, 8 + s]
     return out
 
 
@@ -101,16 +144,17 @@ def fmt(v):
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--frames-per-clip", type=int, default=12)
+    p.add_argument("--windows", type=int, default=4, help="stretches per clip, spread over it")
+    p.add_argument("--frames-per-clip", type=int, default=12, help="frames per stretch")
     p.add_argument("--step", type=int, default=2, help="take every step-th frame (30 fps clips)")
-    p.add_argument("--scenarios", default="clean,noisy,radii")
+    p.add_argument("--scenarios", default="clean,noisy,radii,mesh")
     p.add_argument("--modes", default="template,refine,track,silhouette")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     args.scenarios = args.scenarios.split(",")
     args.modes = args.modes.split(",")
     res = run(args)
-    print(f"{res['frames']} held-out frames from {res['clips']} clips, 640x480")
+    print(f"{res['frames']} held-out frames in {res['stretches']} stretches of the held-out clips, 640x480")
     for sc, rows in res["scenarios"].items():
         print(f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  elbow3d cm  wrist3d cm  elbow-angle deg   fps")
         for mode, r in rows.items():
