@@ -18,7 +18,10 @@ bright. Per frame, at the working resolution:
    region whose skin comes closest to its shoulder within the reach of the
    sleeve's end. A region that is the best for both shoulders is both arms
    MERGED; a face region much larger than a face, reaching toward a shoulder,
-   is that arm MERGED with the face; no region near a shoulder is MISSING;
+   is that arm MERGED with the face; no region near a shoulder is MISSING.
+   MERGED arms are split for a best effort: by the face's expected pixels,
+   by a pose's projected links (``split_merged``), or, with no pose yet,
+   grown from the shoulders inside the region (``split_merged_at_shoulders``);
 6. graded input: each arm's mask goes through the same dilate -> thin ->
    grade chain as the templates (GPU kernels, or their NumPy references).
 """
