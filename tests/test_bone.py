@@ -9,7 +9,7 @@ from armpose_gpu.bone import BoneScorer, bone_boxes, bone_segments
 from armpose_gpu.model_image import ModelImageRenderer
 from armpose_gpu.reference.bone import EMPTY, grade_bone, polyline, score_bone
 from armpose_gpu.reference.morphology import grade, grade_value_table
-from armpose_gpu.reference.score import cross_term, eq2
+from armpose_gpu.reference.score import eq2
 from armpose_gpu.scene import SceneRenderer, default_camera
 from armpose_gpu.segmentation import ArmInput, Segmenter, Status
 

@@ -16,7 +16,7 @@ import numpy as np
 from . import quaternion as quat
 from .body import BodyModel
 from .camera import Camera
-from .pose import REST_DIRECTION, forward_kinematics
+from .pose import forward_kinematics
 
 __all__ = ["depth_branches", "arm_pose_from_directions"]
 

@@ -614,7 +614,7 @@ class Segmenter:
             return False
         # grow through the whole region, the face included (an arm across the face goes on
         # beyond it), from seeds outside the face; the face's pixels are dropped afterwards
-        whole = seg.left.region if seg.left.region is not None else region
+        whole = seg.left.region if seg.shared is None else region  # not split yet: the arms share it
         x0, y0, x1, y1 = whole.bbox
         mask = whole.mask.astype(np.uint8)
         outside = np.zeros_like(mask, dtype=bool)
