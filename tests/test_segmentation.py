@@ -253,6 +253,22 @@ def test_an_arm_across_the_face_is_not_taken_for_both_arms(gpu):
     assert (m & (fr.labels == Label.LEFT)).sum() > 0.8 * m.sum()
 
 
+def test_an_arm_on_a_smaller_face_than_the_models_is_merged_not_missing(gpu):
+    # a slimmer subject (radii and head x0.8): the face and the left hand at it are one region
+    # no larger than the model's face, but with an arm's worth of skin outside where it is seen
+    pose = np.array([0.6208, -0.6991, -0.341, 0.0979, 0.662, -0.6761, -0.0997, -0.3077, 1.2041, 0.3928])
+    scene = SceneRenderer(CAMERA, BODY.scaled_radii(0.8), noise_sigma=2.0, seed=4)
+    seg = Segmenter(CAMERA, BODY, backend="numpy")
+    seg.set_background(scene.background)
+    fr = scene.render(pose)
+    s = seg.segment(fr.frame)
+    assert s.face is not None and s.face.area < SegmentationConfig().face_area_factor * seg.face_area_px
+    assert s.left.status == Status.MERGED and s.left.usable
+    assert s.right.status == Status.FOUND
+    m = s.left.region.full_mask(SIZE)
+    assert (m & (fr.labels == Label.LEFT)).sum() > 0.8 * m.sum()
+
+
 def skin_blob(frame, centre, size=9):
     """A bright speck (false foreground as bright as skin) of size x size pixels at ``centre``."""
     out = frame.copy()

@@ -132,7 +132,9 @@ class SegmentationConfig:
     min_area_at_640: float = 60.0  # pixels at 640 px width, scaled by (width/640)^2
     noise_factor: float = 4.5  # auto diff threshold = max(min_diff, noise_factor * sigma)
     min_diff: float = 18.0
-    face_area_factor: float = 1.4  # a face region this much larger than the head is merged with an arm
+    # a face region this much larger than the head (or with a quarter of an arm's skin outside the
+    # head's expected place) is merged with an arm
+    face_area_factor: float = 1.4
     reach_factor: float = 1.6  # how far (x the sleeve end's projected distance) an arm may start from its shoulder
     # regions within reach of a shoulder compete by their distance to it minus this times the
     # square root of their area, so that a speck of noise at the shoulder does not beat the arm
@@ -333,6 +335,15 @@ class Segmenter:
         g = self.params.dilate_radius + 3
         return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
 
+    def _face_holds_arm(self, face: Region) -> bool:
+        """Is the face region more than a face: far larger than the model's, or with a quarter
+        of an arm's skin outside where the model's face is seen (a smaller head than the model's)?"""
+        if face.area > self.config.face_area_factor * self.face_area_px:
+            return True
+        x0, y0, x1, y1 = face.bbox
+        outside = np.count_nonzero(face.mask & ~self._face_mask[y0:y1, x0:x1])
+        return outside >= 0.25 * self.arm_area_px
+
     def _without_face(self, region: Region) -> Region | None:
         """The part of a face-and-arm region outside the expected face, or None if too small."""
         x0, y0, x1, y1 = region.bbox
@@ -461,7 +472,8 @@ class Segmenter:
         # an arm merged with the face: the face region is far larger than a face
         # and has skin near a shoulder that no other region is nearer to
         face_merged = [False, False]
-        if face is not None and face.area > self.config.face_area_factor * self.face_area_px:
+        holds_arm = face is not None and self._face_holds_arm(face)
+        if holds_arm:
             for s in range(2):
                 df = self._distance_to(face, self.shoulder_px[s])
                 if df <= self.reach_px[s] and not np.any(dist[:, s] < df):
@@ -486,8 +498,8 @@ class Segmenter:
                 costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
             # or the face region, far larger than a face, holds one arm (raised across the face)
             # while the other arm's hand is near that arm's shoulder
-            if face is not None and face.area > self.config.face_area_factor * self.face_area_px:
-                extra = np.sqrt(face.area - self.face_area_px)
+            if holds_arm:
+                extra = np.sqrt(max(face.area - self.face_area_px, 0.0))
                 for s in range(2):
                     df = self._distance_to(face, self.shoulder_px[s])
                     if df <= self.reach_px[s]:
