@@ -12,7 +12,8 @@ each ``--frames-per-clip`` frames long at every ``--step``-th frame of the
 synthetic scene (clean: noise 2; noisy: noise 8 with false-foreground blobs
 and holes; radii: a subject whose radii are 25 % larger than the model's) or
 with an independent renderer (mesh: tools/mesh_scene.py, a tapered
-triangle-mesh body with a longer sleeve, other light and colours), and runs
+triangle-mesh body with a longer sleeve, other light and colours; mesh_slim:
+the same with its radii and head x0.8), and runs
 match_frame with the best template alone, with refinement (drawn bones, the
 default), with refinement and tracking, and with refinement on rendered
 silhouettes. Reports per arm the found rate, 2D elbow/wrist errors (px,
@@ -42,7 +43,7 @@ from armpose_gpu.primitives import Label
 from armpose_gpu.scene import SceneRenderer, default_camera
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from mesh_scene import MeshScene  # noqa: E402
+from mesh_scene import MeshScene, MeshShape  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIPS = ROOT.parent / "shared" / "data" / "mocap" / "train"
@@ -79,6 +80,7 @@ def run(args) -> dict:
         "radii": dict(body=model.scaled_radii(1.25), noise_sigma=2.0),
         # an independent renderer: a tapered triangle-mesh body, painted with OpenCV (tools/mesh_scene.py)
         "mesh": dict(renderer="mesh", noise_sigma=3.0),
+        "mesh_slim": dict(renderer="mesh", noise_sigma=3.0, shape=0.8),  # its radii and head x0.8
     }
     seqs = held_out_sequences(args.frames_per_clip, args.step, args.windows)
     out = {"frames": int(sum(len(s) for s in seqs)), "stretches": len(seqs), "scenarios": {}}
@@ -87,7 +89,7 @@ def run(args) -> dict:
     for sc_name in args.scenarios:
         sc = scenarios[sc_name]
         if sc.get("renderer") == "mesh":
-            scene = MeshScene(cam, model, noise_sigma=sc["noise_sigma"], seed=11)
+            scene = MeshScene(cam, model, MeshShape().scaled(sc.get("shape", 1.0)), noise_sigma=sc["noise_sigma"], seed=11)
         else:
             scene = SceneRenderer(cam, sc["body"], noise_sigma=sc["noise_sigma"], seed=11, blobs=sc.get("blobs", 0), holes=sc.get("holes", 0))
         rendered = [[scene.render(p) for p in seq] for seq in seqs]
@@ -147,7 +149,7 @@ def main() -> int:
     p.add_argument("--windows", type=int, default=4, help="stretches per clip, spread over it")
     p.add_argument("--frames-per-clip", type=int, default=12, help="frames per stretch")
     p.add_argument("--step", type=int, default=2, help="take every step-th frame (30 fps clips)")
-    p.add_argument("--scenarios", default="clean,noisy,radii,mesh")
+    p.add_argument("--scenarios", default="clean,noisy,radii,mesh,mesh_slim")
     p.add_argument("--modes", default="template,refine,track,silhouette")
     p.add_argument("--json", type=Path)
     args = p.parse_args()

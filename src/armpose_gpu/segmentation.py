@@ -17,7 +17,7 @@ bright. Per frame, at the working resolution:
    shoulders project. The face is the region at the head; an arm is the
    region whose skin comes closest to its shoulder within the reach of the
    sleeve's end. A region that is the best for both shoulders is both arms
-   MERGED; a face region much larger than a face, reaching toward a shoulder,
+   MERGED; a face region holding more than a face, reaching toward a shoulder,
    is that arm MERGED with the face; no region near a shoulder is MISSING.
    MERGED arms are split for a best effort: by the face's expected pixels,
    by a pose's projected links (``split_merged``), or, with no pose yet,
@@ -469,7 +469,7 @@ class Segmenter:
         dist = np.array([[self._distance_to(r, self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
         cand = dist <= self.reach_px[None, :]
         d = dist - w * np.sqrt([[r.area] for r in others]).reshape(-1, 1)  # what the regions compete by
-        # an arm merged with the face: the face region is far larger than a face
+        # an arm merged with the face: the face region holds more than a face
         # and has skin near a shoulder that no other region is nearer to
         face_merged = [False, False]
         holds_arm = face is not None and self._face_holds_arm(face)
@@ -496,7 +496,7 @@ class Segmenter:
                 costs.append((d[k, 0] + d[alt[1], 1], (k, alt[1])))
             if alt[0] is not None:
                 costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
-            # or the face region, far larger than a face, holds one arm (raised across the face)
+            # or the face region holds one arm (raised across the face)
             # while the other arm's hand is near that arm's shoulder
             if holds_arm:
                 extra = np.sqrt(max(face.area - self.face_area_px, 0.0))
