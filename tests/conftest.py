@@ -44,6 +44,13 @@ def random_poses(n: int, seed: int = 0, *, max_elbow: float = 2.4) -> np.ndarray
     return np.concatenate([q.reshape(n, 8), rng.uniform(0, max_elbow, (n, 2))], axis=1)
 
 
+def touching_hands_pose() -> np.ndarray:
+    """(10,) both forearms raised in front of the chest, the hands touching: one skin region."""
+    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    return np.concatenate([q_l, q_r, [1.9, 1.9]])
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     union = np.logical_or(a, b).sum()
     return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)

@@ -11,6 +11,7 @@ import armpose_gpu as ap
 from armpose_gpu.evaluation import ArmErrors, arm_errors, summarise
 from armpose_gpu.mocap import read_bvh, retarget
 from armpose_gpu.scene import SceneRenderer, default_camera
+from conftest import touching_hands_pose
 
 SIZE = (640, 480)
 CAMERA = default_camera(SIZE)
@@ -112,11 +113,7 @@ def test_tracking_uses_the_previous_pose(matcher, frames):
 def test_touching_hands_are_found_in_a_single_frame(gpu, poses, scene, tmp_path_factory):
     # both forearms raised in front of the chest, the hands touching: one skin region, no
     # previous frame to split it by; a best effort for each arm, flagged "merged"
-    from armpose_gpu import quaternion as quat
-
-    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    truth = np.concatenate([q_l, q_r, [1.9, 1.9]])
+    truth = touching_hands_pose()
     m = make(poses, tmp_path_factory, track=False)
     m.set_background(scene.background)
     r = m.match_frame(scene.render(truth).frame)

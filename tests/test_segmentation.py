@@ -12,6 +12,7 @@ from armpose_gpu.primitives import Label
 from armpose_gpu.reference.morphology import dilate, graded_chain
 from armpose_gpu.scene import SceneRenderer, default_camera
 from armpose_gpu.segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
+from conftest import touching_hands_pose
 
 SIZE = (640, 480)
 CAMERA = default_camera(SIZE)
@@ -192,11 +193,7 @@ def test_configured_thresholds_are_used(gpu):
 
 def test_arms_merged_with_each_other_are_split_by_a_previous_pose(gpu):
     # both forearms raised in front of the chest, the hands touching: one region
-    from armpose_gpu import quaternion as quat
-
-    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    pose = np.concatenate([q_l, q_r, [1.9, 1.9]])
+    pose = touching_hands_pose()
     scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=9)
     seg = Segmenter(CAMERA, BODY)
     seg.set_background(scene.background)
@@ -213,11 +210,7 @@ def test_arms_merged_with_each_other_are_split_by_a_previous_pose(gpu):
 
 def test_arms_merged_with_each_other_are_split_at_the_shoulders_without_a_pose(gpu):
     # the same touching hands, with no estimate to split by (a first frame): grown from the shoulders
-    from armpose_gpu import quaternion as quat
-
-    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    pose = np.concatenate([q_l, q_r, [1.9, 1.9]])
+    pose = touching_hands_pose()
     scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=9)
     seg = Segmenter(CAMERA, BODY, backend="numpy")
     seg.set_background(scene.background)
@@ -291,11 +284,7 @@ def test_a_speck_at_the_shoulder_does_not_take_the_arms_place(gpu):
     truth = fr.labels == Label.LEFT
     assert s.left.found and (m & truth).sum() / (m | truth).sum() > 0.9
     # both arms in one region and a speck at one shoulder: merged, not split onto the speck
-    from armpose_gpu import quaternion as quat
-
-    q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    fr = scene.render(np.concatenate([q_l, q_r, [1.9, 1.9]]))
+    fr = scene.render(touching_hands_pose())
     clean = seg.segment(fr.frame)
     if not (clean.left.status == clean.right.status == Status.MERGED):
         pytest.skip("this pose did not merge the arms in this scene")
