@@ -340,14 +340,16 @@ class Segmenter:
         of an arm's skin outside where the model's face is seen (a smaller head than the model's)?"""
         if face.area > self.config.face_area_factor * self.face_area_px:
             return True
-        x0, y0, x1, y1 = face.bbox
-        outside = np.count_nonzero(face.mask & ~self._face_mask[y0:y1, x0:x1])
-        return outside >= 0.25 * self.arm_area_px
+        return np.count_nonzero(self._outside_face(face)) >= 0.25 * self.arm_area_px
+
+    def _outside_face(self, region: Region) -> np.ndarray:
+        """The region's mask (its bbox) less where the model's face is seen."""
+        x0, y0, x1, y1 = region.bbox
+        return region.mask & ~self._face_mask[y0:y1, x0:x1]
 
     def _without_face(self, region: Region) -> Region | None:
         """The part of a face-and-arm region outside the expected face, or None if too small."""
-        x0, y0, x1, y1 = region.bbox
-        keep = region.mask & ~self._face_mask[y0:y1, x0:x1]
+        keep = self._outside_face(region)
         if np.count_nonzero(keep) < self.min_area:
             return None
         return _crop_region(keep, region.bbox)
