@@ -5,10 +5,9 @@ import pytest
 
 import armpose_gpu as ap
 from armpose_gpu.mocap import BvhError, arm_track, read_bvh, retarget
+from conftest import TRAIN_CLIPS
 
 DATA = Path(__file__).parent / "data"
-TRAIN = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap" / "train"
-TRAIN_CLIPS = sorted(TRAIN.glob("*.bvh"))
 
 
 def _angle(a, b):
@@ -45,8 +44,16 @@ def test_retarget_keeps_elbow_and_wrist_directions(name):
     _check_clip(read_bvh(DATA / name))
 
 
-@pytest.mark.skipif(not TRAIN_CLIPS, reason="../shared/data/mocap/train is not beside the checkout")
-@pytest.mark.parametrize("path", TRAIN_CLIPS, ids=[p.stem for p in TRAIN_CLIPS])
+def test_the_project_keeps_its_own_clips():
+    assert len(TRAIN_CLIPS) == 20  # data/mocap/train: every clip the pose set and the benchmarks use
+    # a compressed clip reads as its plain text: the test file is its first 30 frames, cut verbatim
+    whole = read_bvh(next(p for p in TRAIN_CLIPS if p.name == "cmu94_04_indian_dance.bvh.gz"))
+    first = read_bvh(DATA / "daz_cmu94_04_first30.bvh")
+    assert whole.names == first.names and whole.n_frames == 300
+    np.testing.assert_array_equal(whole.motion[:30], first.motion)
+
+
+@pytest.mark.parametrize("path", TRAIN_CLIPS, ids=[p.name.split(".")[0] for p in TRAIN_CLIPS])
 def test_retarget_every_train_clip_within_one_degree(path):
     _check_clip(read_bvh(path))
 

@@ -1,7 +1,5 @@
 """Face and arm extraction on synthetic frames with known ground truth."""
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
@@ -12,21 +10,16 @@ from armpose_gpu.primitives import Label
 from armpose_gpu.reference.morphology import dilate, graded_chain
 from armpose_gpu.scene import SceneRenderer, default_camera
 from armpose_gpu.segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
-from conftest import touching_hands_pose
+from conftest import TRAIN_CLIPS, touching_hands_pose
 
 SIZE = (640, 480)
 CAMERA = default_camera(SIZE)
 BODY = ap.BodyModel()
-TRAIN = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap" / "train"
-DATA = Path(__file__).parent / "data"
 
 
 def mocap_poses(step: int) -> np.ndarray:
     """Poses from every clip (arms above the head, crossing, hanging...), every step-th frame."""
-    clips = sorted(TRAIN.glob("*.bvh")) or sorted(DATA.glob("*.bvh"))
-    if not TRAIN.exists():
-        step = max(1, step // 20)
-    return np.concatenate([retarget(read_bvh(c))[::step] for c in clips])
+    return np.concatenate([retarget(read_bvh(c))[::step] for c in TRAIN_CLIPS])
 
 
 def touching(labels: np.ndarray, gap: int = 14) -> bool:

@@ -46,7 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mesh_scene import MeshScene, MeshShape  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-CLIPS = ROOT.parent / "shared" / "data" / "mocap" / "train"
+CLIPS = ROOT / "data" / "mocap" / "train"  # the project's copy (.bvh.gz), see data/mocap/SOURCES.md
 MODES = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False), "track": dict(refine=True, track=True),
          # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
          "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette"))}
@@ -57,11 +57,9 @@ def held_out_sequences(frames_per_clip: int, step: int, windows: int = 1) -> lis
     names = ap.PoseSet.default().provenance.get("held_out", [])
     seqs = []
     for n in names:
-        path = CLIPS / n
+        path = CLIPS / (n + ".gz")
         if not path.exists():
-            path = ROOT / "src" / "armpose_gpu" / "data" / "demo_heldout.bvh"
-            if n != "cmu94_14_indian_dance.bvh":
-                continue
+            raise SystemExit(f"bench_accuracy: held-out clip {path} is missing (the project keeps it in data/mocap/train)")
         clip = retarget(read_bvh(path))
         span = frames_per_clip * step
         last = max(len(clip) - span, 0)

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Generate the pose set that ships inside the package (src/armpose_gpu/data/poses_default.npz).
 
-    python tools/make_default_poses.py [--clips ../shared/data/mocap/train] [--n 4796]
+    python tools/make_default_poses.py [--clips data/mocap/train] [--n 4796]
 
 Retargets every BVH clip of the folder (real CMU motion capture; see
 SOURCES.md there) except the held-out ones, mirrors each frame, drops poses
@@ -20,6 +20,7 @@ import hashlib
 import sys
 from pathlib import Path
 
+from armpose_gpu.mocap import bvh_clips, clip_name, read_bvh_text
 from armpose_gpu.poseset import CMU_ACKNOWLEDGEMENT, DEFAULT_POSE_COUNT, PoseSet
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,17 +36,18 @@ DEMO_FRAMES = 150
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--clips", type=Path, default=ROOT.parent / "shared" / "data" / "mocap" / "train")
+    ap.add_argument("--clips", type=Path, default=ROOT / "data" / "mocap" / "train",
+                    help="folder of .bvh or .bvh.gz clips (default: the project's copy, data/mocap/train)")
     ap.add_argument("--n", type=int, default=DEFAULT_POSE_COUNT)
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "src" / "armpose_gpu" / "data" / "poses_default.npz")
     args = ap.parse_args()
-    every = sorted(args.clips.glob("*.bvh"))
-    clips = [c for c in every if c.name not in HELD_OUT]
+    every = bvh_clips(args.clips)
+    clips = [c for c in every if clip_name(c) not in HELD_OUT]
     if not clips:
-        print(f"no .bvh files in {args.clips}", file=sys.stderr)
+        print(f"no .bvh or .bvh.gz files in {args.clips}", file=sys.stderr)
         return 2
     ps = PoseSet.from_clips(clips, n=args.n, mirror=True)
-    ps.provenance["held_out"] = [c.name for c in every if c.name in HELD_OUT]
+    ps.provenance["held_out"] = [clip_name(c) for c in every if clip_name(c) in HELD_OUT]
     ps.provenance.update({
         "generator": "tools/make_default_poses.py",
         "data": "CMU Graphics Lab Motion Capture Database, BVH conversions (see SOURCES.md beside the clips)",
@@ -57,9 +59,9 @@ def main() -> int:
         ps.provenance["sources_md_sha256"] = hashlib.sha256(sources.read_bytes()).hexdigest()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     ps.save(args.out)
-    demo = args.clips / DEMO_CLIP
-    if demo.exists():
-        head, motion = demo.read_text().split("MOTION\n", 1)
+    demo = next((c for c in every if clip_name(c) == DEMO_CLIP), None)
+    if demo is not None:
+        head, motion = read_bvh_text(demo).split("MOTION\n", 1)
         lines = motion.splitlines()
         out = args.out.parent / "demo_heldout.bvh"
         out.write_text(head + "MOTION\n" + f"Frames: {DEMO_FRAMES}\n" + lines[1] + "\n" + "\n".join(lines[2 : 2 + DEMO_FRAMES]) + "\n")

@@ -22,6 +22,7 @@ from the clip.
 
 from __future__ import annotations
 
+import gzip
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,15 +113,38 @@ class BvhError(ValueError):
     """A BVH file that cannot be read; the message names the file and the line."""
 
 
+def read_bvh_text(path: str | Path) -> str:
+    """The text of a BVH file, plain (``.bvh``) or gzip-compressed (``.bvh.gz``)."""
+    path = Path(path)
+    try:
+        if path.suffix == ".gz":
+            with gzip.open(path, "rt", encoding="utf-8", errors="strict") as f:
+                return f.read()
+        return path.read_text(errors="strict")
+    except FileNotFoundError:
+        raise BvhError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise BvhError(f"{path}: is a folder; give the BVH files in it") from None
+    except (OSError, EOFError, UnicodeDecodeError) as exc:
+        raise BvhError(f"{path}: cannot be read as text ({exc})") from None
+
+
+def bvh_clips(folder: str | Path) -> list[Path]:
+    """The BVH clips of a folder (``*.bvh`` and ``*.bvh.gz``), sorted by name."""
+    folder = Path(folder)
+    return sorted([*folder.glob("*.bvh"), *folder.glob("*.bvh.gz")], key=lambda p: p.name)
+
+
+def clip_name(path: str | Path) -> str:
+    """A clip's file name without the compression suffix (``a.bvh.gz`` -> ``a.bvh``)."""
+    name = Path(path).name
+    return name[:-3] if name.endswith(".bvh.gz") else name
+
+
 def read_bvh(path: str | Path) -> BvhClip:
     """Parse a BVH file (HIERARCHY and MOTION)."""
     path = Path(path)
-    try:
-        text = path.read_text(errors="strict")
-    except FileNotFoundError:
-        raise BvhError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise BvhError(f"{path}: cannot be read as text ({exc})") from None
+    text = read_bvh_text(path)
     head, sep, motion_text = text.partition("MOTION")
     if not sep or "HIERARCHY" not in head:
         raise BvhError(f"{path}: not a BVH file (it needs a HIERARCHY and a MOTION section)")

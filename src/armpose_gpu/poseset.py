@@ -98,7 +98,7 @@ class PoseSet:
         joint_map: dict | None = None,
     ) -> "PoseSet":
         """Retarget BVH clips and farthest-point sample ``n`` poses from all their frames."""
-        from .mocap import read_bvh, retarget
+        from .mocap import clip_name, read_bvh, read_bvh_text, retarget
 
         paths = [Path(p) for p in paths]
         if not paths:
@@ -114,8 +114,9 @@ class PoseSet:
             rows.append(poses[keep])
             sources.append(np.stack([np.full(keep.sum(), ci), frames[keep], mirrored[keep]], axis=1))
             clips.append({
-                "file": p.name,
-                "sha256": hashlib.sha256(p.read_bytes()).hexdigest(),
+                "file": clip_name(p),
+                # of the clip's text, so a compressed copy (.bvh.gz) records the same clip
+                "sha256": hashlib.sha256(read_bvh_text(p).encode()).hexdigest(),
                 "frames": clip.n_frames,
                 "frame_time": clip.frame_time,
                 "kept": int(keep.sum()),
