@@ -86,3 +86,58 @@ def test_bad_files(tmp_path):
         ap.Camera.load(tmp_path / "missing.json")
     with pytest.raises(ValueError, match="image_size"):
         ap.Camera(cam().C, image_size=(0, 480))
+
+
+LENS = (-0.2, 0.05, 0.001, -0.002, 0.01)
+
+
+def test_distortion_matches_opencv_and_round_trips():
+    import cv2
+
+    c = ap.Camera(cam().C, image_size=(640, 480), distortion=LENS)
+    assert c.has_distortion and not cam().has_distortion
+    np.testing.assert_array_equal(cam().distortion, np.zeros(5))
+    K = c.decompose()[0]
+    px = np.random.default_rng(0).uniform([0, 0], [640, 480], (500, 2))
+    rays = np.c_[(px - K[:2, 2]) / [K[0, 0], K[1, 1]], np.ones(len(px))]
+    ref = cv2.projectPoints(rays.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, np.array(LENS))[0].reshape(-1, 2)
+    np.testing.assert_allclose(c.distort_points(px), ref, atol=1e-9)
+    np.testing.assert_allclose(c.undistort_points(c.distort_points(px)), px, atol=1e-9)
+    X = np.array([[0.2, 0.4, 0.1], [-0.5, 1.0, 0.3]])
+    np.testing.assert_allclose(c.project(X), cam().project(X))  # eq.(1): ideal pixels
+    np.testing.assert_allclose(c.project(X, distort=True), c.distort_points(cam().project(X)))
+    # the remap table is OpenCV's with newCameraMatrix = K: the ideal camera is C itself
+    m1, m2 = c.undistort_maps()
+    assert c.undistort_maps()[0] is m1  # made once
+    mx, my = cv2.initUndistortRectifyMap(K, np.array(LENS), None, K, (640, 480), cv2.CV_32FC1)
+    fx, fy = cv2.convertMaps(m1, m2, cv2.CV_32FC1)
+    assert np.abs(fx - mx).max() < 0.04 and np.abs(fy - my).max() < 0.04  # 1/32 px fixed point
+    u = c.undistorted()
+    assert not u.has_distortion and np.array_equal(u.C, c.C) and u.image_size == c.image_size
+
+
+def test_distort_and_undistort_images_invert_each_other():
+    c = ap.Camera(cam().C, image_size=(640, 480), distortion=(-0.15, 0, 0, 0, 0))
+    ys, xs = np.mgrid[0:560, 0:720]
+    ideal = np.ascontiguousarray(np.stack([np.sin(xs / 9.0), np.cos(ys / 7.0), np.sin((xs + ys) / 11.0)], -1) * 100 + 128).astype(np.uint8)
+    frame = c.distort_image(ideal, origin=(-40, -40))
+    assert frame.shape == (480, 640, 3)
+    back = c.undistort_image(frame).astype(float)
+    err = np.abs(back - ideal[40:520, 40:680])[20:-20, 20:-20]
+    assert np.median(err) < 2.0
+
+
+def test_distortion_is_kept_saved_and_compared(tmp_path):
+    c = ap.Camera(cam().C, image_size=(640, 480), distortion=LENS)
+    np.testing.assert_array_equal(c.scaled(0.5).distortion, LENS)
+    c.save(tmp_path / "camera.json")
+    again = ap.Camera.load(tmp_path / "camera.json")
+    assert again == c and again != cam()
+    np.testing.assert_array_equal(ap.Camera.from_dict(c.to_dict()).distortion, LENS)
+    assert "distortion" not in cam().to_dict()  # a pinhole camera's file is as before
+    # a file written before distortion existed
+    (tmp_path / "old.json").write_text('{"C": %s, "image_size": [640, 480]}' % cam().C.tolist())
+    assert ap.Camera.load(tmp_path / "old.json") == cam()
+    for bad in ((1, 2, 3), (0, 0, 0, 0, np.nan), "abc"):
+        with pytest.raises(ValueError, match="distortion must be 5"):
+            ap.Camera(cam().C, distortion=bad)

@@ -7,20 +7,98 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-__all__ = ["FrameSource", "read_image"]
+__all__ = ["FrameSource", "read_image", "image_incomplete"]
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 
 
-def read_image(path: str | Path) -> np.ndarray:
-    """An image file as (H, W, 3) uint8 BGR, with a clear error when it cannot be read."""
+def read_image(path: str | Path, *, strict: bool = False) -> np.ndarray:
+    """An image file as (H, W, 3) uint8 BGR, with a clear error when it cannot be read.
+
+    ``strict``: also refuse a file that does not decode completely (a JPEG or PNG
+    cut short, which OpenCV's ``imread`` fills in with grey after printing only
+    "Premature end of JPEG file"); see :func:`image_incomplete`.
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"image {path} does not exist")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if not strict:
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None:
+            raise ValueError(f"{path} is not an image OpenCV can read")
+        return img
+    data = path.read_bytes()
+    problem = image_incomplete(data)
+    if problem:
+        raise ValueError(f"{path} is truncated or damaged ({problem}); copy or export the image again")
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if img is None:
         raise ValueError(f"{path} is not an image OpenCV can read")
     return img
+
+
+def image_incomplete(data: bytes) -> str | None:
+    """Why the bytes of a JPEG, PNG or BMP file cannot decode completely, or None when they can.
+
+    JPEG: the segments are walked to the scan, and the end-of-image marker FFD9
+    must follow it (an EXIF thumbnail's own FFD9 inside APP1 does not count).
+    PNG: every chunk must be whole with a correct CRC, up to IEND. BMP: the
+    file must hold the pixel array its header declares. Other formats are left
+    to the decoder (None).
+    """
+    import struct
+    import zlib
+
+    if data[:2] == b"\xff\xd8":  # JPEG
+        i = 2
+        while True:
+            while i < len(data) and data[i] == 0xFF and i + 1 < len(data) and data[i + 1] == 0xFF:
+                i += 1  # fill bytes
+            if i + 4 > len(data):
+                return "the JPEG ends inside its headers"
+            if data[i] != 0xFF:
+                return f"the JPEG has no segment marker at byte {i}"
+            marker = data[i + 1]
+            if marker == 0xD9:
+                return "the JPEG ends before its image data"
+            if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+                i += 2
+                continue
+            (length,) = struct.unpack(">H", data[i + 2 : i + 4])
+            if i + 2 + length > len(data):
+                return "the JPEG ends inside a header segment"
+            i += 2 + length
+            if marker == 0xDA:  # start of scan: the entropy-coded data follow
+                break
+        if data.rfind(b"\xff\xd9", i) < 0:
+            return "the JPEG has no end-of-image marker FFD9: the file was cut short"
+        return None
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        i = 8
+        while True:
+            if i + 12 > len(data):
+                return "the PNG ends before its IEND chunk: the file was cut short"
+            length, kind = struct.unpack(">I4s", data[i : i + 8])
+            end = i + 12 + length
+            if end > len(data):
+                return f"the PNG ends inside its {kind.decode('latin-1')} chunk: the file was cut short"
+            (crc,) = struct.unpack(">I", data[end - 4 : end])
+            if zlib.crc32(data[i + 4 : end - 4]) & 0xFFFFFFFF != crc:
+                return f"the PNG's {kind.decode('latin-1')} chunk has a wrong checksum"
+            if kind == b"IEND":
+                return None
+            i = end
+    if data[:2] == b"BM" and len(data) >= 30:
+        offset = struct.unpack("<I", data[10:14])[0]
+        header = struct.unpack("<I", data[14:18])[0]
+        if header >= 40:
+            w, h, _, bits, compression = struct.unpack("<iiHHI", data[18:34])
+            if compression == 0 and w > 0 and bits in (1, 4, 8, 16, 24, 32):
+                stride = ((w * bits + 31) // 32) * 4
+                if offset + stride * abs(h) > len(data):
+                    return "the BMP holds fewer pixels than its header declares: the file was cut short"
+        return None
+    return None
 
 
 class FrameSource:
@@ -48,8 +126,15 @@ class FrameSource:
 
     def __iter__(self):
         if self.files is not None:
+            first = None
             for f in self.files:
-                yield read_image(f)
+                img = read_image(f)
+                if first is None:
+                    first = (f, img.shape[1], img.shape[0])
+                elif (img.shape[1], img.shape[0]) != first[1:]:
+                    raise ValueError(f"{f} is {img.shape[1]}x{img.shape[0]} but the folder's first image {first[0].name} is "
+                                     f"{first[1]}x{first[2]}; every image of a folder must have the camera's size")
+                yield img
             return
         while True:
             ok, frame = self._cap.read()
