@@ -2,8 +2,9 @@
 
 Sources: a camera index (``0``), a device path (``/dev/video0``), a video
 file (looped or not), a stream URL that OpenCV opens (``rtsp://``,
-``http://``), or ``synthetic``: the scene renderer playing the bundled
-held-out motion-capture clip in real time.
+``http://``), or ``synthetic``: the bundled held-out motion-capture clip,
+rendered once by the scene renderer (cached on disk next to the template
+libraries) and then played in real time, looping.
 
 The capture thread reads as fast as the source delivers and keeps only the
 newest frame; the consumer takes it with :meth:`CaptureThread.latest`, so a
@@ -23,24 +24,125 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-__all__ = ["CaptureThread", "open_source", "SyntheticSource", "FrameSlot"]
+__all__ = ["CaptureThread", "open_source", "SyntheticSource", "FrameSlot", "load_or_render_loop", "synthetic_loop_key"]
+
+
+SYNTH_FORMAT = 1  # bump when the cached loop's layout or the way it is rendered changes
+# the modules whose code decides the rendered pixels: their source is part of the cache key
+_RENDERER_MODULES = ("scene", "primitives", "pose", "body", "camera", "quaternion", "reference.silhouette")
+
+
+def _renderer_digest() -> str:
+    import hashlib
+    import importlib
+
+    h = hashlib.sha256()
+    for name in _RENDERER_MODULES:
+        mod = importlib.import_module(f"armpose_gpu.{name}")
+        h.update(Path(mod.__file__).read_bytes())
+    return h.hexdigest()
+
+
+def synthetic_loop_key(camera, body, poses: np.ndarray, *, seed: int, noise_sigma: float) -> str:
+    """Hash of everything that changes the synthetic loop's frames and truth."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    h.update(np.round(camera.C / np.linalg.norm(camera.C), 12).astype("<f8").tobytes())
+    h.update(np.ascontiguousarray(poses, dtype="<f8").tobytes())
+    h.update(json.dumps({"format": SYNTH_FORMAT, "image_size": list(camera.image_size), "body": body.to_dict(),
+                         "seed": int(seed), "noise_sigma": float(noise_sigma), "renderer": _renderer_digest()},
+                        sort_keys=True).encode())
+    return h.hexdigest()[:32]
+
+
+_LOOP_ARRAYS = ("frames", "poses", "joints3d", "joints2d", "labels", "background")
+
+
+def _render_loop(camera, body, poses: np.ndarray, *, seed: int, noise_sigma: float, progress=None) -> dict:
+    from .scene import SceneRenderer
+
+    scene = SceneRenderer(camera, body, noise_sigma=noise_sigma, seed=seed)
+    w, h = camera.image_size
+    n = len(poses)
+    out = {"frames": np.empty((n, h, w, 3), np.uint8), "poses": np.empty((n, 10)), "joints3d": np.empty((n, 2, 4, 3)),
+           "joints2d": np.empty((n, 2, 4, 2)), "labels": np.empty((n, h, w), np.uint8), "background": scene.background}
+    for i in range(n):
+        fr = scene.render(poses[i], index=i)
+        out["frames"][i], out["poses"][i], out["labels"][i] = fr.frame, fr.pose, fr.labels
+        out["joints3d"][i], out["joints2d"][i] = fr.joints3d, fr.joints2d
+        if progress is not None:
+            progress(i + 1, n)
+    return out
+
+
+def load_or_render_loop(camera, body, poses: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.0, cache_dir=None,
+                        progress=None) -> tuple[dict, Path, bool]:
+    """The synthetic loop's frames and truth, rendered once and cached (like the template library).
+
+    Returns (arrays, path, rendered). The file is ``synthetic-<key>.npz`` in ``cache_dir`` (default: the
+    template library's cache, ``$ARMPOSE_GPU_CACHE`` or ``~/.cache/armpose-gpu``), written to a temporary
+    name and renamed; a missing, stale or corrupt file is rendered again.
+    """
+    import os
+
+    from .library import default_cache_dir
+
+    key = synthetic_loop_key(camera, body, poses, seed=seed, noise_sigma=noise_sigma)
+    path = Path(cache_dir or default_cache_dir()) / f"synthetic-{key}.npz"
+    w, h = camera.image_size
+    if path.exists():
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                stored = str(z["key"])
+                arrays = {k: z[k] for k in _LOOP_ARRAYS}
+            if stored == key and arrays["frames"].shape == (len(poses), h, w, 3):
+                return arrays, path, False
+        except Exception:  # zip / npy errors, a missing member: not a usable file, rendered again below
+            pass
+    arrays = _render_loop(camera, body, poses, seed=seed, noise_sigma=noise_sigma, progress=progress)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, key=np.array(key), **arrays)
+        os.replace(tmp, path)
+    except OSError:  # a read-only cache: play from memory, render again next time
+        pass
+    return arrays, path, True
 
 
 class SyntheticSource:
-    """The scene renderer playing held-out motion capture at ``fps``, looping."""
+    """The scene renderer's frames of held-out motion capture, played at ``fps``, looping.
 
-    def __init__(self, size=(640, 480), fps: float = 30.0, seed: int = 0) -> None:
+    The loop (one pass of the bundled clip) is rendered once and cached on disk
+    (:func:`load_or_render_loop`); playing it costs a copy per frame, so the
+    matcher, not the renderer, sets the served frame rate. :attr:`truth` is the
+    :class:`~armpose_gpu.scene.SceneFrame` of the frame last read. ``n_frames``
+    plays only the clip's first frames (tests); ``progress(done, total)`` is
+    called while the loop is rendered.
+    """
+
+    def __init__(self, size=(640, 480), fps: float = 30.0, seed: int = 0, *, noise_sigma: float = 2.0, cache_dir=None,
+                 progress=None, n_frames: int | None = None) -> None:
         from importlib import resources
 
         from .body import BodyModel
         from .mocap import read_bvh, retarget
-        from .scene import SceneRenderer, default_camera
+        from .scene import default_camera
 
         self.camera = default_camera(size)
         self.body = BodyModel()
         with resources.as_file(resources.files("armpose_gpu").joinpath("data/demo_heldout.bvh")) as clip:
-            self.poses = retarget(read_bvh(clip))
-        self.scene = SceneRenderer(self.camera, self.body, noise_sigma=2.0, seed=seed)
+            poses = np.asarray(retarget(read_bvh(clip)), dtype=np.float64)
+        if n_frames is not None:
+            if n_frames < 1:
+                raise ValueError(f"n_frames must be at least 1, got {n_frames}")
+            poses = poses[:n_frames]
+        self.loop, self.cache_path, self.rendered = load_or_render_loop(
+            self.camera, self.body, poses, seed=seed, noise_sigma=noise_sigma, cache_dir=cache_dir, progress=progress)
+        self.poses = self.loop["poses"]
         self.fps = fps
         self.index = 0
         self._next = time.perf_counter()
@@ -48,17 +150,25 @@ class SyntheticSource:
 
     @property
     def background(self) -> np.ndarray:
-        return self.scene.background
+        return self.loop["background"]
+
+    def __len__(self) -> int:
+        return len(self.poses)
 
     def read(self):
+        from .scene import SceneFrame
+
         now = time.perf_counter()
         if now < self._next:
             time.sleep(self._next - now)
         self._next = max(self._next + 1.0 / self.fps, time.perf_counter() - 1.0)
-        fr = self.scene.render(self.poses[self.index % len(self.poses)], index=self.index)
+        k = self.index % len(self.poses)
+        lp = self.loop
+        frame = lp["frames"][k].copy()  # the consumer may keep or draw on it; the loop stays intact
+        self.truth = SceneFrame(frame=frame, pose=lp["poses"][k], joints3d=lp["joints3d"][k], joints2d=lp["joints2d"][k],
+                                labels=lp["labels"][k], index=self.index)
         self.index += 1
-        self.truth = fr
-        return True, fr.frame
+        return True, frame
 
     def isOpened(self) -> bool:  # noqa: N802 (OpenCV's name)
         return True

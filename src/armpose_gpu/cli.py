@@ -328,14 +328,6 @@ def _default_source() -> str:
 
 def cmd_serve(args) -> int:
     from .body import BodyModel
-    from .camera import Camera
-    from .capture import CaptureThread, SyntheticSource
-    from .exports import Recorder
-    from .filters import PoseFilter
-    from .matcher import Matcher
-    from .poseset import PoseSet
-    from .serve import ServerState, run_server
-    from .video import read_image
 
     source = args.source or _default_source()
     if source != "synthetic" and not args.camera:
@@ -344,9 +336,52 @@ def cmd_serve(args) -> int:
         if getattr(args, opt):
             _check_output_file(getattr(args, opt), args.force)
     body = BodyModel.load(args.body) if args.body else BodyModel()
+    # the port first: a taken port fails before the matcher is built or any recording is opened
+    listener = _bind_serve_port(args.host, args.port)
+    try:
+        return _serve_on(args, listener, source, body)
+    finally:
+        listener.close()  # closed by the server already when it ran; here when something failed before
+
+
+def _bind_serve_port(host: str, port: int):
+    import errno
+    import socket
+
+    from .serve import bind_socket
+
+    where = f"port {port} on {host}"
+    try:
+        return bind_socket(host, port)
+    except socket.gaierror:
+        raise CliError(f"--host {host!r} is not an address of this machine or a name that resolves; "
+                       "use 127.0.0.1 (this machine only) or 0.0.0.0 (all interfaces)") from None
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise CliError(f"{where} is in use; choose another --port (0 picks a free one)") from None
+        if exc.errno == errno.EACCES:
+            raise CliError(f"{where} needs more privileges (ports below 1024); choose --port 1024 or above (0 picks a free one)") from None
+        if exc.errno == errno.EADDRNOTAVAIL:
+            raise CliError(f"--host {host} is not an address of this machine; use 127.0.0.1 or 0.0.0.0") from None
+        if exc.errno == errno.EINVAL:
+            raise CliError(f"--port {port} is not a port: use 0..65535 (0 picks a free one)") from None
+        raise CliError(f"cannot listen on {where}: {exc.strerror or exc}") from None
+
+
+def _serve_on(args, listener, source: str, body) -> int:
+    from .camera import Camera
+    from .capture import CaptureThread, SyntheticSource
+    from .exports import Recorder
+    from .filters import PoseFilter
+    from .matcher import Matcher
+    from .poseset import PoseSet
+    from .progress import ProgressBar
+    from .serve import ServerState, run_server
+    from .video import read_image
+
     background = None
     if source == "synthetic":
-        synth = SyntheticSource()
+        synth = SyntheticSource(cache_dir=args.cache_dir, progress=ProgressBar("rendering the synthetic loop (once, cached)", "frames"))
         camera = Camera.load(args.camera) if args.camera else synth.camera
         background = synth.background
         capture = CaptureThread(source, opener=lambda spec, loop: synth)
@@ -361,17 +396,18 @@ def cmd_serve(args) -> int:
         return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses, config=_match_config(args),
                        working_width=args.width, cache_dir=args.cache_dir)
 
-    recorder = None
-    if any(getattr(args, o) for o in ("record_jsonl", "record_csv", "record_bvh", "record_video")):
-        recorder = Recorder(body=body, fps=args.fps, jsonl=args.record_jsonl, csv_path=args.record_csv,
-                            bvh=args.record_bvh, video=args.record_video)
-    state = ServerState(matcher_factory=factory, capture=capture, recorder=recorder,
+    state = ServerState(matcher_factory=factory, capture=capture,
                         pose_filter=PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta) if args.smooth else None,
                         token=args.token, max_frames=args.max_frames)
     print("preparing the matcher (the first run builds the template library)...", file=sys.stderr)
     state.matcher = factory()
     if background is not None:
         state.set_background(background)
+    recorder = None  # last: the recordings are opened (and, with --force, replaced) only once all else is ready
+    if any(getattr(args, o) for o in ("record_jsonl", "record_csv", "record_bvh", "record_video")):
+        recorder = Recorder(body=body, fps=args.fps, jsonl=args.record_jsonl, csv_path=args.record_csv,
+                            bvh=args.record_bvh, video=args.record_video)
+    state.recorder = recorder
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(f"warning: serving on {args.host}: anyone who can reach this machine can watch the camera"
               + ("" if args.token else "; consider --token"), file=sys.stderr)
@@ -379,7 +415,7 @@ def cmd_serve(args) -> int:
     def ready(port):
         print(f"serving http://{args.host}:{port}/ (source {source}; Ctrl-C stops)", flush=True)
 
-    run_server(state, host=args.host, port=args.port, ready=ready)
+    run_server(state, sock=listener, ready=ready)
     if recorder is not None:
         print(f"recorded {recorder.count} frames", file=sys.stderr)
     return 0

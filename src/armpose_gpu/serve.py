@@ -18,7 +18,9 @@ Bound to 127.0.0.1 unless told otherwise. With a token, everything but
 from __future__ import annotations
 
 import asyncio
+import errno
 import json
+import socket
 import threading
 import time
 from collections import deque
@@ -26,10 +28,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ServerState", "run_server", "make_app", "PAGE"]
+__all__ = ["ServerState", "run_server", "bind_socket", "make_app", "PAGE"]
 
-QUEUE_SIZE = 8  # results a WebSocket client may fall behind before it is dropped
-SEND_BUFFER = 32 * 1024  # bytes of kernel send buffer per WebSocket client
+# Per WebSocket client; the environment variables override them (tests make them tiny, so that a
+# client that stops reading is dropped after a few results, however slowly the matcher runs).
+QUEUE_SIZE = 8  # results a client may fall behind before it is dropped (ARMPOSE_GPU_WS_QUEUE)
+SEND_BUFFER = 32 * 1024  # bytes of kernel send buffer (ARMPOSE_GPU_WS_SNDBUF)
+MAX_PENDING = 256 * 1024  # bytes the kernel did not take yet, held for the client, before it is dropped (ARMPOSE_GPU_WS_MAX_PENDING)
+
+
+def _env_int(name: str, default: int, minimum: int = 1) -> int:
+    import os
+
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return default
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"${name} must be an integer, got {text!r}; unset it for the default {default}") from None
+    if value < minimum:
+        raise ValueError(f"${name} must be at least {minimum}, got {value}; unset it for the default {default}")
+    return value
 
 
 @dataclass
@@ -58,6 +78,9 @@ class ServerState:
     stop: threading.Event = field(default_factory=threading.Event)
     lock: threading.Lock = field(default_factory=threading.Lock)
     status: str = "starting"
+    client_queue: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_QUEUE", QUEUE_SIZE))
+    send_buffer: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_SNDBUF", SEND_BUFFER))
+    max_pending: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_MAX_PENDING", MAX_PENDING))
 
     @property
     def fps(self) -> float:
@@ -134,21 +157,35 @@ class ServerState:
     # -- the event loop -------------------------------------------------------------------------------
     def _broadcast(self, text: str) -> None:
         for client in list(self.clients):
+            if client.behind():
+                self._drop(client)
+                continue
             try:
                 client.put_nowait(text)
             except asyncio.QueueFull:
-                self.clients.discard(client)
-                self.clients_dropped += 1
-                client.put_nowait_drop()
+                self._drop(client)
+
+    def _drop(self, client: "_Client") -> None:
+        self.clients.discard(client)
+        if not client.dropped:
+            self.clients_dropped += 1
+            client.put_nowait_drop()
 
 
 class _Client(asyncio.Queue):
-    """A WebSocket client's queue; a full queue means the client is dropped."""
+    """A WebSocket client's queue; a full queue, or more than ``max_pending`` unsent bytes, means it is dropped."""
 
-    def __init__(self, ws) -> None:
-        super().__init__(maxsize=QUEUE_SIZE)
+    def __init__(self, ws, *, maxsize: int = QUEUE_SIZE, transport=None, max_pending: int = MAX_PENDING) -> None:
+        super().__init__(maxsize=maxsize)
         self.ws = ws
+        self.transport = transport
+        self.max_pending = max_pending
         self.dropped = False
+
+    def behind(self) -> bool:
+        """The kernel's buffers are full and more than ``max_pending`` bytes wait for the client to read."""
+        t = self.transport
+        return t is not None and not t.is_closing() and t.get_write_buffer_size() > self.max_pending
 
     def put_nowait_drop(self) -> None:
         self.dropped = True
@@ -158,9 +195,17 @@ class _Client(asyncio.Queue):
 def _authorised(state: ServerState, request) -> bool:
     if not state.token:
         return True
-    if request.query.get("token") == state.token:
+    if _same_token(request.query.get("token"), state.token):
         return True
-    return request.headers.get("Authorization", "") == f"Bearer {state.token}"
+    # RFC 7235: the scheme is case-insensitive ("Bearer", "bearer", "BEARER"); one or more spaces follow it
+    scheme, _, credentials = request.headers.get("Authorization", "").strip().partition(" ")
+    return scheme.lower() == "bearer" and _same_token(credentials.strip(), state.token)
+
+
+def _same_token(given: str | None, token: str) -> bool:
+    import hmac
+
+    return given is not None and hmac.compare_digest(given.encode(), token.encode())  # no timing hint of the token
 
 
 def make_app(state: ServerState):
@@ -232,14 +277,12 @@ def make_app(state: ServerState):
         ws = web.WebSocketResponse(heartbeat=20)
         sock = request.transport.get_extra_info("socket") if request.transport else None
         if sock is not None:
-            import socket
-
             # a small kernel send buffer makes a client that stops reading visible within
             # seconds (writes wait for it, its queue fills, it is dropped) instead of after
             # megabytes of loopback autotuned buffer
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, state.send_buffer)
         await ws.prepare(request)
-        client = _Client(ws)
+        client = _Client(ws, maxsize=state.client_queue, transport=request.transport, max_pending=state.max_pending)
         state.clients.add(client)
 
         async def sender():
@@ -251,6 +294,8 @@ def make_app(state: ServerState):
         try:
             async for msg in ws:  # the stream is one-way; reading keeps the connection's state current
                 if msg.type == WSMsgType.ERROR:
+                    if isinstance(ws.exception(), asyncio.TimeoutError) and client in state.clients:
+                        state._drop(client)  # no answer to the heartbeat's ping: it stopped reading
                     break
         finally:
             task.cancel()
@@ -265,19 +310,49 @@ def make_app(state: ServerState):
     return app
 
 
-def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080, ready=None) -> None:
-    """Serve until interrupted (or ``max_frames`` results); starts the capture and matching threads."""
+def bind_socket(host: str = "127.0.0.1", port: int = 8080) -> socket.socket:
+    """A listening TCP socket on ``host``:``port`` (0: a free port).
+
+    ``serve`` binds first, before it builds the matcher or opens a recording,
+    so that a taken port fails at once and changes nothing. Raises OSError
+    (``errno.EADDRINUSE`` for a taken port, ``socket.gaierror`` for a host
+    that does not resolve).
+    """
+    if not 0 <= int(port) <= 65535:
+        raise OSError(errno.EINVAL, f"port {port} is not in 0..65535")
+    err: OSError | None = None
+    for family, type_, proto, _, addr in socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE):
+        sock = socket.socket(family, type_, proto)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as aiohttp does: TIME_WAIT is no obstacle
+            sock.bind(addr)
+            sock.listen(128)
+            sock.setblocking(False)
+            return sock
+        except OSError as exc:
+            sock.close()
+            err = err if err is not None and err.errno == errno.EADDRINUSE else exc
+    raise err if err is not None else OSError(errno.EADDRNOTAVAIL, f"no address for {host!r}")
+
+
+def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080, ready=None, sock=None) -> None:
+    """Serve until interrupted (or ``max_frames`` results); starts the capture and matching threads.
+
+    ``sock``: a listening socket from :func:`bind_socket` (then ``host`` and ``port`` are not used).
+    """
     from aiohttp import web
 
+    if sock is None:
+        sock = bind_socket(host, port)
     loop = asyncio.new_event_loop()
     asyncio.set_event_loop(loop)
     state.loop = loop
     app = make_app(state)
     runner = web.AppRunner(app, access_log=None)
     loop.run_until_complete(runner.setup())
-    site = web.TCPSite(runner, host, port)
+    site = web.SockSite(runner, sock)
     loop.run_until_complete(site.start())
-    bound = site._server.sockets[0].getsockname()[1] if site._server and site._server.sockets else port
+    bound = sock.getsockname()[1]
     if ready is not None:
         ready(bound)
     state.capture.start()
