@@ -141,3 +141,42 @@ def test_distortion_is_kept_saved_and_compared(tmp_path):
     for bad in ((1, 2, 3), (0, 0, 0, 0, np.nan), "abc"):
         with pytest.raises(ValueError, match="distortion must be 5"):
             ap.Camera(cam().C, distortion=bad)
+
+
+def test_matcher_through_a_lens_matches_as_well_as_without(gpu, tmp_path):
+    """Frames rendered through a k1 = -0.2 lens: the matcher undistorts them once and finds the arms as on the
+    same frames without the lens; joints2d are pixels of the distorted frames."""
+    from pathlib import Path
+
+    from armpose_gpu.evaluation import ArmErrors, arm_errors, summarise
+    from armpose_gpu.mocap import read_bvh, retarget
+    from armpose_gpu.scene import SceneRenderer, default_camera
+
+    ideal = default_camera((640, 480))
+    lens = ap.Camera(ideal.C, image_size=(640, 480), distortion=(-0.2, 0, 0, 0, 0))
+    m = 48  # the barrel lens sees beyond the ideal frame: render a canvas with a margin
+    canvas = ap.Camera(np.array([[1, 0, m], [0, 1, m], [0, 0, 1.0]]) @ ideal.C, image_size=(640 + 2 * m, 480 + 2 * m))
+    scene = SceneRenderer(canvas, ap.BodyModel(), noise_sigma=2.0, seed=21)
+    truth = retarget(read_bvh(Path(ap.__file__).parent / "data" / "demo_heldout.bvh"))[:40:5]
+    renders = [scene.render(p).frame for p in truth]
+    crop = (slice(m, m + 480), slice(m, m + 640))
+    poses = ap.PoseSet(ap.PoseSet.default().poses[::3])
+    errs = {}
+    for name, cam, view in (("plain", ideal, lambda im: np.ascontiguousarray(im[crop])),
+                            ("lens", lens, lambda im: lens.distort_image(im, origin=(-m, -m)))):
+        matcher = ap.Matcher(cam, ap.BodyModel(), poses=poses, working_width=320, cache_dir=tmp_path, gpu=gpu)
+        matcher.set_background(view(scene.background))
+        e = [ArmErrors(), ArmErrors()]
+        for t, im in zip(truth, renders):
+            r = matcher.match_frame(view(im))
+            arm_errors(e, t, r.pose_array(), matcher.body, ideal)
+            if name == "lens":
+                for s, arm in enumerate(r.arms):
+                    if arm.found:  # reported in the distorted frame's pixels
+                        est = ideal.project(arm.joints3d["wrist"])
+                        np.testing.assert_allclose(arm.joints2d["wrist"], lens.distort_points(est), atol=1e-6)
+        errs[name] = float(np.mean([np.nanmean(x.wrist2d) for x in e]))
+        assert all(summarise(x)["found_rate"] == 1.0 for x in e)
+    assert len(list(tmp_path.glob("library-*.npz"))) == 1  # one library: keyed by the ideal C, not the lens
+    print(f"wrist error: {errs['plain']:.2f} px without the lens, {errs['lens']:.2f} px through it")
+    assert errs["lens"] <= 1.1 * errs["plain"], errs

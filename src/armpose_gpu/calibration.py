@@ -28,7 +28,7 @@ import numpy as np
 from ._checks import read_json
 from .camera import Camera
 
-__all__ = ["CalibrationBox", "CalibrationResult", "CalibrationError", "detect_box", "solve_dlt", "refine_krt",
+__all__ = ["CalibrationBox", "CalibrationResult", "CalibrationError", "detect_box", "solve_dlt", "refine_krt", "WORKING_VOLUME", "working_volume_points", "box_schema_problems",
            "calibrate", "calibrate_images", "read_correspondences", "render_box_image", "FACES"]
 
 
@@ -209,17 +209,99 @@ class CalibrationBox:
             raise CalibrationError(str(exc)) from None
         if not isinstance(data, dict):
             raise CalibrationError(f"box file {path} must hold a JSON object")
-        data.pop("_comment", None)
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise CalibrationError(f"box file {path} has unknown field(s) {unknown}; known: {sorted(known)}")
+        problems = box_schema_problems(data)
+        if problems:
+            raise CalibrationError(f"box file {path}: " + "; ".join(problems)
+                                   + " (`armpose-gpu calibration-target` writes every field; docs/calibration.md)")
+        data = {k: v for k, v in data.items() if k != "_comment"}
         try:
             return cls(**data)
         except (TypeError, ValueError) as exc:
             if isinstance(exc, CalibrationError):
                 raise CalibrationError(f"box file {path}: {exc}") from None
             raise CalibrationError(f"box file {path} is malformed: {exc}") from None
+
+
+# -- the box file's schema ----------------------------------------------------------------------------------
+# required: what the printed pages are (a default that differs from the print moves every marker) and
+# where the box stands (centre and yaw_deg, or one entry per photo in placements)
+BOX_REQUIRED = ("size", "grid", "marker_fraction", "dictionary", "faces", "page_margin")
+BOX_OPTIONAL = ("centre", "yaw_deg", "placements", "_comment")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
+def _numbers(v, n: int, lo: float, hi: float, what: str, unit: str) -> str | None:
+    if not isinstance(v, list) or len(v) != n or not all(_is_number(a) for a in v):
+        return f"{what} must be a list of {n} numbers ({unit}), got {json.dumps(v)}"
+    if not all(lo <= a <= hi for a in v):
+        return f"{what} must lie in [{lo:g}, {hi:g}] {unit}, got {json.dumps(v)}"
+    return None
+
+
+def box_schema_problems(data) -> list[str]:
+    """Every way a box file's JSON differs from the schema (empty when it matches).
+
+    Required: size [W, H, D] (metres, 0.05-5), grid [cols, rows] (1-20),
+    marker_fraction (0.2-0.95), dictionary (an OpenCV DICT_ name), faces (some
+    of front, top, left, right), page_margin (metres, 0-0.5); and where the box
+    stands: centre [x, y, z] (metres, |v| <= 10) with yaw_deg (degrees,
+    -360..360), or placements, a list of {"centre": [x, y, z], "yaw_deg": a},
+    one per photo. ``_comment`` is allowed.
+    """
+    if not isinstance(data, dict):
+        return ["must hold a JSON object"]
+    out = []
+    unknown = sorted(set(data) - set(BOX_REQUIRED) - set(BOX_OPTIONAL))
+    if unknown:
+        out.append(f"unknown field(s) {unknown}; known: {sorted(BOX_REQUIRED + BOX_OPTIONAL[:-1])}")
+    missing = [k for k in BOX_REQUIRED if k not in data]
+    placements = data.get("placements", [])
+    if not placements:
+        missing += [k for k in ("centre", "yaw_deg") if k not in data]
+    if missing:
+        out.append(f"missing required field(s) {missing}" + ("" if placements or "placements" in missing else
+                                                             " (centre and yaw_deg may instead be given per photo in placements)"))
+    checks = {
+        "size": lambda v: _numbers(v, 3, 0.05, 5.0, "size", "metres"),
+        "centre": lambda v: _numbers(v, 3, -10.0, 10.0, "centre", "metres"),
+        "yaw_deg": lambda v: None if _is_number(v) and -360 <= v <= 360 else f"yaw_deg must be a number of degrees in [-360, 360], got {json.dumps(v)}",
+        "grid": lambda v: None if isinstance(v, list) and len(v) == 2 and all(isinstance(a, int) and not isinstance(a, bool) and 1 <= a <= 20 for a in v)
+        else f"grid must be [columns, rows], integers 1-20, got {json.dumps(v)}",
+        "marker_fraction": lambda v: None if _is_number(v) and 0.2 <= v <= 0.95 else f"marker_fraction must be a number in [0.2, 0.95], got {json.dumps(v)}",
+        "dictionary": lambda v: None if isinstance(v, str) and v in _DICTIONARIES else f"dictionary must name an OpenCV ArUco dictionary such as \"DICT_5X5_250\", got {json.dumps(v)}",
+        "faces": lambda v: None if isinstance(v, list) and v and all(f in FACES for f in v) and len(set(v)) == len(v)
+        else f"faces must be a list of distinct names out of {list(FACES)}, got {json.dumps(v)}",
+        "page_margin": lambda v: None if _is_number(v) and 0 <= v <= 0.5 else f"page_margin must be a number of metres in [0, 0.5], got {json.dumps(v)}",
+        "_comment": lambda v: None,
+    }
+    for k, check in checks.items():
+        if k in data:
+            msg = check(data[k])
+            if msg:
+                out.append(msg)
+    if "placements" in data:
+        pl = data["placements"]
+        if not isinstance(pl, list):
+            out.append(f"placements must be a list of {{\"centre\": [x, y, z], \"yaw_deg\": a}}, got {json.dumps(pl)}")
+        else:
+            for k, p in enumerate(pl):
+                if not isinstance(p, dict):
+                    out.append(f"placement {k} must be an object {{\"centre\": [x, y, z], \"yaw_deg\": a}}")
+                    continue
+                extra = sorted(set(p) - {"centre", "yaw_deg"})
+                lacking = [f for f in ("centre", "yaw_deg") if f not in p]
+                if extra:
+                    out.append(f"placement {k} has unknown field(s) {extra}")
+                if lacking:
+                    out.append(f"placement {k} lacks {lacking}")
+                if "centre" in p and (m := _numbers(p["centre"], 3, -10.0, 10.0, f"placement {k}'s centre", "metres")):
+                    out.append(m)
+                if "yaw_deg" in p and not (_is_number(p["yaw_deg"]) and -360 <= p["yaw_deg"] <= 360):
+                    out.append(f"placement {k}'s yaw_deg must be a number of degrees in [-360, 360]")
+    return out
 
 
 # -- detection ------------------------------------------------------------------------------------
@@ -368,47 +450,172 @@ def _rodrigues(r: np.ndarray) -> np.ndarray:
     return cv2.Rodrigues(np.asarray(r, np.float64).reshape(3, 1))[0]
 
 
-def _residuals(params: np.ndarray, X: np.ndarray, x: np.ndarray) -> np.ndarray:
+# the parameters of the fit: fx, fy, cx, cy, rotation vector (3), t (3), k1, k2, p1, p2, k3
+N_PINHOLE, N_PARAMS = 10, 15
+
+# where the subject's arms reach around the waist origin (DESIGN.md world frame), metres: the
+# default adult body's shoulders (0.5 m up, 0.19 m out) plus a 0.72 m arm with its hand
+WORKING_VOLUME = ((-0.9, 0.9), (-0.3, 1.3), (-0.5, 0.7))
+
+
+def _project_params(params: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Frame pixels (n, 2) of world points through the camera of ``params`` (10 or 15 numbers)."""
     fx, fy, cx, cy = params[:4]
     R = _rodrigues(params[4:7])
-    t = params[7:10]
-    Xc = X @ R.T + t
-    proj = np.stack([fx * Xc[:, 0] / Xc[:, 2] + cx, fy * Xc[:, 1] / Xc[:, 2] + cy], axis=1)
-    return (proj - x).ravel()
+    Xc = X @ R.T + params[7:10]
+    x, y = Xc[:, 0] / Xc[:, 2], Xc[:, 1] / Xc[:, 2]
+    if len(params) > N_PINHOLE:
+        k1, k2, p1, p2, k3 = params[10:15]
+        r2 = x * x + y * y
+        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        x, y = (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
+    return np.stack([fx * x + cx, fy * y + cy], axis=1)
+
+
+def _residuals(params: np.ndarray, X: np.ndarray, x: np.ndarray) -> np.ndarray:
+    return (_project_params(params, X) - x).ravel()
+
+
+def _jacobian(params: np.ndarray, X: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    J = np.empty((len(r0), len(params)))
+    for k in range(len(params)):
+        h = 1e-6 * max(abs(params[k]), 1.0) if k < 4 or 7 <= k < 10 else 1e-7
+        p = params.copy()
+        p[k] += h
+        J[:, k] = (_project_params(p, X).ravel() - r0) / h
+    return J
+
+
+# A weak prior on the lens (standard deviations of k1, k2, p1, p2, k3), weighed as if each were
+# one more corner seen with PRIOR_PX of noise: without it, k2 and k3 of a box that covers the
+# middle of the frame are free to bend the corners by tens of pixels (measured: 35 px at the
+# working volume's edge for a lens without any distortion); with it they stay near zero
+# unless the points ask for them.
+LENS_PRIOR_SIGMA = np.array([0.5, 0.1, 0.01, 0.01, 0.05])
+PRIOR_PX = 0.3
+
+
+def _prior_info(n_params: int) -> np.ndarray:
+    """The prior's information (diagonal, pixel^-2 units of the residuals) per parameter."""
+    info = np.zeros(n_params)
+    if n_params > N_PINHOLE:
+        info[N_PINHOLE:] = (PRIOR_PX / LENS_PRIOR_SIGMA) ** 2
+    return info
+
+
+def _levenberg_marquardt(params: np.ndarray, X: np.ndarray, x: np.ndarray, *, iterations: int = 100,
+                         free: np.ndarray | None = None) -> np.ndarray:
+    """Levenberg-Marquardt (Marquardt's diagonal damping) on the reprojection error (and the lens prior).
+
+    ``free``: which parameters move (bool mask); the others keep their values.
+    """
+    params = np.asarray(params, np.float64).copy()
+    free = np.ones(len(params), bool) if free is None else np.asarray(free, bool)
+    info = _prior_info(len(params))
+    lam = 1e-3
+    proj = _project_params(params, X).ravel()
+    r = proj - x.ravel()
+    cost = r @ r + info @ params**2
+    for _ in range(iterations):
+        J = _jacobian(params, X, proj)[:, free]
+        JtJ = J.T @ J + np.diag(info[free])
+        g = J.T @ r + (info * params)[free]
+        improved = False
+        for _ in range(10):
+            step = np.zeros(len(params))
+            try:
+                step[free] = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-12), -g)
+            except np.linalg.LinAlgError:
+                lam *= 4
+                continue
+            p = params + step
+            pn = _project_params(p, X).ravel()
+            rn = pn - x.ravel()
+            cn = rn @ rn + info @ p**2
+            if np.isfinite(cn) and cn < cost:
+                small = cost - cn <= 1e-14 * cost
+                params, proj, r, cost = p, pn, rn, cn
+                lam = max(lam / 3, 1e-9)
+                improved = not small
+                break
+            lam *= 4
+        if not improved or np.linalg.norm(step) < 1e-12 * (1 + np.linalg.norm(params)):
+            break
+    return params
+
+
+def _params_of(C: np.ndarray) -> np.ndarray:
+    K, R, t = Camera(C).decompose()
+    return np.concatenate([[K[0, 0], K[1, 1], K[0, 2], K[1, 2]], cv2.Rodrigues(R)[0].ravel(), t])
+
+
+def _camera_of(params: np.ndarray, image_size=None) -> Camera:
+    K = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
+    C = K @ np.hstack([_rodrigues(params[4:7]), params[7:10, None]])
+    dist = params[10:15] if len(params) > N_PINHOLE else None
+    return Camera(C / np.linalg.norm(C), image_size=image_size, distortion=dist)
 
 
 def refine_krt(C0: np.ndarray, X: np.ndarray, x: np.ndarray, *, iterations: int = 100) -> np.ndarray:
     """Levenberg-Marquardt over fx, fy, cx, cy, R, t (zero skew) from an initial C; returns C."""
-    K, R, t = Camera(C0).decompose()
-    params = np.concatenate([[K[0, 0], K[1, 1], K[0, 2], K[1, 2]], cv2.Rodrigues(R)[0].ravel(), t])
-    lam = 1e-3
-    r = _residuals(params, X, x)
-    cost = r @ r
-    for _ in range(iterations):
-        J = np.empty((len(r), 10))
-        for k in range(10):
-            h = 1e-6 * max(abs(params[k]), 1.0)
-            p = params.copy()
-            p[k] += h
-            J[:, k] = (_residuals(p, X, x) - r) / h
-        JtJ = J.T @ J
-        g = J.T @ r
-        improved = False
-        for _ in range(10):
-            step = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-12), -g)
-            p = params + step
-            rn = _residuals(p, X, x)
-            cn = rn @ rn
-            if cn < cost:
-                params, r, cost = p, rn, cn
-                lam = max(lam / 3, 1e-9)
-                improved = True
-                break
-            lam *= 4
-        if not improved or np.linalg.norm(step) < 1e-10 * (1 + np.linalg.norm(params)):
-            break
+    params = _levenberg_marquardt(_params_of(C0), np.asarray(X, np.float64), np.asarray(x, np.float64), iterations=iterations)
     K = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
     return K @ np.hstack([_rodrigues(params[4:7]), params[7:10, None]])
+
+
+LENS_NAMES = ("k1", "k2", "p1", "p2", "k3")
+# the lens models tried, simplest first (indices into k1, k2, p1, p2, k3)
+LENS_MODELS = ((0,), (0, 1), (0, 1, 2, 3), (0, 1, 2, 3, 4))
+
+
+def _fit(X: np.ndarray, x: np.ndarray, distortion: bool, start: np.ndarray | None = None,
+         lens: tuple | None = None) -> tuple[np.ndarray, tuple]:
+    """The parameters (10, or 15 with distortion) of the fit and the lens terms that were free.
+
+    DLT, pinhole LM, then the lens models of LENS_MODELS from the simplest:
+    the one with the least Bayesian information criterion, ``n ln(SSR / n) + k
+    ln(n)`` (a term is kept only when the points ask for it: a k2 or k3 that
+    the box's points cannot pin down bends the frame's corners, where no
+    point is, by pixels). ``start`` and ``lens``: refit from there with those terms.
+    """
+    if start is not None:
+        free = np.ones(len(start), bool)
+        if len(start) > N_PINHOLE:
+            free[N_PINHOLE:] = False
+            free[[N_PINHOLE + i for i in lens]] = True
+        return _levenberg_marquardt(start, X, x, free=free), lens
+    pinhole = _levenberg_marquardt(_params_of(solve_dlt(X, x)), X, x)
+    if not distortion:
+        return pinhole, ()
+    n = 2 * len(X)
+    best = None
+    for model in LENS_MODELS:
+        free = np.ones(N_PARAMS, bool)
+        free[N_PINHOLE:] = False
+        free[[N_PINHOLE + i for i in model]] = True
+        init = np.concatenate([pinhole, np.zeros(5)]) if best is None else best[1]
+        q = _levenberg_marquardt(init, X, x, free=free)
+        r = _residuals(q, X, x)
+        bic = n * np.log(max(float(r @ r), 1e-300) / n) + (N_PINHOLE + len(model)) * np.log(n)
+        if best is None or bic < best[0]:
+            best = (bic, q, model)
+    return best[1], best[2]
+
+
+def working_volume_points(n: int = 7) -> np.ndarray:
+    """(n^3, 3) grid over :data:`WORKING_VOLUME` (world metres)."""
+    axes = [np.linspace(lo, hi, n) for lo, hi in WORKING_VOLUME]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _in_view(camera: Camera, X: np.ndarray) -> np.ndarray:
+    """Points in front of the camera whose image falls inside its frame (all in front without a size)."""
+    ok = camera.depth(X) > 0
+    if camera.image_size is not None:
+        p = camera.project(X)
+        w, h = camera.image_size
+        ok &= (p[:, 0] >= 0) & (p[:, 0] <= w - 1) & (p[:, 1] >= 0) & (p[:, 1] <= h - 1)
+    return ok
 
 
 @dataclass
@@ -424,37 +631,170 @@ class CalibrationResult:
     outliers: np.ndarray  # (n,) bool
     points3d: np.ndarray = field(repr=False, default=None)
     points2d: np.ndarray = field(repr=False, default=None)
+    views: np.ndarray = field(repr=False, default=None)  # (n,) the placement of the box each point belongs to
+    photos: np.ndarray = field(repr=False, default=None)  # (n,) the photo each point was seen in
+    # expected error (1 sigma, pixels) of a point of WORKING_VOLUME seen in the frame, from the
+    # fit's covariance: the largest and the RMS over the volume
+    volume_error_max: float = float("nan")
+    volume_error_rms: float = float("nan")
+    # leave-one-placement-out: RMS of each placement's points predicted by the fit to the others
+    holdout_rms: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)  # what the photos leave under-determined
+    params: np.ndarray = field(repr=False, default=None)
+    lens_terms: tuple = ()  # the distortion terms the points determined (the others are zero)
 
     def summary(self) -> str:
         K, R, t = self.camera.decompose()
-        return (f"{self.n_points} points used ({self.n_outliers} outliers left out): reprojection RMS {self.rms:.3f} px, "
+        text = (f"{self.n_points} points used ({self.n_outliers} outliers left out): reprojection RMS {self.rms:.3f} px, "
                 f"max {self.max_error:.3f} px; camera centre {np.round(self.camera.center, 3).tolist()} m, "
                 f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} px, principal point ({K[0, 2]:.1f}, {K[1, 2]:.1f})")
+        if self.camera.has_distortion:
+            text += ("; distortion k1 k2 p1 p2 k3 " + " ".join(f"{v:.4f}" for v in self.camera.distortion)
+                     + f" (fitted: {' '.join(self.lens_terms)})")
+        elif self.params is not None:
+            text += "; no lens distortion (3x4 model)"
+        if np.isfinite(self.volume_error_max):
+            text += (f"\nexpected error in the working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, "
+                     f"from the fit's covariance): {self.volume_error_rms:.2f} px RMS, {self.volume_error_max:.2f} px at most")
+        if self.holdout_rms:
+            text += (f"\nleave-one-placement-out: each placement's points predicted by the fit to the others with "
+                     f"{', '.join(f'{v:.2f}' for v in self.holdout_rms)} px RMS")
+        return text
+
+    def problems(self, boxes=(), *, max_rms: float = 2.0) -> list[str]:
+        """Why this fit cannot be a real camera (empty when it is plausible); ``boxes``: the placed boxes."""
+        out = []
+        cam = self.camera
+        K, _, _ = cam.decompose()
+        if self.params is not None and (self.params[0] <= 0 or self.params[1] <= 0):
+            out.append(f"the focal length is not positive (fx {self.params[0]:.1f}, fy {self.params[1]:.1f} px)")
+        size = cam.image_size
+        if size is not None and min(K[0, 0], K[1, 1]) < 0.1 * max(size):
+            out.append(f"the focal length {min(K[0, 0], K[1, 1]):.1f} px is implausibly short for a {size[0]}x{size[1]} frame")
+        if not (0.8 < K[0, 0] / K[1, 1] < 1.25):
+            out.append(f"fx {K[0, 0]:.1f} and fy {K[1, 1]:.1f} px differ too much for square pixels")
+        if size is not None and not (0 <= K[0, 2] <= size[0] and 0 <= K[1, 2] <= size[1]):
+            out.append(f"the principal point ({K[0, 2]:.0f}, {K[1, 2]:.0f}) lies outside the frame")
+        if self.rms > max_rms:
+            out.append(f"the reprojection RMS {self.rms:.2f} px is over {max_rms:g} px")
+        if self.points3d is not None and np.any(cam.depth(self.points3d[~self.outliers]) <= 0):
+            out.append("points of the box lie behind the fitted camera")
+        for k, b in enumerate(boxes):
+            local = (cam.center - np.array(b.centre)) @ b.rotation()
+            if np.all(np.abs(local) <= np.array(b.size) / 2 + 0.05):
+                out.append(f"the camera centre {np.round(cam.center, 2).tolist()} m lies inside the box"
+                           + (f" (placement {k})" if len(boxes) > 1 else ""))
+                break
+        if cam.has_distortion and size is not None:
+            # the lens model must not fold over inside the frame: r_d grows with r up to the corners
+            corners = cam._normalised(np.array([[0, 0], [size[0] - 1, 0], [0, size[1] - 1], [size[0] - 1, size[1] - 1]], float))
+            k1, k2, _, _, k3 = cam.distortion
+            r2 = np.linspace(0, 1.1 * float(np.max(np.sum(corners**2, axis=1))), 200)
+            if np.any(1 + 3 * k1 * r2 + 5 * k2 * r2**2 + 7 * k3 * r2**3 <= 0):
+                out.append("the fitted lens distortion folds over inside the frame")
+        return out
 
 
-def calibrate(X: np.ndarray, x: np.ndarray, *, image_size=None, outlier_px: float = 2.0) -> CalibrationResult:
-    """C from 3D-2D correspondences: normalised DLT, LM refinement, outliers flagged and refit once."""
+def calibrate(X: np.ndarray, x: np.ndarray, *, image_size=None, outlier_px: float = 2.0, distortion: bool = True,
+              views=None, holdout: bool = True) -> CalibrationResult:
+    """C (and the lens, unless ``distortion=False``) from 3D-2D correspondences.
+
+    Normalised DLT, Levenberg-Marquardt over fx, fy, cx, cy, R, t, then with
+    k1, k2, p1, p2, k3 too; outliers flagged and the fit made again once.
+    ``views`` (n,): the photo (placement) of each point, for the
+    leave-one-placement-out figures (with 3 or more) and the warnings.
+    """
     X = np.asarray(X, np.float64)
     x = np.asarray(x, np.float64)
     _check_points(X, x)
-    C = refine_krt(solve_dlt(X, x), X, x)
-    err = np.linalg.norm(Camera(C).project(X) - x, axis=1)
+    views = np.zeros(len(X), int) if views is None else np.asarray(views, int)
+    if distortion and len(X) < 30:
+        distortion = False  # too few points to tell a lens from noise
+    params, lens = _fit(X, x, distortion)
+    err = np.linalg.norm(_project_params(params, X) - x, axis=1)
     limit = max(outlier_px, 4.0 * float(np.median(err)))
     out = err > limit
     if out.any() and (~out).sum() >= 6:
         try:
-            C = refine_krt(solve_dlt(X[~out], x[~out]), X[~out], x[~out])
+            params, lens = _fit(X[~out], x[~out], distortion)
         except CalibrationError:
             out[:] = False
-        err = np.linalg.norm(Camera(C).project(X) - x, axis=1)
+        err = np.linalg.norm(_project_params(params, X) - x, axis=1)
     else:
         out[:] = False
     used = err[~out]
-    cam = Camera(C / np.linalg.norm(C), image_size=image_size)
-    return CalibrationResult(cam, float(np.sqrt(np.mean(used**2))), float(used.max()), int((~out).sum()), int(out.sum()), err, out, X, x)
+    try:
+        cam = _camera_of(params, image_size)
+    except ValueError:
+        raise CalibrationError(
+            f"the fit is implausible: its C is singular (fx {params[0]:.1f}, fy {params[1]:.1f} px, reprojection RMS "
+            f"{float(np.sqrt(np.mean(used**2))):.1f} px), no real camera. Check that the photos are given in the order of "
+            "box.json's placements (one photo per placement), that box.json lists every placement the box was moved to, "
+            "and its size (docs/calibration.md)") from None
+    result = CalibrationResult(cam, float(np.sqrt(np.mean(used**2))), float(used.max()), int((~out).sum()), int(out.sum()),
+                               err, out, X, x, views, params=params, lens_terms=tuple(LENS_NAMES[i] for i in lens))
+    _uncertainty(result, X[~out], x[~out], views[~out], holdout, lens)
+    return result
 
 
-def calibrate_images(images: list[np.ndarray], box: CalibrationBox) -> CalibrationResult:
+def _uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views: np.ndarray, holdout: bool, lens: tuple) -> None:
+    """The working-volume error from the covariance, leave-one-placement-out, and the warnings."""
+    params = result.params
+    cam = result.camera
+    n, p = 2 * len(X), len(params)
+    r = _residuals(params, X, x)
+    free = np.ones(p, bool)
+    if p > N_PINHOLE:
+        free[N_PINHOLE:] = False
+        free[[N_PINHOLE + i for i in lens]] = True
+    J = _jacobian(params, X, _project_params(params, X).ravel())[:, free]
+    sigma2 = max(float(r @ r) / max(n - int(free.sum()), 1), 1e-12)
+    # the covariance of the free parameters: the points' information (residual variance sigma2) and the
+    # lens prior's; the lens terms left out count as known (zero)
+    cov = np.zeros((p, p))
+    cov[np.ix_(free, free)] = np.linalg.pinv(J.T @ J / sigma2 + np.diag(_prior_info(p)[free] / PRIOR_PX**2), rcond=1e-12)
+    W = working_volume_points()
+    W = W[_in_view(cam, W)]
+    if len(W):
+        G = _jacobian(params, W, _project_params(params, W).ravel()).reshape(len(W), 2, p)
+        var = np.einsum("nip,pq,niq->n", G, cov, G)
+        e = np.sqrt(np.maximum(var, 0))
+        result.volume_error_max, result.volume_error_rms = float(e.max()), float(np.sqrt(np.mean(e**2)))
+    groups = np.unique(views)
+    if holdout and len(groups) >= 3:
+        for g in groups:
+            keep = views != g
+            try:
+                q, _ = _fit(X[keep], x[keep], p > N_PINHOLE, start=params, lens=lens)
+            except CalibrationError:
+                continue
+            d = np.linalg.norm(_project_params(q, X[~keep]) - x[~keep], axis=1)
+            result.holdout_rms.append(float(np.sqrt(np.mean(d**2))))
+    w = result.warnings
+    if len(groups) < 2:
+        w.append("one placement of the box: C is extrapolated from one box to the arms' whole reach; "
+                 "photograph the box at 3-4 placements across the working volume (docs/calibration.md)")
+    depth = cam.depth(X) / np.linalg.norm(cam.C[2, :3])
+    spread = (np.percentile(depth, 95) - np.percentile(depth, 5)) / max(np.median(depth), 1e-9)
+    if spread < 0.1:
+        w.append(f"the points span only {100 * spread:.0f} % of their distance in depth: place the box nearer and "
+                 "farther too, or turn it so that its faces recede")
+    if np.isfinite(result.volume_error_max) and result.volume_error_max > 0.5:
+        w.append(f"the working volume's expected error reaches {result.volume_error_max:.2f} px: add placements "
+                 "where the arms reach (left, right, raised)")
+    if result.holdout_rms and max(result.holdout_rms) > 2 * result.rms + 0.3:
+        w.append(f"a placement's points are predicted with {max(result.holdout_rms):.2f} px RMS by the others' fit: "
+                 "check that placement's centre and yaw_deg in box.json, and the lens model")
+    if p > N_PINHOLE and cam.image_size is not None:
+        wid, hei = cam.image_size
+        corner = float(np.max(np.linalg.norm(cam._normalised(np.array([[0, 0], [wid - 1, hei - 1], [wid - 1, 0], [0, hei - 1]], float)), axis=1)))
+        reach = float(np.max(np.linalg.norm(cam._normalised(cam.undistort_points(x)), axis=1)))
+        if reach < 0.5 * corner:
+            w.append("the box's points cover only the middle of the frame: the lens distortion is extrapolated toward "
+                     "the corners; take a photo with the box nearer an edge of the frame")
+
+
+def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortion: bool = True) -> CalibrationResult:
     """Calibrate from one or more images of the box (the same fixed camera).
 
     With ``box.placements``, image i shows the box at placement i (the box was
@@ -471,18 +811,22 @@ def calibrate_images(images: list[np.ndarray], box: CalibrationBox) -> Calibrati
         raise CalibrationError(f"the box file lists {len(boxes)} placements but {len(images)} image(s) were given; give one image per placement, in order")
     if len(boxes) == 1:
         boxes = boxes * len(images)
-    X, x = [], []
-    for im, placed in zip(images, boxes):
+    X, x, photos = [], [], []
+    for k, (im, placed) in enumerate(zip(images, boxes)):
         a, b, _ = detect_box(im, placed)
         X.append(a)
         x.append(b)
-    X, x = np.concatenate(X), np.concatenate(x)
+        photos.append(np.full(len(a), k))
+    X, x, photos = np.concatenate(X), np.concatenate(x), np.concatenate(photos)
+    placement = photos if len(box.placed()) > 1 else np.zeros(len(X), int)
     if len(X) == 0:
         raise CalibrationError(
             f"no marker of the box ({box.dictionary}) was found in the image(s); check the lighting, that the "
             "pages are flat and in focus, and that the box file matches the printed pages"
         )
-    return calibrate(X, x, image_size=sizes.pop())
+    result = calibrate(X, x, image_size=sizes.pop(), distortion=distortion, views=placement)
+    result.photos = photos
+    return result
 
 
 def read_correspondences(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -518,13 +862,32 @@ def render_box_image(box: CalibrationBox, camera: Camera, *, noise_sigma: float 
     The warp runs at ``supersample`` times the resolution and is area-averaged
     down, as a sensor integrates light over its pixels (a point-sampled warp
     aliases the markers of faces seen at a grazing angle).
+
+    A camera with lens distortion: the ideal (pinhole C) image is rendered on a
+    canvas with the margin the lens sees beyond the frame, then warped through
+    the lens (:meth:`Camera.distort_image`, the inverse distortion map) at the
+    supersampled resolution, before the area average and the noise.
     """
+    if camera.has_distortion and supersample <= 1:
+        w, h = camera.image_size
+        edge = np.concatenate([np.stack([np.linspace(0, w - 1, 64), np.full(64, y)], 1) for y in (0, h - 1)]
+                              + [np.stack([np.full(64, x), np.linspace(0, h - 1, 64)], 1) for x in (0, w - 1)])
+        ideal = camera.undistort_points(edge)
+        lo = np.floor(np.minimum(ideal.min(axis=0), 0)) - 4
+        hi = np.ceil(np.maximum(ideal.max(axis=0), [w - 1, h - 1])) + 4
+        shift = np.array([[1, 0, -lo[0]], [0, 1, -lo[1]], [0, 0, 1.0]])
+        canvas = Camera(shift @ camera.C, image_size=(int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1))
+        img = render_box_image(box, canvas, noise_sigma=0.0, blur_sigma=blur_sigma, seed=seed, px_per_m=px_per_m,
+                               supersample=1).astype(np.float32)
+        img = camera.distort_image(img, origin=lo)
+        img = img + np.random.default_rng(seed + 2).normal(0, noise_sigma, img.shape)
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
     s = int(supersample)
     if s > 1:
         # high-resolution pixel X = s * x + (s - 1) / 2 for pixel centres x
         up = np.array([[s, 0, (s - 1) / 2], [0, s, (s - 1) / 2], [0, 0, 1.0]])
         w, h = camera.image_size
-        hi = Camera(up @ camera.C, image_size=(w * s, h * s))
+        hi = Camera(up @ camera.C, image_size=(w * s, h * s), distortion=camera.distortion)
         big = render_box_image(box, hi, noise_sigma=0.0, blur_sigma=blur_sigma * s, seed=seed, px_per_m=px_per_m, supersample=1)
         img = cv2.resize(big.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
         img = img + np.random.default_rng(seed + 1).normal(0, noise_sigma, img.shape)

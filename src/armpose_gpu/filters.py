@@ -76,7 +76,7 @@ class PoseFilter:
             pose[8 + s] = arm.elbow_angle
         filled = np.where(np.isnan(pose), [1, 0, 0, 0, 1, 0, 0, 0, 0, 0], pose)
         joints = forward_kinematics(body, filled)[0]
-        px = camera.project(joints)
+        px = camera.project(joints, distort=True)  # pixels of the frame as given (the lens, if any)
         for s, arm in enumerate(result.arms):
             if arm.found:
                 arm.joints3d = {j: joints[s, k].copy() for k, j in enumerate(JOINTS)}
