@@ -147,11 +147,17 @@ class Matcher:
 
     # -- set-up ----------------------------------------------------------------------------------
     def _setup(self, frame_size: tuple[int, int]) -> None:
-        full = self.camera if self.camera.image_size == tuple(frame_size) else Camera(self.camera.C, image_size=frame_size)
+        full = self.camera if self.camera.image_size == tuple(frame_size) else Camera(
+            self.camera.C, image_size=frame_size, distortion=self.camera.distortion)
         width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
         self.frame_size = tuple(frame_size)
-        self.full_camera = full
-        self.scale, self.work_camera, params = self._fit_working_resolution(full, width / frame_size[0])
+        self.full_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
+        # a lens: each frame (and the background) is undistorted once by the camera's remap table, and
+        # the templates, segmentation and refinement see the ideal pinhole C (the library's key is C alone)
+        self._lens = full if full.has_distortion else None
+        if self._lens is not None:
+            self._lens.undistort_maps()  # made once, here
+        self.scale, self.work_camera, params = self._fit_working_resolution(full.undistorted(), width / frame_size[0])
         gpu = self._gpu
         if self.backend == "wgpu":
             from .gpu import get_gpu
@@ -225,6 +231,8 @@ class Matcher:
                 f"background is {bg.size[0]}x{bg.size[1]} but the camera is calibrated for "
                 f"{self.frame_size[0]}x{self.frame_size[1]}; use frames of the calibrated size"
             )
+        if self._lens is not None:
+            bg = _undistorted_background(bg, self._lens)
         self.segmenter.set_background(bg)
         self._previous = None
 
@@ -267,6 +275,8 @@ class Matcher:
         if not self._ready or self.segmenter.background is None:
             raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
         check_image(frame, "frame", size=self.frame_size)
+        if self._lens is not None:
+            frame = self._lens.undistort_image(frame)  # last_segmentation is in the ideal camera's pixels
         seg = self.segmenter.segment(frame)
         self.last_segmentation = seg  # for overlays: the extracted regions
         previous = self._previous if self.track else None
@@ -408,7 +418,7 @@ class Matcher:
         pose, scores, template_scores, source, counts, iterations = (
             est.pose, est.scores, est.template_scores, est.source, est.counts, est.iterations)
         joints = forward_kinematics(self.body, pose)[0]
-        px = self.full_camera.project(joints)
+        px = self.full_camera.project(joints, distort=True)  # pixels of the frame as given
         arms = []
         for s, name in enumerate(SIDE_NAMES):
             a = inputs[s]
@@ -424,6 +434,15 @@ class Matcher:
                 candidates=counts[s], iterations=int(iterations[s]),
             ))
         return FrameResult(arms[0], arms[1], {})
+
+
+def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundModel:
+    """The background model of the ideal camera: its image undistorted by the lens's remap table."""
+    out = BackgroundModel.__new__(BackgroundModel)
+    out.__dict__.update(bg.__dict__)
+    out.image = lens.undistort_image(bg.image)
+    out._float = out.image.astype(np.float32)
+    return out
 
 
 @dataclass
