@@ -286,9 +286,18 @@ def print_report(res: dict) -> None:
                   f"{f['host_and_overhead_ms']:.1f}")
 
 
+def _read_run(path: str) -> dict:
+    from ._checks import read_json
+
+    data = read_json(path, "benchmark result", "; write one with `armpose-gpu bench --json FILE`")
+    if not isinstance(data, dict) or not {"meta", "kernels", "frame"} <= set(data):
+        raise ValueError(f"{path} is not a result of `armpose-gpu bench --json` (it needs meta, kernels and frame)")
+    return data
+
+
 def compare(a_path: str, b_path: str) -> None:
-    a = json.loads(Path(a_path).read_text())
-    b = json.loads(Path(b_path).read_text())
+    a = _read_run(a_path)
+    b = _read_run(b_path)
     print(f"A: {a['meta']['adapter']} {a['meta']['time']}   B: {b['meta']['adapter']} {b['meta']['time']}")
     print(f"{'':28s} {'A':>12s} {'B':>12s} {'B/A':>7s}")
     for name in a["kernels"]:

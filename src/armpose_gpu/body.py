@@ -126,7 +126,11 @@ class BodyModel:
 
     @classmethod
     def load(cls, path: str | Path) -> "BodyModel":
-        return cls.from_dict(read_json(path, "body model file"))
+        data = read_json(path, "body model file")
+        try:
+            return cls.from_dict(data)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"body model file {path}: {exc}") from None
 
 
 def _side_sign(side: str) -> float:

@@ -63,9 +63,15 @@ class Camera:
         self._Minv = np.linalg.inv(C[:, :3])
         self._focal: float | None = None  # of decompose(), for sphere_radius_px
         if image_size is not None:
-            w, h = (int(v) for v in image_size)
+            bad = ValueError(f"image_size must be two positive integers [width, height] such as [640, 480], got {image_size!r}")
+            if isinstance(image_size, (str, bytes)) or not hasattr(image_size, "__len__") or len(image_size) != 2:
+                raise bad
+            try:
+                w, h = (int(v) for v in image_size)
+            except (TypeError, ValueError):
+                raise bad from None
             if w <= 0 or h <= 0 or (w, h) != tuple(image_size):
-                raise ValueError(f"image_size must be two positive integers (width, height), got {image_size}")
+                raise bad
             image_size = (w, h)
         self.image_size = image_size
         if distortion is None:
@@ -357,7 +363,11 @@ class Camera:
 
     @classmethod
     def load(cls, path: str | Path) -> "Camera":
-        return cls.from_dict(read_json(path, "camera file", "; make one with `armpose-gpu calibrate`"))
+        data = read_json(path, "camera file", "; make one with `armpose-gpu calibrate`")
+        try:
+            return cls.from_dict(data)
+        except ValueError as exc:
+            raise ValueError(f"camera file {path}: {exc}") from None
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, Camera):

@@ -10,11 +10,58 @@ from pathlib import Path
 
 import numpy as np
 
+from .outputs import VIDEO_SUFFIXES
+
 __all__ = ["main"]
 
 
 class CliError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and examples as written; every option's default shown (unless its help says it)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS) or not action.option_strings:
+            return text
+        return text + " (default: %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error on one line (with where to look) and exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _number(kind, *, low=None, high=None, low_open=False, what=""):
+    """An argparse type: a finite ``kind`` (int or float) in [low, high] (``low_open``: above low)."""
+
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}{what}, got {text!r}") from None
+        if kind is float and not np.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+        if low is not None and (v <= low if low_open else v < low):
+            raise argparse.ArgumentTypeError(f"must be {'above' if low_open else 'at least'} {low}{what}, got {text!r}")
+        if high is not None and v > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high}{what}, got {text!r}")
+        return v
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+_positive_int = _number(int, low=1)
+_count = _number(int, low=0)
+_positive_float = _number(float, low=0, low_open=True)
+_nonnegative_float = _number(float, low=0)
+_width = _number(int, low=64, high=8192, what=" pixels")
+_port = _number(int, low=0, high=65535)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -35,18 +82,29 @@ def _prepare_output_dir(path: Path, force: bool) -> None:
     path.mkdir(parents=True, exist_ok=True)
 
 
-def _check_output_file(path: Path, force: bool) -> Path:
-    path = Path(path)
-    if path.exists() and not force:
-        raise CliError(f"{path} exists; choose another name or pass --force to replace it")
-    if not path.parent.exists():
-        raise CliError(f"folder {path.parent} does not exist")
-    return path
+def _check_output_file(path: Path, force: bool, option: str = "output") -> Path:
+    """One output checked as :func:`outputs.plan_outputs` does (folder, missing folder, existing file)."""
+    from .outputs import plan_outputs
+
+    return plan_outputs({option: path}, force=force, videos=(option,) if Path(path).suffix.lower() in (".mp4",) else ())[option].path
+
+
+def _plan_outputs(args, outputs: dict, inputs=(), videos=()) -> dict:
+    """The command's outputs checked before any work (see :mod:`.outputs`): option -> Path or None."""
+    from .outputs import plan_outputs
+
+    planned = plan_outputs(outputs, inputs=inputs, force=getattr(args, "force", False), videos=videos)
+    return {k: (v.path if v is not None else None) for k, v in planned.items()}
 
 
 def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, truth=None, label: str = "matching",
-                  csv_path: Path | None = None, bvh: Path | None = None, smooth=None):
-    """Run ``matcher`` over every frame of ``source``; returns (results, seconds per frame)."""
+                  csv_path: Path | None = None, bvh: Path | None = None, smooth=None, allow_partial: bool = False):
+    """Run ``matcher`` over every frame of ``source``; returns (results, seconds per frame).
+
+    The outputs replace their targets only when every frame was processed: an
+    error, or a video that decodes to fewer frames than its container says
+    (unless ``allow_partial``), leaves the targets as they were.
+    """
     from .exports import Recorder
     from .overlay import draw_result
     from .progress import ProgressBar
@@ -54,6 +112,7 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
     bar = ProgressBar(label, "frames")
     results, times = [], []
     rec = Recorder(body=matcher.body, fps=source.fps, jsonl=jsonl, csv_path=csv_path, bvh=bvh, video=overlay)
+    committed = False
     try:
         for i, frame in enumerate(source):
             t = time.perf_counter()
@@ -69,9 +128,24 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
                                     segmentation=matcher.last_segmentation)
             rec.write(r, time=i / source.fps, overlay=drawn)
             bar(i + 1, source.count or i + 1)
-    finally:
+        expected = source.count
+        # containers estimate their frame count; one frame short is within that estimate
+        if expected is not None and len(results) < expected - 1:
+            from .progress import end_line
+
+            end_line()
+            if not allow_partial:
+                raise CliError(f"{source.path} decoded to {len(results)} of the {expected} frames its container lists "
+                               "(a truncated or damaged file); nothing was written. Pass --allow-partial to keep the "
+                               "frames that decode")
+            print(f"warning: {source.path} decoded to {len(results)} of the {expected} frames its container lists; "
+                  "kept them (--allow-partial)", file=sys.stderr)
         rec.close()
-    if results and source.count is None:
+        committed = True
+    finally:
+        if not committed:
+            rec.close(commit=False)
+    if results and (source.count is None or len(results) < source.count):
         bar(len(results), len(results))
     return results, times
 
@@ -96,10 +170,9 @@ def cmd_run(args) -> int:
     from .poseset import PoseSet
     from .video import FrameSource, read_image
 
-    jsonl = _check_output_file(args.out, args.force)
-    overlay = _check_output_file(args.overlay, args.force) if args.overlay else None
-    csv_path = _check_output_file(args.csv, args.force) if args.csv else None
-    bvh = _check_output_file(args.bvh, args.force) if args.bvh else None
+    out = _plan_outputs(args, {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
+                        inputs=[args.video, args.camera, args.body, args.background, args.poses], videos=("--overlay",))
+    jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
     camera = Camera.load(args.camera)
     body = BodyModel.load(args.body) if args.body else BodyModel()
     poses = PoseSet.load(args.poses) if args.poses else None
@@ -112,8 +185,11 @@ def cmd_run(args) -> int:
         from .filters import PoseFilter
 
         smooth = PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta)
-    results, times = process_video(matcher, source, jsonl=jsonl, overlay=overlay, csv_path=csv_path, bvh=bvh, smooth=smooth)
-    source.close()
+    try:
+        results, times = process_video(matcher, source, jsonl=jsonl, overlay=overlay, csv_path=csv_path, bvh=bvh, smooth=smooth,
+                                       allow_partial=args.allow_partial)
+    finally:
+        source.close()
     if not results:
         raise CliError(f"{args.video} gave no frames")
     found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
@@ -194,10 +270,19 @@ def cmd_demo(args) -> int:
 def cmd_poses(args) -> int:
     from .poseset import PoseSet
 
-    out = _check_output_file(args.out, args.force)
-    ps = PoseSet.from_clips(args.clips, n=args.n, mirror=not args.no_mirror, seed=args.seed)
+    from .mocap import read_joint_map
+    from .outputs import OutputFile
+
+    out = _plan_outputs(args, {"-o": args.out}, inputs=[*args.clips, args.joint_map])["-o"]
+    joint_map = read_joint_map(args.joint_map) if args.joint_map else None
+    ps = PoseSet.from_clips(args.clips, n=args.n, mirror=not args.no_mirror, seed=args.seed, joint_map=joint_map)
     ps.provenance["generator"] = "armpose-gpu poses"
-    ps.save(out)
+    target = OutputFile(out)
+    try:
+        ps.save(target.open_temp())
+        target.commit()
+    finally:
+        target.discard()
     print(f"{len(ps)} poses from {len(args.clips)} clip(s) ({ps.provenance['candidates']} candidate frames) -> {out}")
     if len(ps) < args.n:
         print(f"note: only {len(ps)} distinct poses inside the joint limits, fewer than the {args.n} asked for")
@@ -217,20 +302,16 @@ def _load_inputs(args):
     return camera, body, poses
 
 
-def _working_camera(camera, width: int | None):
-    if width is None or width == camera.image_size[0]:
-        return camera
-    return camera.scaled(width / camera.image_size[0])
-
-
 def cmd_build_library(args) -> int:
-    from .library import TemplateLibrary, default_cache_dir
+    from .matcher import Matcher
     from .progress import ProgressBar
 
     camera, body, poses = _load_inputs(args)
-    cam = _working_camera(camera, args.width)
     bar = ProgressBar("building templates", "templates")
-    lib, path, built = TemplateLibrary.load_or_build(cam, body, poses, cache_dir=args.cache_dir or default_cache_dir(), progress=bar)
+    # the matcher's own rule for the working resolution, so `run`, `demo` and `serve` find this library
+    matcher = Matcher(camera, body, poses=poses, refine=False, track=False, working_width=args.width,
+                      cache_dir=args.cache_dir, progress=bar)
+    lib, path, built, cam = matcher.library, matcher.library_path, matcher.library_built, matcher.work_camera
     size = path.stat().st_size
     what = f"built in {lib.build_seconds:.1f} s ({len(lib) / max(lib.build_seconds, 1e-9):.0f} templates/s)" if built else "was already cached (same camera, body, poses and radii)"
     print(f"{len(lib)} templates ({len(poses)} poses x 2 arms) at {cam.image_size[0]}x{cam.image_size[1]} {what}")
@@ -244,75 +325,132 @@ def cmd_calibration_target(args) -> int:
     from .calibration import CalibrationBox
 
     out = Path(args.out)
-    _prepare_output_dir(out, args.force)
+    # everything is checked and drawn before anything is written
     box = CalibrationBox(size=tuple(args.size), grid=tuple(args.grid), centre=tuple(args.centre), yaw_deg=args.yaw)
+    px_per_m = args.dpi / 0.0254
+    pages = {}
+    for face in box.faces:
+        cell, _, _ = box._cell(face)
+        side = cell * box.marker_fraction * px_per_m
+        if side < 28:
+            raise CliError(f"at --dpi {args.dpi:g} the markers would be {side:.0f} px wide, too few to print sharply "
+                           "(at least 28, 4 per marker bit): raise --dpi or the box --size")
+        pages[face] = box.page_image(face, px_per_m)
+    _prepare_output_dir(out, args.force)
     box.save(out / "box.json")
     print(f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face")
     for face in box.faces:
         w, h = box.face_size(face)
         path = out / f"face_{face}.png"
-        cv2.imwrite(str(path), box.page_image(face, args.dpi / 0.0254))
-        print(f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi} dpi) and glue on the {face} face")
+        cv2.imwrite(str(path), pages[face])
+        print(f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) and glue on the {face} face")
     print(f"  {out / 'box.json'}: the box description (edit centre / yaw_deg / placements to where the box stands)")
     return 0
+
+
+def _show_paths(show: str, n: int) -> list[Path]:
+    """One check image per photo: the name itself for one photo, NAME_0.png, NAME_1.png, ... for several."""
+    show = Path(show)
+    if n <= 1:
+        return [show]
+    return [show.with_name(f"{show.stem}_{k}{show.suffix or '.png'}") for k in range(n)]
+
+
+def _draw_check(img, result, k, box) -> np.ndarray:
+    """Photo ``k`` with its detected corners (blue), their reprojection through the fitted lens (green; red
+    over 1 px) and the box's edges (yellow)."""
+    import cv2
+
+    def pt(v):
+        return tuple(int(round(c)) for c in v)
+
+    cam = result.camera
+    mine = np.ones(len(result.points3d), bool) if result.photos is None else result.photos == k
+    for p, e in zip(cam.project(result.points3d[mine], distort=True), result.errors[mine]):
+        cv2.circle(img, pt(p), 3, (0, 255, 0) if e < 1 else (0, 0, 255), 1, cv2.LINE_AA)
+    for q in result.points2d[mine]:
+        cv2.drawMarker(img, pt(q), (255, 0, 0), cv2.MARKER_CROSS, 6, 1)
+    if box is not None:
+        for a, b in box.edges():
+            s = np.linspace(0, 1, 24)[:, None]
+            line = cam.project(a + s * (b - a), distort=True)  # curved through the lens
+            cv2.polylines(img, [np.round(line).astype(np.int32).reshape(-1, 1, 2)], False, (0, 255, 255), 1, cv2.LINE_AA)
+    return img
 
 
 def cmd_calibrate(args) -> int:
     import cv2
 
-    from .calibration import CalibrationBox, calibrate, calibrate_images, read_correspondences
+    from .calibration import CalibrationBox, CalibrationError, calibrate, calibrate_images, read_correspondences
     from .video import read_image
 
     out = _check_output_file(args.out, args.force)
+    distortion = not args.no_distortion
     if args.csv:
         X, x = read_correspondences(args.csv)
         size = tuple(args.image_size) if args.image_size else None
-        result = calibrate(X, x, image_size=size)
-        images, box = [], None
+        images, boxes = [], []
+        shows = _show_paths(args.show, 1) if args.show else []
+        for path in shows:
+            _check_output_file(path, args.force)
+        result = calibrate(X, x, image_size=size, distortion=distortion)
     else:
         if not args.box:
             raise CliError("give --box BOX_FILE (from armpose-gpu calibration-target) or --csv POINTS")
         if not args.images:
             raise CliError("give at least one image of the calibration box")
         box = CalibrationBox.load(args.box)
-        images = [read_image(p) for p in args.images]
-        result = calibrate_images(images, box)
+        shows = _show_paths(args.show, len(args.images)) if args.show else []
+        for path in shows:
+            _check_output_file(path, args.force)
+        images = [read_image(p, strict=True) for p in args.images]  # a truncated photo is refused
+        result = calibrate_images(images, box, distortion=distortion)
+        boxes = box.placed() if len(box.placed()) > 1 else box.placed() * len(images)
     print(result.summary())
     if result.n_outliers:
         bad = np.flatnonzero(result.outliers)
         print(f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
               f"{np.round(result.errors[bad][:20], 2).tolist()} px")
-    if result.rms > 1.0:
+    problems = result.problems(boxes[:1] if len(set(map(id, boxes))) == 1 else boxes, max_rms=args.max_rms)
+    if problems:
+        why = ("the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
+               "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
+               "to, and its size (docs/calibration.md)")
+        if not args.force:
+            raise CalibrationError(why + "; nothing was written (--force writes it anyway)")
+        print(f"warning: {why}; written anyway (--force)")
+    for w in result.warnings:
+        print(f"warning: {w}")
+    if result.rms > 1.0 and not problems:
         print("warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)")
     result.camera.save(out)
     print(f"camera: {out}")
-    if args.show:
-        img = images[0].copy() if images else np.zeros((result.camera.image_size[1], result.camera.image_size[0], 3), np.uint8)
-        for p, e in zip(result.camera.project(result.points3d), result.errors):
-            cv2.circle(img, tuple(int(round(v)) for v in p), 3, (0, 255, 0) if e < 1 else (0, 0, 255), 1, cv2.LINE_AA)
-        for q in result.points2d:
-            cv2.drawMarker(img, tuple(int(round(v)) for v in q), (255, 0, 0), cv2.MARKER_CROSS, 6, 1)
-        if box is not None:
-            for a, b in box.placed()[0].edges():
-                pa, pb = result.camera.project(np.stack([a, b]))
-                cv2.line(img, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pb), (0, 255, 255), 1, cv2.LINE_AA)
-        cv2.imwrite(str(args.show), img)
-        print(f"check image: {args.show} (blue: detected, green: reprojected, yellow: box edges)")
+    if shows:
+        if not images:
+            w, h = result.camera.image_size or (int(np.ceil(result.points2d[:, 0].max())) + 1, int(np.ceil(result.points2d[:, 1].max())) + 1)
+            images = [np.zeros((h, w, 3), np.uint8)]
+        for k, (path, img) in enumerate(zip(shows, images)):
+            cv2.imwrite(str(path), _draw_check(img.copy(), result, k, boxes[k] if boxes else None))
+        print(f"check image{'s' if len(shows) > 1 else ''}: {', '.join(map(str, shows))} "
+              "(blue: detected, green: reprojected, red: over 1 px off, yellow: box edges)")
     return 0
 
 
 def cmd_bench(args) -> int:
     from .bench import compare, print_report, run
 
+    from .outputs import write_text_atomic
+
     if args.compare:
         compare(*args.compare)
         return 0
-    res = run(size=args.size, poses=args.poses, candidates=args.candidates, frames=args.frames, repeat=args.repeat,
+    out = _plan_outputs(args, {"--json": args.json})["--json"]
+    res = run(size=args.size, poses=args.batch, candidates=args.candidates, frames=args.frames, repeat=args.repeat,
               quick=args.quick, progress=lambda m: print(m, file=sys.stderr))
     print_report(res)
-    if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
-        print(f"json: {args.json}")
+    if out:
+        write_text_atomic(out, json.dumps(res, indent=2) + "\n")
+        print(f"json: {out}")
     return 0
 
 
@@ -428,138 +566,238 @@ def cmd_info(args) -> int:
     return 0
 
 
+def _command(sub, name: str, help: str, description: str, examples: str) -> argparse.ArgumentParser:
+    """A subcommand with its description, examples and --debug."""
+    c = sub.add_parser(name, help=help, description=description, epilog="examples:\n" + examples,
+                       formatter_class=_HelpFormatter)
+    c.add_argument("--debug", action="store_true", help="show the Python traceback of an error (also ARMPOSE_GPU_DEBUG=1)")
+    return c
+
+
+FORCE_HELP = "replace existing output files (only when the command succeeds; never one of its inputs)"
+WIDTH_HELP = ("working width in pixels: frames, templates and the template library are processed at this width, "
+              "or at the frame's own width if it is smaller (default: 640)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="armpose-gpu", description="Arm pose estimation by GPU template matching.")
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="armpose-gpu", description="Arm pose estimation by GPU template matching.", formatter_class=_HelpFormatter,
+                epilog="Run `armpose-gpu COMMAND --help` for a command's options and examples.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
 
     def matching_options(p):
         p.add_argument("--no-refine", action="store_true", help="best template only (no section-2.6 refinement)")
         p.add_argument("--no-track", action="store_true", help="full search on every frame")
         p.add_argument("--refine-model", choices=("bone", "silhouette"), default="bone",
-                       help="refinement's model images: drawn bones (default, fast) or rendered silhouettes (6x slower)")
-        p.add_argument("--width", type=int, default=640, help="working width in pixels (default 640)")
+                       help="refinement's model images: drawn bones (fast) or rendered silhouettes (6x slower)")
+        library_options(p)
+
+    def library_options(p):
+        p.add_argument("--width", type=_width, default=640, help=WIDTH_HELP)
         p.add_argument("--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
 
-    d = sub.add_parser("demo", help="render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed")
-    d.add_argument("-o", "--out", default="armpose-demo", help="output folder (default: ./armpose-demo)")
-    d.add_argument("--frames", type=int, default=60, help="number of frames (default 60)")
-    d.add_argument("--step", type=int, default=2, help="take every step-th frame of the 30 fps clip (default 2)")
-    d.add_argument("--size", type=_size, default=(640, 480), help="frame size WIDTHxHEIGHT (default 640x480)")
-    d.add_argument("--noise", type=float, default=2.0, help="sensor noise sigma in grey levels (default 2)")
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--force", action="store_true", help="write into a non-empty output folder")
+    d = _command(sub, "demo", "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
+                 "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
+                 "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
+                 "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720")
+    d.add_argument("-o", "--out", default="armpose-demo", help="output folder")
+    d.add_argument("--frames", type=_positive_int, default=60, help="number of frames")
+    d.add_argument("--step", type=_positive_int, default=2, help="take every step-th frame of the 30 fps clip")
+    d.add_argument("--size", type=_size, default="640x480", help="frame size WIDTHxHEIGHT")
+    d.add_argument("--noise", type=_nonnegative_float, default=2.0, help="sensor noise sigma in grey levels")
+    d.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    d.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing the demo's own files)")
     matching_options(d)
     d.set_defaults(func=cmd_demo)
 
-    r = sub.add_parser("run", help="estimate arm poses in a video file (or a folder of images)")
+    r = _command(sub, "run", "estimate arm poses in a video file (or a folder of images)",
+                 "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
+                 "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
+                 "written to temporary files and replace their targets only when every frame was processed.",
+                 "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
+                 "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
+                 "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth")
     r.add_argument("video", help="video file or folder of images")
     r.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
     r.add_argument("--body", help="body.json (default: adult defaults)")
     r.add_argument("--background", required=True, help="an image of the scene without the subject")
-    r.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
+    r.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
     r.add_argument("-o", "--out", required=True, help="JSON lines output, one result per frame")
-    r.add_argument("--overlay", help="write a video with the fitted arms drawn on it (.mp4)")
+    r.add_argument("--overlay", help=f"write a video with the fitted arms drawn on it ({', '.join(VIDEO_SUFFIXES)})")
     r.add_argument("--csv", help="also write the joint angles as CSV")
     r.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
     r.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
-    r.add_argument("--smooth-cutoff", type=float, default=1.0, help="One Euro min cut-off in Hz (default 1)")
-    r.add_argument("--smooth-beta", type=float, default=0.05, help="One Euro speed coefficient (default 0.05)")
-    r.add_argument("--force", action="store_true", help="replace existing output files")
+    r.add_argument("--smooth-cutoff", type=_positive_float, default=1.0, help="One Euro min cut-off in Hz")
+    r.add_argument("--smooth-beta", type=_nonnegative_float, default=0.05, help="One Euro speed coefficient")
+    r.add_argument("--allow-partial", action="store_true",
+                   help="keep the results of a video that decodes to fewer frames than its container lists")
+    r.add_argument("--force", action="store_true", help=FORCE_HELP)
     matching_options(r)
     r.set_defaults(func=cmd_run)
 
-    ps = sub.add_parser("poses", help="build a pose set from BVH motion-capture clips")
-    ps.add_argument("clips", nargs="+", help="BVH files")
+    ps = _command(sub, "poses", "build a pose set from BVH motion-capture clips",
+                  "Retargets BVH clips to the 8-DOF arm model, drops poses outside the joint limits and samples\n"
+                  "N distinct poses (farthest-point sampling); the pose set records where it came from.",
+                  "  armpose-gpu poses walk.bvh dance.bvh.gz -o poses.npz\n"
+                  "  armpose-gpu poses rig.bvh -o poses.npz --n 2000 --joint-map map.json")
+    ps.add_argument("clips", nargs="+", help="BVH files (.bvh or .bvh.gz)")
     ps.add_argument("-o", "--out", required=True, help="output .npz")
-    ps.add_argument("--n", type=int, default=4796, help="number of poses (default 4796, as in the paper)")
+    ps.add_argument("--n", type=_positive_int, default=4796, help="number of poses (4796 as in the paper)")
     ps.add_argument("--no-mirror", action="store_true", help="do not add the left-right mirror of each frame")
-    ps.add_argument("--seed", type=int, default=0)
-    ps.add_argument("--force", action="store_true", help="replace an existing output file")
+    ps.add_argument("--joint-map", help='JSON naming the arm joints of another skeleton, e.g. {"left shoulder": "LeftArm"} '
+                    "(keys: left/right shoulder, elbow, wrist)")
+    ps.add_argument("--seed", type=int, default=0, help="seed of the sampling's first pose")
+    ps.add_argument("--force", action="store_true", help=FORCE_HELP)
     ps.set_defaults(func=cmd_poses)
 
-    bl = sub.add_parser("build-library", help="render and grade the template library (cached)")
+    bl = _command(sub, "build-library", "render and grade the template library (cached)",
+                  "Renders and grades both arms of every pose for a camera and body, and caches the library where\n"
+                  "`run`, `demo` and `serve` look it up (the same working width rule as theirs).",
+                  "  armpose-gpu build-library --camera camera.json\n"
+                  "  armpose-gpu build-library --camera camera.json --body body.json --poses poses.npz --width 480")
     bl.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
     bl.add_argument("--body", help="body.json (default: adult defaults)")
-    bl.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
-    bl.add_argument("--width", type=int, help="working width in pixels (default: the camera's full width)")
-    bl.add_argument("--cache-dir", help="where libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
+    bl.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
+    library_options(bl)
     bl.set_defaults(func=cmd_build_library)
 
-    ct = sub.add_parser("calibration-target", help="write the printable pages and the description of a calibration box")
+    ct = _command(sub, "calibration-target", "write the printable pages and the description of a calibration box",
+                  "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
+                  "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
+                  "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
+                  "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
+                  "  armpose-gpu calibration-target -o calibration-box\n"
+                  "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300")
     ct.add_argument("-o", "--out", default="calibration-box", help="output folder")
-    ct.add_argument("--size", type=float, nargs=3, default=(0.5, 0.5, 0.5), metavar=("W", "H", "D"), help="box size in metres (default 0.5 0.5 0.5)")
-    ct.add_argument("--grid", type=int, nargs=2, default=(3, 3), metavar=("COLS", "ROWS"), help="markers per face (default 3 3)")
-    ct.add_argument("--centre", type=float, nargs=3, default=(0.0, 0.25, 0.0), metavar=("X", "Y", "Z"), help="box centre in world metres")
-    ct.add_argument("--yaw", type=float, default=40.0, help="box rotation about +Y in degrees (default 40: two side faces seen)")
-    ct.add_argument("--dpi", type=float, default=150.0, help="resolution of the printable pages")
-    ct.add_argument("--force", action="store_true")
+    ct.add_argument("--size", type=_number(float, low=0.05, high=5.0, what=" metres"), nargs=3, default=(0.5, 0.5, 0.5),
+                    metavar=("W", "H", "D"), help="box width (X), height (Y), depth (Z) in metres")
+    ct.add_argument("--grid", type=_number(int, low=1, high=20), nargs=2, default=(3, 3), metavar=("COLS", "ROWS"),
+                    help="markers per face")
+    ct.add_argument("--centre", type=_number(float, low=-10.0, high=10.0, what=" metres"), nargs=3, default=(0.0, 0.25, 0.0),
+                    metavar=("X", "Y", "Z"), help="box centre in world metres (origin: the subject's waist centre)")
+    ct.add_argument("--yaw", type=_number(float, low=-360.0, high=360.0, what=" degrees"), default=40.0,
+                    help="box rotation about +Y in degrees (40: two side faces seen)")
+    ct.add_argument("--dpi", type=_number(float, low=0, low_open=True, high=2400.0, what=" dpi"), default=150.0,
+                    help="resolution of the printable pages")
+    ct.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing its box files)")
     ct.set_defaults(func=cmd_calibration_target)
 
-    ca = sub.add_parser("calibrate", help="find the camera matrix C from images of the calibration box (or a CSV of 3D-2D points)")
-    ca.add_argument("images", nargs="*", help="image(s) of the box from the fixed camera")
+    ca = _command(sub, "calibrate", "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
+                  "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
+                  "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
+                  "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
+                  "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
+                  "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
+                  "length, the camera inside the box, ...; --force writes it anyway). docs/calibration.md.",
+                  "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
+                  "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
+                  "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
+    ca.add_argument("images", nargs="*", help="photo(s) of the box from the fixed camera, one per placement in box.json, in order")
     ca.add_argument("--box", help="box.json from calibration-target")
     ca.add_argument("--csv", help="instead of images: X,Y,Z,x,y correspondences measured by hand")
-    ca.add_argument("--image-size", type=int, nargs=2, metavar=("W", "H"), help="frame size for --csv")
+    ca.add_argument("--image-size", type=_number(int, low=16, high=16384), nargs=2, metavar=("W", "H"), help="frame size for --csv")
     ca.add_argument("-o", "--out", required=True, help="camera.json to write")
-    ca.add_argument("--show", help="write a check image with the detected and reprojected points")
-    ca.add_argument("--force", action="store_true")
+    ca.add_argument("--show", help="write check images with each photo's detected and reprojected points: this name for "
+                    "one photo, NAME_0.png, NAME_1.png, ... (one per photo, in order) for several")
+    ca.add_argument("--no-distortion", action="store_true", help="fit the paper's 3x4 C only (no lens distortion)")
+    ca.add_argument("--max-rms", type=_positive_float, default=2.0, help="refuse a fit whose reprojection RMS is above this (pixels)")
+    ca.add_argument("--force", action="store_true",
+                    help="replace existing output files, and write a fit that fails the plausibility checks")
     ca.set_defaults(func=cmd_calibrate)
 
-    be = sub.add_parser("bench", help="time every kernel and match_frame against NumPy and the adapter's ceilings")
-    be.add_argument("--size", type=_size, default=(640, 480), help="working resolution (default 640x480)")
-    be.add_argument("--poses", type=int, default=64, help="poses per batch for the render and chain kernels")
-    be.add_argument("--candidates", type=int, default=512, help="candidates for the eq.(2) kernel")
-    be.add_argument("--frames", type=int, default=20, help="frames for match_frame")
-    be.add_argument("--repeat", type=int, default=5, help="timed repetitions per kernel (after one warm-up)")
+    be = _command(sub, "bench", "time every kernel and match_frame against NumPy and the adapter's ceilings",
+                  "Times each WGSL kernel against its NumPy reference and match_frame per mode, with the adapter's\n"
+                  "copy and arithmetic ceilings; medians of --repeat runs after a warm-up (docs/benchmarks.md).",
+                  "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n"
+                  "  armpose-gpu bench --compare before.json today.json")
+    be.add_argument("--size", type=_size, default="640x480", help="working resolution WIDTHxHEIGHT")
+    be.add_argument("--batch", type=_positive_int, default=64, help="poses per batch for the render and chain kernels")
+    be.add_argument("--candidates", type=_positive_int, default=512, help="candidates for the eq.(2) kernel")
+    be.add_argument("--frames", type=_positive_int, default=20, help="frames for match_frame")
+    be.add_argument("--repeat", type=_positive_int, default=5, help="timed repetitions per kernel (after one warm-up)")
     be.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test (seconds)")
     be.add_argument("--json", help="also write the results as JSON")
-    be.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs")
+    be.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs (runs nothing)")
+    be.add_argument("--force", action="store_true", help=FORCE_HELP)
     be.set_defaults(func=cmd_bench)
 
-    sv = sub.add_parser("serve", help="live camera to arm poses: a web page, a WebSocket stream of results, exports")
+    sv = _command(sub, "serve", "live camera to arm poses: a web page, a WebSocket stream of results, exports",
+                  "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
+                  "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
+                  "anything is built or written.",
+                  "  armpose-gpu serve --source synthetic\n"
+                  "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
+                  "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json")
     sv.add_argument("--source", help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)")
     sv.add_argument("--camera", help="camera.json (needed for a real source)")
     sv.add_argument("--body", help="body.json (default: adult defaults)")
-    sv.add_argument("--poses", help="poses.npz (default: the shipped CMU pose set)")
+    sv.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
     sv.add_argument("--background", help="an image of the scene without the subject (or POST /background later)")
-    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1: this machine only)")
-    sv.add_argument("--port", type=int, default=8080, help="port (default 8080; 0 picks a free one)")
+    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
+    sv.add_argument("--port", type=_port, default=8080, help="port (default: 8080; 0 picks a free one)")
     sv.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
     sv.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
     sv.add_argument("--record-jsonl", help="record the results as JSON lines")
     sv.add_argument("--record-csv", help="record the joint angles as CSV")
     sv.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
     sv.add_argument("--record-video", help="record the overlay video (.mp4)")
-    sv.add_argument("--fps", type=float, default=30.0, help="frame rate written into the BVH and video (default 30)")
+    sv.add_argument("--fps", type=_positive_float, default=30.0, help="frame rate written into the BVH and video")
     sv.add_argument("--smooth", action="store_true", help="One Euro filter the estimates (off: the raw stream)")
-    sv.add_argument("--smooth-cutoff", type=float, default=1.0, help="One Euro min cut-off in Hz (default 1)")
-    sv.add_argument("--smooth-beta", type=float, default=0.05, help="One Euro speed coefficient (default 0.05)")
-    sv.add_argument("--max-frames", type=int, help="stop after this many results (tests, benchmarks)")
-    sv.add_argument("--force", action="store_true", help="replace existing recording files")
+    sv.add_argument("--smooth-cutoff", type=_positive_float, default=1.0, help="One Euro min cut-off in Hz")
+    sv.add_argument("--smooth-beta", type=_nonnegative_float, default=0.05, help="One Euro speed coefficient")
+    sv.add_argument("--max-frames", type=_positive_int, help="stop after this many results (tests, benchmarks)")
+    sv.add_argument("--force", action="store_true", help="replace existing recording files (when the server stops; never an input)")
     matching_options(sv)
     sv.set_defaults(func=cmd_serve)
 
-    i = sub.add_parser("info", help="print the wgpu adapter in use")
+    i = _command(sub, "info", "print the wgpu adapter in use",
+                 "Prints the wgpu adapter the kernels run on (ARMPOSE_GPU_ADAPTER picks one by name), or how to\n"
+                 "install Mesa's software Vulkan driver when there is none.",
+                 "  armpose-gpu info\n  ARMPOSE_GPU_ADAPTER=llvmpipe armpose-gpu info")
     i.set_defaults(func=cmd_info)
     return p
 
 
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The command line; returns the exit status: 0 done, 2 a user error (one line on stderr), 1 an internal error."""
+    import os
+
     from .calibration import CalibrationError
     from .gpu.device import GPUUnavailableError
+    from .progress import end_line
 
-    args = build_parser().parse_args(argv)
-    for opt in ("frames", "step"):
-        if getattr(args, opt, 1) <= 0:
-            print(f"armpose-gpu: error: --{opt} must be positive", file=sys.stderr)
-            return 2
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error, already printed on one line (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    debug = getattr(args, "debug", False) or os.environ.get("ARMPOSE_GPU_DEBUG") == "1"
     try:
         return args.func(args)
-    except (CliError, ValueError, CalibrationError, GPUUnavailableError) as exc:
-        print(f"armpose-gpu: error: {exc}", file=sys.stderr)
+    except (CliError, ValueError, CalibrationError, GPUUnavailableError, OSError) as exc:
+        end_line()
+        if debug:
+            raise
+        if isinstance(exc, OSError) and exc.filename is not None:
+            msg = f"{exc.filename}: {exc.strerror or _one_line(exc)}"
+        else:
+            msg = _one_line(exc)
+        print(f"armpose-gpu: error: {msg}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        end_line()
+        print("armpose-gpu: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: one line, the traceback with --debug
+        end_line()
+        if debug:
+            raise
+        print(f"armpose-gpu: internal error: {type(exc).__name__}: {_one_line(exc)} "
+              "(rerun with --debug for the traceback, and please report it)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

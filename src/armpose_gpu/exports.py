@@ -21,6 +21,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .body import BodyModel
+from .outputs import OutputFile
 
 __all__ = ["Recorder", "bvh_text", "euler_zxy", "matrix_zxy"]
 
@@ -76,7 +77,12 @@ def bvh_text(body: BodyModel, poses: np.ndarray, fps: float) -> str:
 
 
 class Recorder:
-    """Writes results as they come; any of the outputs may be None. Call :meth:`close` at the end."""
+    """Writes results as they come; any of the outputs may be None. Call :meth:`close` at the end.
+
+    Each output is written to a temporary file beside it (see :mod:`.outputs`)
+    and renamed into place by ``close()``; ``close(commit=False)`` (a run that
+    failed) removes the temporary files and leaves the targets as they were.
+    """
 
     CSV_FIELDS = ["frame", "time"] + [f"{side}_{k}" for side in ("left", "right") for k in
                                       ("found", "status", "qw", "qx", "qy", "qz", "elbow_deg", "wrist_x", "wrist_y", "wrist_z", "score")]
@@ -84,8 +90,18 @@ class Recorder:
     def __init__(self, *, body: BodyModel, fps: float = 30.0, jsonl=None, csv_path=None, bvh=None, video=None) -> None:
         self.body = body
         self.fps = float(fps)
-        self._jsonl = open(jsonl, "w") if jsonl else None
-        self._csv_file = open(csv_path, "w", newline="") if csv_path else None
+        by_arg = dict(zip(("jsonl", "csv", "bvh", "video"), (jsonl, csv_path, bvh, video)))
+        files = {k: OutputFile(Path(v)) for k, v in by_arg.items() if v}
+        self._outputs = list(files.values())
+        self._jsonl = self._csv_file = self._writer = None
+        try:
+            self._jsonl = open(files["jsonl"].open_temp(), "w") if "jsonl" in files else None
+            self._csv_file = open(files["csv"].open_temp(), "w", newline="") if "csv" in files else None
+            self._bvh_temp = files["bvh"].open_temp() if "bvh" in files else None
+            self._video_temp = files["video"].open_temp() if "video" in files else None
+        except BaseException:
+            self._discard()
+            raise
         self._csv = csv.DictWriter(self._csv_file, self.CSV_FIELDS) if self._csv_file else None
         if self._csv:
             self._csv.writeheader()
@@ -95,6 +111,7 @@ class Recorder:
         self.video_path = Path(video) if video else None
         self._writer = None
         self.count = 0
+        self.closed = False
 
     def write(self, result, *, time: float, frame: np.ndarray | None = None, overlay: np.ndarray | None = None) -> None:
         d = result.to_dict()
@@ -121,16 +138,40 @@ class Recorder:
 
             img = overlay if overlay is not None else frame
             if self._writer is None:
-                self._writer = cv2.VideoWriter(str(self.video_path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (img.shape[1], img.shape[0]))
+                self._writer = cv2.VideoWriter(str(self._video_temp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps,
+                                               (img.shape[1], img.shape[0]))
+                if not self._writer.isOpened():
+                    raise OSError(f"OpenCV cannot write the video {self.video_path}; use an .mp4 file")
             self._writer.write(img)
         self.count += 1
 
-    def close(self) -> None:
+    def _close_files(self) -> None:
         if self._jsonl:
             self._jsonl.close()
         if self._csv_file:
             self._csv_file.close()
-        if self.bvh_path:
-            self.bvh_path.write_text(bvh_text(self.body, np.array(self._poses).reshape(-1, 10), self.fps))
         if self._writer is not None:
             self._writer.release()
+            self._writer = None
+
+    def _discard(self) -> None:
+        for out in self._outputs:
+            out.discard()
+
+    def close(self, *, commit: bool = True) -> None:
+        """Finish the files; ``commit`` moves them onto their targets, otherwise they are removed."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._close_files()
+            if commit and self._bvh_temp is not None:
+                self._bvh_temp.write_text(bvh_text(self.body, np.array(self._poses).reshape(-1, 10), self.fps))
+        except BaseException:
+            self._discard()
+            raise
+        if not commit:
+            self._discard()
+            return
+        for out in self._outputs:
+            out.commit()

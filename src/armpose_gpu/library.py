@@ -29,7 +29,7 @@ from .camera import Camera
 from .model_image import ChainParams, ModelImageRenderer
 from .poseset import PoseSet
 
-__all__ = ["TemplateLibrary", "LibraryError", "library_key", "default_cache_dir", "FORMAT_VERSION"]
+__all__ = ["TemplateLibrary", "LibraryError", "library_key", "default_cache_dir", "check_subject_in_view", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
@@ -52,6 +52,39 @@ def library_key(camera: Camera, body: BodyModel, poses: PoseSet, params: ChainPa
         "grade_radius": params.grade_radius,
     }, sort_keys=True).encode())
     return h.hexdigest()[:32]
+
+
+# the projected upper-arm length below which an arm's model image has no shape left
+MIN_UPPER_ARM_PX = 12.0
+
+
+def check_subject_in_view(camera: Camera, body: BodyModel) -> None:
+    """Refuse a working camera that does not see the subject, or sees it too small for templates.
+
+    The subject stands at the world origin (DESIGN.md): the waist and both
+    shoulders must be in front of the camera and inside the frame, and an
+    upper arm must be at least ``MIN_UPPER_ARM_PX`` pixels long in the image.
+    Raises ``ValueError`` saying what the camera sees and what to change.
+    """
+    w, h = camera.image_size
+    names = ("waist", "left shoulder", "right shoulder")
+    pts = np.array([[0.0, 0.0, 0.0], body.shoulder_position("left"), body.shoulder_position("right")])
+    depth = camera.depth(pts)
+    behind = [n for n, d in zip(names, depth) if d <= 0]
+    if behind:
+        raise ValueError(f"the camera does not see the subject: the {' and the '.join(behind)} {'is' if len(behind) == 1 else 'are'} "
+                         "behind it (the subject stands at the world origin, facing +Z); check the camera file's C "
+                         "(calibrate with the box where the subject will stand)")
+    px = camera.project(pts)
+    outside = [f"{n} at ({x:.0f}, {y:.0f})" for n, (x, y) in zip(names, px) if not (0 <= x < w and 0 <= y < h)]
+    if outside:
+        raise ValueError(f"the camera does not see the subject: in its {w}x{h} frame it sees the {', the '.join(outside)} "
+                         "pixels, outside the frame; the subject stands at the world origin (see docs/calibration.md)")
+    arm_px = float(np.min(camera.sphere_radius_px(pts[1:], np.full(2, body.upper_arm_length))))
+    if arm_px < MIN_UPPER_ARM_PX:
+        need = int(np.ceil(w * MIN_UPPER_ARM_PX / max(arm_px, 1e-6) / 16) * 16)
+        raise ValueError(f"at a working width of {w} px an upper arm is {arm_px:.1f} px long in the image, too small for "
+                         f"templates (at least {MIN_UPPER_ARM_PX:.0f}); use a working width of {need} px or more (--width)")
 
 
 def default_cache_dir() -> Path:
@@ -241,6 +274,7 @@ class TemplateLibrary:
 
         Returns (library, path, built).
         """
+        check_subject_in_view(camera, body)
         params = params or ChainParams.for_width(camera.image_size[0])
         key = library_key(camera, body, poses, params)
         path = Path(cache_dir or default_cache_dir()) / f"library-{key}.npz"
@@ -250,5 +284,10 @@ class TemplateLibrary:
             except LibraryError:
                 pass  # rebuilt below, and the bad file replaced
         lib = cls.build(camera, body, poses, params=params, backend=backend, progress=progress, gpu=gpu)
+        visible = float(lib.valid.mean()) if len(lib) else 0.0
+        if visible < 0.5:  # not cached: a library of empty templates matches nothing
+            w, h = camera.image_size
+            raise LibraryError(f"only {visible:.0%} of the {len(lib)} templates show their arm in the {w}x{h} working image; "
+                               "the camera sees too little of the subject's arms (check the camera file, or use a larger --width)")
         lib.save(path)
         return lib, path, True

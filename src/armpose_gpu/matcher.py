@@ -142,6 +142,7 @@ class Matcher:
         self.library: TemplateLibrary | None = None
         self.last_segmentation = None
         self.library_path: Path | None = None
+        self.library_built = False  # whether the library was rendered (not found in the cache)
         if camera.image_size is not None:
             self._setup(camera.image_size)
 
@@ -163,7 +164,7 @@ class Matcher:
             from .gpu import get_gpu
 
             gpu = gpu or get_gpu()
-        self.library, self.library_path, _ = TemplateLibrary.load_or_build(
+        self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
             self.work_camera, self.body, self.poses, params=params, cache_dir=self.cache_dir,
             backend=self.backend, progress=self._progress, gpu=gpu)
         self.segmenter = Segmenter(self.work_camera, self.body, config=self.segmentation_config, params=params, backend=self.backend, gpu=gpu)

@@ -32,7 +32,7 @@ import numpy as np
 from . import quaternion as quat
 from .pose import mirror_poses
 
-__all__ = ["BvhClip", "read_bvh", "retarget", "ArmTrack", "arm_track", "JOINT_NAMES"]
+__all__ = ["BvhClip", "read_bvh", "read_bvh_text", "read_joint_map", "bvh_clips", "clip_name", "retarget", "ArmTrack", "arm_track", "JOINT_NAMES"]
 
 # candidate names per role, first match wins (case-insensitive); extend with joint_map=
 JOINT_NAMES = {
@@ -141,6 +141,25 @@ def clip_name(path: str | Path) -> str:
     return name[:-3] if name.endswith(".bvh.gz") else name
 
 
+def read_joint_map(path: str | Path) -> dict:
+    """A joint map file: JSON ``{"left shoulder": "LeftArm", ...}`` -> ``{("left", "shoulder"): "LeftArm", ...}``."""
+    from ._checks import read_json
+
+    data = read_json(path, "joint map")
+    roles = [f"{s} {r}" for s, r in JOINT_NAMES]
+    if not isinstance(data, dict) or not data:
+        raise ValueError(f"joint map {path} must be a JSON object such as {{\"left shoulder\": \"LeftArm\"}}; keys: {', '.join(roles)}")
+    out = {}
+    for key, name in data.items():
+        if key not in roles:
+            raise ValueError(f"joint map {path}: unknown key {key!r}; the keys are {', '.join(roles)}")
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"joint map {path}: {key!r} must name a joint of the BVH file, got {name!r}")
+        side, role = key.split()
+        out[(side, role)] = name
+    return out
+
+
 def read_bvh(path: str | Path) -> BvhClip:
     """Parse a BVH file (HIERARCHY and MOTION)."""
     path = Path(path)
@@ -242,7 +261,8 @@ def _find(clip: BvhClip, side: str, role: str, joint_map: dict | None) -> int:
             continue
     raise BvhError(
         f"{clip.path}: no {side} {role} joint; looked for {names}. "
-        f"Pass joint_map={{('{side}', '{role}'): 'YourJointName'}} for another skeleton."
+        f"For another skeleton name its joints: `armpose-gpu poses --joint-map MAP.json` with "
+        f"{{\"{side} {role}\": \"YourJointName\"}} in MAP.json, or joint_map={{('{side}', '{role}'): 'YourJointName'}} in Python."
     )
 
 

@@ -147,6 +147,8 @@ class PoseSet:
     @classmethod
     def load(cls, path: str | Path) -> "PoseSet":
         path = Path(path)
+        if path.is_file() and path.open("rb").read(4) != b"PK\x03\x04":  # .npz files are zip archives
+            raise ValueError(f"{path} is not a pose set: a pose set is an .npz file made by `armpose-gpu poses CLIP... -o {path.name}`")
         try:
             with np.load(path, allow_pickle=False) as z:
                 poses = z["poses"].astype(np.float64)
@@ -155,7 +157,24 @@ class PoseSet:
             raise ValueError(f"pose set {path} does not exist; make one with `armpose-gpu poses CLIP... -o {path}`") from None
         except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
             raise ValueError(f"{path} is not a pose set (.npz with 'poses' of shape (N, 10)): {exc}") from None
-        return cls(poses, provenance)
+        try:
+            ps = cls(poses, provenance)
+            ps.check_limits()
+        except ValueError as exc:
+            raise ValueError(f"pose set {path}: {exc}") from None
+        return ps
+
+    def check_limits(self, limits: JointLimits | None = None) -> None:
+        """Raise ``ValueError`` naming the first pose outside the joint limits (an elbow, a shoulder's twist)."""
+        limits = limits or JointLimits()
+        bad = np.flatnonzero(~limits.contains(self.poses))
+        if len(bad):
+            i = int(bad[0])
+            elbows = np.degrees(self.poses[i, 8:10])
+            raise ValueError(f"{len(bad)} of {len(self)} poses are outside the joint limits, the first is pose {i} "
+                             f"(elbows {elbows[0]:.0f} and {elbows[1]:.0f} degrees; allowed "
+                             f"{np.degrees(limits.elbow_min):.0f} to {np.degrees(limits.elbow_max):.0f}, and a shoulder "
+                             f"twist within +-{np.degrees(limits.twist_max):.0f}); rebuild it with `armpose-gpu poses`")
 
     @classmethod
     def default(cls) -> "PoseSet":

@@ -5,11 +5,17 @@ from __future__ import annotations
 import sys
 import time
 
-__all__ = ["ProgressBar"]
+__all__ = ["ProgressBar", "end_line"]
 
 
 class ProgressBar:
-    """Call with (done, total); redraws at most every ``interval`` seconds."""
+    """Call with (done, total); redraws at most every ``interval`` seconds.
+
+    A bar that has drawn but not finished leaves its line open; :func:`end_line`
+    closes it, so that an error printed after it stands on its own line.
+    """
+
+    _open: list = []  # streams with an unfinished bar line
 
     def __init__(self, label: str, unit: str, *, file=None, interval: float = 0.2, width: int = 30) -> None:
         self.label = label
@@ -33,3 +39,18 @@ class ProgressBar:
         eta = f"{left:5.0f} s left" if done < total else f"done in {elapsed:.1f} s"
         line = f"\r{self.label} [{bar:<{self.width}}] {done}/{total} {self.unit} {rate:7.0f} {self.unit}/s {eta}"
         print(line, end="" if done < total else "\n", file=self.file, flush=True)
+        if done < total:
+            if self.file not in ProgressBar._open:
+                ProgressBar._open.append(self.file)
+        elif self.file in ProgressBar._open:
+            ProgressBar._open.remove(self.file)
+
+
+def end_line() -> None:
+    """End any progress line left open (call before printing an error)."""
+    while ProgressBar._open:
+        f = ProgressBar._open.pop()
+        try:
+            print(file=f, flush=True)
+        except (OSError, ValueError):
+            pass

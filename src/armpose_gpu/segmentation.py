@@ -79,9 +79,15 @@ class BackgroundModel:
     """
 
     def __init__(self, frames, *, adapt_rate: float = 0.0) -> None:
+        if frames is None:
+            raise ValueError("the background is None: give an image of the scene without the subject, "
+                             "(H, W, 3) uint8 BGR as cv2.imread reads it (was the file read?)")
         if isinstance(frames, np.ndarray) and frames.ndim == 3:
             frames = [frames]
-        frames = list(frames)
+        try:
+            frames = list(frames)
+        except TypeError:
+            raise ValueError(f"the background must be an (H, W, 3) uint8 BGR image or a list of them, got {type(frames).__name__}") from None
         if not frames:
             raise ValueError("the background needs at least one frame without the subject")
         first = check_image(frames[0], "background")

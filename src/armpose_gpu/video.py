@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+# FFmpeg's own log lines ("File ended prematurely") would stand between the
+# progress bar and the command's one-line report of a truncated video; read
+# when OpenCV opens its first video
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 __all__ = ["FrameSource", "read_image", "image_incomplete"]
 
