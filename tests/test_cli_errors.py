@@ -336,3 +336,14 @@ def test_bad_arguments_give_one_line_exit_2_and_change_no_file(tmp_path, monkeyp
     assert len(lines) == 1 and "Traceback" not in err, err
     assert "error" in lines[0]
     assert checksums(tmp_path) == before
+
+
+def test_a_truncated_background_or_frame_is_refused_with_its_name(scene, tmp_path, capsys):
+    _, demo = scene
+    data = (demo / "background.png").read_bytes()
+    (tmp_path / "cut.png").write_bytes(data[: len(data) // 2])
+    args = run_args(scene, "-o", tmp_path / "p.jsonl")
+    args[args.index("--background") + 1] = tmp_path / "cut.png"
+    assert call(args) == 2
+    one_error(capsys, "cut.png", "truncated")
+    assert not (tmp_path / "p.jsonl").exists()

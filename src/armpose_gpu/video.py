@@ -18,12 +18,13 @@ __all__ = ["FrameSource", "read_image", "image_incomplete"]
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 
 
-def read_image(path: str | Path, *, strict: bool = False) -> np.ndarray:
+def read_image(path: str | Path, *, strict: bool = True) -> np.ndarray:
     """An image file as (H, W, 3) uint8 BGR, with a clear error when it cannot be read.
 
-    ``strict``: also refuse a file that does not decode completely (a JPEG or PNG
-    cut short, which OpenCV's ``imread`` fills in with grey after printing only
-    "Premature end of JPEG file"); see :func:`image_incomplete`.
+    ``strict`` (the default): also refuse a file that does not decode completely
+    (a JPEG or PNG cut short, which OpenCV's ``imread`` fills in with grey after
+    printing only "Premature end of JPEG file"); see :func:`image_incomplete`.
+    Every command reads its images (backgrounds, photos, frames of a folder) so.
     """
     path = Path(path)
     if not path.is_file():
