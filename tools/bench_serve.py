@@ -3,13 +3,17 @@
 
     python tools/bench_serve.py [--viewers 20] [--phase 40] [--soak 600] [--json out.json]
 
-Starts the server (synthetic source, no refinement unless --refine) as its
-own process on 127.0.0.1, then measures the matcher's frame rate from
-/metrics: first with no viewers, then with --viewers WebSocket clients that
-read everything plus one deliberately slow client that never reads. Reports
-the frame-rate change, whether the slow client was dropped, and, over the
---soak seconds, the server's resident memory every 10 s (it must stay flat).
-Only loopback traffic; every loop is bounded in count and time.
+First, in this process and before the server starts (so that nothing else
+runs on the cores), the baseline: ``match_frame`` alone on the synthetic
+source's frames with the server's options, frames/s over --baseline-frames
+frames in memory. Then starts the server (synthetic source, no refinement
+unless --refine) as its own process on 127.0.0.1 and measures the matcher's
+frame rate from /metrics: first with no viewers, then with --viewers
+WebSocket clients that read everything plus one deliberately slow client
+that never reads. Reports the frame-rate change, the served rate as a
+fraction of the baseline, whether the slow client was dropped, and, over
+the --soak seconds, the server's resident memory every 10 s (it must stay
+flat). Only loopback traffic; every loop is bounded in count and time.
 """
 
 from __future__ import annotations
@@ -85,17 +89,49 @@ async def viewers_phase(url: str, n: int, seconds: float) -> dict:
             "viewers_connected_at_end": m["clients"]}
 
 
+def baseline_fps(args) -> float:
+    """match_frame alone, frames/s, on the frames the server's synthetic source plays."""
+    import armpose_gpu as ap
+    from armpose_gpu.capture import SyntheticSource
+
+    try:
+        src = SyntheticSource(cache_dir=args.cache_dir)
+    except TypeError:  # an older armpose-gpu (rendered every frame): the same frames, rendered here
+        src = SyntheticSource()
+    src.fps = 1e9  # no pacing: these frames go to memory first
+    frames = [src.read()[1] for _ in range(args.baseline_frames)]
+    matcher = ap.Matcher(src.camera, src.body, refine=args.refine, working_width=640, cache_dir=args.cache_dir)
+    matcher.set_background(src.background)
+    for f in frames[:10]:  # warm-up: pipelines, buffers, the tracker's first full search
+        matcher.match_frame(f)
+    t0 = time.perf_counter()
+    for f in frames:
+        matcher.match_frame(f)
+    return len(frames) / (time.perf_counter() - t0)
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--viewers", type=int, default=20)
     p.add_argument("--phase", type=float, default=40.0, help="seconds per measurement phase")
     p.add_argument("--soak", type=float, default=600.0, help="seconds of the memory soak (0: none)")
     p.add_argument("--refine", action="store_true")
+    p.add_argument("--baseline-frames", type=int, default=150, help="frames of the match_frame baseline (0: none)")
+    p.add_argument("--cache-dir", help="template libraries and the synthetic loop (default: armpose-gpu's cache)")
+    p.add_argument("--source-fps", type=float, default=30.0,
+                   help="the synthetic source's playback rate (default 30, a camera's: the served rate is at most this)")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
+    base_mf = baseline_fps(args) if args.baseline_frames > 0 else float("nan")
+    if args.baseline_frames > 0:
+        print(f"baseline: match_frame alone {base_mf:.2f} frames/s ({args.baseline_frames} synthetic frames in memory)")
     cmd = [sys.executable, "-m", "armpose_gpu.cli", "serve", "--source", "synthetic", "--port", "0"]
     if not args.refine:
         cmd.append("--no-refine")
+    if args.cache_dir:
+        cmd += ["--cache-dir", args.cache_dir]
+    if args.source_fps != 30.0:
+        cmd += ["--synthetic-fps", str(args.source_fps)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         url = None
@@ -110,10 +146,12 @@ def main() -> int:
         base = fps_over(url, args.phase)
         load = asyncio.run(viewers_phase(url, args.viewers, args.phase))
         after = fps_over(url, args.phase)
-        res = {"fps_no_viewers": base, "fps_with_viewers": load["fps"], "fps_after": after,
-               "change": load["fps"] / base - 1.0, **{k: v for k, v in load.items() if k != "fps"}}
+        res = {"source_fps": args.source_fps, "match_frame_fps": base_mf, "fps_no_viewers": base, "fps_with_viewers": load["fps"], "fps_after": after,
+               "served_of_baseline": base / base_mf, "change": load["fps"] / base - 1.0,
+               **{k: v for k, v in load.items() if k != "fps"}}
         print(f"matcher frame rate: {base:.2f} fps alone, {load['fps']:.2f} fps with {args.viewers} viewers and a slow one "
               f"({res['change']:+.1%}), {after:.2f} fps after")
+        print(f"served with no viewers: {base / base_mf:.0%} of the match_frame baseline ({base_mf:.2f} frames/s)")
         print(f"viewers received {load['received_min']}-{load['received_max']} results each; clients dropped: {load['clients_dropped']}")
         if args.soak > 0:
             samples = []

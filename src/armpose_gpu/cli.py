@@ -519,7 +519,8 @@ def _serve_on(args, listener, source: str, body) -> int:
 
     background = None
     if source == "synthetic":
-        synth = SyntheticSource(cache_dir=args.cache_dir, progress=ProgressBar("rendering the synthetic loop (once, cached)", "frames"))
+        synth = SyntheticSource(fps=args.synthetic_fps, cache_dir=args.cache_dir,
+                                progress=ProgressBar("rendering the synthetic loop (once, cached)", "frames"))
         camera = Camera.load(args.camera) if args.camera else synth.camera
         background = synth.background
         capture = CaptureThread(source, opener=lambda spec, loop: synth)
@@ -736,6 +737,8 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=_port, default=8080, help="port (default: 8080; 0 picks a free one)")
     sv.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
     sv.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
+    sv.add_argument("--synthetic-fps", type=_positive_float, default=30.0,
+                    help="frames/s --source synthetic plays, a camera's rate; more shows the matcher's top rate")
     sv.add_argument("--record-jsonl", help="record the results as JSON lines")
     sv.add_argument("--record-csv", help="record the joint angles as CSV")
     sv.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")

@@ -7,12 +7,15 @@ Threads and tasks:
   and hands the result (its JSON text, encoded once) to the event loop;
 * the aiohttp event loop serves the page, the WebSocket stream, ``/health``
   and ``/metrics``. Every WebSocket client has its own small queue and sender
-  task; a client whose queue is full (it reads slower than the matcher
-  produces) is dropped, so no viewer can slow the matcher. The overlay image
-  is drawn and JPEG-encoded on request, in a worker thread.
+  task; a client whose queue is full or whose unsent bytes pile up beyond
+  the kernel's buffers (it reads slower than the matcher produces), or that
+  does not answer the heartbeat, is dropped, so no viewer can slow the
+  matcher. The overlay image is drawn and JPEG-encoded on request, in a
+  worker thread.
 
-Bound to 127.0.0.1 unless told otherwise. With a token, everything but
-``/health`` needs ``?token=...`` or ``Authorization: Bearer ...``.
+Bound to 127.0.0.1 unless told otherwise; :func:`bind_socket` takes the port
+before anything else is prepared. With a token, everything but ``/health``
+needs ``?token=...`` or ``Authorization: Bearer ...`` (the scheme in any case).
 """
 
 from __future__ import annotations
