@@ -28,6 +28,7 @@ def volume_errors(fit, truth):
     return np.linalg.norm(fit.project(W, distort=True) - truth.project(W, distort=True), axis=1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("size", [(640, 480), (1280, 720)])
 @pytest.mark.parametrize("eye", EYES)
 def test_recovers_the_camera_from_rendered_box_images(size, eye):
@@ -164,6 +165,7 @@ def test_cli_target_and_calibrate(tmp_path, capsys):
 
 
 # -- a lens: the distortion model, its check images, and what is refused ---------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("k1, eye", [(-0.05, EYES[0]), (-0.1, EYES[1]), (-0.2, EYES[2])])
 def test_lens_distortion_is_recovered(k1, eye):
     truth = ap.Camera(ap.Camera.look_at(eye=eye, target=(0, 0.4, 0), image_size=(640, 480)).C, image_size=(640, 480),
@@ -182,6 +184,7 @@ def test_lens_distortion_is_recovered(k1, eye):
     assert max(r0.holdout_rms) > 2 * r0.rms
 
 
+@pytest.mark.slow
 def test_one_placement_warns_that_c_is_under_determined():
     truth = ap.Camera.look_at(eye=(-0.6, 1.5, 2.4), target=(0, 0.4, 0), image_size=(1280, 720))
     box = CalibrationBox()
@@ -220,6 +223,7 @@ def refused(capsys, args, match, written):
     return err
 
 
+@pytest.mark.slow
 def test_cli_calibrates_through_a_lens_with_one_check_image_per_photo(photos, tmp_path, capsys):
     d, paths, truth = photos
     out = tmp_path / "camera.json"
@@ -236,6 +240,7 @@ def test_cli_calibrates_through_a_lens_with_one_check_image_per_photo(photos, tm
     assert "distortion" not in json.loads((tmp_path / "c34.json").read_text())
 
 
+@pytest.mark.slow
 def test_cli_refuses_bad_input(photos, tmp_path, capsys):
     d, paths, _ = photos
     out = tmp_path / "camera.json"
@@ -260,14 +265,17 @@ def test_cli_refuses_bad_input(photos, tmp_path, capsys):
     # photos in the wrong order for their placements, and placements left out
     err = refused(capsys, ["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--show", str(tmp_path / "c.png")],
                   "the fit is implausible", [out, tmp_path / "c_0.png"])
-    assert "reprojection RMS" in err and "nothing was written (--force writes it anyway)" in err
+    assert "reprojection RMS" in err and "nothing was written (--accept-implausible writes it anyway)" in err
     del data["placements"]
     data["size"] = [0.5, 0.5, 0.5]
     (tmp_path / "noplace.json").write_text(json.dumps(data))
     refused(capsys, ["calibrate", *paths, "--box", str(tmp_path / "noplace.json"), "-o", str(out)], "the fit is implausible", [out])
-    # --force writes it anyway, with the warning
-    assert main(["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--force"]) == 0
-    assert "written anyway (--force)" in capsys.readouterr().out and out.exists()
+    # --force only replaces files; --accept-implausible writes it anyway, with the warning
+    assert main(["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--force"]) == 2
+    assert not out.exists()
+    capsys.readouterr()
+    assert main(["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--accept-implausible"]) == 0
+    assert "written anyway (--accept-implausible)" in capsys.readouterr().out and out.exists()
 
 
 @pytest.mark.parametrize("option", [["--dpi", "0"], ["--dpi", "-3"], ["--size", "0.5", "nan", "0.5"], ["--grid", "0", "3"],

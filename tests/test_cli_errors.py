@@ -315,6 +315,28 @@ BAD = [
     ["serve", "--port", "70000"], ["serve", "--port", "x"], ["serve", "--source", "0", "--camera", "missing.json"],
     ["serve", "--smooth-beta", "nan"], ["serve", "--fps", "0"], ["serve", "--max-frames", "-1"],
     ["info", "--bogus"], ["nosuchcommand"], [],
+    # found by trying the commands as a new user
+    ["calibrate", "bg.png", "--box", "text.json", "-o", "bg.png", "--force"],
+    ["calibrate", "bg.png", "--box", "text.json", "-o", "c.json", "--show", "c.txt"],
+    ["calibrate", "bg.png", "--box", "text.json", "-o", "c.json", "--show", "c.json"],
+    ["calibrate", "--csv", "text.json", "-o", "text.json", "--force"],
+    ["calibrate", "empty.png", "--box", "text.json", "-o", "c.json"],
+    ["demo", "--size", "64x48"], ["demo", "--size", "99999x99999"], ["demo", "--seed", "-1"],
+    ["poses", "clip.bvh", "-o", "p.json"], ["poses", "clip.bvh", "-o", "p.npz", "--joint-map", "nope_map.json"],
+    ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "o.jsonl", "--smooth-cutoff", "1e308"],
+    ["run", "video.mkv", "--camera", "camera.json", "--background", "empty.png", "-o", "o.jsonl"],
+    ["run", "video.mkv", "--camera", "camera.json", "--background", "sub", "-o", "o.jsonl"],
+    ["run", "video.mkv", "--camera", "extra_camera.json", "--background", "bg.png", "-o", "o.jsonl"],
+    ["run", "video.mkv", "--camera", "camera.json", "--body", "big_body.json", "--background", "bg.png", "-o", "o.jsonl"],
+    ["build-library", "--camera", "camera.json", "--cache-dir", "camera.json"],
+    ["calibration-target", "--size", "5", "5", "5", "--dpi", "2400"], ["calibration-target", "-o", "sub"],
+    ["bench", "--compare", "bad_bench.json", "bad_bench.json"],
+    ["serve", "--source", "clip.bvh", "--camera", "camera.json", "--record-jsonl", "camera.json", "--force"],
+    ["serve", "--source", "synthetic", "--camera", "camera.json", "--record-jsonl", "camera.json", "--force"],
+    ["serve", "--source", "synthetic", "--record-jsonl", "r.jsonl", "--record-csv", "r.jsonl"],
+    ["serve", "--source", "synthetic", "--record-video", "r.xyz"],
+    ["serve", "--source", "nothere.mkv", "--camera", "camera.json"], ["serve", "--source", "sub", "--camera", "camera.json"],
+    ["serve", "--source", "video.mkv", "--camera", "camera.json"], ["serve", "--fps", "1e308"],
 ]
 
 
@@ -327,6 +349,11 @@ def test_bad_arguments_give_one_line_exit_2_and_change_no_file(tmp_path, monkeyp
     Path("existing.jsonl").write_text("keep me\n")
     Path("video.mkv").write_bytes(b"\x1a\x45\xdf\xa3" + bytes(64))
     Path("clip.bvh").write_text((DATA / "daz_cmu94_04_first30.bvh").read_text())
+    Path("empty.png").write_bytes(b"")
+    Path("nope_map.json").write_text(json.dumps({"left shoulder": "Nope"}))
+    Path("extra_camera.json").write_text(json.dumps({**json.loads(Path("camera.json").read_text()), "dist": [0.1, 0, 0, 0, 0]}))
+    Path("big_body.json").write_text(json.dumps({"forearm_length": 25.0}))
+    Path("bad_bench.json").write_text(json.dumps({"meta": {}, "kernels": {}, "frame": {}}))
     Path("sub").mkdir()
     (Path("sub") / "mine.txt").write_text("mine")
     before = checksums(tmp_path)

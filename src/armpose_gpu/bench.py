@@ -298,13 +298,22 @@ def _read_run(path: str) -> dict:
 def compare(a_path: str, b_path: str) -> None:
     a = _read_run(a_path)
     b = _read_run(b_path)
-    print(f"A: {a['meta']['adapter']} {a['meta']['time']}   B: {b['meta']['adapter']} {b['meta']['time']}")
-    print(f"{'':28s} {'A':>12s} {'B':>12s} {'B/A':>7s}")
+    try:
+        _print_comparison(a, b)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError, AttributeError) as exc:
+        raise ValueError(f"{a_path} and {b_path} are not two results of `armpose-gpu bench --json` "
+                         f"({type(exc).__name__}: {exc})") from None
+
+
+def _print_comparison(a: dict, b: dict) -> None:
+    lines = [f"A: {a['meta']['adapter']} {a['meta']['time']}   B: {b['meta']['adapter']} {b['meta']['time']}",
+             f"{'':28s} {'A':>12s} {'B':>12s} {'B/A':>7s}"]
     for name in a["kernels"]:
         if name in b["kernels"]:
-            ra, rb = a["kernels"][name]["gpu_rate"], b["kernels"][name]["gpu_rate"]
-            print(f"{name:28s} {ra:12.4g} {rb:12.4g} {rb / ra:6.2f}x")
+            ra, rb = float(a["kernels"][name]["gpu_rate"]), float(b["kernels"][name]["gpu_rate"])
+            lines.append(f"{name:28s} {ra:12.4g} {rb:12.4g} {rb / ra:6.2f}x")
     for name in a["frame"]:
         if name in b["frame"]:
-            fa, fb = a["frame"][name]["fps"], b["frame"][name]["fps"]
-            print(f"match_frame {name:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")
+            fa, fb = float(a["frame"][name]["fps"]), float(b["frame"][name]["fps"])
+            lines.append(f"match_frame {name:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")
+    print("\n".join(lines))  # printed once every number has been read

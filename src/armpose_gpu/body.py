@@ -28,6 +28,9 @@ from ._checks import check_finite_positive, read_json
 __all__ = ["BodyModel"]
 
 
+# no link, radius or offset of a person's upper body is longer than this (metres)
+MAX_LENGTH = 1.5
+
 @dataclass(frozen=True, kw_only=True)
 class BodyModel:
     """Link sizes of the subject, in metres; every field has an adult default.
@@ -66,7 +69,11 @@ class BodyModel:
                     raise ValueError(f"BodyModel.name must be a string, got {self.name!r}")
                 continue
             allow_zero = f.name in ("sleeve_length", "torso_top", "torso_bottom")
-            object.__setattr__(self, f.name, check_finite_positive(f"BodyModel.{f.name}", getattr(self, f.name), allow_zero=allow_zero))
+            v = check_finite_positive(f"BodyModel.{f.name}", getattr(self, f.name), allow_zero=allow_zero)
+            if v > MAX_LENGTH:
+                raise ValueError(f"BodyModel.{f.name} is {v:g} m, more than any person's ({MAX_LENGTH:g} m); "
+                                 "body sizes are in metres")
+            object.__setattr__(self, f.name, v)
         if self.sleeve_length >= self.upper_arm_length:
             raise ValueError(
                 f"BodyModel.sleeve_length ({self.sleeve_length}) must be shorter than "

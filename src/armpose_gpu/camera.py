@@ -356,6 +356,9 @@ class Camera:
     def from_dict(cls, data: dict) -> "Camera":
         if not isinstance(data, dict) or "C" not in data:
             raise ValueError('a camera must be a JSON object with a "C" entry (3 rows of 4 numbers)')
+        unknown = sorted(set(data) - {"C", "image_size", "distortion"})
+        if unknown:
+            raise ValueError(f"unknown camera field(s) {unknown}; a camera has C, image_size and distortion")
         return cls(data["C"], image_size=data.get("image_size"), distortion=data.get("distortion"))
 
     def save(self, path: str | Path) -> None:

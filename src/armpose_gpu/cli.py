@@ -62,6 +62,9 @@ _positive_float = _number(float, low=0, low_open=True)
 _nonnegative_float = _number(float, low=0)
 _width = _number(int, low=64, high=8192, what=" pixels")
 _port = _number(int, low=0, high=65535)
+_fps = _number(float, low=0, low_open=True, high=1000.0, what=" frames/s")
+_cutoff = _number(float, low=0, low_open=True, high=1000.0, what=" Hz")
+_beta = _number(float, low=0, high=1000.0)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -69,24 +72,24 @@ def _size(text: str) -> tuple[int, int]:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
-    if w < 16 or h < 16:
-        raise argparse.ArgumentTypeError(f"size must be at least 16x16, got {text!r}")
+    if w < 128 or h < 96 or w > 8192 or h > 8192:
+        raise argparse.ArgumentTypeError(f"size must be from 128x96 to 8192x8192, got {text!r}")
     return w, h
 
 
-def _prepare_output_dir(path: Path, force: bool) -> None:
+def _prepare_output_dir(path: Path, force: bool, command: str = "the command") -> None:
+    import os
+
     if path.exists() and not path.is_dir():
         raise CliError(f"{path} exists and is not a folder; choose another --out")
     if path.exists() and any(path.iterdir()) and not force:
-        raise CliError(f"{path} is not empty; choose another --out, or pass --force to overwrite the files the demo writes there")
-    path.mkdir(parents=True, exist_ok=True)
-
-
-def _check_output_file(path: Path, force: bool, option: str = "output") -> Path:
-    """One output checked as :func:`outputs.plan_outputs` does (folder, missing folder, existing file)."""
-    from .outputs import plan_outputs
-
-    return plan_outputs({option: path}, force=force, videos=(option,) if Path(path).suffix.lower() in (".mp4",) else ())[option].path
+        raise CliError(f"{path} is not empty; choose another --out, or pass --force to overwrite the files {command} writes there")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise CliError(f"cannot create the output folder {path}: {exc.strerror}") from None
+    if not os.access(path, os.W_OK):
+        raise CliError(f"the output folder {path} is not writable; choose another --out")
 
 
 def _plan_outputs(args, outputs: dict, inputs=(), videos=()) -> dict:
@@ -214,7 +217,7 @@ def cmd_demo(args) -> int:
     from .video import FrameSource
 
     out = Path(args.out)
-    _prepare_output_dir(out, args.force)
+    _prepare_output_dir(out, args.force, "the demo")
     camera = default_camera(args.size)
     body = BodyModel()
     gpu = get_gpu()
@@ -256,9 +259,12 @@ def cmd_demo(args) -> int:
     print(f"accuracy on {len(results)} frames (refine={not args.no_refine}, track={not args.no_track}):")
     for s, side in enumerate(("left", "right")):
         m = summarise(errors[s])
-        print(f"  {side:5s} arm: found {m['found_rate']:.0%}, wrist error {m['wrist_2d_px']['median']:.1f} px median "
-              f"({m['wrist_2d_px']['p90']:.1f} p90), elbow error {m['elbow_2d_px']['median']:.1f} px, "
-              f"elbow angle error {m['elbow_angle_deg']['median']:.1f} deg median")
+        def f(v):  # None: the arm was found in no frame
+            return "n/a" if v is None else f"{v:.1f}"
+
+        print(f"  {side:5s} arm: found {m['found_rate']:.0%}, wrist error {f(m['wrist_2d_px']['median'])} px median "
+              f"({f(m['wrist_2d_px']['p90'])} p90), elbow error {f(m['elbow_2d_px']['median'])} px, "
+              f"elbow angle error {f(m['elbow_angle_deg']['median'])} deg median")
     steady = times[1:] if len(times) > 1 else times
     print(f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}")
     print("wrote:")
@@ -273,6 +279,8 @@ def cmd_poses(args) -> int:
     from .mocap import read_joint_map
     from .outputs import OutputFile
 
+    if Path(args.out).suffix.lower() != ".npz":
+        raise CliError(f"-o {args.out}: a pose set is written as .npz; give a name such as poses.npz")
     out = _plan_outputs(args, {"-o": args.out}, inputs=[*args.clips, args.joint_map])["-o"]
     joint_map = read_joint_map(args.joint_map) if args.joint_map else None
     ps = PoseSet.from_clips(args.clips, n=args.n, mirror=not args.no_mirror, seed=args.seed, joint_map=joint_map)
@@ -332,11 +340,15 @@ def cmd_calibration_target(args) -> int:
     for face in box.faces:
         cell, _, _ = box._cell(face)
         side = cell * box.marker_fraction * px_per_m
+        w, h = box.face_size(face)
+        if w * h * px_per_m**2 > 200e6:
+            raise CliError(f"at --dpi {args.dpi:g} the {face} page would be {w * px_per_m:.0f} x {h * px_per_m:.0f} px, "
+                           "over 200 megapixels; lower --dpi (150-300 is plenty) or the box --size")
         if side < 28:
             raise CliError(f"at --dpi {args.dpi:g} the markers would be {side:.0f} px wide, too few to print sharply "
                            "(at least 28, 4 per marker bit): raise --dpi or the box --size")
         pages[face] = box.page_image(face, px_per_m)
-    _prepare_output_dir(out, args.force)
+    _prepare_output_dir(out, args.force, "calibration-target")
     box.save(out / "box.json")
     print(f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face")
     for face in box.faces:
@@ -384,15 +396,22 @@ def cmd_calibrate(args) -> int:
     from .calibration import CalibrationBox, CalibrationError, calibrate, calibrate_images, read_correspondences
     from .video import read_image
 
-    out = _check_output_file(args.out, args.force)
+    from .outputs import OutputFile
+
+    inputs = [*args.images, args.box, args.csv]
+    n_shows = (1 if args.csv else len(args.images)) if args.show else 0
+    if args.show and Path(args.show).suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"):
+        raise CliError(f"--show {args.show}: check images are written as .png (or .jpg); give a name such as check.png")
+    shows = _show_paths(args.show, n_shows) if args.show else []
+    planned = _plan_outputs(args, {"-o": args.out, **{f"--show ({p.name})": p for p in shows}}, inputs=inputs)
+    out = planned["-o"]
     distortion = not args.no_distortion
     if args.csv:
+        if args.images or args.box:
+            raise CliError("give either photos with --box or --csv points, not both")
         X, x = read_correspondences(args.csv)
         size = tuple(args.image_size) if args.image_size else None
         images, boxes = [], []
-        shows = _show_paths(args.show, 1) if args.show else []
-        for path in shows:
-            _check_output_file(path, args.force)
         result = calibrate(X, x, image_size=size, distortion=distortion)
     else:
         if not args.box:
@@ -400,9 +419,6 @@ def cmd_calibrate(args) -> int:
         if not args.images:
             raise CliError("give at least one image of the calibration box")
         box = CalibrationBox.load(args.box)
-        shows = _show_paths(args.show, len(args.images)) if args.show else []
-        for path in shows:
-            _check_output_file(path, args.force)
         images = [read_image(p, strict=True) for p in args.images]  # a truncated photo is refused
         result = calibrate_images(images, box, distortion=distortion)
         boxes = box.placed() if len(box.placed()) > 1 else box.placed() * len(images)
@@ -416,21 +432,34 @@ def cmd_calibrate(args) -> int:
         why = ("the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
                "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
                "to, and its size (docs/calibration.md)")
-        if not args.force:
-            raise CalibrationError(why + "; nothing was written (--force writes it anyway)")
-        print(f"warning: {why}; written anyway (--force)")
+        if not args.accept_implausible:
+            raise CalibrationError(why + "; nothing was written (--accept-implausible writes it anyway)")
+        print(f"warning: {why}; written anyway (--accept-implausible)")
     for w in result.warnings:
         print(f"warning: {w}")
     if result.rms > 1.0 and not problems:
         print("warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)")
-    result.camera.save(out)
+    files = []  # every file is drawn and written to its temporary first, then all are moved into place
+    try:
+        camera_file = OutputFile(out, "-o")
+        files.append(camera_file)
+        result.camera.save(camera_file.open_temp())
+        if shows:
+            if not images:
+                w, h = result.camera.image_size or (int(np.ceil(result.points2d[:, 0].max())) + 1, int(np.ceil(result.points2d[:, 1].max())) + 1)
+                images = [np.zeros((h, w, 3), np.uint8)]
+            for k, (path, img) in enumerate(zip(shows, images)):
+                check = OutputFile(path, "--show")
+                files.append(check)
+                if not cv2.imwrite(str(check.open_temp()), _draw_check(img.copy(), result, k, boxes[k] if boxes else None)):
+                    raise CliError(f"--show {path}: OpenCV could not write the check image")
+        for f in files:
+            f.commit()
+    finally:
+        for f in files:
+            f.discard()
     print(f"camera: {out}")
     if shows:
-        if not images:
-            w, h = result.camera.image_size or (int(np.ceil(result.points2d[:, 0].max())) + 1, int(np.ceil(result.points2d[:, 1].max())) + 1)
-            images = [np.zeros((h, w, 3), np.uint8)]
-        for k, (path, img) in enumerate(zip(shows, images)):
-            cv2.imwrite(str(path), _draw_check(img.copy(), result, k, boxes[k] if boxes else None))
         print(f"check image{'s' if len(shows) > 1 else ''}: {', '.join(map(str, shows))} "
               "(blue: detected, green: reprojected, red: over 1 px off, yellow: box edges)")
     return 0
@@ -470,9 +499,22 @@ def cmd_serve(args) -> int:
     source = args.source or _default_source()
     if source != "synthetic" and not args.camera:
         raise CliError("--camera camera.json is needed for a real source (only --source synthetic has its own)")
-    for opt in ("record_jsonl", "record_csv", "record_bvh", "record_video"):
-        if getattr(args, opt):
-            _check_output_file(getattr(args, opt), args.force)
+    source_path = None
+    if source != "synthetic" and not source.isdigit() and "://" not in source and not source.startswith("/dev/"):
+        source_path = Path(source)  # a video file: it must be there now (a camera or stream may come back later)
+        if source_path.is_dir():
+            raise CliError(f"--source {source} is a folder; serve plays a camera, a stream or a video file "
+                           "(`armpose-gpu run` takes a folder of images)")
+        if not source_path.is_file():
+            raise CliError(f"--source {source}: no such video file (give a camera index such as 0, a stream URL, "
+                           "a video file or 'synthetic')")
+        from .video import FrameSource
+
+        FrameSource(source_path).close()  # refuses a file OpenCV cannot open as a video
+    records = {"--record-jsonl": args.record_jsonl, "--record-csv": args.record_csv, "--record-bvh": args.record_bvh,
+               "--record-video": args.record_video}
+    _plan_outputs(args, records, inputs=[source_path, args.camera, args.body, args.background, args.poses],
+                  videos=("--record-video",))
     body = BodyModel.load(args.body) if args.body else BodyModel()
     # the port first: a taken port fails before the matcher is built or any recording is opened
     listener = _bind_serve_port(args.host, args.port)
@@ -605,7 +647,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--step", type=_positive_int, default=2, help="take every step-th frame of the 30 fps clip")
     d.add_argument("--size", type=_size, default="640x480", help="frame size WIDTHxHEIGHT")
     d.add_argument("--noise", type=_nonnegative_float, default=2.0, help="sensor noise sigma in grey levels")
-    d.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    d.add_argument("--seed", type=_count, default=0, help="seed of the sensor noise")
     d.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing the demo's own files)")
     matching_options(d)
     d.set_defaults(func=cmd_demo)
@@ -627,8 +669,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--csv", help="also write the joint angles as CSV")
     r.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
     r.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
-    r.add_argument("--smooth-cutoff", type=_positive_float, default=1.0, help="One Euro min cut-off in Hz")
-    r.add_argument("--smooth-beta", type=_nonnegative_float, default=0.05, help="One Euro speed coefficient")
+    r.add_argument("--smooth-cutoff", type=_cutoff, default=1.0, help="One Euro min cut-off in Hz")
+    r.add_argument("--smooth-beta", type=_beta, default=0.05, help="One Euro speed coefficient")
     r.add_argument("--allow-partial", action="store_true",
                    help="keep the results of a video that decodes to fewer frames than its container lists")
     r.add_argument("--force", action="store_true", help=FORCE_HELP)
@@ -646,7 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--no-mirror", action="store_true", help="do not add the left-right mirror of each frame")
     ps.add_argument("--joint-map", help='JSON naming the arm joints of another skeleton, e.g. {"left shoulder": "LeftArm"} '
                     "(keys: left/right shoulder, elbow, wrist)")
-    ps.add_argument("--seed", type=int, default=0, help="seed of the sampling's first pose")
+    ps.add_argument("--seed", type=_count, default=0, help="seed of the sampling's first pose")
     ps.add_argument("--force", action="store_true", help=FORCE_HELP)
     ps.set_defaults(func=cmd_poses)
 
@@ -701,8 +743,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "one photo, NAME_0.png, NAME_1.png, ... (one per photo, in order) for several")
     ca.add_argument("--no-distortion", action="store_true", help="fit the paper's 3x4 C only (no lens distortion)")
     ca.add_argument("--max-rms", type=_positive_float, default=2.0, help="refuse a fit whose reprojection RMS is above this (pixels)")
-    ca.add_argument("--force", action="store_true",
-                    help="replace existing output files, and write a fit that fails the plausibility checks")
+    ca.add_argument("--force", action="store_true", help=FORCE_HELP)
+    ca.add_argument("--accept-implausible", action="store_true",
+                    help="write a fit that fails the plausibility checks (RMS over --max-rms, a non-positive focal length, ...)")
     ca.set_defaults(func=cmd_calibrate)
 
     be = _command(sub, "bench", "time every kernel and match_frame against NumPy and the adapter's ceilings",
@@ -737,16 +780,16 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--port", type=_port, default=8080, help="port (default: 8080; 0 picks a free one)")
     sv.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
     sv.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
-    sv.add_argument("--synthetic-fps", type=_positive_float, default=30.0,
+    sv.add_argument("--synthetic-fps", type=_fps, default=30.0,
                     help="frames/s --source synthetic plays, a camera's rate; more shows the matcher's top rate")
     sv.add_argument("--record-jsonl", help="record the results as JSON lines")
     sv.add_argument("--record-csv", help="record the joint angles as CSV")
     sv.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
     sv.add_argument("--record-video", help="record the overlay video (.mp4)")
-    sv.add_argument("--fps", type=_positive_float, default=30.0, help="frame rate written into the BVH and video")
+    sv.add_argument("--fps", type=_fps, default=30.0, help="frame rate written into the BVH and video")
     sv.add_argument("--smooth", action="store_true", help="One Euro filter the estimates (off: the raw stream)")
-    sv.add_argument("--smooth-cutoff", type=_positive_float, default=1.0, help="One Euro min cut-off in Hz")
-    sv.add_argument("--smooth-beta", type=_nonnegative_float, default=0.05, help="One Euro speed coefficient")
+    sv.add_argument("--smooth-cutoff", type=_cutoff, default=1.0, help="One Euro min cut-off in Hz")
+    sv.add_argument("--smooth-beta", type=_beta, default=0.05, help="One Euro speed coefficient")
     sv.add_argument("--max-frames", type=_positive_int, help="stop after this many results (tests, benchmarks)")
     sv.add_argument("--force", action="store_true", help="replace existing recording files (when the server stops; never an input)")
     matching_options(sv)
@@ -758,6 +801,15 @@ def build_parser() -> argparse.ArgumentParser:
                  "  armpose-gpu info\n  ARMPOSE_GPU_ADAPTER=llvmpipe armpose-gpu info")
     i.set_defaults(func=cmd_info)
     return p
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every ``finally`` runs: a run discards its temporary outputs,
+    serve stops as on Ctrl-C and keeps its recordings."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -778,6 +830,12 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error, already printed on one line (2)
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     debug = getattr(args, "debug", False) or os.environ.get("ARMPOSE_GPU_DEBUG") == "1"
+    import signal
+    import threading
+
+    previous = None
+    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except (CliError, ValueError, CalibrationError, GPUUnavailableError, OSError) as exc:
@@ -790,6 +848,10 @@ def main(argv: list[str] | None = None) -> int:
             msg = _one_line(exc)
         print(f"armpose-gpu: error: {msg}", file=sys.stderr)
         return 2
+    except _Terminated:
+        end_line()
+        print("armpose-gpu: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         end_line()
         print("armpose-gpu: interrupted", file=sys.stderr)
@@ -801,6 +863,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"armpose-gpu: internal error: {type(exc).__name__}: {_one_line(exc)} "
               "(rerun with --debug for the traceback, and please report it)", file=sys.stderr)
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

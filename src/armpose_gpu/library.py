@@ -87,6 +87,21 @@ def check_subject_in_view(camera: Camera, body: BodyModel) -> None:
                          f"templates (at least {MIN_UPPER_ARM_PX:.0f}); use a working width of {need} px or more (--width)")
 
 
+def _check_cache_dir(folder: Path) -> None:
+    """Refuse a cache folder that cannot be created or written, saying which and what to do."""
+    hint = "; choose another with --cache-dir (or ARMPOSE_GPU_CACHE)"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise ValueError(f"the template cache {folder} is a file, not a folder{hint}") from None
+    except OSError as exc:
+        raise ValueError(f"the template cache folder {folder} cannot be created ({exc.strerror}){hint}") from None
+    if not folder.is_dir():
+        raise ValueError(f"the template cache {folder} is not a folder{hint}")
+    if not os.access(folder, os.W_OK):
+        raise ValueError(f"the template cache folder {folder} is not writable{hint}")
+
+
 def default_cache_dir() -> Path:
     base = os.environ.get("ARMPOSE_GPU_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "armpose-gpu"
@@ -278,6 +293,8 @@ class TemplateLibrary:
         params = params or ChainParams.for_width(camera.image_size[0])
         key = library_key(camera, body, poses, params)
         path = Path(cache_dir or default_cache_dir()) / f"library-{key}.npz"
+        if not path.exists():
+            _check_cache_dir(path.parent)  # before the build, not after it
         if path.exists():
             try:
                 return cls.load(path, expect_key=key), path, False

@@ -253,7 +253,13 @@ class ArmTrack:
 
 
 def _find(clip: BvhClip, side: str, role: str, joint_map: dict | None) -> int:
-    names = ([joint_map[(side, role)]] if joint_map and (side, role) in joint_map else []) + JOINT_NAMES[(side, role)]
+    if joint_map and (side, role) in joint_map:  # a name the user gave must exist: no silent fall-back
+        try:
+            return clip.index(joint_map[(side, role)])
+        except KeyError:
+            raise BvhError(f"{clip.path}: the joint map names {joint_map[(side, role)]!r} as the {side} {role}, but the file has "
+                           f"no such joint; its joints are {', '.join(clip.names)}") from None
+    names = JOINT_NAMES[(side, role)]
     for n in names:
         try:
             return clip.index(n)

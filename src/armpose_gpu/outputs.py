@@ -116,6 +116,8 @@ def plan_outputs(outputs: dict[str, str | Path | None], *, inputs=(), force: boo
             raise OutputError(f"{option} {path} is a folder; give a file name inside it, e.g. {path / 'out'}{path.suffix}")
         if not path.parent.is_dir():
             raise OutputError(f"{option} {path}: folder {path.parent} does not exist; create it first")
+        if not os.access(path.parent, os.W_OK):
+            raise OutputError(f"{option} {path}: folder {path.parent} is not writable; choose another place")
         for inp in input_paths:
             if _same_file(path, inp):
                 raise OutputError(f"{option} {path} is also an input of this command; writing it would destroy the input "

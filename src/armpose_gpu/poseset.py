@@ -148,7 +148,7 @@ class PoseSet:
     def load(cls, path: str | Path) -> "PoseSet":
         path = Path(path)
         if path.is_file() and path.open("rb").read(4) != b"PK\x03\x04":  # .npz files are zip archives
-            raise ValueError(f"{path} is not a pose set: a pose set is an .npz file made by `armpose-gpu poses CLIP... -o {path.name}`")
+            raise ValueError(f"{path} is not a pose set: a pose set is an .npz file made by `armpose-gpu poses CLIP... -o poses.npz`")
         try:
             with np.load(path, allow_pickle=False) as z:
                 poses = z["poses"].astype(np.float64)

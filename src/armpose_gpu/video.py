@@ -27,8 +27,12 @@ def read_image(path: str | Path, *, strict: bool = True) -> np.ndarray:
     Every command reads its images (backgrounds, photos, frames of a folder) so.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder, not an image")
     if not path.is_file():
         raise ValueError(f"image {path} does not exist")
+    if path.stat().st_size == 0:
+        raise ValueError(f"image {path} is empty (0 bytes)")
     if not strict:
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if img is None:
