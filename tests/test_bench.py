@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from armpose_gpu.cli import main
 from armpose_gpu.gpu.shaders import check_uniform_dtype, load_source
@@ -22,6 +23,7 @@ def test_ceiling_kernels_match_references(gpu):
     np.testing.assert_array_equal(ck.run(5000), copy_result(data))
 
 
+@pytest.mark.slow
 def test_quick_bench_and_compare(gpu, tmp_path, capsys):
     assert main(["bench", "--quick", "--json", str(tmp_path / "a.json")]) == 0
     text = capsys.readouterr().out

@@ -87,6 +87,7 @@ def test_degenerate_bone_a_point():
     assert np.isfinite(m).all() and m[20, 20] == pytest.approx(255.0) and m[20, 20 + R + 1] == 0.0
 
 
+@pytest.mark.slow
 def test_bone_stands_for_the_thinned_render():
     """eq.(2) between the bone and the chain's template of the same pose is small."""
     cam = default_camera((640, 480))

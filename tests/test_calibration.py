@@ -51,6 +51,7 @@ def test_recovers_the_camera_from_rendered_box_images(size, eye):
     assert not r0.camera.has_distortion and np.sqrt(np.mean(e0**2)) < 0.12 and e0.max() < 0.5
 
 
+@pytest.mark.slow
 def test_one_image_of_one_placement_works_too():
     truth = ap.Camera.look_at(eye=(-0.6, 1.5, 2.4), target=(0, 0.4, 0), image_size=(1280, 720))
     box = CalibrationBox()
@@ -141,6 +142,7 @@ def test_box_description_round_trip(tmp_path):
     assert len(ids) == 4 * 4 and all(c.shape == (4, 3) for _, c in ids.values())
 
 
+@pytest.mark.slow
 def test_cli_target_and_calibrate(tmp_path, capsys):
     import cv2
 

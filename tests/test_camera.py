@@ -143,6 +143,7 @@ def test_distortion_is_kept_saved_and_compared(tmp_path):
             ap.Camera(cam().C, distortion=bad)
 
 
+@pytest.mark.slow
 def test_matcher_through_a_lens_matches_as_well_as_without(gpu, tmp_path):
     """Frames rendered through a k1 = -0.2 lens: the matcher undistorts them once and finds the arms as on the
     same frames without the lens; joints2d are pixels of the distorted frames."""

@@ -1,8 +1,11 @@
 import json
 
+import pytest
+
 from armpose_gpu.cli import main
 
 
+@pytest.mark.slow
 def test_demo_runs_the_main_job_on_held_out_motion(tmp_path, gpu, capsys):
     out = tmp_path / "demo"
     args = ["demo", "-o", str(out), "--frames", "3", "--size", "320x240", "--width", "320", "--cache-dir", str(tmp_path / "cache")]

@@ -64,6 +64,7 @@ def test_result_has_the_design_fields(matcher, frames):
     assert d["left"]["found"] is True and len(d["left"]["shoulder_quat"]) == 4
 
 
+@pytest.mark.slow
 def test_refinement_improves_on_the_best_template(gpu, poses, scene, frames, tmp_path_factory):
     truth, imgs = frames
     errs = {}
@@ -82,6 +83,7 @@ def test_refinement_improves_on_the_best_template(gpu, poses, scene, frames, tmp
     assert errs["refine"] < errs["template"] and errs["silhouette"] < errs["template"]
 
 
+@pytest.mark.slow
 def test_gpu_and_numpy_backends_pick_the_same_templates(gpu, poses, scene, frames, tmp_path_factory):
     truth, imgs = frames
     small = ap.PoseSet(poses.poses[::4])
@@ -166,6 +168,7 @@ def test_memory_stays_flat_over_a_long_run(matcher, frames):
     assert grown_mb < 20
 
 
+@pytest.mark.slow
 def test_a_close_camera_lowers_the_working_resolution(gpu, tmp_path):
     # arms this large would not fit the thinning kernel's workgroup memory at 640 px
     cam = ap.Camera.look_at(eye=(0, 0.55, 1.3), target=(0, 0.5, 0), image_size=(1280, 960), fov_y_deg=60)

@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import armpose_gpu as ap
 from armpose_gpu.evaluation import ArmErrors, arm_errors
@@ -32,6 +33,7 @@ def test_mesh_scene_draws_both_arms_skin_on_a_dark_shirt():
     assert MeshShape().sleeve_length != BODY.sleeve_length
 
 
+@pytest.mark.slow
 def test_the_matcher_finds_the_arms_of_the_independent_renderer(gpu, tmp_path):
     poses = ap.PoseSet(ap.PoseSet.default().poses[::3])
     m = ap.Matcher(CAMERA, BODY, poses=poses, working_width=640, cache_dir=tmp_path, track=False)

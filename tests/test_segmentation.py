@@ -67,6 +67,7 @@ def segmenter(gpu):
     return Segmenter(CAMERA, BODY)
 
 
+@pytest.mark.slow
 def test_clean_frames_masks_and_assignment(segmenter):
     scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=1)
     segmenter.set_background(scene.background)
@@ -77,6 +78,7 @@ def test_clean_frames_masks_and_assignment(segmenter):
     assert np.percentile(ious, 1) >= 0.95 and ious.min() >= 0.95
 
 
+@pytest.mark.slow
 def test_heavy_noise_blobs_and_holes(segmenter):
     scene = SceneRenderer(CAMERA, BODY, noise_sigma=8.0, seed=2, blobs=12, holes=12)
     segmenter.set_background(scene.background)

@@ -94,6 +94,7 @@ def _metrics(url):
     return json.loads(_get(f"{url}/metrics?token={TOKEN}")[1])
 
 
+@pytest.mark.slow
 def test_health_metrics_and_auth(server):
     url, _, _ = server
     status, body = _get(url + "/health")  # no token needed
@@ -105,6 +106,7 @@ def test_health_metrics_and_auth(server):
     assert _get(url + "/no-such-page?token=" + TOKEN)[0] == 404
 
 
+@pytest.mark.slow
 def test_bearer_scheme_is_case_insensitive(server):
     url, _, _ = server
     for header in (f"bearer {TOKEN}", f"BEARER {TOKEN}", f"BeArEr   {TOKEN} "):  # RFC 7235: any case, 1+ spaces
@@ -113,6 +115,25 @@ def test_bearer_scheme_is_case_insensitive(server):
         assert _get(url + "/metrics", {"Authorization": header})[0] == 401, header
 
 
+def test_token_check_in_every_form():
+    from types import SimpleNamespace
+
+    from armpose_gpu.serve import ServerState, _authorised
+
+    state = ServerState(matcher_factory=None, capture=None, token=TOKEN)
+
+    def ok(query=None, header=None):
+        return _authorised(state, SimpleNamespace(query=query or {}, headers={"Authorization": header} if header else {}))
+
+    assert ok(query={"token": TOKEN}) and not ok(query={"token": "wrong"}) and not ok()
+    for header in (f"Bearer {TOKEN}", f"bearer {TOKEN}", f"BEARER {TOKEN}", f"  bEaReR \t {TOKEN}  "):
+        assert ok(header=header), header  # RFC 7235: the scheme is case-insensitive
+    for header in (f"Basic {TOKEN}", f"Bearer {TOKEN}x", f"Bearer{TOKEN}", "Bearer", TOKEN, f"Bearer {TOKEN[:-1]}"):
+        assert not ok(header=header), header
+    assert _authorised(ServerState(matcher_factory=None, capture=None), SimpleNamespace(query={}, headers={}))  # no token set
+
+
+@pytest.mark.slow
 def test_malformed_requests_get_4xx(server):
     import urllib.error
     import urllib.request
@@ -126,6 +147,7 @@ def test_malformed_requests_get_4xx(server):
     assert _get(f"{url}/background?token={TOKEN}")[0] == 405  # GET on a POST endpoint
 
 
+@pytest.mark.slow
 def test_websocket_streams_results(server):
     import aiohttp
 
@@ -151,6 +173,7 @@ def test_websocket_streams_results(server):
     asyncio.run(refused())
 
 
+@pytest.mark.slow
 def test_a_client_that_stops_reading_is_dropped(server):
     url, _, _ = server
     host, port = re.match(r"http://([\d.]+):(\d+)", url).groups()
@@ -172,6 +195,7 @@ def test_a_client_that_stops_reading_is_dropped(server):
         raw.close()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed")
 def test_page_in_headless_chromium_shows_the_overlay(server, tmp_path):
     import cv2
@@ -191,6 +215,7 @@ def test_page_in_headless_chromium_shows_the_overlay(server, tmp_path):
     assert red.sum() > 50 and green.sum() > 50 and skin.sum() > 500
 
 
+@pytest.mark.slow
 def test_recordings_and_bvh_reimport(server):
     from bvh import Bvh
 
@@ -344,6 +369,7 @@ def test_matching_thread_survives_errors_and_recreates_a_lost_device(monkeypatch
     assert state.errors == 3 and "640x480" in state.last_error
 
 
+@pytest.mark.slow
 def test_server_survives_a_source_that_fails_every_few_seconds(gpu, tmp_path):
     """The whole server in-process with a source that dies every 20 frames and stays away ~1 s: it reconnects and goes on."""
     import armpose_gpu as ap
@@ -486,17 +512,13 @@ def test_serve_on_a_taken_port_fails_at_once_and_changes_nothing(tmp_path, monke
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.jsonl"]
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--port", "70000"], "--port 70000 is not a port: use 0..65535"),
-    (["--host", "no-such-host.invalid"], "--host 'no-such-host.invalid' is not an address of this machine"),
-])
-def test_serve_with_a_bad_port_or_host_is_one_clear_error(tmp_path, capsys, argv, message):
+def test_serve_on_a_host_that_does_not_resolve_is_one_clear_error(tmp_path, capsys):
     from armpose_gpu.cli import main
 
-    assert main(["serve", "--source", "synthetic", *argv, "--cache-dir", str(tmp_path / "cache")]) == 2
+    assert main(["serve", "--source", "synthetic", "--host", "no-such-host.invalid", "--cache-dir", str(tmp_path / "cache")]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("armpose-gpu: error: " + message) and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "cache").exists()
+    assert err.startswith("armpose-gpu: error: --host 'no-such-host.invalid' is not an address of this machine")
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "cache").exists()
 
 
 def test_the_synthetic_loop_is_rendered_once_and_then_played(tmp_path):

@@ -111,6 +111,7 @@ def _mesh_labels(camera, body, pose, size):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("i", range(len(SPECIAL)))
 def test_kernel_and_reference_match_a_mesh_ray_cast(kernel, i):
     pose = SPECIAL[i]
