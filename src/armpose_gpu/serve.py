@@ -358,6 +358,19 @@ def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080,
     bound = sock.getsockname()[1]
     if ready is not None:
         ready(bound)
+    # Ctrl-C and SIGTERM stop the loop between callbacks: raised as KeyboardInterrupt inside a
+    # handler's task they would be stored in it and raised again by the cleanup below
+    import signal
+
+    restore = []
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous = signal.getsignal(sig)
+                loop.add_signal_handler(sig, loop.stop)
+                restore.append((sig, previous))
+            except (NotImplementedError, RuntimeError, ValueError):  # no signal handlers on this loop
+                pass
     state.capture.start()
     worker = threading.Thread(target=state.run_matching, name="armpose-matching", daemon=True)
     worker.start()
@@ -366,6 +379,9 @@ def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080,
     except KeyboardInterrupt:
         pass
     finally:
+        for sig, previous in restore:
+            loop.remove_signal_handler(sig)
+            signal.signal(sig, previous)
         state.stop.set()
         worker.join(timeout=10)
         state.capture.stop()
