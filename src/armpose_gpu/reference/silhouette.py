@@ -100,7 +100,8 @@ def cast_rays(ro: np.ndarray, rd: np.ndarray, caps: np.ndarray, solids: StaticSo
     labels = np.concatenate([CAPSULE_LABELS, [Label.SHIRT, Label.FACE]]).astype(np.uint8)
     label = labels[prim]
     # sleeves: hits on an upper arm closer to the shoulder than sleeve_length
-    hitp = ro + t[:, None] * rd
+    with np.errstate(invalid="ignore"):  # background rays: inf * 0 on an axis-parallel ray; never read below
+        hitp = ro + t[:, None] * rd
     for k in range(N_CAPSULES):
         sleeve = caps[k, 7]
         if sleeve <= -1.0e5:
