@@ -181,3 +181,33 @@ def test_matcher_through_a_lens_matches_as_well_as_without(gpu, tmp_path):
     assert len(list(tmp_path.glob("library-*.npz"))) == 1  # one library: keyed by the ideal C, not the lens
     print(f"wrist error: {errs['plain']:.2f} px without the lens, {errs['lens']:.2f} px through it")
     assert errs["lens"] <= 1.1 * errs["plain"], errs
+
+
+def test_overlay_draws_the_regions_through_the_lens():
+    """Regions are found in the undistorted frame; the overlay draws their outlines on the frame as given."""
+    from types import SimpleNamespace
+
+    import cv2
+
+    from armpose_gpu.overlay import draw_result
+    from armpose_gpu.scene import default_camera
+
+    lens = ap.Camera(default_camera((640, 480)).C, image_size=(640, 480), distortion=(-0.2, 0, 0, 0, 0))
+    ideal = np.zeros((240, 320), np.uint8)  # working resolution, half the frame
+    cv2.ellipse(ideal, (40, 35), (22, 12), 30, 0, 360, 255, -1)  # an arm near the corner, where the lens bends most
+    ys, xs = np.nonzero(ideal)
+    region = SimpleNamespace(mask=ideal[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1] > 0, bbox=(xs.min(), ys.min()))
+    seg = SimpleNamespace(skin=ideal > 0, arms=[SimpleNamespace(region=region, side=0)], face=None)
+    full = cv2.resize(ideal, (640, 480), interpolation=cv2.INTER_NEAREST)
+    frame_mask = lens.distort_image(np.dstack([full] * 3))[..., 0] > 127  # where the frame as given shows it
+    edge = cv2.morphologyEx(frame_mask.astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0
+    dist = cv2.distanceTransform((~edge).astype(np.uint8), cv2.DIST_L2, 3)
+
+    def outline_distance(camera) -> float:
+        img = draw_result(np.zeros((480, 640, 3), np.uint8), SimpleNamespace(arms=[]), segmentation=seg, camera=camera)
+        drawn = img.max(axis=2) > 40
+        assert drawn.sum() > 50
+        return float(np.percentile(dist[drawn], 90))
+
+    through, naive = outline_distance(lens), outline_distance(None)
+    assert through <= 1.5 and naive > 5.0, (through, naive)

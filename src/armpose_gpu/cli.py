@@ -128,7 +128,7 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
             if overlay:
                 fps = 1.0 / np.median(times[-30:]) if times else None
                 drawn = draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i],
-                                    segmentation=matcher.last_segmentation)
+                                    segmentation=matcher.last_segmentation, camera=matcher.full_camera)
             rec.write(r, time=i / source.fps, overlay=drawn)
             bar(i + 1, source.count or i + 1)
         expected = source.count

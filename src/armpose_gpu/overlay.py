@@ -12,13 +12,16 @@ _LINKS = (("shoulder", "elbow"), ("elbow", "wrist"), ("wrist", "hand_tip"))
 
 
 def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d: np.ndarray | None = None,
-                segmentation=None) -> np.ndarray:
+                segmentation=None, camera=None) -> np.ndarray:
     """A copy of ``frame`` with the fitted arms, their angles and the frame rate drawn on it.
 
     ``segmentation`` (the matcher's ``last_segmentation``), if given, outlines the
     extracted arm and face regions; ``truth2d`` (2, 4, 2) is drawn as thin white
-    lines (synthetic runs).
+    lines (synthetic runs). ``camera`` (the matcher's ``full_camera``): with a lens,
+    the regions, found in the undistorted frame, are drawn through it onto the
+    frame as given.
     """
+    lens = camera if camera is not None and camera.has_distortion else None
     img = frame.copy()
     scale = max(1, round(img.shape[1] / 640))
     if segmentation is not None:
@@ -28,9 +31,13 @@ def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d:
         if segmentation.face is not None:
             regions.append((segmentation.face, (220, 180, 120)))
         for region, colour in regions:
-            contours, _ = cv2.findContours(region.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            approx = cv2.CHAIN_APPROX_NONE if lens is not None else cv2.CHAIN_APPROX_SIMPLE  # every point bends
+            contours, _ = cv2.findContours(region.mask.astype(np.uint8), cv2.RETR_EXTERNAL, approx)
             for c in contours:
-                pts = ((c.reshape(-1, 2) + np.array(region.bbox[:2])) * k).astype(np.int32)
+                pts = (c.reshape(-1, 2) + np.array(region.bbox[:2])) * k
+                if lens is not None:
+                    pts = lens.distort_points(pts)
+                pts = np.round(pts).astype(np.int32)
                 cv2.polylines(img, [pts], True, tuple(int(v * 0.6) for v in colour), scale, cv2.LINE_AA)
     if truth2d is not None:
         for s in range(2):

@@ -143,7 +143,8 @@ class ServerState:
             msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
             text = json.dumps(msg)
             if self.recorder is not None:
-                overlay = draw_result(slot.frame, result, fps=self.fps, segmentation=seg) if self.recorder.video_path else None
+                overlay = (draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.full_camera)
+                           if self.recorder.video_path else None)
                 self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
             self.latest = (slot.frame, result, text, seg)
             self.frames_processed += 1
@@ -253,7 +254,8 @@ def make_app(state: ServerState):
         if state.latest is None:
             return None
         frame, result, _, seg = state.latest
-        ok, buf = cv2.imencode(".jpg", draw_result(frame, result, fps=state.fps, segmentation=seg), [cv2.IMWRITE_JPEG_QUALITY, 80])
+        drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=getattr(state.matcher, "full_camera", None))
+        ok, buf = cv2.imencode(".jpg", drawn, [cv2.IMWRITE_JPEG_QUALITY, 80])
         return buf.tobytes() if ok else None
 
     async def overlay(request):
