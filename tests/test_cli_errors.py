@@ -374,3 +374,25 @@ def test_a_truncated_background_or_frame_is_refused_with_its_name(scene, tmp_pat
     assert call(args) == 2
     one_error(capsys, "cut.png", "truncated")
     assert not (tmp_path / "p.jsonl").exists()
+
+
+def test_an_interrupted_demo_leaves_the_folder_as_it_was(tmp_path, monkeypatch, capsys):
+    import armpose_gpu.cli as cli
+
+    out = tmp_path / "demo"
+    out.mkdir()
+    (out / "camera.json").write_text("yesterday's camera\n")
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_make_matcher", interrupted)  # after the video, camera and truth are written
+    assert call(["demo", "-o", out, "--frames", "2", "--size", "320x240", "--force"]) == 130
+    assert [p.name for p in out.iterdir()] == ["camera.json"]
+    assert (out / "camera.json").read_text() == "yesterday's camera\n"
+
+
+def test_calibration_target_writes_its_files_together(tmp_path, capsys):
+    assert call(["calibration-target", "-o", tmp_path / "box", "--dpi", "100"]) == 0
+    names = sorted(p.name for p in (tmp_path / "box").iterdir())
+    assert names == ["box.json", "face_front.png", "face_left.png", "face_right.png", "face_top.png"]

@@ -203,6 +203,15 @@ def cmd_run(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    from .outputs import staged_folder
+
+    out = Path(args.out)
+    _prepare_output_dir(out, args.force, "the demo")
+    with staged_folder(out) as work:  # the demo's files replace those in out together, when it succeeds
+        return _demo_in(args, out, work)
+
+
+def _demo_in(args, out: Path, work: Path) -> int:
     from importlib import resources
 
     import cv2
@@ -216,8 +225,6 @@ def cmd_demo(args) -> int:
     from .scene import SceneRenderer, default_camera
     from .video import FrameSource
 
-    out = Path(args.out)
-    _prepare_output_dir(out, args.force, "the demo")
     camera = default_camera(args.size)
     body = BodyModel()
     gpu = get_gpu()
@@ -227,15 +234,15 @@ def cmd_demo(args) -> int:
     with resources.as_file(resources.files("armpose_gpu").joinpath("data/demo_heldout.bvh")) as clip:
         truth = retarget(read_bvh(clip))[:: args.step][: args.frames]
     scene = SceneRenderer(camera, body, noise_sigma=args.noise, seed=args.seed)
-    camera.save(out / "camera.json")
-    body.save(out / "body.json")
-    cv2.imwrite(str(out / "background.png"), scene.background)
-    video = out / "demo.mkv"  # FFV1: lossless, so the matcher sees the rendered pixels
+    camera.save(work / "camera.json")
+    body.save(work / "body.json")
+    cv2.imwrite(str(work / "background.png"), scene.background)
+    video = work / "demo.mkv"  # FFV1: lossless, so the matcher sees the rendered pixels
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), 30.0 / args.step, camera.image_size)
     if not writer.isOpened():
         raise CliError(f"OpenCV cannot write {video} (no FFV1 encoder in this OpenCV build)")
     truth2d, visible = [], []
-    with open(out / "truth.jsonl", "w") as f:
+    with open(work / "truth.jsonl", "w") as f:
         for fr in scene.render_sequence(truth):
             writer.write(fr.frame)
             truth2d.append(fr.joints2d)
@@ -243,14 +250,14 @@ def cmd_demo(args) -> int:
             f.write(json.dumps({"frame": fr.index, "pose": fr.pose.tolist(), "joints2d": fr.joints2d.tolist(),
                                 "joints3d": fr.joints3d.tolist()}) + "\n")
     writer.release()
-    body_mesh(body, truth[0]).export(out / "body.glb")
-    print(f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {video}")
+    body_mesh(body, truth[0]).export(work / "body.glb")
+    print(f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {out / video.name}")
 
     # 2. the main job on it, exactly as `armpose-gpu run` does
     matcher = _make_matcher(args, camera, body)
-    matcher.set_background(cv2.imread(str(out / "background.png")))
+    matcher.set_background(cv2.imread(str(work / "background.png")))
     source = FrameSource(video)
-    results, times = process_video(matcher, source, jsonl=out / "poses.jsonl", overlay=out / "overlay.mp4", truth=truth2d)
+    results, times = process_video(matcher, source, jsonl=work / "poses.jsonl", overlay=work / "overlay.mp4", truth=truth2d)
     source.close()
 
     errors = [ArmErrors(), ArmErrors()]
@@ -348,13 +355,18 @@ def cmd_calibration_target(args) -> int:
             raise CliError(f"at --dpi {args.dpi:g} the markers would be {side:.0f} px wide, too few to print sharply "
                            "(at least 28, 4 per marker bit): raise --dpi or the box --size")
         pages[face] = box.page_image(face, px_per_m)
+    from .outputs import staged_folder
+
     _prepare_output_dir(out, args.force, "calibration-target")
-    box.save(out / "box.json")
+    with staged_folder(out) as work:  # box.json and the pages replace those in out together
+        box.save(work / "box.json")
+        for face in box.faces:
+            if not cv2.imwrite(str(work / f"face_{face}.png"), pages[face]):
+                raise CliError(f"OpenCV could not write the page {out / f'face_{face}.png'}")
     print(f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face")
     for face in box.faces:
         w, h = box.face_size(face)
         path = out / f"face_{face}.png"
-        cv2.imwrite(str(path), pages[face])
         print(f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) and glue on the {face} face")
     print(f"  {out / 'box.json'}: the box description (edit centre / yaw_deg / placements to where the box stands)")
     return 0

@@ -14,11 +14,14 @@ container that OpenCV cannot write.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["OutputError", "OutputFile", "plan_outputs", "check_video_writable", "write_text_atomic", "VIDEO_SUFFIXES"]
+__all__ = ["OutputError", "OutputFile", "plan_outputs", "check_video_writable", "write_text_atomic", "staged_folder",
+           "VIDEO_SUFFIXES"]
 
 # containers OpenCV's bundled FFmpeg writes with the mp4v codec
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv")
@@ -145,3 +148,21 @@ def write_text_atomic(path: str | Path, text: str) -> None:
     except BaseException:
         out.discard()
         raise
+
+
+@contextmanager
+def staged_folder(out: Path):
+    """A hidden folder inside ``out`` for a command that writes a set of files (the demo, a calibration target).
+
+    The command writes into the yielded folder; when it succeeds the files are
+    moved into ``out`` (replacing those of the same names); when it fails or is
+    interrupted the staged files are removed and ``out`` keeps what it held.
+    """
+    out = Path(out)
+    stage = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+    try:
+        yield stage
+        for f in sorted(stage.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
