@@ -33,6 +33,18 @@ def require_lavapipe() -> bool:
     return os.environ.get("CI", "").lower() in ("1", "true", "yes") or os.environ.get("ARMPOSE_GPU_REQUIRE_LAVAPIPE") == "1"
 
 
+def pytest_configure(config):
+    """No test writes outside a temporary folder: template libraries and the synthetic loop are cached in one
+    folder per test session (served and CLI subprocesses inherit it), removed at the end."""
+    import atexit
+    import shutil
+    import tempfile
+
+    cache = tempfile.mkdtemp(prefix="armpose-gpu-test-cache-")
+    os.environ["ARMPOSE_GPU_CACHE"] = cache
+    atexit.register(shutil.rmtree, cache, ignore_errors=True)
+
+
 def pytest_report_header(config):
     try:
         from armpose_gpu.gpu import get_gpu

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,3 +111,12 @@ def test_cli_build_library(tmp_path, gpu, capsys):
     assert "already cached" in capsys.readouterr().out
     assert main(["build-library", "--camera", str(tmp_path / "nope.json")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_the_suite_caches_in_a_temporary_folder():
+    """conftest points the cache at a per-session temporary folder: the tests never write into ~/.cache."""
+    import tempfile
+
+    from armpose_gpu.library import default_cache_dir
+
+    assert Path(default_cache_dir()).resolve().is_relative_to(Path(tempfile.gettempdir()).resolve())
