@@ -92,6 +92,16 @@ def _prepare_output_dir(path: Path, force: bool, command: str = "the command") -
         raise CliError(f"the output folder {path} is not writable; choose another --out")
 
 
+def _no_repeats(option: str, paths) -> None:
+    """Refuse the same input file given twice (it would count twice: frames of a clip, photos of a placement)."""
+    seen = {}
+    for p in paths:
+        key = Path(p).resolve()
+        if key in seen:
+            raise CliError(f"{option}: {p} is given twice (also as {seen[key]}); give each file once")
+        seen[key] = p
+
+
 def _plan_outputs(args, outputs: dict, inputs=(), videos=()) -> dict:
     """The command's outputs checked before any work (see :mod:`.outputs`): option -> Path or None."""
     from .outputs import plan_outputs
@@ -286,6 +296,7 @@ def cmd_poses(args) -> int:
     from .mocap import read_joint_map
     from .outputs import OutputFile
 
+    _no_repeats("clips", args.clips)
     if Path(args.out).suffix.lower() != ".npz":
         raise CliError(f"-o {args.out}: a pose set is written as .npz; give a name such as poses.npz")
     out = _plan_outputs(args, {"-o": args.out}, inputs=[*args.clips, args.joint_map])["-o"]
@@ -410,6 +421,7 @@ def cmd_calibrate(args) -> int:
 
     from .outputs import OutputFile
 
+    _no_repeats("images", args.images)
     inputs = [*args.images, args.box, args.csv]
     n_shows = (1 if args.csv else len(args.images)) if args.show else 0
     if args.show and Path(args.show).suffix.lower() not in (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"):
