@@ -292,3 +292,20 @@ def test_cli_target_refuses_bad_options_before_writing(option, tmp_path, capsys)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_photo_without_markers_is_refused_by_name_and_csv_needs_the_frame_size(photos, tmp_path, capsys):
+    import cv2
+
+    d, paths, _ = photos
+    box = str(d / "box.json")
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640, 3), 128, np.uint8))
+    out = tmp_path / "camera.json"
+    assert main(["calibrate", paths[0], str(blank), *paths[2:], "--box", box, "-o", str(out)]) == 2
+    err = capsys.readouterr()
+    assert "blank.png" in err.err and "no marker" in err.err and err.out == "" and not out.exists()
+    (tmp_path / "pts.csv").write_text("0,0,0,1,1\n")
+    assert main(["calibrate", "--csv", str(tmp_path / "pts.csv"), "-o", str(out)]) == 2
+    assert "--image-size" in capsys.readouterr().err and not out.exists()

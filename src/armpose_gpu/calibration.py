@@ -639,6 +639,7 @@ class CalibrationResult:
     volume_error_rms: float = float("nan")
     # leave-one-placement-out: RMS of each placement's points predicted by the fit to the others
     holdout_rms: list = field(default_factory=list)
+    holdout_views: list = field(default_factory=list)  # the placement of each holdout_rms
     warnings: list = field(default_factory=list)  # what the photos leave under-determined
     params: np.ndarray = field(repr=False, default=None)
     lens_terms: tuple = ()  # the distortion terms the points determined (the others are zero)
@@ -655,10 +656,14 @@ class CalibrationResult:
             text += "; no lens distortion (3x4 model)"
         if np.isfinite(self.volume_error_max):
             text += (f"\nexpected error in the working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, "
-                     f"from the fit's covariance): {self.volume_error_rms:.2f} px RMS, {self.volume_error_max:.2f} px at most")
+                     f"from the fit's covariance; it leaves out what the lens model cannot represent, so with one "
+                     f"placement the true error can be twice it): {self.volume_error_rms:.2f} px RMS, "
+                     f"{self.volume_error_max:.2f} px largest")
         if self.holdout_rms:
-            text += (f"\nleave-one-placement-out: each placement's points predicted by the fit to the others with "
-                     f"{', '.join(f'{v:.2f}' for v in self.holdout_rms)} px RMS")
+            views = self.holdout_views or list(range(len(self.holdout_rms)))
+            text += ("\nleave-one-placement-out: each placement's points predicted by the fit to the others: "
+                     + ", ".join(f"placement {v}: " + ("no fit" if not np.isfinite(e) else f"{e:.2f} px RMS")
+                                 for v, e in zip(views, self.holdout_rms)))
         return text
 
     def problems(self, boxes=(), *, max_rms: float = 2.0) -> list[str]:
@@ -707,6 +712,7 @@ def calibrate(X: np.ndarray, x: np.ndarray, *, image_size=None, outlier_px: floa
     X = np.asarray(X, np.float64)
     x = np.asarray(x, np.float64)
     _check_points(X, x)
+    box_views = views is not None  # photos of the box (not hand-measured points): the placement warnings apply
     views = np.zeros(len(X), int) if views is None else np.asarray(views, int)
     if distortion and len(X) < 30:
         distortion = False  # too few points to tell a lens from noise
@@ -733,11 +739,12 @@ def calibrate(X: np.ndarray, x: np.ndarray, *, image_size=None, outlier_px: floa
             "and its size (docs/calibration.md)") from None
     result = CalibrationResult(cam, float(np.sqrt(np.mean(used**2))), float(used.max()), int((~out).sum()), int(out.sum()),
                                err, out, X, x, views, params=params, lens_terms=tuple(LENS_NAMES[i] for i in lens))
-    _uncertainty(result, X[~out], x[~out], views[~out], holdout, lens)
+    _uncertainty(result, X[~out], x[~out], views[~out], holdout, lens, box_views=box_views)
     return result
 
 
-def _uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views: np.ndarray, holdout: bool, lens: tuple) -> None:
+def _uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views: np.ndarray, holdout: bool, lens: tuple,
+                 *, box_views: bool = True) -> None:
     """The working-volume error from the covariance, leave-one-placement-out, and the warnings."""
     params = result.params
     cam = result.camera
@@ -767,11 +774,13 @@ def _uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views:
             try:
                 q, _ = _fit(X[keep], x[keep], p > N_PINHOLE, start=params, lens=lens)
             except CalibrationError:
+                result.holdout_rms.append(float("nan"))
                 continue
             d = np.linalg.norm(_project_params(q, X[~keep]) - x[~keep], axis=1)
             result.holdout_rms.append(float(np.sqrt(np.mean(d**2))))
+        result.holdout_views = [int(g) for g in groups]
     w = result.warnings
-    if len(groups) < 2:
+    if len(groups) < 2 and box_views:
         w.append("one placement of the box: C is extrapolated from one box to the arms' whole reach; "
                  "photograph the box at 3-4 placements across the working volume (docs/calibration.md)")
     depth = cam.depth(X) / np.linalg.norm(cam.C[2, :3])
@@ -782,8 +791,8 @@ def _uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views:
     if np.isfinite(result.volume_error_max) and result.volume_error_max > 0.5:
         w.append(f"the working volume's expected error reaches {result.volume_error_max:.2f} px: add placements "
                  "where the arms reach (left, right, raised)")
-    if result.holdout_rms and max(result.holdout_rms) > 2 * result.rms + 0.3:
-        w.append(f"a placement's points are predicted with {max(result.holdout_rms):.2f} px RMS by the others' fit: "
+    if result.holdout_rms and np.nanmax(result.holdout_rms) > 2 * result.rms + 0.3:
+        w.append(f"a placement's points are predicted with {np.nanmax(result.holdout_rms):.2f} px RMS by the others' fit: "
                  "check that placement's centre and yaw_deg in box.json, and the lens model")
     if p > N_PINHOLE and cam.image_size is not None:
         wid, hei = cam.image_size
@@ -794,7 +803,8 @@ def _uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views:
                      "the corners; take a photo with the box nearer an edge of the frame")
 
 
-def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortion: bool = True) -> CalibrationResult:
+def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortion: bool = True,
+                     names: list[str] | None = None) -> CalibrationResult:
     """Calibrate from one or more images of the box (the same fixed camera).
 
     With ``box.placements``, image i shows the box at placement i (the box was
@@ -812,11 +822,18 @@ def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortio
     if len(boxes) == 1:
         boxes = boxes * len(images)
     X, x, photos = [], [], []
+    names = list(names) if names is not None else [f"image {k}" for k in range(len(images))]
     for k, (im, placed) in enumerate(zip(images, boxes)):
         a, b, _ = detect_box(im, placed)
         X.append(a)
         x.append(b)
         photos.append(np.full(len(a), k))
+    counts = [len(a) for a in X]
+    empty = [names[k] for k, c in enumerate(counts) if c == 0]
+    if empty and len(images) > 1:  # a photo that adds nothing would leave its placement out silently
+        raise CalibrationError(
+            f"no marker of the box was found in {', '.join(empty)} ({len(empty)} of {len(images)} photos): blurred, "
+            "too dark, or not the box? Retake it, or leave it out together with its placement in box.json")
     X, x, photos = np.concatenate(X), np.concatenate(x), np.concatenate(photos)
     placement = photos if len(box.placed()) > 1 else np.zeros(len(X), int)
     if len(X) == 0:
@@ -826,6 +843,10 @@ def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortio
         )
     result = calibrate(X, x, image_size=sizes.pop(), distortion=distortion, views=placement)
     result.photos = photos
+    few = [f"{names[k]} ({c} points)" for k, c in enumerate(counts) if 0 < c < 0.25 * max(counts)]
+    if few:
+        result.warnings.append(f"few markers were found in {', '.join(few)}: check focus and light there, or that "
+                               "the box faces the camera")
     return result
 
 

@@ -433,8 +433,11 @@ def cmd_calibrate(args) -> int:
     if args.csv:
         if args.images or args.box:
             raise CliError("give either photos with --box or --csv points, not both")
+        if not args.image_size:
+            raise CliError("--csv needs --image-size W H, the frame size the pixels were measured in "
+                           "(camera.json records it, and the fit is checked against it)")
         X, x = read_correspondences(args.csv)
-        size = tuple(args.image_size) if args.image_size else None
+        size = tuple(args.image_size)
         images, boxes = [], []
         result = calibrate(X, x, image_size=size, distortion=distortion)
     else:
@@ -444,20 +447,21 @@ def cmd_calibrate(args) -> int:
             raise CliError("give at least one image of the calibration box")
         box = CalibrationBox.load(args.box)
         images = [read_image(p, strict=True) for p in args.images]  # a truncated photo is refused
-        result = calibrate_images(images, box, distortion=distortion)
+        result = calibrate_images(images, box, distortion=distortion, names=[Path(p).name for p in args.images])
         boxes = box.placed() if len(box.placed()) > 1 else box.placed() * len(images)
-    print(result.summary())
-    if result.n_outliers:
-        bad = np.flatnonzero(result.outliers)
-        print(f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
-              f"{np.round(result.errors[bad][:20], 2).tolist()} px")
     problems = result.problems(boxes[:1] if len(set(map(id, boxes))) == 1 else boxes, max_rms=args.max_rms)
     if problems:
         why = ("the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
                "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
                "to, and its size (docs/calibration.md)")
-        if not args.accept_implausible:
+        if not args.accept_implausible:  # refused on one line: the report of a fit that is not a camera means nothing
             raise CalibrationError(why + "; nothing was written (--accept-implausible writes it anyway)")
+    print(result.summary())
+    if result.n_outliers:
+        bad = np.flatnonzero(result.outliers)
+        print(f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
+              f"{np.round(result.errors[bad][:20], 2).tolist()} px")
+    if problems:
         print(f"warning: {why}; written anyway (--accept-implausible)")
     for w in result.warnings:
         print(f"warning: {w}")
@@ -754,7 +758,7 @@ def build_parser() -> argparse.ArgumentParser:
                   "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
                   "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
                   "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
-                  "length, the camera inside the box, ...; --force writes it anyway). docs/calibration.md.",
+                  "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
                   "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
                   "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
                   "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
