@@ -338,6 +338,7 @@ BAD = [
     ["serve", "--source", "synthetic", "--record-video", "r.xyz"],
     ["serve", "--source", "nothere.mkv", "--camera", "camera.json"], ["serve", "--source", "sub", "--camera", "camera.json"],
     ["serve", "--source", "video.mkv", "--camera", "camera.json"], ["serve", "--fps", "1e308"],
+    ["serve", "--source", "7", "--camera", "camera.json"],
 ]
 
 

@@ -539,6 +539,8 @@ def cmd_serve(args) -> int:
         from .video import FrameSource
 
         FrameSource(source_path).close()  # refuses a file OpenCV cannot open as a video
+    if source.isdigit():  # a camera must be there at the start (the capture thread reconnects it later)
+        _check_camera_opens(int(source))
     records = {"--record-jsonl": args.record_jsonl, "--record-csv": args.record_csv, "--record-bvh": args.record_bvh,
                "--record-video": args.record_video}
     _plan_outputs(args, records, inputs=[source_path, args.camera, args.body, args.background, args.poses],
@@ -550,6 +552,22 @@ def cmd_serve(args) -> int:
         return _serve_on(args, listener, source, body)
     finally:
         listener.close()  # closed by the server already when it ran; here when something failed before
+
+
+def _check_camera_opens(index: int) -> None:
+    import cv2
+
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # its own "can't open camera" warnings
+    try:
+        cap = cv2.VideoCapture(index)
+        ok = cap.isOpened()
+        cap.release()
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+    if not ok:
+        raise CliError(f"--source {index}: camera {index} cannot be opened (not connected, or in use by another "
+                       "program?); on Linux `ls /dev/video*` lists the cameras")
 
 
 def _bind_serve_port(host: str, port: int):
