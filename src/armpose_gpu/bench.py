@@ -11,7 +11,6 @@ median and 10-90 % spread; fixed seeds; the run's metadata.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time

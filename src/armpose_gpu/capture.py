@@ -85,8 +85,6 @@ def load_or_render_loop(camera, body, poses: np.ndarray, *, seed: int = 0, noise
     template library's cache, ``$ARMPOSE_GPU_CACHE`` or ``~/.cache/armpose-gpu``), written to a temporary
     name and renamed; a missing, stale or corrupt file is rendered again.
     """
-    import os
-
     from .library import default_cache_dir
 
     key = synthetic_loop_key(camera, body, poses, seed=seed, noise_sigma=noise_sigma)
@@ -102,14 +100,18 @@ def load_or_render_loop(camera, body, poses: np.ndarray, *, seed: int = 0, noise
         except Exception:  # zip / npy errors, a missing member: not a usable file, rendered again below
             pass
     arrays = _render_loop(camera, body, poses, seed=seed, noise_sigma=noise_sigma, progress=progress)
+    from .outputs import OutputFile
+
+    target = OutputFile(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-        with open(tmp, "wb") as f:
+        with open(target.open_temp(), "wb") as f:
             np.savez_compressed(f, key=np.array(key), **arrays)
-        os.replace(tmp, path)
+        target.commit()
     except OSError:  # a read-only cache: play from memory, render again next time
         pass
+    finally:
+        target.discard()
     return arrays, path, True
 
 

@@ -236,13 +236,18 @@ class TemplateLibrary:
             "checksum": self._checksum(),
             "build_seconds": self.build_seconds,
         }
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-        with open(tmp, "wb") as f:
-            np.savez_compressed(
-                f, meta=np.array(json.dumps(meta)), arm=self.arm, pose_index=self.pose_index, bbox=self.bbox,
-                sum_m2=self.sum_m2, offset=self.offset, data=self.data, poses=self.poses,
-            )
-        os.replace(tmp, path)
+        from .outputs import OutputFile
+
+        target = OutputFile(path)
+        try:
+            with open(target.open_temp(), "wb") as f:
+                np.savez_compressed(
+                    f, meta=np.array(json.dumps(meta)), arm=self.arm, pose_index=self.pose_index, bbox=self.bbox,
+                    sum_m2=self.sum_m2, offset=self.offset, data=self.data, poses=self.poses,
+                )
+            target.commit()
+        finally:
+            target.discard()  # a failed write leaves no temporary file in the cache
         return path
 
     @classmethod

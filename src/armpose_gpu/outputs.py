@@ -73,10 +73,7 @@ class OutputFile:
     def discard(self) -> None:
         """Remove the temporary file: the target keeps what it held before."""
         if self.temp is not None:
-            try:
-                self.temp.unlink()
-            except FileNotFoundError:
-                pass
+            self.temp.unlink(missing_ok=True)
         self.temp = None
 
 
