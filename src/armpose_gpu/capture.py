@@ -102,16 +102,12 @@ def load_or_render_loop(camera, body, poses: np.ndarray, *, seed: int = 0, noise
     arrays = _render_loop(camera, body, poses, seed=seed, noise_sigma=noise_sigma, progress=progress)
     from .outputs import OutputFile
 
-    target = OutputFile(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(target.open_temp(), "wb") as f:
+        with OutputFile(path) as temp, open(temp, "wb") as f:
             np.savez_compressed(f, key=np.array(key), **arrays)
-        target.commit()
     except OSError:  # a read-only cache: play from memory, render again next time
         pass
-    finally:
-        target.discard()
     return arrays, path, True
 
 

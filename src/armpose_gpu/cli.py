@@ -303,12 +303,8 @@ def cmd_poses(args) -> int:
     joint_map = read_joint_map(args.joint_map) if args.joint_map else None
     ps = PoseSet.from_clips(args.clips, n=args.n, mirror=not args.no_mirror, seed=args.seed, joint_map=joint_map)
     ps.provenance["generator"] = "armpose-gpu poses"
-    target = OutputFile(out)
-    try:
-        ps.save(target.open_temp())
-        target.commit()
-    finally:
-        target.discard()
+    with OutputFile(out) as temp:
+        ps.save(temp)
     print(f"{len(ps)} poses from {len(args.clips)} clip(s) ({ps.provenance['candidates']} candidate frames) -> {out}")
     if len(ps) < args.n:
         print(f"note: only {len(ps)} distinct poses inside the joint limits, fewer than the {args.n} asked for")

@@ -238,16 +238,11 @@ class TemplateLibrary:
         }
         from .outputs import OutputFile
 
-        target = OutputFile(path)
-        try:
-            with open(target.open_temp(), "wb") as f:
-                np.savez_compressed(
-                    f, meta=np.array(json.dumps(meta)), arm=self.arm, pose_index=self.pose_index, bbox=self.bbox,
-                    sum_m2=self.sum_m2, offset=self.offset, data=self.data, poses=self.poses,
-                )
-            target.commit()
-        finally:
-            target.discard()  # a failed write leaves no temporary file in the cache
+        with OutputFile(path) as temp, open(temp, "wb") as f:  # a failed write leaves no temporary file behind
+            np.savez_compressed(
+                f, meta=np.array(json.dumps(meta)), arm=self.arm, pose_index=self.pose_index, bbox=self.bbox,
+                sum_m2=self.sum_m2, offset=self.offset, data=self.data, poses=self.poses,
+            )
         return path
 
     @classmethod

@@ -42,7 +42,14 @@ def _same_file(a: Path, b: Path) -> bool:
 
 @dataclass
 class OutputFile:
-    """A file to write: ``path`` is the target, :attr:`temp` is where it is written until :meth:`commit`."""
+    """A file to write: ``path`` is the target, :attr:`temp` is where it is written until :meth:`commit`.
+
+    As a context manager it yields the temporary path, commits when the block
+    ends normally and discards the temporary file when it raises::
+
+        with OutputFile(path) as temp:
+            np.savez_compressed(temp, ...)
+    """
 
     path: Path
     option: str = "output"
@@ -69,6 +76,14 @@ class OutputFile:
             os.chmod(self.temp, mode)
             os.replace(self.temp, self.path)
         self.temp = None
+
+    def __enter__(self) -> Path:
+        return self.open_temp()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        self.discard()
 
     def discard(self) -> None:
         """Remove the temporary file: the target keeps what it held before."""
@@ -137,14 +152,8 @@ def plan_outputs(outputs: dict[str, str | Path | None], *, inputs=(), force: boo
 
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file beside it and a rename."""
-    out = OutputFile(Path(path))
-    temp = out.open_temp()
-    try:
+    with OutputFile(Path(path)) as temp:
         temp.write_text(text)
-        out.commit()
-    except BaseException:
-        out.discard()
-        raise
 
 
 @contextmanager
