@@ -181,7 +181,7 @@ fn windows_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
     }
 }
 
-// refinement with drawn bones (src/armpose_gpu/bone.py): the model image of a pose is
+// refinement with drawn bones (src/armpose_gpu/matching/bone.py): the model image of a pose is
 // graded from its bone, 3 segments (the links' visible stretches), instead of a thinned
 // render; sum m^2 is taken over the pose's box. table, 5 per candidate: [x0, y0, x1, y1]
 // (the box, clipped to the image), [arm, R, 0, 0], and per segment its ends' pixels as

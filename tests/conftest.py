@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from armpose_gpu import quaternion as quat
-from armpose_gpu.mocap import bvh_clips
+from armpose_gpu.model import quaternion as quat
+from armpose_gpu.poses.mocap import bvh_clips
 
 # the project's own copy of the motion-capture clips (CMU, compressed; see data/mocap/SOURCES.md)
 MOCAP_TRAIN = Path(__file__).resolve().parents[1] / "data" / "mocap" / "train"

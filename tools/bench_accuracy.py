@@ -20,7 +20,7 @@ silhouettes. Reports per arm the found rate, 2D elbow/wrist errors (px,
 median and p90), 3D errors (cm), the elbow-angle error (degrees), the frame
 rate; the pose-set floor (the nearest library pose to the truth); and, with
 refinement, the depth-branch oracle: the refined estimate's depth branch
-nearest to the truth (armpose_gpu.depth_branches), the error left if the
+nearest to the truth (armpose_gpu.eval.depth_branches), the error left if the
 depth a silhouette cannot see were known.
 """
 
@@ -35,12 +35,13 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
-from armpose_gpu.depth_branches import depth_branches
-from armpose_gpu.evaluation import ArmErrors, arm_errors, pose_set_floor, summarise
-from armpose_gpu.mocap import read_bvh, retarget
-from armpose_gpu.pose import forward_kinematics
-from armpose_gpu.primitives import Label
-from armpose_gpu.scene import SceneRenderer, default_camera
+from armpose_gpu.eval.depth_branches import depth_branches
+from armpose_gpu.eval.metrics import ArmErrors, arm_errors, pose_set_floor, summarise
+from armpose_gpu.poses.mocap import read_bvh, retarget
+from armpose_gpu.model.pose import forward_kinematics
+from armpose_gpu.model.solids import Label
+from armpose_gpu.eval.scene import SceneRenderer
+from armpose_gpu.camera.camera import default_camera
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mesh_scene import MeshScene, MeshShape  # noqa: E402

@@ -21,11 +21,11 @@ from pathlib import Path
 
 
 import armpose_gpu as ap
-from armpose_gpu.bench import metadata
+from armpose_gpu.eval.bench import metadata
 from armpose_gpu.gpu import get_gpu
-from armpose_gpu.library import TemplateLibrary
-from armpose_gpu.poseset import PoseSet
-from armpose_gpu.scene import default_camera
+from armpose_gpu.templates.library import TemplateLibrary
+from armpose_gpu.poses.poseset import PoseSet
+from armpose_gpu.camera.camera import default_camera
 
 
 def main() -> int:

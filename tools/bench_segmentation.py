@@ -21,10 +21,11 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
-from armpose_gpu.bench import metadata
+from armpose_gpu.eval.bench import metadata
 from armpose_gpu.gpu import get_gpu
-from armpose_gpu.scene import SceneRenderer, default_camera, procedural_motion
-from armpose_gpu.segmentation import Segmenter
+from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.segmentation.segmenter.segmenter import Segmenter
 
 
 def main() -> int:

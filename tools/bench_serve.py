@@ -92,7 +92,7 @@ async def viewers_phase(url: str, n: int, seconds: float) -> dict:
 def baseline_fps(args) -> float:
     """match_frame alone, frames/s, on the frames the server's synthetic source plays."""
     import armpose_gpu as ap
-    from armpose_gpu.capture import SyntheticSource
+    from armpose_gpu.app.capture import SyntheticSource
 
     try:
         src = SyntheticSource(cache_dir=args.cache_dir)
@@ -125,7 +125,7 @@ def main() -> int:
     base_mf = baseline_fps(args) if args.baseline_frames > 0 else float("nan")
     if args.baseline_frames > 0:
         print(f"baseline: match_frame alone {base_mf:.2f} frames/s ({args.baseline_frames} synthetic frames in memory)")
-    cmd = [sys.executable, "-m", "armpose_gpu.cli", "serve", "--source", "synthetic", "--port", "0"]
+    cmd = [sys.executable, "-m", "armpose_gpu.app.cli", "serve", "--source", "synthetic", "--port", "0"]
     if not args.refine:
         cmd.append("--no-refine")
     if args.cache_dir:

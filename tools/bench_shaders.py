@@ -6,7 +6,7 @@
 
 import sys
 
-from armpose_gpu.cli import main
+from armpose_gpu.app.cli import main
 
 if __name__ == "__main__":
     sys.exit(main(["bench", *sys.argv[1:]]))

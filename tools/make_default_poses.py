@@ -20,8 +20,8 @@ import hashlib
 import sys
 from pathlib import Path
 
-from armpose_gpu.mocap import bvh_clips, clip_name, read_bvh_text
-from armpose_gpu.poseset import CMU_ACKNOWLEDGEMENT, DEFAULT_POSE_COUNT, PoseSet
+from armpose_gpu.poses.mocap import bvh_clips, clip_name, read_bvh_text
+from armpose_gpu.poses.poseset import CMU_ACKNOWLEDGEMENT, DEFAULT_POSE_COUNT, PoseSet
 
 ROOT = Path(__file__).resolve().parents[1]
 HELD_OUT = [

@@ -1,6 +1,6 @@
 """An independent renderer for accuracy checks: a triangle-mesh body rasterised with OpenCV.
 
-The package's own scene (armpose_gpu.scene) ray-casts the same capsules the
+The package's own scene (armpose_gpu.eval.scene) ray-casts the same capsules the
 model is made of, so it flatters the matcher. This one shares nothing with
 the model but the skeleton (link lengths, shoulder positions): the arms are
 tapered tubes with rounded joints, the hand a flat ellipsoid, the torso an
@@ -21,10 +21,10 @@ import cv2
 import numpy as np
 import trimesh
 
-from armpose_gpu.body import BodyModel
-from armpose_gpu.camera import Camera
-from armpose_gpu.pose import as_pose_array, forward_kinematics
-from armpose_gpu.primitives import Label
+from armpose_gpu.model.body import BodyModel
+from armpose_gpu.camera.camera.camera import Camera
+from armpose_gpu.model.pose import as_pose_array, forward_kinematics
+from armpose_gpu.model.solids import Label
 
 SKIN, SHIRT, HAIR = 1, 2, 3
 

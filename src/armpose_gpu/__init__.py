@@ -11,14 +11,14 @@ See DESIGN.md for the conventions; the public API::
     result = matcher.match_frame(frame)
 """
 
-from .body import BodyModel
-from .camera import Camera
-from .matcher import ArmResult, FrameResult, Matcher, match_frame, set_background
-from .matching import MatchConfig
-from .pose import JointLimits, Pose, forward_kinematics, mirror_poses
-from .poseset import PoseSet
-from .primitives import Label
-from .segmentation import SegmentationConfig
+from .model.body import BodyModel
+from .camera.camera import Camera
+from .matching.matcher import ArmResult, FrameResult, Matcher, match_frame, set_background
+from .matching.config import MatchConfig
+from .model.pose import JointLimits, Pose, forward_kinematics, mirror_poses
+from .poses.poseset import PoseSet
+from .model.solids import Label
+from .segmentation.segmenter import SegmentationConfig
 
 __version__ = "0.1.0"
 

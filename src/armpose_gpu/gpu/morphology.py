@@ -1,7 +1,7 @@
 """Wrappers of the section-2.4 kernels: shaders/thin.wgsl (dilate, then thin) and grade.wgsl.
 
 Both work on batches of equally sized windows in the packed bitmask layout
-of :mod:`armpose_gpu.bitmask`; the grade kernel writes u8 values, 4 per u32.
+of :mod:`armpose_gpu.gpu.bitmask`; the grade kernel writes u8 values, 4 per u32.
 :class:`GradedChain` records dilate+thin -> grade into one command encoder so
 that a batch costs one submit and one readback.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import wgpu
 
-from .. import bitmask
+from . import bitmask
 from ..reference.morphology import grade_value_table
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 

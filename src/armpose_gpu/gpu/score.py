@@ -48,9 +48,9 @@ def pack_atlas(sizes: np.ndarray, layer_size: int) -> tuple[np.ndarray, int]:
 
 
 class ScoreKernel(Kernel):
-    """eq.(2) against a :class:`~armpose_gpu.library.TemplateLibrary` (entry ``main``),
+    """eq.(2) against a :class:`~armpose_gpu.templates.library.TemplateLibrary` (entry ``main``),
     against graded windows still on the GPU (entry ``windows_main``, for refinement) or
-    against drawn bones (entry ``bones_main``, refinement's fast model, :mod:`armpose_gpu.bone`)."""
+    against drawn bones (entry ``bones_main``, refinement's fast model, :mod:`armpose_gpu.matching.bone`)."""
 
     shader = "score"
     bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO, TEXTURE_U32)
@@ -128,7 +128,7 @@ class ScoreKernel(Kernel):
 
     # -- per frame: the two graded input crops ------------------------------------------------
     def set_inputs(self, arms) -> None:
-        """Upload the graded crops of ``arms`` (two :class:`~armpose_gpu.segmentation.ArmInput`-like
+        """Upload the graded crops of ``arms`` (two :class:`~armpose_gpu.segmentation.segmenter.ArmInput`-like
         objects with ``graded``, ``bbox``, ``sum_p2``; ``graded`` None for none)."""
         crops = [a.graded if a is not None and a.graded is not None else np.zeros((1, 1), np.uint8) for a in arms]
         w = max(c.shape[1] for c in crops)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import wgpu
 
-from ..body import BodyModel
-from ..camera import Camera
-from ..primitives import N_CAPSULES, capsules, static_solids
+from ..model.body import BodyModel
+from ..camera.camera import Camera
+from ..model.solids import N_CAPSULES, capsules, static_solids
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
 __all__ = ["SilhouetteKernel", "PARAMS_DTYPE"]

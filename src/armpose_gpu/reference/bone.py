@@ -1,7 +1,7 @@
 """NumPy reference of score.wgsl's ``bones_main``: eq.(2) of a drawn bone against an input.
 
 The model image is graded from segments (the arm's bone, its links' visible
-stretches, see :mod:`armpose_gpu.bone`) instead of a thinned silhouette:
+stretches, see :mod:`armpose_gpu.matching.bone`) instead of a thinned silhouette:
 ``m = 255 (R + 1 - d) / (R + 1)`` within ``d <= R`` of the nearest segment,
 ``d`` the Euclidean distance of the pixel centre (x, y) to it, 0 elsewhere
 (the grade of :mod:`armpose_gpu.reference.morphology` without its rounding to

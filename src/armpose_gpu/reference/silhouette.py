@@ -1,8 +1,8 @@
 """NumPy reference of the silhouette kernel (shaders/silhouette.wgsl).
 
 Each pixel centre casts a ray from the camera centre; the nearest solid hit
-decides the pixel's :class:`~armpose_gpu.primitives.Label`. This is exact under
-perspective for the capsule/box/ellipsoid body of :mod:`armpose_gpu.primitives`:
+decides the pixel's :class:`~armpose_gpu.model.solids.Label`. This is exact under
+perspective for the capsule/box/ellipsoid body of :mod:`armpose_gpu.model.solids`:
 an arm is hidden wherever the torso, the head or the other arm is in front of it.
 """
 
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..body import BodyModel
-from ..camera import Camera
-from ..primitives import CAPSULE_LABELS, N_CAPSULES, Label, StaticSolids, capsules, static_solids
+from ..model.body import BodyModel
+from ..camera.camera import Camera
+from ..model.solids import CAPSULE_LABELS, N_CAPSULES, Label, StaticSolids, capsules, static_solids
 
 __all__ = ["render_labels", "cast_rays", "PRIM_BOX", "PRIM_HEAD"]
 

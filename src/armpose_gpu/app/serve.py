@@ -1,0 +1,437 @@
+"""``armpose-gpu serve``: a live camera to arm poses, in a browser and over the network.
+
+Threads and tasks:
+
+* the capture thread (:mod:`armpose_gpu.app.capture`) holds the newest frame;
+* the matching thread takes it, runs ``match_frame``, records the exports,
+  and hands the result (its JSON text, encoded once) to the event loop;
+* the aiohttp event loop serves the page, the WebSocket stream, ``/health``
+  and ``/metrics``. Every WebSocket client has its own small queue and sender
+  task; a client whose queue is full or whose unsent bytes pile up beyond
+  the kernel's buffers (it reads slower than the matcher produces), or that
+  does not answer the heartbeat, is dropped, so no viewer can slow the
+  matcher. The overlay image is drawn and JPEG-encoded on request, in a
+  worker thread.
+
+Bound to 127.0.0.1 unless told otherwise; :func:`bind_socket` takes the port
+before anything else is prepared. With a token, everything but ``/health``
+needs ``?token=...`` or ``Authorization: Bearer ...`` (the scheme in any case).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import errno
+import json
+import socket
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["ServerState", "run_server", "bind_socket", "make_app", "PAGE"]
+
+# Per WebSocket client; the environment variables override them (tests make them tiny, so that a
+# client that stops reading is dropped after a few results, however slowly the matcher runs).
+QUEUE_SIZE = 8  # results a client may fall behind before it is dropped (ARMPOSE_GPU_WS_QUEUE)
+SEND_BUFFER = 32 * 1024  # bytes of kernel send buffer (ARMPOSE_GPU_WS_SNDBUF)
+MAX_PENDING = 256 * 1024  # bytes the kernel did not take yet, held for the client, before it is dropped (ARMPOSE_GPU_WS_MAX_PENDING)
+
+
+def _env_int(name: str, default: int, minimum: int = 1) -> int:
+    import os
+
+    text = os.environ.get(name, "").strip()
+    if not text:
+        return default
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"${name} must be an integer, got {text!r}; unset it for the default {default}") from None
+    if value < minimum:
+        raise ValueError(f"${name} must be at least {minimum}, got {value}; unset it for the default {default}")
+    return value
+
+
+@dataclass
+class ServerState:
+    """What the matching thread shares with the web handlers."""
+
+    matcher_factory: object
+    capture: object
+    recorder: object = None
+    pose_filter: object = None
+    token: str | None = None
+    max_frames: int | None = None
+    matcher: object = None
+    background: np.ndarray | None = None
+    latest: tuple | None = None  # (frame, result, text, segmentation)
+    frames_processed: int = 0
+    errors: int = 0
+    gpu_resets: int = 0
+    clients_dropped: int = 0
+    last_error: str | None = None
+    stage_ms: dict = field(default_factory=dict)
+    fps_times: deque = field(default_factory=lambda: deque(maxlen=60))
+    started: float = field(default_factory=time.time)
+    loop: asyncio.AbstractEventLoop | None = None
+    clients: set = field(default_factory=set)
+    stop: threading.Event = field(default_factory=threading.Event)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    status: str = "starting"
+    client_queue: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_QUEUE", QUEUE_SIZE))
+    send_buffer: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_SNDBUF", SEND_BUFFER))
+    max_pending: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_MAX_PENDING", MAX_PENDING))
+
+    @property
+    def fps(self) -> float:
+        t = self.fps_times
+        return (len(t) - 1) / (t[-1] - t[0]) if len(t) >= 2 and t[-1] > t[0] else 0.0
+
+    # -- the matching thread ---------------------------------------------------------------------
+    def set_background(self, frame: np.ndarray) -> None:
+        with self.lock:
+            self.background = frame
+            if self.matcher is not None:
+                self.matcher.set_background(frame)
+
+    def _ensure_matcher(self) -> None:
+        if self.matcher is None:
+            self.matcher = self.matcher_factory()
+            if self.background is not None:
+                self.matcher.set_background(self.background)
+
+    def run_matching(self) -> None:
+        from .overlay import draw_result
+
+        while not self.stop.is_set():
+            slot = self.capture.latest(timeout=0.5)
+            if slot is None:
+                continue
+            if self.background is None:
+                self.status = "waiting for a background (POST /background with the subject out of view)"
+                continue
+            try:
+                with self.lock:
+                    self._ensure_matcher()
+                    result = self.matcher.match_frame(slot.frame)
+                self.status = "ok"
+            except ValueError as exc:  # bad frame (size changed...): reported, the server stays up
+                self.errors += 1
+                self.last_error = str(exc)
+                self.status = f"error: {exc}"
+                continue
+            except Exception as exc:
+                self.errors += 1
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                if type(exc).__module__.split(".")[0] == "wgpu":  # a lost GPU device: a new one, a new matcher
+                    from ..gpu import reset_gpu
+
+                    self.gpu_resets += 1
+                    self.status = "recreating the GPU device"
+                    reset_gpu()
+                    self.matcher = None
+                else:
+                    self.status = f"error: {self.last_error}"
+                    self.stop.wait(0.5)  # not a hot loop on a persistent fault
+                continue
+            if self.pose_filter is not None:
+                result = self.pose_filter(result, slot.time, self.matcher.body, self.matcher.full_camera)
+            seg = getattr(self.matcher, "last_segmentation", None)
+            msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
+            text = json.dumps(msg)
+            if self.recorder is not None:
+                overlay = (draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.full_camera)
+                           if self.recorder.video_path else None)
+                self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
+            self.latest = (slot.frame, result, text, seg)
+            self.frames_processed += 1
+            self.fps_times.append(time.perf_counter())
+            for k, v in result.timings.items():
+                self.stage_ms[k] = 0.9 * self.stage_ms.get(k, v) + 0.1 * v
+            if self.loop is not None:
+                self.loop.call_soon_threadsafe(self._broadcast, text)
+            if self.max_frames is not None and self.frames_processed >= self.max_frames:
+                self.stop.set()
+                if self.loop is not None:
+                    self.loop.call_soon_threadsafe(self.loop.stop)
+
+    # -- the event loop -------------------------------------------------------------------------------
+    def _broadcast(self, text: str) -> None:
+        for client in list(self.clients):
+            if client.behind():
+                self._drop(client)
+                continue
+            try:
+                client.put_nowait(text)
+            except asyncio.QueueFull:
+                self._drop(client)
+
+    def _drop(self, client: "_Client") -> None:
+        self.clients.discard(client)
+        if not client.dropped:
+            self.clients_dropped += 1
+            client.put_nowait_drop()
+
+
+class _Client(asyncio.Queue):
+    """A WebSocket client's queue; a full queue, or more than ``max_pending`` unsent bytes, means it is dropped."""
+
+    def __init__(self, ws, *, maxsize: int = QUEUE_SIZE, transport=None, max_pending: int = MAX_PENDING) -> None:
+        super().__init__(maxsize=maxsize)
+        self.ws = ws
+        self.transport = transport
+        self.max_pending = max_pending
+        self.dropped = False
+
+    def behind(self) -> bool:
+        """The kernel's buffers are full and more than ``max_pending`` bytes wait for the client to read."""
+        t = self.transport
+        return t is not None and not t.is_closing() and t.get_write_buffer_size() > self.max_pending
+
+    def put_nowait_drop(self) -> None:
+        self.dropped = True
+        asyncio.ensure_future(self.ws.close(code=1008, message=b"too slow: dropped"))
+
+
+def _authorised(state: ServerState, request) -> bool:
+    if not state.token:
+        return True
+    if _same_token(request.query.get("token"), state.token):
+        return True
+    # RFC 7235: the scheme is case-insensitive ("Bearer", "bearer", "BEARER"); one or more spaces follow it
+    scheme, _, credentials = request.headers.get("Authorization", "").strip().partition(" ")
+    return scheme.lower() == "bearer" and _same_token(credentials.strip(), state.token)
+
+
+def _same_token(given: str | None, token: str) -> bool:
+    import hmac
+
+    return given is not None and hmac.compare_digest(given.encode(), token.encode())  # no timing hint of the token
+
+
+def make_app(state: ServerState):
+    from aiohttp import WSMsgType, web
+
+    @web.middleware
+    async def auth(request, handler):
+        if request.path != "/health" and not _authorised(state, request):
+            return web.json_response({"error": "a valid token is needed: ?token=... or Authorization: Bearer ..."}, status=401)
+        return await handler(request)
+
+    async def page(request):
+        return web.Response(text=PAGE, content_type="text/html")
+
+    async def health(request):
+        src = state.capture.state
+        ok = src == "ok" and state.status in ("ok", "starting")
+        return web.json_response({
+            "status": "ok" if ok else "degraded", "matcher": state.status, "source": src, "source_error": state.capture.error,
+            "frames": state.frames_processed, "fps": round(state.fps, 2), "uptime_s": round(time.time() - state.started, 1),
+        })
+
+    async def metrics(request):
+        cap = state.capture
+        return web.json_response({
+            "frames_processed": state.frames_processed, "frames_read": cap.frames_read, "frames_dropped": cap.frames_dropped,
+            "source_reconnects": cap.reconnects, "errors": state.errors, "gpu_resets": state.gpu_resets,
+            "clients": len(state.clients), "clients_dropped": state.clients_dropped, "fps": round(state.fps, 2),
+            "stage_ms": {k: round(v, 3) for k, v in state.stage_ms.items()}, "last_error": state.last_error,
+        })
+
+    async def latest(request):
+        if state.latest is None:
+            return web.json_response({"error": "no result yet"}, status=503)
+        return web.Response(text=state.latest[2], content_type="application/json")
+
+    def _overlay_jpeg() -> bytes | None:
+        import cv2
+
+        from .overlay import draw_result
+
+        if state.latest is None:
+            return None
+        frame, result, _, seg = state.latest
+        drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=getattr(state.matcher, "full_camera", None))
+        ok, buf = cv2.imencode(".jpg", drawn, [cv2.IMWRITE_JPEG_QUALITY, 80])
+        return buf.tobytes() if ok else None
+
+    async def overlay(request):
+        data = await asyncio.get_running_loop().run_in_executor(None, _overlay_jpeg)
+        if data is None:
+            return web.json_response({"error": "no frame yet"}, status=503)
+        return web.Response(body=data, content_type="image/jpeg", headers={"Cache-Control": "no-store"})
+
+    async def background(request):
+        try:
+            n = int(request.query.get("frames", "15"))
+        except ValueError:
+            return web.json_response({"error": "frames must be an integer"}, status=400)
+        if not 1 <= n <= 300:
+            return web.json_response({"error": "frames must be in 1..300"}, status=400)
+        try:
+            bg = await asyncio.get_running_loop().run_in_executor(None, state.capture.median_background, n)
+            await asyncio.get_running_loop().run_in_executor(None, state.set_background, bg)
+        except (OSError, ValueError) as exc:
+            return web.json_response({"error": str(exc)}, status=409)
+        return web.json_response({"background": f"median of {n} frames", "size": [bg.shape[1], bg.shape[0]]})
+
+    async def websocket(request):
+        ws = web.WebSocketResponse(heartbeat=20)
+        sock = request.transport.get_extra_info("socket") if request.transport else None
+        if sock is not None:
+            # a small kernel send buffer makes a client that stops reading visible within
+            # seconds (writes wait for it, its queue fills, it is dropped) instead of after
+            # megabytes of loopback autotuned buffer
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, state.send_buffer)
+        await ws.prepare(request)
+        client = _Client(ws, maxsize=state.client_queue, transport=request.transport, max_pending=state.max_pending)
+        state.clients.add(client)
+
+        async def sender():
+            while not ws.closed:
+                text = await client.get()
+                await ws.send_str(text)
+
+        task = asyncio.ensure_future(sender())
+        try:
+            async for msg in ws:  # the stream is one-way; reading keeps the connection's state current
+                if msg.type == WSMsgType.ERROR:
+                    if isinstance(ws.exception(), asyncio.TimeoutError) and client in state.clients:
+                        state._drop(client)  # no answer to the heartbeat's ping: it stopped reading
+                    break
+        finally:
+            task.cancel()
+            state.clients.discard(client)
+        return ws
+
+    app = web.Application(middlewares=[auth])
+    app.add_routes([
+        web.get("/", page), web.get("/health", health), web.get("/metrics", metrics), web.get("/latest", latest),
+        web.get("/overlay.jpg", overlay), web.post("/background", background), web.get("/ws", websocket),
+    ])
+    return app
+
+
+def bind_socket(host: str = "127.0.0.1", port: int = 8080) -> socket.socket:
+    """A listening TCP socket on ``host``:``port`` (0: a free port).
+
+    ``serve`` binds first, before it builds the matcher or opens a recording,
+    so that a taken port fails at once and changes nothing. Raises OSError
+    (``errno.EADDRINUSE`` for a taken port, ``socket.gaierror`` for a host
+    that does not resolve).
+    """
+    if not 0 <= int(port) <= 65535:
+        raise OSError(errno.EINVAL, f"port {port} is not in 0..65535")
+    err: OSError | None = None
+    for family, type_, proto, _, addr in socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE):
+        sock = socket.socket(family, type_, proto)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as aiohttp does: TIME_WAIT is no obstacle
+            sock.bind(addr)
+            sock.listen(128)
+            sock.setblocking(False)
+            return sock
+        except OSError as exc:
+            sock.close()
+            err = err if err is not None and err.errno == errno.EADDRINUSE else exc
+    raise err if err is not None else OSError(errno.EADDRNOTAVAIL, f"no address for {host!r}")
+
+
+def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080, ready=None, sock=None) -> None:
+    """Serve until interrupted (or ``max_frames`` results); starts the capture and matching threads.
+
+    ``sock``: a listening socket from :func:`bind_socket` (then ``host`` and ``port`` are not used).
+    """
+    from aiohttp import web
+
+    if sock is None:
+        sock = bind_socket(host, port)
+    loop = asyncio.new_event_loop()
+    asyncio.set_event_loop(loop)
+    state.loop = loop
+    app = make_app(state)
+    runner = web.AppRunner(app, access_log=None)
+    loop.run_until_complete(runner.setup())
+    site = web.SockSite(runner, sock)
+    loop.run_until_complete(site.start())
+    bound = sock.getsockname()[1]
+    if ready is not None:
+        ready(bound)
+    # Ctrl-C and SIGTERM stop the loop between callbacks: raised as KeyboardInterrupt inside a
+    # handler's task they would be stored in it and raised again by the cleanup below
+    import signal
+
+    restore = []
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                previous = signal.getsignal(sig)
+                loop.add_signal_handler(sig, loop.stop)
+                restore.append((sig, previous))
+            except (NotImplementedError, RuntimeError, ValueError):  # no signal handlers on this loop
+                pass
+    state.capture.start()
+    worker = threading.Thread(target=state.run_matching, name="armpose-matching", daemon=True)
+    worker.start()
+    try:
+        loop.run_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for sig, previous in restore:
+            loop.remove_signal_handler(sig)
+            signal.signal(sig, previous)
+        state.stop.set()
+        worker.join(timeout=10)
+        state.capture.stop()
+        if state.recorder is not None:
+            state.recorder.close()
+        loop.run_until_complete(runner.cleanup())
+        loop.close()
+
+
+PAGE = """<!doctype html>
+<html><head><meta charset="utf-8"><title>armpose-gpu</title>
+<style>
+body { background: #111; color: #ddd; font: 14px system-ui, sans-serif; margin: 16px; }
+#view { border: 1px solid #333; max-width: 100%; }
+#angles { font: 13px ui-monospace, monospace; white-space: pre; }
+.left { color: #ff5050; } .right { color: #50dc50; }
+</style></head>
+<body>
+<h1>armpose-gpu</h1>
+<img id="view" alt="the camera image with the fitted arms">
+<div id="angles">connecting...</div>
+<script>
+const params = new URLSearchParams(location.search);
+const token = params.get("token");
+const q = token ? "token=" + encodeURIComponent(token) : "";
+const view = document.getElementById("view");
+const angles = document.getElementById("angles");
+function refresh() {
+  const img = new Image();
+  img.onload = () => { view.src = img.src; setTimeout(refresh, 100); };
+  img.onerror = () => setTimeout(refresh, 500);
+  img.src = "/overlay.jpg?" + q + "&t=" + Date.now();
+}
+refresh();
+let last = performance.now(), fps = 0;
+function connect() {
+  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws?" + q);
+  ws.onmessage = (ev) => {
+    const r = JSON.parse(ev.data);
+    const now = performance.now(); fps = 0.9 * fps + 0.1 * (1000 / Math.max(now - last, 1)); last = now;
+    const arm = (a) => a.found
+      ? `${a.side.padEnd(5)} elbow ${(a.elbow_angle * 180 / Math.PI).toFixed(1).padStart(6)} deg  q [${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}`
+      : `${a.side.padEnd(5)} ${a.status}`;
+    angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps\\n<span class="left">${arm(r.left)}</span>\\n<span class="right">${arm(r.right)}</span>`;
+  };
+  ws.onclose = () => { angles.textContent = "disconnected, retrying..."; setTimeout(connect, 1000); };
+}
+connect();
+</script>
+</body></html>
+"""

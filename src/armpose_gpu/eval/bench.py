@@ -1,0 +1,319 @@
+"""The shader benchmark (``armpose-gpu bench``, ``tools/bench_shaders.py``).
+
+Times every kernel and the whole ``match_frame`` on the adapter in use, each
+against its NumPy reference in the same process, and relates the kernels to
+the adapter's measured ceilings (an f32 FMA microkernel and a storage-buffer
+copy). Methodology (docs/benchmarks.md): a warm-up call first (lavapipe
+compiles a pipeline on its first dispatch), then ``repeat`` timed calls,
+each ending in a readback so the GPU work is inside the timed region;
+median and 10-90 % spread; fixed seeds; the run's metadata.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["run", "print_report", "compare", "timeit"]
+
+# rough operation counts per unit of work, for the fraction of the ceiling
+FLOPS_PER_RAY = 9 * 40  # 9 solids, ~40 flops per ray-solid test
+OPS_PER_THIN_WORD_PASS = 100  # bit-sliced Zhang-Suen: ~100 integer ops decide 32 pixels
+OPS_PER_GRADE_PIXEL = 2 * 10 + 21 * 5  # row distances, then the vertical minimum
+OPS_PER_MAC = 2
+
+
+def timeit(fn, *, warmup: int = 1, repeat: int = 5) -> dict:
+    for _ in range(warmup):
+        fn()
+    t = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        t.append(time.perf_counter() - t0)
+    t = np.array(t) * 1e3
+    return {"median_ms": float(np.median(t)), "p10_ms": float(np.percentile(t, 10)), "p90_ms": float(np.percentile(t, 90)), "runs": len(t)}
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def metadata(gpu) -> dict:
+    import cv2
+    import wgpu
+
+    info = gpu.info
+    return {
+        "adapter": info.get("device"), "driver": info.get("description"), "backend": info.get("backend_type"),
+        "adapter_type": info.get("adapter_type"), "timestamp_query": "timestamp-query" in gpu.adapter.features,
+        "cpu": _cpu_name(), "threads": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+        "wgpu": wgpu.__version__, "opencv": cv2.__version__, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+    }
+
+
+def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int = 20, repeat: int = 5, quick: bool = False,
+        progress=print) -> dict:
+    """Run every benchmark; returns the JSON-serialisable result."""
+    import armpose_gpu as ap
+    from ..gpu import get_gpu
+    from ..gpu.ceiling import CopyKernel, FlopsKernel
+    from ..gpu.morphology import GradedChain
+    from ..gpu.score import ScoreKernel
+    from ..gpu.silhouette import SilhouetteKernel
+    from ..templates.library import TemplateLibrary
+    from ..templates.model_image import ChainParams, ModelImageRenderer, PoseScorer
+    from ..reference import morphology as M
+    from ..reference.score import score_library
+    from ..reference.silhouette import render_labels
+    from ..matching.refinement import perturbations
+    from .scene import SceneRenderer, procedural_motion
+    from ..camera import default_camera
+
+    if quick:
+        size, poses, candidates, frames, repeat = (160, 120), 8, 64, 3, 2
+    gpu = get_gpu()
+    rng = np.random.default_rng(0)
+    out = {"meta": metadata(gpu), "params": {"size": list(size), "poses": poses, "candidates": candidates, "frames": frames,
+                                              "repeat": repeat, "quick": quick}, "kernels": {}}
+    cam = default_camera(size)
+    body = ap.BodyModel()
+    pose_rows = ap.PoseSet.default().poses[rng.choice(4796, poses, replace=False)]
+
+    # -- ceilings ----------------------------------------------------------------------------------
+    progress("ceilings...")
+    fk = FlopsKernel(gpu)
+    n, iters = (4096, 64) if quick else (65536, 512)
+    t = timeit(lambda: fk.run(n, iters), repeat=repeat)
+    gflops = FlopsKernel.flops(n, iters) / (t["median_ms"] * 1e6)
+    ck = CopyKernel(gpu)
+    nv = (1 << 14) if quick else (1 << 22)  # 64 MiB
+    ck.upload(rng.random((nv, 4), np.float32))
+    tc = timeit(lambda: ck.run(nv, read=False), repeat=repeat)
+    gbs = 2 * 16 * nv / (tc["median_ms"] * 1e6)
+    out["ceiling"] = {"gflops": gflops, "bandwidth_gbs": gbs, "flops_timing": t, "copy_timing": tc}
+
+    from ..gpu.timing import GpuTimer
+
+    timer = GpuTimer(gpu) if gpu.has_timestamps else None
+
+    def gpu_time(fn) -> dict | None:
+        """GPU milliseconds per shader of one more call, from timestamp queries."""
+        if timer is None:
+            return None
+        with timer:
+            fn()
+        return timer.milliseconds()
+
+    def record(name, gpu_t, ref_t, units, unit, ops=None, bytes_=None, fn=None):
+        row = {"gpu": gpu_t, "numpy": ref_t, "unit": unit, "units": units, "timestamps_ms": gpu_time(fn) if fn else None,
+               "gpu_rate": units / (gpu_t["median_ms"] / 1e3), "numpy_rate": ref_t["units_per_s"],
+               "speedup": (units / (gpu_t["median_ms"] / 1e3)) / ref_t["units_per_s"]}
+        if ops is not None:
+            row["fraction_of_flops_ceiling"] = ops / (gpu_t["median_ms"] / 1e3) / (gflops * 1e9)
+        if bytes_ is not None:
+            row["fraction_of_bandwidth"] = bytes_ / (gpu_t["median_ms"] / 1e3) / (gbs * 1e9)
+        out["kernels"][name] = row
+        progress(f"  {name}: {row['gpu_rate']:.4g} {unit}/s, {row['speedup']:.1f}x NumPy")
+
+    def ref_rate(fn, units):
+        t0 = time.perf_counter()
+        fn()
+        dt = time.perf_counter() - t0
+        return {"seconds": dt, "units": units, "units_per_s": units / dt}
+
+    # -- silhouette: full frames ----------------------------------------------------------------------
+    progress("kernels...")
+    sk = SilhouetteKernel(gpu)
+    w, h = size
+    sil = lambda: sk.render(cam, body, pose_rows, size=size)  # noqa: E731
+    ts = timeit(sil, repeat=repeat)
+    k_ref = max(1, poses // 16)
+    record("silhouette", ts, ref_rate(lambda: render_labels(cam, body, pose_rows[:k_ref], size=size), k_ref * w * h),
+           poses * w * h, "pixels", ops=poses * w * h * FLOPS_PER_RAY, fn=sil)
+
+    # -- thin + grade on rendered arm windows -----------------------------------------------------------
+    params = ChainParams.for_width(w)
+    renderer = ModelImageRenderer(cam, body, params, gpu=gpu)
+    win = renderer.windows(pose_rows, 0)
+    ww, wh = (win[:, 2:] - win[:, :2]).max(axis=0)
+    lab = render_labels(cam, body, pose_rows, size=(int(ww), int(wh)), offsets=win[:, :2]) == 1
+    chain = GradedChain(gpu)
+    t_thin = timeit(lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius, stop_after="thin"), repeat=repeat)
+    t_all = timeit(lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius), repeat=repeat)
+    words = -(-int(ww) // 32) * int(wh) * poses
+    skel = M.thin(M.dilate(lab, params.dilate_radius))
+    k_ref = max(1, poses // 8)
+    iters = 2 * 14  # sub-iterations to converge on arm windows (typical)
+    record("dilate+thin", t_thin, ref_rate(lambda: M.thin(M.dilate(lab[:k_ref], params.dilate_radius)), k_ref), poses, "windows",
+           ops=words * OPS_PER_THIN_WORD_PASS * iters,
+           fn=lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius))
+    # grade alone: the whole chain minus dilate+thin (both end in a readback)
+    t_grade = {k: max(t_all[k] - t_thin[k], 1e-6) if k.endswith("_ms") else t_all[k] for k in t_all}
+    t_grade["p10_ms"], t_grade["p90_ms"] = sorted((t_grade["p10_ms"], t_grade["p90_ms"]))
+    px = int(ww) * int(wh) * poses
+    record("grade", t_grade, ref_rate(lambda: M.grade(skel[:k_ref], params.grade_radius), k_ref * int(ww) * int(wh)), px, "pixels",
+           ops=px * OPS_PER_GRADE_PIXEL)
+
+    # -- eq.(2) scoring against a library ----------------------------------------------------------------
+    lib = TemplateLibrary.build(cam, body, ap.PoseSet(pose_rows), gpu=gpu)
+    kern = ScoreKernel(lib, gpu)
+    valid = np.flatnonzero(lib.valid & (lib.arm == 0))
+    t0 = valid[0]
+    from ..segmentation.segmenter import ArmInput, Status
+
+    inp = ArmInput(side=0, status=Status.FOUND, graded=lib.template(t0).copy(), bbox=tuple(int(v) for v in lib.bbox[t0]), sum_p2=float(lib.sum_m2[t0]))
+    kern.set_inputs([inp, None])
+    cand = valid[rng.integers(0, len(valid), candidates)]
+    x0 = np.maximum(lib.bbox[cand, 0], inp.bbox[0]); x1 = np.minimum(lib.bbox[cand, 2], inp.bbox[2])
+    y0 = np.maximum(lib.bbox[cand, 1], inp.bbox[1]); y1 = np.minimum(lib.bbox[cand, 3], inp.bbox[3])
+    macs = int(np.sum(np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)))
+    tsc = timeit(lambda: kern.score(cand), repeat=repeat)
+    k_ref = max(1, candidates // 8)
+    record("score eq.(2)", tsc, ref_rate(lambda: score_library(inp.graded, inp.bbox, inp.sum_p2, lib, cand[:k_ref]), k_ref), candidates, "candidates",
+           ops=macs * OPS_PER_MAC, bytes_=2 * macs, fn=lambda: kern.score(cand))
+    out["kernels"]["score eq.(2)"]["macs_per_s"] = macs / (tsc["median_ms"] / 1e3)
+
+    # -- a refinement step: 32 perturbed poses rendered, graded, scored in one submit ----------------------------
+    scorer = PoseScorer(renderer, kern)
+    scorer.set_inputs([inp, inp])
+    p = pose_rows[0]
+    batch = np.concatenate([perturbations(p, s, 0.1, 0.05, ap.JointLimits()) for s in (0, 1)])
+    sides = np.repeat([0, 1], 16)
+    trs = timeit(lambda: scorer.score(batch, sides), repeat=repeat)
+    ref_scorer = PoseScorer(ModelImageRenderer(cam, body, params, backend="numpy"), None)
+    ref_scorer.set_inputs([inp, inp])
+    record("refinement step (32 silhouettes)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
+           fn=lambda: scorer.score(batch, sides))
+    # the default refinement model: the same 32 poses as drawn bones, one dispatch
+    from ..matching.bone import BoneScorer
+
+    bones = BoneScorer(cam, body, params.grade_radius, kernel=kern)
+    bones.set_inputs([inp, inp])
+    ref_bones = BoneScorer(cam, body, params.grade_radius, backend="numpy")
+    ref_bones.set_inputs([inp, inp])
+    trb = timeit(lambda: bones.score(batch, sides), repeat=repeat)
+    record("refinement step (32 bones)", trb, ref_rate(lambda: ref_bones.score(batch, sides), 1), 1, "steps",
+           fn=lambda: bones.score(batch, sides))
+
+    # -- the whole frame ---------------------------------------------------------------------------------
+    progress("match_frame...")
+    scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1)
+    imgs = [scene.render(q).frame for q in procedural_motion(frames, seed=3)]
+    out["frame"] = {}
+    for name, kw in {"refine+track": dict(refine=True, track=True), "no refinement": dict(refine=False, track=False)}.items():
+        m = ap.Matcher(cam, body, **kw)
+        m.set_background(scene.background)
+        m.match_frame(imgs[0])
+        times, stages = [], {}
+        for im in imgs:
+            t1 = time.perf_counter()
+            r = m.match_frame(im)
+            times.append((time.perf_counter() - t1) * 1e3)
+            for k, v in r.timings.items():
+                stages.setdefault(k, []).append(v)
+        out["frame"][name] = {"fps": 1e3 / float(np.median(times)), "median_ms": float(np.median(times)),
+                              "p10_ms": float(np.percentile(times, 10)), "p90_ms": float(np.percentile(times, 90)),
+                              "stages_ms": {k: float(np.median(v)) for k, v in stages.items()}}
+        if timer is not None:
+            # one frame with every dispatch timestamped: GPU time per shader, the rest is host
+            # work (segmentation on the CPU, packing, uploads, submits, readbacks, Python)
+            per = []
+            for im in imgs[: min(5, len(imgs))]:
+                with timer:
+                    t1 = time.perf_counter()
+                    m.match_frame(im)
+                    wall = (time.perf_counter() - t1) * 1e3
+                per.append((wall, timer.milliseconds(), len(timer.labels)))
+            gpu_ms = {k: float(np.median([p[1].get(k, 0.0) for p in per])) for k in set().union(*[p[1] for p in per])}
+            wall = float(np.median([p[0] for p in per]))
+            out["frame"][name]["gpu_ms_per_shader"] = gpu_ms
+            out["frame"][name]["dispatches"] = int(np.median([p[2] for p in per]))
+            out["frame"][name]["host_and_overhead_ms"] = max(wall - sum(gpu_ms.values()), 0.0)
+        progress(f"  match_frame {name}: {out['frame'][name]['fps']:.1f} fps")
+    n_np = 2 if not quick else 1
+    for name, kw in {"numpy, refine+track": dict(refine=True, track=True), "numpy, no refinement": dict(refine=False, track=False)}.items():
+        m = ap.Matcher(cam, body, backend="numpy", **kw)
+        m.set_background(scene.background)
+        t1 = time.perf_counter()
+        for im in imgs[:n_np]:
+            m.match_frame(im)
+        out["frame"][name] = {"fps": n_np / (time.perf_counter() - t1)}
+    return out
+
+
+def print_report(res: dict) -> None:
+    m = res["meta"]
+    c = res["ceiling"]
+    print(f"adapter {m['adapter']} ({m['driver']}, {m['backend']}); CPU {m['cpu']}, {m['threads']} threads; "
+          f"timestamp queries: {'yes' if m['timestamp_query'] else 'no (wall clock only)'}")
+    print(f"ceiling: {c['gflops']:.1f} GFLOP/s (f32 FMA), {c['bandwidth_gbs']:.1f} GB/s (storage copy)")
+    print(f"{'kernel':28s} {'GPU median':>11s} {'p10-p90':>15s} {'rate':>14s} {'NumPy rate':>12s} {'speed-up':>8s} {'of FLOP/s':>9s} {'of GB/s':>8s}")
+    for name, k in res["kernels"].items():
+        g = k["gpu"]
+        frac = k.get("fraction_of_flops_ceiling")
+        bw = k.get("fraction_of_bandwidth")
+        print(f"{name:28s} {g['median_ms']:9.2f} ms {g['p10_ms']:6.2f}-{g['p90_ms']:6.2f} ms {k['gpu_rate']:10.4g} {k['unit'][:3]}/s "
+              f"{k['numpy_rate']:10.4g}/s {k['speedup']:7.1f}x {'' if frac is None else f'{frac:8.1%}':>9s} {'' if bw is None else f'{bw:7.1%}':>8s}")
+    stamps = {name: k["timestamps_ms"] for name, k in res["kernels"].items() if k.get("timestamps_ms")}
+    if stamps:
+        print("GPU time from timestamp queries (one call, ms per shader):")
+        for name, d in stamps.items():
+            print(f"  {name:26s} " + ", ".join(f"{s} {v:.2f}" for s, v in d.items()))
+    print("match_frame:")
+    for name, f in res["frame"].items():
+        line = f"  {name:24s} {f['fps']:6.1f} fps"
+        if "median_ms" in f:
+            line += f"  ({f['median_ms']:.1f} ms median, p10-p90 {f['p10_ms']:.1f}-{f['p90_ms']:.1f})"
+        print(line)
+    for name, f in res["frame"].items():
+        if "stages_ms" not in f:
+            continue
+        print(f"frame budget ({name}, median ms): " + ", ".join(f"{k[:-3]} {v:.1f}" for k, v in f["stages_ms"].items()))
+        if "gpu_ms_per_shader" in f:
+            gpu = ", ".join(f"{k} {v:.1f}" for k, v in sorted(f["gpu_ms_per_shader"].items(), key=lambda kv: -kv[1]))
+            print(f"  GPU by timestamps ({f['dispatches']} dispatches): {gpu}; host, uploads, submits, readbacks and Python: "
+                  f"{f['host_and_overhead_ms']:.1f}")
+
+
+def _read_run(path: str) -> dict:
+    from .._checks import read_json
+
+    data = read_json(path, "benchmark result", "; write one with `armpose-gpu bench --json FILE`")
+    if not isinstance(data, dict) or not {"meta", "kernels", "frame"} <= set(data):
+        raise ValueError(f"{path} is not a result of `armpose-gpu bench --json` (it needs meta, kernels and frame)")
+    return data
+
+
+def compare(a_path: str, b_path: str) -> None:
+    a = _read_run(a_path)
+    b = _read_run(b_path)
+    try:
+        _print_comparison(a, b)
+    except (KeyError, TypeError, ValueError, ZeroDivisionError, AttributeError) as exc:
+        raise ValueError(f"{a_path} and {b_path} are not two results of `armpose-gpu bench --json` "
+                         f"({type(exc).__name__}: {exc})") from None
+
+
+def _print_comparison(a: dict, b: dict) -> None:
+    lines = [f"A: {a['meta']['adapter']} {a['meta']['time']}   B: {b['meta']['adapter']} {b['meta']['time']}",
+             f"{'':28s} {'A':>12s} {'B':>12s} {'B/A':>7s}"]
+    for name in a["kernels"]:
+        if name in b["kernels"]:
+            ra, rb = float(a["kernels"][name]["gpu_rate"]), float(b["kernels"][name]["gpu_rate"])
+            lines.append(f"{name:28s} {ra:12.4g} {rb:12.4g} {rb / ra:6.2f}x")
+    for name in a["frame"]:
+        if name in b["frame"]:
+            fa, fb = float(a["frame"][name]["fps"]), float(b["frame"][name]["fps"])
+            lines.append(f"match_frame {name:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")
+    print("\n".join(lines))  # printed once every number has been read

@@ -1,0 +1,211 @@
+"""The model's bone drawn directly: refinement's fast model image (paper 2.6, beyond the paper).
+
+Thinning the rendered image of an arm (section 2.4) leaves, up to a pixel or
+two, the projection of the arm's axis where its skin is seen: from a little
+past the sleeve's end, through the elbow and the wrist, to about the centre
+of the hand's end cap. Perspective maps segments to segments, so
+that skeleton is a polyline of four projected points, and its graded image
+(distance to the polyline, the same fall-off as the chain's) can be computed
+for any pixel without rendering, dilating or thinning. One dispatch scores
+all 32 perturbations of a refinement step this way (score.wgsl
+``bones_main``), several times cheaper than render + thin + grade.
+
+Measured against the chain's own templates (120 library poses per arm,
+640x480): eq.(2) between the two images is 0.035-0.041 median, 0.13 p90
+(identical images score 0, disjoint 1; a good template match scores 0.1-0.2).
+Occlusion: a part of the bone behind the torso, the neck, the head or the
+other arm is left out (:func:`link_visibility`, 9 samples per link, each
+hidden when a ray from the camera centre meets one of those solids in front
+of it), so each link keeps its visible stretch as its own segment. What it
+still leaves out: an arm hiding a part of itself (a hand in front of its own
+upper arm), and a link hidden in its middle only (drawn whole). The template
+search, which finds the first estimate, always uses the rendered chain.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._checks import check_backend, check_working_camera
+from ..model.body import BodyModel
+from ..camera.camera import Camera
+from ..model.pose import as_pose_array, forward_kinematics
+from ..model.solids import static_solids
+from ..reference.bone import EMPTY, score_bone
+from ..reference.silhouette import _box_t, _capsule_t, _ellipsoid_t
+
+__all__ = ["bone_segments", "link_visibility", "bone_boxes", "BoneScorer", "START_RADII", "END_RADII",
+           "SAMPLES_PER_LINK"]
+
+# where the skeleton of a thinned arm begins and ends, in radii: past the sleeve's end by
+# half an upper-arm radius, and 1.25 hand radii short of the finger tips (the hand capsule's
+# end cap centre is 1 radius short). Chosen by refining 48 frames of four training clips
+# (never the held-out ones) rendered with radii x0.8, x1 and x1.25: 1.0 / 1.25 / 1.5 end
+# radii gave summed median wrist errors of 10.7 / 9.3 / 9.2 px, 1.25 the middle of the flat part.
+START_RADII = 0.5
+END_RADII = 1.25
+SAMPLES_PER_LINK = 9  # visibility samples along each link, ends included
+
+
+def _bone_world(body: BodyModel, j: np.ndarray) -> np.ndarray:
+    """(N, 4, 3) world points of the bones from their arms' joints (N, 4, 3): past the
+    sleeve's end, elbow, wrist, short of the tips."""
+    sh, el, wr, tip = j[:, 0], j[:, 1], j[:, 2], j[:, 3]
+    up = (el - sh) / body.upper_arm_length
+    start = sh + up * min(body.sleeve_length + START_RADII * body.upper_arm_radius, 0.9 * body.upper_arm_length)
+    fore = (tip - wr) / body.hand_length
+    end = tip - fore * min(END_RADII * body.hand_radius, 0.9 * body.hand_length)
+    return np.stack([start, el, wr, end], axis=1)
+
+
+def link_visibility(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray:
+    """(N, 3, 2) the visible stretch (t0, t1), 0 <= t0 <= t1 <= 1 along each link of the bone
+    (upper arm's skin, forearm, hand) of arm ``sides[i]`` in ``poses[i]``; NaN where a link is
+    wholly hidden by the torso, the neck, the head or the other arm.
+
+    9 samples per link on its axis; a sample is hidden when the ray from the camera centre
+    to it meets one of those solids more than the link's radius in front of it. A link hidden
+    in its middle only counts as visible.
+    """
+    p = as_pose_array(poses)
+    n = len(p)
+    sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (n,))
+    if n == 0:
+        return np.zeros((0, 3, 2))
+    joints = forward_kinematics(body, p)  # (N, 2, 4, 3)
+    world = _bone_world(body, joints[np.arange(n), sides])
+    # (a test in the image first, to skip the rays of bones far from any occluder, measured
+    # slower: at the one or two poses per call of a frame the rays take 0.24 ms)
+    return _visibility_by_rays(camera, body, world, joints[np.arange(n), 1 - sides])
+
+
+def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: np.ndarray) -> np.ndarray:
+    """link_visibility for bones ``world`` (M, 4, 3) with the other arm's joints ``ob`` (M, 4, 3)."""
+    n = len(world)
+    out = np.zeros((n, 3, 2))
+    out[..., 1] = 1.0
+    a, b = world[:, :3], world[:, 1:]  # (M, 3, 3) link ends
+    ts = np.linspace(0.0, 1.0, SAMPLES_PER_LINK)
+    pts = a[:, :, None] + (b - a)[:, :, None] * ts[None, None, :, None]  # (M, 3, S, 3)
+    radii = np.array([body.upper_arm_radius, body.forearm_radius, body.hand_radius])
+    o = camera.center
+    d = pts.reshape(-1, 3) - o
+    dist = np.linalg.norm(d, axis=1)
+    rd = d / np.maximum(dist, 1e-9)[:, None]
+    front = dist - np.broadcast_to(radii[None, :, None], pts.shape[:3]).reshape(-1)
+    solids = static_solids(body)
+    nearest = np.minimum(_box_t(o, rd, solids.box_min, solids.box_max),
+                         _ellipsoid_t(o, rd, solids.head_centre, solids.head_radii))
+    nearest = np.minimum(nearest, _capsule_t(o, rd, solids.neck_a, solids.neck_b, solids.neck_radius))
+    per_ray = 3 * len(ts)
+    fore = (ob[:, 3] - ob[:, 2]) / body.hand_length
+    hand_end = ob[:, 3] - body.hand_radius * fore
+    for ca, cb, r in ((ob[:, 0], ob[:, 1], body.upper_arm_radius), (ob[:, 1], ob[:, 2], body.forearm_radius),
+                      (ob[:, 2], hand_end, body.hand_radius)):
+        nearest = np.minimum(nearest, _capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0),
+                                                 np.full(len(rd), r)))
+    seen = (nearest >= front).reshape(n, 3, len(ts))
+    if seen.all():
+        return out
+    first = np.argmax(seen, axis=2)
+    last = len(ts) - 1 - np.argmax(seen[:, :, ::-1], axis=2)
+    step = ts[1] - ts[0]
+    # cut halfway between the last hidden and the first visible sample
+    out[..., 0] = np.where(first > 0, ts[first] - step / 2, 0.0)
+    out[..., 1] = np.where(last < len(ts) - 1, ts[last] + step / 2, 1.0)
+    out[~seen.any(axis=2)] = np.nan
+    return out
+
+
+def bone_segments(camera: Camera, body: BodyModel, poses, sides, *, occlusion: bool = True,
+                  visible: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3, 2, 2) pixels of the bone's links (upper arm's skin, forearm, hand) as segments
+    (start, end): their visible stretches (``visible`` (N, 3, 2) as from :func:`link_visibility`,
+    computed here when None and ``occlusion``); a wholly hidden link is ``EMPTY``."""
+    p = as_pose_array(poses)
+    n = len(p)
+    sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (n,))
+    world = _bone_world(body, forward_kinematics(body, p)[np.arange(n), sides])
+    a, b = world[:, :3], world[:, 1:]
+    if visible is None:
+        if not occlusion:
+            return camera.project(np.stack([a, b], axis=2))
+        visible = link_visibility(camera, body, p, sides)
+    vis = np.broadcast_to(visible, (n, 3, 2))
+    hidden = np.isnan(vis[..., 0])
+    t = np.where(hidden[..., None], 0.0, vis)
+    px = camera.project(np.stack([a + (b - a) * t[..., :1], a + (b - a) * t[..., 1:]], axis=2))
+    px[hidden] = EMPTY
+    return px
+
+
+def bone_boxes(segments: np.ndarray, radius: int, image_size: tuple[int, int]) -> np.ndarray:
+    """(N, 4) integer boxes x0, y0, x1, y1 (exclusive) holding each bone's graded image, clipped
+    to the image (empty where every link is hidden); ``segments`` (N, k, 2, 2) or points (N, k, 2)."""
+    r = float(radius) + 1.0
+    w, h = image_size
+    pts = np.asarray(segments, dtype=np.float64).reshape(len(segments), -1, 2)
+    real = (pts[..., 0] > EMPTY[0] / 2)[..., None]
+    lo = np.floor(np.where(real, pts, np.inf).min(axis=1) - r)
+    hi = np.ceil(np.where(real, pts, -np.inf).max(axis=1) + r) + 1
+    none = ~real[..., 0].any(axis=1)
+    lo[none] = 0
+    hi[none] = 0
+    box = np.concatenate([lo, hi], axis=1)
+    box[:, [0, 2]] = np.clip(box[:, [0, 2]], 0, w)
+    box[:, [1, 3]] = np.clip(box[:, [1, 3]], 0, h)
+    return box.astype(np.int64)
+
+
+class BoneScorer:
+    """eq.(2) of poses' drawn bones against the current inputs; the PoseScorer interface.
+
+    ``kernel`` a :class:`~armpose_gpu.gpu.score.ScoreKernel` (GPU, one dispatch per
+    call) or None (the NumPy reference).
+    """
+
+    def __init__(self, camera: Camera, body: BodyModel, radius: int, *, backend: str = "wgpu", kernel=None,
+                 occlusion: bool = True) -> None:
+        check_working_camera(camera)
+        check_backend(backend)
+        if backend == "wgpu" and kernel is None:
+            raise ValueError("the wgpu backend needs a ScoreKernel")
+        self.camera = camera
+        self.body = body
+        self.radius = int(radius)
+        self.occlusion = bool(occlusion)
+        self._held = None
+        self.kernel = kernel if backend == "wgpu" else None
+        self._inputs = None
+
+    def set_inputs(self, arms) -> None:
+        self._inputs = arms
+        if self.kernel is not None:
+            self.kernel.set_inputs(arms)
+
+    def hold_visibility(self, pose) -> None:
+        """Score every pose of an arm with the visible stretches of that arm in ``pose`` (10,),
+        until ``hold_visibility(None)``. A refinement's perturbations move an arm by a few
+        degrees: computing its occlusion once per frame instead of per pose saves ~1 ms a call."""
+        if pose is None or not self.occlusion:
+            self._held = None
+            return
+        row = as_pose_array(pose)
+        self._held = link_visibility(self.camera, self.body, np.repeat(row, 2, axis=0), np.array([0, 1]))
+
+    def score(self, poses, sides) -> np.ndarray:
+        """eq.(2) (N,) of arm ``sides[i]``'s bone in ``poses[i]`` against that arm's input."""
+        p = as_pose_array(poses)
+        sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
+        visible = None
+        if self.occlusion and self._held is not None:
+            visible = self._held[sides]
+        seg = bone_segments(self.camera, self.body, p, sides, occlusion=self.occlusion, visible=visible)
+        boxes = bone_boxes(seg, self.radius, self.camera.image_size)
+        if self.kernel is not None:
+            return self.kernel.score_bones(seg, boxes, sides, self.radius).astype(np.float64)
+        out = np.empty(len(p))
+        for i in range(len(p)):
+            a = self._inputs[sides[i]]
+            out[i] = score_bone(a.graded, a.bbox, a.sum_p2 if a.graded is not None else 0.0, seg[i], boxes[i], self.radius)
+        return out

@@ -1,0 +1,502 @@
+"""The public entry point: ``Matcher(camera, body).match_frame(frame) -> FrameResult`` (DESIGN.md).
+
+Per frame: segmentation (host) and grading (GPU) of both arms; the eq.(3)-(7)
+prefilter (host, vectorised over the library); eq.(2) for every candidate of
+both arms in one dispatch; the best template's pose, or the previous frame's
+refined pose when tracking finds it still good; refinement (paper 2.6), each
+iteration one batched submit. ``backend="numpy"`` runs the same algorithm on
+the NumPy reference kernels.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._checks import check_backend, check_image
+from ..model.body import BodyModel
+from ..camera.camera import Camera
+from ..templates.library import TemplateLibrary
+from .config import MatchConfig, prefilter
+from ..templates.model_image import ChainParams, ModelImageRenderer, PoseScorer
+from ..model.pose import JOINTS, JointLimits, forward_kinematics
+from ..poses.poseset import PoseSet
+from .refinement import refine
+from ..segmentation.segmenter import BackgroundModel, SegmentationConfig, Segmenter
+
+__all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
+
+SIDE_NAMES = ("left", "right")
+
+
+@dataclass
+class ArmResult:
+    """One arm's estimate. Pose fields are None when ``found`` is False."""
+
+    side: str
+    found: bool  # an estimate is given (status "found", or "merged" with the face: a best effort)
+    status: str  # found, missing, merged
+    shoulder_quat: np.ndarray | None = None  # (4,) w, x, y, z
+    elbow_angle: float | None = None  # radians
+    joints3d: dict = field(default_factory=dict)  # name -> (3,) world metres
+    joints2d: dict = field(default_factory=dict)  # name -> (2,) pixels of the input frame
+    score: float | None = None  # eq.(2) of the final pose (with the refinement's model image)
+    template_score: float | None = None  # eq.(2) of the first estimate
+    source: str | None = None  # "template" or "tracking"
+    candidates: int = 0
+    iterations: int = 0
+
+    def to_dict(self) -> dict:
+        return {
+            "side": self.side,
+            "found": self.found,
+            "status": self.status,
+            "shoulder_quat": None if self.shoulder_quat is None else [float(v) for v in self.shoulder_quat],
+            "elbow_angle": None if self.elbow_angle is None else float(self.elbow_angle),
+            "joints3d": {k: [float(x) for x in v] for k, v in self.joints3d.items()},
+            "joints2d": {k: [float(x) for x in v] for k, v in self.joints2d.items()},
+            "score": None if self.score is None else float(self.score),
+            "template_score": None if self.template_score is None else float(self.template_score),
+            "source": self.source,
+            "candidates": int(self.candidates),
+            "iterations": int(self.iterations),
+        }
+
+
+@dataclass
+class FrameResult:
+    """Both arms of one frame and the time each stage took (milliseconds)."""
+
+    left: ArmResult
+    right: ArmResult
+    timings: dict
+    frame_index: int = 0
+
+    @property
+    def arms(self) -> tuple[ArmResult, ArmResult]:
+        return (self.left, self.right)
+
+    def pose_array(self) -> np.ndarray:
+        """(10,) pose row of the estimate; NaN for an arm that was not found."""
+        row = np.full(10, np.nan)
+        for s, a in enumerate(self.arms):
+            if a.found:
+                row[4 * s : 4 * s + 4] = a.shoulder_quat
+                row[8 + s] = a.elbow_angle
+        return row
+
+    def to_dict(self) -> dict:
+        return {"frame": self.frame_index, "left": self.left.to_dict(), "right": self.right.to_dict(),
+                "timings": {k: float(v) for k, v in self.timings.items()}}
+
+
+class Matcher:
+    """Estimates both arms' joint angles from frames of one calibrated camera.
+
+    Parameters
+    ----------
+    camera : Camera, world metres -> pixels of the full frame
+    body : BodyModel of the subject
+    backend : "wgpu" (default) or "numpy" (the same algorithm on the reference kernels)
+    refine : run the section-2.6 refinement
+    track : start from the previous frame's pose when it still scores well
+    poses : PoseSet of the templates (default: the shipped CMU pose set)
+    working_width : processing width in pixels (default 640, or the frame's width if smaller)
+    config, segmentation : thresholds (MatchConfig, SegmentationConfig)
+    prefilter : False scores every template (exhaustive search)
+    cache_dir : where template libraries are cached
+    """
+
+    def __init__(self, camera: Camera, body: BodyModel | None = None, *, backend: str = "wgpu", refine: bool = True,
+                 track: bool = True, poses: PoseSet | None = None, working_width: int | None = 640,
+                 config: MatchConfig | None = None, segmentation: SegmentationConfig | None = None,
+                 prefilter: bool = True, cache_dir: str | Path | None = None, limits: JointLimits | None = None,
+                 progress=None, gpu=None) -> None:
+        if not isinstance(camera, Camera):
+            raise ValueError(f"camera must be an armpose_gpu.Camera, got {type(camera).__name__}")
+        if body is not None and not isinstance(body, BodyModel):
+            raise ValueError(f"body must be an armpose_gpu.BodyModel, got {type(body).__name__}")
+        check_backend(backend)
+        if working_width is not None and (int(working_width) != working_width or working_width < 64):
+            raise ValueError(f"working_width must be an integer >= 64, got {working_width}")
+        self.camera = camera
+        self.body = body or BodyModel()
+        self.backend = backend
+        self.refine = bool(refine)
+        self.track = bool(track)
+        self.poses = poses or PoseSet.default()
+        self.working_width = working_width
+        self.config = config or MatchConfig()
+        self.segmentation_config = segmentation
+        self.use_prefilter = bool(prefilter)
+        self.cache_dir = cache_dir
+        self.limits = limits or JointLimits()
+        self._progress = progress
+        self._gpu = gpu
+        self._ready = False
+        self._previous: np.ndarray | None = None
+        self._frame_index = 0
+        self.library: TemplateLibrary | None = None
+        self.last_segmentation = None
+        self.library_path: Path | None = None
+        self.library_built = False  # whether the library was rendered (not found in the cache)
+        if camera.image_size is not None:
+            self._setup(camera.image_size)
+
+    # -- set-up ----------------------------------------------------------------------------------
+    def _setup(self, frame_size: tuple[int, int]) -> None:
+        full = self.camera if self.camera.image_size == tuple(frame_size) else Camera(
+            self.camera.C, image_size=frame_size, distortion=self.camera.distortion)
+        width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
+        self.frame_size = tuple(frame_size)
+        self.full_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
+        # a lens: each frame (and the background) is undistorted once by the camera's remap table, and
+        # the templates, segmentation and refinement see the ideal pinhole C (the library's key is C alone)
+        self._lens = full if full.has_distortion else None
+        if self._lens is not None:
+            self._lens.undistort_maps()  # made once, here
+        self.scale, self.work_camera, params = self._fit_working_resolution(full.undistorted(), width / frame_size[0])
+        gpu = self._gpu
+        if self.backend == "wgpu":
+            from ..gpu import get_gpu
+
+            gpu = gpu or get_gpu()
+        self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
+            self.work_camera, self.body, self.poses, params=params, cache_dir=self.cache_dir,
+            backend=self.backend, progress=self._progress, gpu=gpu)
+        self.segmenter = Segmenter(self.work_camera, self.body, config=self.segmentation_config, params=params, backend=self.backend, gpu=gpu)
+        renderer = ModelImageRenderer(self.work_camera, self.body, params, backend=self.backend, gpu=gpu)
+        score_kernel = None
+        if self.backend == "wgpu":
+            from ..gpu.score import ScoreKernel
+
+            score_kernel = ScoreKernel(self.library, gpu)
+        self.scorer = PoseScorer(renderer, score_kernel)
+        # refinement's scorer: drawn bones in one dispatch, or the rendered chain (PoseScorer)
+        self.refine_scorer = self.scorer
+        if self.refine and self.config.refine_model == "bone":
+            from .bone import BoneScorer
+
+            self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, backend=self.backend, kernel=score_kernel)
+        # the coarse refinement stage: half the working resolution
+        self.coarse_scorer = None
+        if (self.refine and self.config.refine_model == "silhouette" and self.config.coarse_iterations > 0
+                and self.work_camera.image_size[0] >= 256):
+            self.coarse_camera = self.work_camera.scaled(0.5)
+            self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
+            coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=self.backend, gpu=gpu)
+            coarse_kernel = None
+            if self.backend == "wgpu":
+                from ..gpu.score import ScoreKernel
+
+                coarse_kernel = ScoreKernel(None, gpu)
+            self.coarse_scorer = PoseScorer(coarse, coarse_kernel)
+        self._ready = True
+
+    def _fit_working_resolution(self, full: Camera, scale: float):
+        """The working scale, lowered if the arms would look too large for the GPU thinning kernel.
+
+        A camera close to the subject makes an arm's window (its image plus the
+        chain's reach) larger than one workgroup's memory holds; the arms' shape
+        needs no more than about 200 pixels, so the working resolution is
+        reduced until every pose set window fits.
+        """
+        from ..gpu.bitmask import words_for
+        from ..gpu.morphology import MAX_WINDOW_WORDS
+        from ..templates.model_image import arm_windows
+
+        for _ in range(8):
+            cam = full if scale == 1.0 else full.scaled(scale)
+            params = ChainParams.for_width(cam.image_size[0])
+            sample = self.poses.poses[:: max(1, len(self.poses) // 400)]
+            worst = 0
+            for side in (0, 1):
+                w = arm_windows(cam, self.body, sample, side, params.margin)
+                wh = w[:, 2:] - w[:, :2]
+                worst = max(worst, int(np.max([words_for(a) * b for a, b in wh])))
+            if worst <= 0.9 * MAX_WINDOW_WORDS:
+                return scale, cam, params
+            scale *= np.sqrt(0.8 * MAX_WINDOW_WORDS / worst)
+        return scale, cam, params
+
+    def set_background(self, background) -> None:
+        """The scene without the subject: (H, W, 3) uint8 BGR, a list of such frames (median), or a BackgroundModel."""
+        bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+        if not self._ready:
+            self._setup(bg.size)
+        elif bg.size != self.frame_size:
+            raise ValueError(
+                f"background is {bg.size[0]}x{bg.size[1]} but the camera is calibrated for "
+                f"{self.frame_size[0]}x{self.frame_size[1]}; use frames of the calibrated size"
+            )
+        if self._lens is not None:
+            bg = _undistorted_background(bg, self._lens)
+        self.segmenter.set_background(bg)
+        self._previous = None
+
+    def reset_tracking(self) -> None:
+        """Forget the previous frame (call between unrelated videos)."""
+        self._previous = None
+
+    # -- per frame -----------------------------------------------------------------------------------
+    def _score_templates(self, arms, inputs) -> tuple[list, list]:
+        """Best template index and score per arm (None if not searched)."""
+        cands = []
+        for s in arms:
+            c, _ = prefilter(self.library, s, inputs[s].bbox, self.config, enabled=self.use_prefilter)
+            cands.append(c)
+        best = [None, None]
+        counts = [0, 0]
+        if not arms:
+            return best, counts
+        allc = np.concatenate(cands)
+        if self.backend == "wgpu":
+            scores = self.scorer.kernel.score(allc).astype(np.float64)
+        else:
+            from ..reference.score import score_library
+
+            scores = np.concatenate([score_library(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, self.library, c)
+                                     for s, c in zip(arms, cands)])
+        start = 0
+        for s, c in zip(arms, cands):
+            sc = scores[start : start + len(c)]
+            start += len(c)
+            if len(c):
+                k = int(np.argmin(sc))
+                best[s] = (int(c[k]), float(sc[k]))
+            counts[s] = len(c)
+        return best, counts
+
+    def match_frame(self, frame) -> FrameResult:
+        """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size)."""
+        t0 = time.perf_counter()
+        if not self._ready or self.segmenter.background is None:
+            raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
+        check_image(frame, "frame", size=self.frame_size)
+        if self._lens is not None:
+            frame = self._lens.undistort_image(frame)  # last_segmentation is in the ideal camera's pixels
+        seg = self.segmenter.segment(frame)
+        self.last_segmentation = seg  # for overlays: the extracted regions
+        previous = self._previous if self.track else None
+        split = False
+        if previous is not None:
+            # both arms in one region (hands together, arms crossed): split it by the previous pose
+            split = self.segmenter.split_merged(seg, self._project(previous))
+        first = None
+        if not split and self.segmenter.split_merged_at_shoulders(seg):
+            # no pose to split by: a first split at the shoulders, a first estimate from it, and
+            # the split drawn again by that estimate's links for the estimate that is kept
+            first = self._estimate(seg.arms, None)
+            self.segmenter.split_merged(seg, self._project(first.pose))
+            previous = first.pose
+        t1 = time.perf_counter()
+        est = self._estimate(seg.arms, previous)
+        if first is not None:
+            est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
+            est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
+        result = self._result(est, seg.arms)
+        found = [a.usable for a in seg.arms]
+        if any(found):
+            prev = self._previous if self._previous is not None else est.pose
+            self._previous = np.where(np.repeat([found[0], found[1], found[0], found[1]], [4, 4, 1, 1]), est.pose, prev)
+        t5 = time.perf_counter()
+        result.timings = {
+            "segment_ms": (t1 - t0) * 1e3 - (first.total_ms if first is not None else 0.0), **{k: v for k, v in seg.timings.items()},
+            **est.timings, "total_ms": (t5 - t0) * 1e3,
+        }
+        result.frame_index = self._frame_index
+        self._frame_index += 1
+        return result
+
+    def _project(self, pose: np.ndarray) -> np.ndarray:
+        """(2, 4, 2) joints of ``pose`` in working pixels."""
+        return self.work_camera.project(forward_kinematics(self.body, pose)[0])
+
+    def _estimate(self, inputs, previous: np.ndarray | None) -> "_Estimate":
+        """Tracking, the template search (eq.3-7, eq.2) and the refinement of the usable arms of ``inputs``.
+
+        ``previous``: a pose to track from (the previous frame's), or None to search only.
+        """
+        t1 = time.perf_counter()
+        self.scorer.set_inputs(inputs)
+        bones = self.refine_scorer is not self.scorer
+        if bones and self.backend == "numpy":  # on the GPU it shares the score kernel, inputs and all
+            self.refine_scorer.set_inputs(inputs)
+        track_scorer = self.refine_scorer  # the tracked pose is scored as the refinement will score it
+        found = [a.usable for a in inputs]  # found, or merged and separable
+        pose = previous.copy() if previous is not None else (
+            self._previous.copy() if self._previous is not None else self.poses.poses[0].copy())
+        scores = np.ones(2)
+        template_scores: list = [None, None]
+        source: list = [None, None]
+        search = [s for s in (0, 1) if found[s]]
+        # tracking: the previous refined pose, scored against this frame
+        if previous is not None and search:
+            prev_scores = track_scorer.score(np.tile(previous, (len(search), 1)), search)
+            for s, sc in zip(list(search), prev_scores):
+                scores[s] = sc
+                if sc <= self.config.track_score:
+                    search.remove(s)
+                    source[s] = "tracking"
+                    template_scores[s] = float(sc)
+        t2 = time.perf_counter()
+        best, counts = self._score_templates(search, inputs)
+        t3 = time.perf_counter()
+        tracked = [s for s in search if best[s] is not None and source[s] is None and previous is not None]
+        compare = {}
+        if bones and tracked:
+            # the tracked pose was scored with bones: so is the best template before they compete
+            cand = np.tile(previous, (len(tracked), 1))
+            for i, s in enumerate(tracked):
+                row = self.library.poses[self.library.pose_index[best[s][0]]]
+                cand[i, 4 * s : 4 * s + 4] = row[4 * s : 4 * s + 4]
+                cand[i, 8 + s] = row[8 + s]
+            compare = dict(zip(tracked, track_scorer.score(cand, tracked)))
+        for s in search:
+            if best[s] is None:
+                continue
+            t, sc = best[s]
+            template_scores[s] = sc
+            if source[s] is None and (previous is None or compare.get(s, sc) <= scores[s]):
+                arm = slice(4 * s, 4 * s + 4)
+                pose[arm] = self.library.poses[self.library.pose_index[t], arm]
+                pose[8 + s] = self.library.poses[self.library.pose_index[t], 8 + s]
+                scores[s] = sc
+                source[s] = "template"
+            elif source[s] is None:
+                source[s] = "tracking"
+        iterations = np.zeros(2, dtype=int)
+        if self.refine and any(found):
+            pose, scores, iterations = self._refine(pose, scores, found, inputs)
+        t4 = time.perf_counter()
+        timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
+        return _Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
+
+    def _refine(self, pose, scores, found, inputs):
+        """Section 2.6: with drawn bones at the working resolution; with silhouettes coarse to
+        fine, the first iterations at half resolution, the rest at full."""
+        cfg = self.config
+        if self.refine_scorer is not self.scorer:
+            # bones: every iteration at the working resolution; the start is rescored with bones,
+            # and what hides each arm is found once, for the start
+            self.refine_scorer.hold_visibility(pose)
+            try:
+                pose, scores, iterations, _, _, _ = refine(self.refine_scorer, pose, None, found, cfg, self.limits)
+            finally:
+                self.refine_scorer.hold_visibility(None)
+            return pose, scores, iterations
+        n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if self.coarse_scorer is not None else 0
+        iterations = np.zeros(2, dtype=int)
+        steps = None
+        if n_coarse:
+            coarse_inputs = []
+            regions = [self.segmenter.half_resolution(a.region) if found[s] else None for s, a in enumerate(inputs)]
+            graded = self.segmenter.grade(regions, params=self.coarse_params, image_size=self.coarse_camera.image_size)
+            for s in range(2):
+                g = graded[s]
+                coarse_inputs.append(_Input(*g, float(np.sum(g[0].astype(np.float64) ** 2))) if g is not None else _Input(None, None, 0.0))
+            self.coarse_scorer.set_inputs(coarse_inputs)
+            pose, _, done, _, steps, _ = refine(self.coarse_scorer, pose, None, found, cfg, self.limits, iterations=n_coarse)
+            iterations += done
+            scores = None  # the fine stage scores the coarse result first
+            floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
+            steps = np.maximum(steps, floor)
+        n_fine = cfg.refine_iterations - n_coarse
+        if n_fine > 0:
+            pose, scores, done, _, _, _ = refine(self.scorer, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps)
+            iterations += done
+        elif scores is None:
+            arms = [s for s in (0, 1) if found[s]]
+            fine = self.scorer.score(np.tile(pose, (len(arms), 1)), arms)
+            scores = np.ones(2)
+            scores[arms] = fine
+        return pose, scores, iterations
+
+    def _result(self, est: "_Estimate", inputs) -> FrameResult:
+        pose, scores, template_scores, source, counts, iterations = (
+            est.pose, est.scores, est.template_scores, est.source, est.counts, est.iterations)
+        joints = forward_kinematics(self.body, pose)[0]
+        px = self.full_camera.project(joints, distort=True)  # pixels of the frame as given
+        arms = []
+        for s, name in enumerate(SIDE_NAMES):
+            a = inputs[s]
+            if not a.usable:
+                arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
+                continue
+            arms.append(ArmResult(
+                side=name, found=True, status=a.status.value,
+                shoulder_quat=pose[4 * s : 4 * s + 4].copy(), elbow_angle=float(pose[8 + s]),
+                joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
+                joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
+                score=float(scores[s]), template_score=template_scores[s], source=source[s],
+                candidates=counts[s], iterations=int(iterations[s]),
+            ))
+        return FrameResult(arms[0], arms[1], {})
+
+
+def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundModel:
+    """The background model of the ideal camera: its image undistorted by the lens's remap table."""
+    out = BackgroundModel.__new__(BackgroundModel)
+    out.__dict__.update(bg.__dict__)
+    out.image = lens.undistort_image(bg.image)
+    out._float = out.image.astype(np.float32)
+    return out
+
+
+@dataclass
+class _Estimate:
+    """What :meth:`Matcher._estimate` found for both arms."""
+
+    pose: np.ndarray  # (10,)
+    scores: np.ndarray  # (2,) the final pose's score per arm
+    template_scores: list
+    source: list  # per arm "template", "tracking" or None
+    counts: list  # candidates searched per arm
+    iterations: np.ndarray  # refinement iterations per arm
+    timings: dict  # tracking_ms, match_ms, refine_ms
+    total_ms: float
+
+
+@dataclass
+class _Input:
+    """A graded arm input for a PoseScorer (the coarse stage's inputs)."""
+
+    graded: np.ndarray | None
+    bbox: tuple | None
+    sum_p2: float
+
+
+# -- the module-level call on a default matcher -------------------------------------------------------
+_DEFAULT: Matcher | None = None
+
+
+def default_matcher() -> Matcher:
+    """The matcher behind :func:`match_frame`: the scene's front camera for the frame size, default body."""
+    global _DEFAULT
+    return _DEFAULT
+
+
+def set_background(background, *, camera: Camera | None = None, body: BodyModel | None = None, **options) -> Matcher:
+    """Make the default matcher for frames of the background's size and set its background.
+
+    Without ``camera`` the default front camera of :mod:`armpose_gpu.eval.scene`
+    (2.2 m in front of the subject) is assumed; pass your calibrated camera.
+    """
+    global _DEFAULT
+    from ..camera import default_camera
+
+    bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+    cam = camera or default_camera(bg.size)
+    _DEFAULT = Matcher(cam, body, **options)
+    _DEFAULT.set_background(bg)
+    return _DEFAULT
+
+
+def match_frame(frame) -> FrameResult:
+    """``Matcher.match_frame`` on the default matcher (see :func:`set_background`)."""
+    if _DEFAULT is None:
+        raise ValueError("no default matcher: call armpose_gpu.set_background(frame_without_subject[, camera=...]) first")
+    return _DEFAULT.match_frame(frame)

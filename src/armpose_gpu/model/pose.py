@@ -1,0 +1,200 @@
+"""8-DOF arm poses, joint limits and forward kinematics (DESIGN.md, Body model).
+
+A pose is two shoulder rotations (unit quaternions w, x, y, z, rotating the
+rest direction of the upper arm, hanging straight down along -Y, in the torso
+frame) and two elbow flexions (radians, 0 = straight, positive flexes the
+forearm toward the front of the upper arm).
+
+Many poses are handled as one ``(N, 10)`` float array, the *pose array*::
+
+    [lw, lx, ly, lz,  rw, rx, ry, rz,  left_elbow, right_elbow]
+
+In the upper arm's own frame (the torso frame rotated by the shoulder
+quaternion) the forearm points along ``(0, -cos(flex), sin(flex))``: the
+elbow's flexion axis is the arm's local X, for both arms, so that identity
+shoulders and 90 degrees of flexion point both forearms to +Z. The hand
+continues the forearm (the model has no wrist joint).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import quaternion as quat
+from .._checks import as_array
+from .body import BodyModel, _side_sign
+
+__all__ = [
+    "Pose",
+    "JointLimits",
+    "SIDES",
+    "JOINTS",
+    "REST_DIRECTION",
+    "as_pose_array",
+    "forward_kinematics",
+    "mirror_poses",
+    "swing_twist",
+]
+
+SIDES = ("left", "right")
+JOINTS = ("shoulder", "elbow", "wrist", "hand_tip")
+REST_DIRECTION = np.array([0.0, -1.0, 0.0])
+POSE_WIDTH = 10
+
+
+@dataclass(frozen=True)
+class Pose:
+    """One 8-DOF pose of both arms."""
+
+    left_shoulder: np.ndarray
+    right_shoulder: np.ndarray
+    left_elbow: float
+    right_elbow: float
+
+    def __post_init__(self) -> None:
+        for name in ("left_shoulder", "right_shoulder"):
+            q = as_array(getattr(self, name), f"Pose.{name}", (4,))
+            n = np.linalg.norm(q)
+            if n < 1e-6:
+                raise ValueError(f"Pose.{name} must be a unit quaternion (w, x, y, z), got {q}")
+            object.__setattr__(self, name, q / n)
+        for name in ("left_elbow", "right_elbow"):
+            v = as_array(getattr(self, name), f"Pose.{name}", ())
+            object.__setattr__(self, name, float(v))
+
+    @classmethod
+    def rest(cls) -> "Pose":
+        """Both arms hanging straight down."""
+        return cls(np.array([1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0]), 0.0, 0.0)
+
+    def to_array(self) -> np.ndarray:
+        """The pose as a (10,) pose-array row."""
+        return np.concatenate([self.left_shoulder, self.right_shoulder, [self.left_elbow, self.right_elbow]])
+
+    @classmethod
+    def from_array(cls, row) -> "Pose":
+        row = as_array(row, "pose row", (POSE_WIDTH,))
+        return cls(row[0:4], row[4:8], row[8], row[9])
+
+    def shoulder(self, side: str) -> np.ndarray:
+        return self.left_shoulder if _side_sign(side) > 0 else self.right_shoulder
+
+    def elbow(self, side: str) -> float:
+        return self.left_elbow if _side_sign(side) > 0 else self.right_elbow
+
+
+def as_pose_array(poses) -> np.ndarray:
+    """Poses as an ``(N, 10)`` float64 array with unit quaternions.
+
+    Accepts a :class:`Pose`, a sequence of them, a (10,) row or an (N, 10) array.
+    """
+    if isinstance(poses, Pose):
+        return poses.to_array()[None]
+    if isinstance(poses, (list, tuple)) and poses and isinstance(poses[0], Pose):
+        return np.stack([p.to_array() for p in poses])
+    arr = np.asarray(poses, dtype=np.float64)
+    if arr.ndim == 1:
+        arr = arr[None]
+    arr = as_array(arr, "poses", (None, POSE_WIDTH))
+    out = arr.copy()
+    for k in (0, 4):
+        n = np.linalg.norm(out[:, k : k + 4], axis=1, keepdims=True)
+        if np.any(n < 1e-6):
+            raise ValueError("poses contain a zero shoulder quaternion; each must be a unit (w, x, y, z)")
+        out[:, k : k + 4] /= n
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointLimits:
+    """Anatomical limits of the 8-DOF model, in radians.
+
+    The shoulder is limited by its swing-twist decomposition about the rest
+    axis (-Y): ``twist`` is the rotation about the upper arm's own axis. The
+    swing (where the upper arm points) is free. Swing-twist is singular with
+    the arm straight up, so the twist is only limited while the swing is below
+    ``twist_swing_max``.
+    """
+
+    elbow_min: float = np.radians(-5.0)
+    elbow_max: float = np.radians(160.0)
+    twist_min: float = np.radians(-135.0)
+    twist_max: float = np.radians(135.0)
+    twist_swing_max: float = np.radians(135.0)
+
+    def contains(self, poses) -> np.ndarray:
+        """(N,) bool: which poses are inside the limits."""
+        p = as_pose_array(poses)
+        ok = np.ones(len(p), dtype=bool)
+        for k, e in ((0, 8), (4, 9)):
+            ok &= (p[:, e] >= self.elbow_min) & (p[:, e] <= self.elbow_max)
+            swing, twist = swing_twist(p[:, k : k + 4])
+            ok &= (swing >= self.twist_swing_max) | ((twist >= self.twist_min) & (twist <= self.twist_max))
+        return ok
+
+    def clip(self, poses) -> np.ndarray:
+        """Poses with the elbows clamped into the limits (shoulders unchanged)."""
+        p = as_pose_array(poses)
+        p[:, 8:10] = np.clip(p[:, 8:10], self.elbow_min, self.elbow_max)
+        return p
+
+
+def swing_twist(q: np.ndarray, axis: np.ndarray = REST_DIRECTION) -> tuple[np.ndarray, np.ndarray]:
+    """Split rotations ``q`` (..., 4) into swing and twist about ``axis``.
+
+    ``q = swing * twist``: the twist about ``axis`` is applied first. Returns the
+    swing angle (0..pi) and the signed twist angle (-pi..pi), both in radians.
+    """
+    q = quat.canonical(q)
+    axis = np.asarray(axis, dtype=np.float64)
+    proj = np.sum(q[..., 1:] * axis, axis=-1)
+    tw = np.stack([q[..., 0], proj], axis=-1)
+    n = np.linalg.norm(tw, axis=-1)
+    n = np.where(n > 1e-12, n, 1.0)
+    twist = 2.0 * np.arctan2(proj / n, q[..., 0] / n)
+    twist = (twist + np.pi) % (2 * np.pi) - np.pi
+    direction = quat.rotate(q, axis)
+    swing = np.arccos(np.clip(np.sum(direction * axis, axis=-1), -1.0, 1.0))
+    return swing, twist
+
+
+def forward_kinematics(body: BodyModel, poses) -> np.ndarray:
+    """World joint positions of many poses.
+
+    Returns an array ``(N, 2, 4, 3)``: pose, side (``SIDES``: left, right),
+    joint (``JOINTS``: shoulder, elbow, wrist, hand_tip), xyz in metres.
+    """
+    p = as_pose_array(poses)
+    n = len(p)
+    out = np.empty((n, 2, 4, 3))
+    for s, side in enumerate(SIDES):
+        q = p[:, 4 * s : 4 * s + 4]
+        flex = p[:, 8 + s]
+        shoulder = np.broadcast_to(np.asarray(body.shoulder_position(side)), (n, 3))
+        rot = quat.to_matrix(q)
+        upper = rot @ REST_DIRECTION
+        local_fore = np.stack([np.zeros(n), -np.cos(flex), np.sin(flex)], axis=-1)
+        fore = np.einsum("nij,nj->ni", rot, local_fore)
+        elbow = shoulder + body.upper_arm_length * upper
+        wrist = elbow + body.forearm_length * fore
+        tip = wrist + body.hand_length * fore
+        out[:, s] = np.stack([shoulder, elbow, wrist, tip], axis=1)
+    return out
+
+
+def mirror_poses(poses) -> np.ndarray:
+    """Reflect poses through the body's mid-plane (X = 0): left becomes right.
+
+    Reflection ``diag(-1, 1, 1)`` conjugating a rotation maps the quaternion
+    (w, x, y, z) to (w, x, -y, -z); the elbow flexions swap sides.
+    """
+    p = as_pose_array(poses)
+    flip = np.array([1.0, 1.0, -1.0, -1.0])
+    out = np.empty_like(p)
+    out[:, 0:4] = p[:, 4:8] * flip
+    out[:, 4:8] = p[:, 0:4] * flip
+    out[:, 8] = p[:, 9]
+    out[:, 9] = p[:, 8]
+    return out

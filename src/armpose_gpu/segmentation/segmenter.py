@@ -1,0 +1,733 @@
+"""Extracting the face and both arms from the camera image (paper 2.3-2.4).
+
+The user wears a black short-sleeved shirt, so the skin (face, forearms,
+hands, the lower upper arms) is what differs from the background AND is
+bright. Per frame, at the working resolution:
+
+1. foreground: the largest channel difference to the background model above
+   ``diff_threshold`` (default: from the background's noise statistics);
+2. skin: foreground pixels brighter than ``brightness_threshold`` (default:
+   Otsu's threshold over the foreground's grey levels, which separates the
+   black shirt from the skin);
+3. clean-up: a 3x3 median against salt noise, a closing against holes;
+4. regions: the paper's expansion by ``dilate_radius`` (5 px at 640) joins
+   fragments that noise split; connected components (OpenCV) give each
+   region's bounding box, centre of gravity and area; small ones are dropped;
+5. assignment: the camera and the body model say where the head and the
+   shoulders project. The face is the region at the head; an arm is the
+   region whose skin comes closest to its shoulder within the reach of the
+   sleeve's end. A region that is the best for both shoulders is both arms
+   MERGED; a face region holding more than a face, reaching toward a shoulder,
+   is that arm MERGED with the face; no region near a shoulder is MISSING.
+   MERGED arms are split for a best effort: by the face's expected pixels,
+   by a pose's projected links (``split_merged``), or, with no pose yet,
+   grown from the shoulders inside the region (``split_merged_at_shoulders``);
+6. graded input: each arm's mask goes through the same dilate -> thin ->
+   grade chain as the templates (GPU kernels, or their NumPy references).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import cv2
+import numpy as np
+
+from .._checks import check_backend, check_image, check_working_camera
+from ..model.body import BodyModel
+from ..camera.camera import Camera
+from ..templates.model_image import ChainParams, crop_nonzero
+
+__all__ = [
+    "BackgroundModel",
+    "SegmentationConfig",
+    "Status",
+    "Region",
+    "ArmInput",
+    "Segmentation",
+    "Segmenter",
+    "estimate_noise_sigma",
+]
+
+
+class Status(str, Enum):
+    FOUND = "found"
+    MISSING = "missing"
+    MERGED = "merged"
+
+
+def estimate_noise_sigma(gray: np.ndarray) -> float:
+    """Sensor noise sigma of one grey image (Immerkaer 1996: a Laplacian-difference mask)."""
+    g = np.asarray(gray, dtype=np.float64)
+    if g.shape[0] < 3 or g.shape[1] < 3:
+        return 0.0
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+    conv = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
+    h, w = conv.shape
+    return float(np.sqrt(np.pi / 2) * np.abs(conv).sum() / (6.0 * w * h))
+
+
+class BackgroundModel:
+    """The scene without the subject: one frame or the median of several.
+
+    ``adapt_rate`` > 0 lets the model follow slow lighting drift while the
+    subject is present: only pixels outside the (dilated) foreground are
+    blended in, so the subject is never learned into the background.
+    """
+
+    def __init__(self, frames, *, adapt_rate: float = 0.0) -> None:
+        if frames is None:
+            raise ValueError("the background is None: give an image of the scene without the subject, "
+                             "(H, W, 3) uint8 BGR as cv2.imread reads it (was the file read?)")
+        if isinstance(frames, np.ndarray) and frames.ndim == 3:
+            frames = [frames]
+        try:
+            frames = list(frames)
+        except TypeError:
+            raise ValueError(f"the background must be an (H, W, 3) uint8 BGR image or a list of them, got {type(frames).__name__}") from None
+        if not frames:
+            raise ValueError("the background needs at least one frame without the subject")
+        first = check_image(frames[0], "background")
+        for i, f in enumerate(frames[1:], 1):
+            check_image(f, f"background frame {i}", size=(first.shape[1], first.shape[0]))
+        stack = np.stack(frames)
+        self.image = np.median(stack, axis=0).astype(np.uint8) if len(frames) > 1 else first.copy()
+        if len(frames) > 2:
+            self.noise_sigma = float(np.median(stack.astype(np.float32).std(axis=0)))
+        else:
+            self.noise_sigma = estimate_noise_sigma(cv2.cvtColor(first, cv2.COLOR_BGR2GRAY))
+        if not (0.0 <= adapt_rate <= 1.0):
+            raise ValueError(f"adapt_rate must be in [0, 1], got {adapt_rate}")
+        self.adapt_rate = float(adapt_rate)
+        self._float = self.image.astype(np.float32)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.image.shape[1], self.image.shape[0])
+
+    def resized(self, size: tuple[int, int]) -> "BackgroundModel":
+        if size == self.size:
+            return self
+        out = BackgroundModel.__new__(BackgroundModel)
+        out.image = cv2.resize(self.image, size, interpolation=cv2.INTER_AREA)
+        scale = np.sqrt((self.size[0] * self.size[1]) / (size[0] * size[1]))
+        out.noise_sigma = self.noise_sigma / max(scale, 1.0)
+        out.adapt_rate = self.adapt_rate
+        out._float = out.image.astype(np.float32)
+        return out
+
+    def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
+        """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
+        if self.adapt_rate <= 0:
+            return
+        keep = cv2.dilate(foreground.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
+        blend = cv2.addWeighted(self._float, 1 - self.adapt_rate, frame.astype(np.float32), self.adapt_rate, 0)
+        self._float[keep] = blend[keep]
+        self.image = np.clip(np.rint(self._float), 0, 255).astype(np.uint8)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SegmentationConfig:
+    """Thresholds; ``None`` chooses automatically (see the module docstring)."""
+
+    diff_threshold: float | None = None  # grey levels, largest channel difference
+    brightness_threshold: float | None = None  # grey level separating skin from the black shirt
+    min_area_at_640: float = 60.0  # pixels at 640 px width, scaled by (width/640)^2
+    noise_factor: float = 4.5  # auto diff threshold = max(min_diff, noise_factor * sigma)
+    min_diff: float = 18.0
+    # a face region this much larger than the head (or with a quarter of an arm's skin outside the
+    # head's expected place) is merged with an arm
+    face_area_factor: float = 1.4
+    reach_factor: float = 1.6  # how far (x the sleeve end's projected distance) an arm may start from its shoulder
+    # regions within reach of a shoulder compete by their distance to it minus this times the
+    # square root of their area, so that a speck of noise at the shoulder does not beat the arm
+    # a little farther away
+    size_weight: float = 0.5
+    # a region nearest to both shoulders holds both arms, unless another region of at least this
+    # fraction of a whole arm's skin (as the camera sees it) can take one side
+    split_area_fraction: float = 0.1
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is None and f.name in ("diff_threshold", "brightness_threshold"):
+                continue
+            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValueError(f"SegmentationConfig.{f.name} must be a finite number >= 0, got {v!r}")
+
+
+@dataclass
+class Region:
+    """A connected skin region (working pixels)."""
+
+    mask: np.ndarray  # (h, w) bool, cropped to bbox
+    bbox: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
+    cog: np.ndarray  # (2,) centre of gravity
+    area: int
+    _pixels: np.ndarray | None = field(default=None, repr=False, compare=False)
+    # the mask dilated by the chain's disk (same bbox), where labeling already made it
+    dilated: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def full_mask(self, size: tuple[int, int]) -> np.ndarray:
+        m = np.zeros((size[1], size[0]), bool)
+        x0, y0, x1, y1 = self.bbox
+        m[y0:y1, x0:x1] = self.mask
+        return m
+
+
+@dataclass
+class ArmInput:
+    """One arm of the input, ready for the prefilter (eq.3-7) and eq.(2)."""
+
+    side: int  # 0 left, 1 right
+    status: Status
+    region: Region | None = None
+    graded: np.ndarray | None = None  # (h, w) uint8 cropped to its nonzero bbox
+    bbox: tuple[int, int, int, int] | None = None  # of graded, working pixels
+    sum_p2: float = 0.0
+    best_effort: bool = False  # MERGED, and given its part of the shared region (face taken away, or split)
+
+    @property
+    def found(self) -> bool:
+        return self.status == Status.FOUND
+
+    @property
+    def usable(self) -> bool:
+        """Found, or merged with the face but separable (a best effort): worth matching."""
+        return (self.found or self.best_effort) and self.graded is not None
+
+    @property
+    def aspect(self) -> float:
+        if self.bbox is None:
+            return 0.0
+        x0, y0, x1, y1 = self.bbox
+        return (x1 - x0) / max(y1 - y0, 1)
+
+    @property
+    def centre(self) -> np.ndarray | None:
+        if self.bbox is None:
+            return None
+        x0, y0, x1, y1 = self.bbox
+        return np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0])
+
+
+@dataclass
+class Segmentation:
+    """What the matcher needs from one frame."""
+
+    left: ArmInput
+    right: ArmInput
+    face: Region | None
+    skin: np.ndarray  # (h, w) bool skin mask at the working resolution
+    regions: list[Region]
+    thresholds: dict
+    timings: dict = field(default_factory=dict)
+    shared: Region | None = None  # the region both arms were in, once it has been split
+
+    @property
+    def arms(self) -> tuple[ArmInput, ArmInput]:
+        return (self.left, self.right)
+
+
+def _crop_region(mask: np.ndarray, bbox: tuple) -> Region:
+    """A Region of the True pixels of ``mask`` (placed at ``bbox``'s corner), cropped to them."""
+    ys, xs = np.nonzero(mask)
+    x0, y0 = int(xs.min()), int(ys.min())
+    sub = mask[y0 : ys.max() + 1, x0 : xs.max() + 1]
+    bx, by = bbox[0] + x0, bbox[1] + y0
+    return Region(sub, (bx, by, bx + sub.shape[1], by + sub.shape[0]), np.array([xs.mean() + bbox[0], ys.mean() + bbox[1]]), int(len(ys)))
+
+
+class Segmenter:
+    """Segments frames of one calibrated camera.
+
+    ``camera`` is the working-resolution camera (with ``image_size``); frames
+    of the background's size are resized to it.
+    """
+
+    def __init__(self, camera: Camera, body: BodyModel, *, config: SegmentationConfig | None = None,
+                 params: ChainParams | None = None, backend: str = "wgpu", gpu=None) -> None:
+        check_working_camera(camera)
+        check_backend(backend)
+        self.camera = camera
+        self.body = body
+        self.config = config or SegmentationConfig()
+        self.params = params or ChainParams.for_width(camera.image_size[0])
+        self.backend = backend
+        self.background: BackgroundModel | None = None
+        self._bg_work: BackgroundModel | None = None
+        if backend == "wgpu":
+            from ..gpu.morphology import GradedChain
+
+            self.chain = GradedChain(gpu)
+        self._geometry()
+
+    # -- where the body projects ------------------------------------------------------
+    def _geometry(self) -> None:
+        cam, b = self.camera, self.body
+        K, _, _ = cam.decompose()
+        self._f = float(max(K[0, 0], K[1, 1]))
+        head = np.array(b.head_centre)
+        self.head_px = cam.project(head)
+        self.head_radius_px = self._f * max(b.head_width, b.head_height) / 2 / cam.depth(head)
+        self.shoulder_px = np.stack([cam.project(b.shoulder_position(s)) for s in ("left", "right")])
+        depth = np.array([cam.depth(b.shoulder_position(s)) for s in ("left", "right")])
+        reach = b.sleeve_length + b.upper_arm_radius
+        self.reach_px = self.config.reach_factor * self._f * reach / depth + 2 * self.params.dilate_radius + 4
+        # face + neck as seen: the head ellipse and the neck column
+        a = self._f * b.head_width / 2 / cam.depth(head)
+        c = self._f * b.head_height / 2 / cam.depth(head)
+        neck = (self._f / cam.depth(head)) ** 2 * (2 * b.neck_radius) * (b.neck_length + b.torso_top)
+        self.face_area_px = np.pi * a * c + neck
+        self.min_area = self.config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
+        # the skin of a whole arm as seen (below the sleeve: upper arm, forearm, hand side on)
+        depth = float(np.mean([cam.depth(b.shoulder_position(s)) for s in ("left", "right")]))
+        skin = (2 * b.upper_arm_radius * (b.upper_arm_length - b.sleeve_length) + 2 * b.forearm_radius * b.forearm_length
+                + 2 * b.hand_radius * b.hand_length)
+        self.arm_area_px = (self._f / depth) ** 2 * skin
+        self._face_mask = self._expected_face_mask()
+        r = self.params.dilate_radius
+        # the chain's digital disk dx^2 + dy^2 <= r^2 (cv2's MORPH_ELLIPSE is a little larger), so
+        # that a labeled region of the dilated skin is exactly the chain's dilated mask
+        yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+        self._disk = (xx * xx + yy * yy <= r * r).astype(np.uint8)
+        self.roi = self._reach_roi()
+        self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+
+    def _reach_roi(self) -> tuple[int, int, int, int]:
+        """The image box (x0, y0, x1, y1) that the head and the arms can reach: nothing else is segmented.
+
+        The hands reach at most ``arm_length`` (plus the hand's radius) from a
+        shoulder; the sphere of that radius around each shoulder, and the head,
+        are projected (sampled on their surface, with a margin of 1.3x the
+        projected radius and the operator chain's margin).
+        """
+        b = self.body
+        reach = b.arm_length + b.hand_radius
+        u, v = np.meshgrid(np.linspace(0, np.pi, 13), np.linspace(0, 2 * np.pi, 25))
+        sphere = np.stack([np.sin(u) * np.cos(v), np.cos(u), np.sin(u) * np.sin(v)], -1).reshape(-1, 3)
+        pts = [np.array(b.shoulder_position(s)) + reach * 1.05 * sphere for s in ("left", "right")]
+        pts.append(np.array(b.head_centre) + sphere * np.array([b.head_width, b.head_height, b.head_depth]))
+        pts = np.concatenate(pts)
+        iw, ih = self.camera.image_size
+        depth = self.camera.depth(pts)
+        if np.any(depth <= 0.05):  # the camera is inside the reach: segment everything
+            return (0, 0, iw, ih)
+        px = self.camera.project(pts)
+        m = self.params.margin + 8
+        x0, y0 = np.floor(px.min(axis=0)) - m
+        x1, y1 = np.ceil(px.max(axis=0)) + m
+        return (int(np.clip(x0, 0, iw)), int(np.clip(y0, 0, ih)), int(np.clip(x1, 0, iw)), int(np.clip(y1, 0, ih)))
+
+    def _expected_face_mask(self) -> np.ndarray:
+        """Where the model's head and neck are seen (the arms hanging), grown by the dilation radius plus 3 px."""
+        from ..model.pose import Pose
+        from ..model.solids import Label
+        from ..reference.silhouette import render_labels
+
+        iw, ih = self.camera.image_size
+        r = int(np.ceil(1.6 * self.head_radius_px)) + 4
+        x0, y0 = int(max(self.head_px[0] - r, 0)), int(max(self.head_px[1] - r, 0))
+        x1 = int(min(self.head_px[0] + r, iw))
+        neck = self.camera.project(self.body.neck_base)
+        y1 = int(min(max(self.head_px[1] + r, neck[1] + 4), ih))
+        mask = np.zeros((ih, iw), np.uint8)
+        if x1 > x0 and y1 > y0:
+            lab = render_labels(self.camera, self.body, Pose.rest(), size=(x1 - x0, y1 - y0), offsets=[(x0, y0)])[0]
+            mask[y0:y1, x0:x1] = lab == Label.FACE
+        g = self.params.dilate_radius + 3
+        return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
+
+    def _face_holds_arm(self, face: Region) -> bool:
+        """Is the face region more than a face: far larger than the model's, or with a quarter
+        of an arm's skin outside where the model's face is seen (a smaller head than the model's)?"""
+        if face.area > self.config.face_area_factor * self.face_area_px:
+            return True
+        return np.count_nonzero(self._outside_face(face)) >= 0.25 * self.arm_area_px
+
+    def _outside_face(self, region: Region) -> np.ndarray:
+        """The region's mask (its bbox) less where the model's face is seen."""
+        x0, y0, x1, y1 = region.bbox
+        return region.mask & ~self._face_mask[y0:y1, x0:x1]
+
+    def _without_face(self, region: Region) -> Region | None:
+        """The part of a face-and-arm region outside the expected face, or None if too small."""
+        keep = self._outside_face(region)
+        if np.count_nonzero(keep) < self.min_area:
+            return None
+        return _crop_region(keep, region.bbox)
+
+    # -- background ------------------------------------------------------------------------
+    def set_background(self, background) -> None:
+        """One frame (H, W, 3) uint8 BGR without the subject, a list of them, or a BackgroundModel."""
+        bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+        self.background = bg
+        self._bg_work = bg.resized(self.camera.image_size)
+
+    def _working_frame(self, frame: np.ndarray) -> np.ndarray:
+        if self.background is None:
+            raise ValueError("no background set: call set_background(frame_without_subject) first")
+        check_image(frame, "frame", size=self.background.size)
+        if self.background.size != self.camera.image_size:
+            return cv2.resize(frame, self.camera.image_size, interpolation=cv2.INTER_AREA)
+        return frame
+
+    # -- the steps -------------------------------------------------------------------------------
+    def skin_mask(self, frame: np.ndarray) -> tuple[np.ndarray, dict]:
+        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used.
+
+        Only the box the body can reach (:meth:`_reach_roi`) is examined; the rest is 0.
+        """
+        bg = self._bg_work
+        cfg = self.config
+        x0, y0, x1, y1 = self.roi
+        skin = np.zeros(frame.shape[:2], np.uint8)
+        t_diff = cfg.diff_threshold if cfg.diff_threshold is not None else max(cfg.min_diff, cfg.noise_factor * bg.noise_sigma)
+        if x1 <= x0 or y1 <= y0:
+            return skin, {"diff": float(t_diff), "brightness": float(cfg.brightness_threshold or 0.0)}
+        f = frame[y0:y1, x0:x1]
+        d = cv2.absdiff(f, bg.image[y0:y1, x0:x1])
+        # any channel's difference above the threshold: threshold each channel to 255, then
+        # their grey mix is nonzero exactly where one was (5x faster than a channel maximum)
+        _, d3 = cv2.threshold(d, t_diff, 255, cv2.THRESH_BINARY)
+        _, fg = cv2.threshold(cv2.cvtColor(d3, cv2.COLOR_BGR2GRAY), 0, 1, cv2.THRESH_BINARY)
+        gray = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
+        t_b = float(cfg.brightness_threshold) if cfg.brightness_threshold is not None else self._otsu(gray, fg)
+        _, bright = cv2.threshold(gray, t_b, 1, cv2.THRESH_BINARY)
+        s = cv2.medianBlur(cv2.bitwise_and(fg, bright), 3)
+        skin[y0:y1, x0:x1] = cv2.morphologyEx(s, cv2.MORPH_CLOSE, self._close_kernel)
+        return skin, {"diff": float(t_diff), "brightness": float(t_b)}
+
+    @staticmethod
+    def _otsu(gray: np.ndarray, mask: np.ndarray) -> float:
+        """Otsu's threshold of the grey levels under ``mask`` (shirt vs skin), clamped to 40..200."""
+        hist = cv2.calcHist([gray], [0], mask, [256], [0, 256]).ravel().astype(np.float64)
+        total = hist.sum()
+        if total < 16:
+            return 60.0
+        levels = np.arange(256)
+        w0 = np.cumsum(hist)
+        m0 = np.cumsum(hist * levels)
+        w1 = total - w0
+        mean0 = np.divide(m0, w0, out=np.zeros(256), where=w0 > 0)
+        mean1 = np.divide(m0[-1] - m0, w1, out=np.zeros(256), where=w1 > 0)
+        between = w0 * w1 * (mean0 - mean1) ** 2
+        return float(np.clip(np.argmax(between), 40, 200))
+
+    def regions(self, skin: np.ndarray) -> list[Region]:
+        """Connected regions after the paper's expansion; each holds its own skin pixels."""
+        bx, by, bw, bh = cv2.boundingRect(skin)  # work only where there is skin
+        if bw == 0 or bh == 0:
+            return []
+        r = self.params.dilate_radius + 1
+        ih, iw = skin.shape
+        ox, oy = max(bx - r, 0), max(by - r, 0)
+        roi = skin[oy : min(by + bh + r, ih), ox : min(bx + bw + r, iw)]
+        grown = cv2.dilate(roi, self._disk)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
+        skin = roi
+        out = []
+        for k in range(1, n):
+            x, y, w, h, grown_area = stats[k]
+            if grown_area < self.min_area:  # the skin in it is smaller still
+                continue
+            grown_k = labels[y : y + h, x : x + w] == k
+            sub = grown_k & (skin[y : y + h, x : x + w] > 0)
+            mo = cv2.moments(sub.view(np.uint8), binaryImage=True)
+            area = int(mo["m00"])
+            if area < self.min_area:
+                continue
+            x, y = x + ox, y + oy
+            cog = np.array([mo["m10"] / area + x, mo["m01"] / area + y])
+            region = Region(sub, (int(x), int(y), int(x + w), int(y + h)), cog, area, dilated=grown_k)
+            out.append(region)
+        return out
+
+    @staticmethod
+    def _distance_to(region: Region, point: np.ndarray) -> float:
+        """Distance from ``point`` to the region's nearest skin pixel (0 on the region)."""
+        x0, y0, x1, y1 = region.bbox
+        ix, iy = int(round(point[0])), int(round(point[1]))
+        if x0 <= ix < x1 and y0 <= iy < y1 and region.mask[iy - y0, ix - x0]:
+            return 0.0
+        if region._pixels is None:
+            # from outside, the nearest pixel is on the region's boundary: only those are kept
+            m = np.ascontiguousarray(region.mask).view(np.uint8)
+            inner = cv2.erode(m, None, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+            ys, xs = np.nonzero(m > inner)
+            region._pixels = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+        d = region._pixels - point
+        return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+
+    def assign(self, regions: list[Region]) -> tuple[Region | None, list[Status], list[Region | None]]:
+        """Face region, and per arm (left, right) its status and region."""
+        status = [Status.MISSING, Status.MISSING]
+        arm_regions: list[Region | None] = [None, None]
+        face = None
+        if regions:
+            d_head = [self._distance_to(r, self.head_px) for r in regions]
+            k = int(np.argmin(d_head))
+            if d_head[k] <= 0.5 * self.head_radius_px:
+                face = regions[k]
+        others = [r for r in regions if r is not face]
+        w = self.config.size_weight
+        dist = np.array([[self._distance_to(r, self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
+        cand = dist <= self.reach_px[None, :]
+        d = dist - w * np.sqrt([[r.area] for r in others]).reshape(-1, 1)  # what the regions compete by
+        # an arm merged with the face: the face region holds more than a face
+        # and has skin near a shoulder that no other region is nearer to
+        face_merged = [False, False]
+        holds_arm = face is not None and self._face_holds_arm(face)
+        if holds_arm:
+            for s in range(2):
+                df = self._distance_to(face, self.shoulder_px[s])
+                if df <= self.reach_px[s] and not np.any(dist[:, s] < df):
+                    face_merged[s] = True
+        best = [int(np.argmin(np.where(cand[:, s], d[:, s], np.inf))) if cand[:, s].any() else -1 for s in range(2)]
+        if best[0] >= 0 and best[0] == best[1]:
+            # one region is the nearest to both shoulders: both arms in one region, unless
+            # another region can take one side
+            k = best[0]
+            alt = [None, None]
+            # another region takes one side only if it could be an arm: not a speck of noise
+            big = np.array([r.area >= self.config.split_area_fraction * self.arm_area_px for r in others], dtype=bool)
+            for s in range(2):
+                c = np.flatnonzero(cand[:, s] & big)
+                c = c[c != k]
+                if len(c):
+                    alt[s] = int(c[np.argmin(d[c, s])])
+            costs = []
+            if alt[1] is not None:
+                costs.append((d[k, 0] + d[alt[1], 1], (k, alt[1])))
+            if alt[0] is not None:
+                costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
+            # or the face region holds one arm (raised across the face)
+            # while the other arm's hand is near that arm's shoulder
+            if holds_arm:
+                extra = np.sqrt(max(face.area - self.face_area_px, 0.0))
+                for s in range(2):
+                    df = self._distance_to(face, self.shoulder_px[s])
+                    if df <= self.reach_px[s]:
+                        costs.append((df - w * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
+            if costs:
+                best = list(min(costs, key=lambda c: c[0])[1])
+                if "face" in best:
+                    s = best.index("face")
+                    status[s], arm_regions[s] = Status.MERGED, face
+                    status[1 - s], arm_regions[1 - s] = Status.FOUND, others[k]
+                    return face, status, arm_regions
+            else:
+                for s in range(2):
+                    status[s] = Status.MERGED
+                    arm_regions[s] = others[k]
+                return face, status, arm_regions
+        for s in range(2):
+            if face_merged[s] and (best[s] < 0 or dist[best[s], s] > self._distance_to(face, self.shoulder_px[s])):
+                status[s] = Status.MERGED
+                arm_regions[s] = face
+            elif best[s] >= 0:
+                status[s] = Status.FOUND
+                arm_regions[s] = others[best[s]]
+        return face, status, arm_regions
+
+    def grade(self, regions: list[Region | None], *, params: ChainParams | None = None,
+              image_size: tuple[int, int] | None = None) -> list[tuple[np.ndarray, tuple] | None]:
+        """Graded crops of regions (one GPU submit for all), same chain as the templates.
+
+        ``params`` and ``image_size`` override the working ones (the coarse refinement stage).
+        """
+        params = params or self.params
+        todo = [i for i, r in enumerate(regions) if r is not None]
+        out: list = [None] * len(regions)
+        if not todo:
+            return out
+        # labeling dilated the regions already (at the working resolution, with the same disk):
+        # then the GPU only thins and grades, and as the skeleton lies inside the dilated box
+        # the window needs only the grade's reach around it
+        pre = params == self.params and all(regions[i].dilated is not None for i in todo)
+        m = params.grade_radius + 1 if pre else params.margin
+        iw, ih = image_size or self.camera.image_size
+        wins = []
+        for i in todo:
+            x0, y0, x1, y1 = regions[i].bbox
+            wins.append((max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, iw), min(y1 + m, ih)))
+        wins = np.array(wins)
+        w = int((wins[:, 2] - wins[:, 0]).max())
+        h = int((wins[:, 3] - wins[:, 1]).max())
+        masks = np.zeros((len(todo), h, w), bool)
+        for j, i in enumerate(todo):
+            r = regions[i]
+            ox, oy = r.bbox[0] - wins[j, 0], r.bbox[1] - wins[j, 1]
+            masks[j, oy : oy + r.mask.shape[0], ox : ox + r.mask.shape[1]] = r.dilated if pre else r.mask
+        graded = self._graded_chain(masks, params, dilated=pre)
+        for j, i in enumerate(todo):
+            ww, wh = wins[j, 2] - wins[j, 0], wins[j, 3] - wins[j, 1]
+            g = graded[j, :wh, :ww]
+            crop = crop_nonzero(g, int(wins[j, 0]), int(wins[j, 1]))
+            if crop.image.size:
+                out[i] = (crop.image, crop.bbox)
+        return out
+
+    def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None, *, dilated: bool = False) -> np.ndarray:
+        from ..gpu.bitmask import words_for
+        from ..gpu.morphology import MAX_WINDOW_WORDS
+
+        pr = params or self.params
+        dr = 0 if dilated else pr.dilate_radius
+        n, h, w = masks.shape
+        if self.backend == "numpy" or words_for(w) * h > MAX_WINDOW_WORDS:
+            # windows beyond the GPU thinning kernel's workgroup memory (a region of both
+            # arms and the face at a high working resolution) use the reference chain
+            from ..reference.morphology import graded_chain
+
+            return graded_chain(masks, dr, pr.grade_radius)
+        return self.chain.run(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
+
+    def _merged_region(self, seg: "Segmentation") -> Region | None:
+        """The region both arms are in (the face's expected pixels taken away), or None if they are apart."""
+        if seg.shared is not None:
+            return seg.shared
+        a, b = seg.left, seg.right
+        if not (a.status == b.status == Status.MERGED and a.region is not None and a.region is b.region):
+            return None
+        return self._without_face(a.region)  # the face may be in the same region
+
+    def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
+        """Best effort for both arms in one region: split it by an estimate of the pose.
+
+        ``joints2d`` (2, 4, 2): the pose's joints in working pixels (the previous
+        frame's, or a first estimate of this one). Each pixel of the shared
+        region goes to the arm whose projected links (shoulder-elbow-wrist-hand)
+        are nearer. Returns True if both halves are usable; the arms then carry
+        ``best_effort`` with their graded halves.
+        """
+        region = self._merged_region(seg)
+        if region is None:
+            return False
+        ys, xs = np.nonzero(region.mask)
+        pts = np.stack([xs + region.bbox[0], ys + region.bbox[1]], axis=1).astype(np.float64)
+        dist = np.full((2, len(pts)), np.inf)
+        for s in range(2):
+            for k in range(3):
+                p0, p1 = joints2d[s, k], joints2d[s, k + 1]
+                d = p1 - p0
+                t = np.clip(((pts - p0) @ d) / max(d @ d, 1e-9), 0, 1)
+                dist[s] = np.minimum(dist[s], np.linalg.norm(pts - (p0 + t[:, None] * d), axis=1))
+        mine = np.zeros(region.mask.shape, np.uint8)
+        mine[ys, xs] = np.where(dist[0] <= dist[1], 1, 2)
+        return self._use_split(seg, region, mine)
+
+    def split_merged_at_shoulders(self, seg: "Segmentation") -> bool:
+        """Best effort for both arms in one region with no estimate to split it by.
+
+        Each arm is grown from the region's pixels nearest its shoulder, one
+        pixel a step and only inside the region, so that a pixel goes to the
+        shoulder it is nearer to along the region (hands touching are cut where
+        they touch). A first split for matching; :meth:`split_merged` with the
+        estimate it gives draws the line again (crossed arms).
+        """
+        region = self._merged_region(seg)
+        if region is None:
+            return False
+        # grow through the whole region, the face included (an arm across the face goes on
+        # beyond it), from seeds outside the face; the face's pixels are dropped afterwards
+        whole = seg.left.region if seg.shared is None else region  # not split yet: the arms share it
+        x0, y0, x1, y1 = whole.bbox
+        mask = whole.mask.astype(np.uint8)
+        outside = np.zeros_like(mask, dtype=bool)
+        rx0, ry0, rx1, ry1 = region.bbox
+        outside[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0] = region.mask
+        ys, xs = np.nonzero(outside)
+        pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+        labels = np.zeros(mask.shape, np.uint8)
+        seed_r = max(2.0, self.params.dilate_radius)
+        for s in range(2):
+            d = np.linalg.norm(pts - self.shoulder_px[s], axis=1)
+            near = np.linalg.norm(pts - pts[np.argmin(d)], axis=1) <= seed_r
+            labels[ys[near], xs[near]] = np.where(labels[ys[near], xs[near]] == 0, s + 1, 255)
+        if (labels == 1).sum() == 0 or (labels == 2).sum() == 0 or np.any(labels == 255):
+            return False  # both shoulders reach the region at one place: nothing to grow from
+        kernel = np.ones((3, 3), np.uint8)
+        while True:
+            free = (labels == 0) & (mask > 0)
+            grow = [cv2.dilate((labels == s + 1).astype(np.uint8), kernel).astype(bool) & free for s in range(2)]
+            if not (grow[0].any() or grow[1].any()):
+                break
+            labels[grow[0] & ~grow[1]] = 1
+            labels[grow[1] & ~grow[0]] = 2
+            both = grow[0] & grow[1]
+            if both.any():  # equally near both: the first arm's, so that the fronts stop
+                labels[both] = 1
+        labels[~outside] = 0
+        labels = labels[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0]
+        return self._use_split(seg, region, labels)
+
+    def _use_split(self, seg: "Segmentation", region: Region, labels: np.ndarray) -> bool:
+        """Give each arm the pixels of ``region`` labelled 1 (left) and 2 (right), graded."""
+        parts = []
+        for lab in (1, 2):
+            keep = (labels == lab) & region.mask
+            if np.count_nonzero(keep) < self.min_area:
+                return False
+            parts.append(_crop_region(keep, region.bbox))
+        graded = self.grade(parts)
+        if graded[0] is None or graded[1] is None:
+            return False
+        for arm, part, g in zip(seg.arms, parts, graded):
+            arm.region = part
+            arm.graded, arm.bbox = g
+            arm.sum_p2 = float(np.sum(arm.graded.astype(np.float64) ** 2))
+            arm.best_effort = True
+        seg.shared = region
+        return True
+
+    @staticmethod
+    def half_resolution(region: Region) -> Region:
+        """The region as a camera of half the resolution would see it (area-averaged mask >= 1/2)."""
+        x0, y0, x1, y1 = region.bbox
+        ex, ey = x0 - x0 % 2, y0 - y0 % 2
+        w = (x1 - ex + 1) // 2 * 2
+        h = (y1 - ey + 1) // 2 * 2
+        full = np.zeros((h, w), np.float32)
+        full[y0 - ey : y1 - ey, x0 - ex : x1 - ex] = region.mask
+        half = cv2.resize(full, (w // 2, h // 2), interpolation=cv2.INTER_AREA) >= 0.5
+        if not half.any():
+            return Region(np.zeros((1, 1), bool), (ex // 2, ey // 2, ex // 2 + 1, ey // 2 + 1), region.cog / 2, 0)
+        return _crop_region(half, (ex // 2, ey // 2))
+
+    def segment(self, frame: np.ndarray) -> Segmentation:
+        """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""
+        t0 = time.perf_counter()
+        work = self._working_frame(frame)
+        skin, thresholds = self.skin_mask(work)
+        t1 = time.perf_counter()
+        regions = self.regions(skin)
+        face, status, arm_regions = self.assign(regions)
+        best_effort = [False, False]
+        for side in range(2):
+            if status[side] == Status.MERGED and face is not None and arm_regions[side] is face and status[1 - side] != Status.MERGED:
+                part = self._without_face(face)
+                if part is not None:
+                    arm_regions[side] = part
+                    best_effort[side] = True
+        t2 = time.perf_counter()
+        graded = self.grade(arm_regions)
+        t3 = time.perf_counter()
+        arms = []
+        for s in range(2):
+            a = ArmInput(side=s, status=status[s], region=arm_regions[s], best_effort=best_effort[s])
+            if graded[s] is not None:
+                a.graded, a.bbox = graded[s]
+                a.sum_p2 = float(np.sum(a.graded.astype(np.float64) ** 2))
+            elif a.status == Status.FOUND:
+                a.status = Status.MISSING
+            else:
+                a.best_effort = False
+            arms.append(a)
+        if self._bg_work is not None and self._bg_work.adapt_rate > 0:
+            self._bg_work.update(work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > thresholds["diff"]))
+        timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": (t2 - t1) * 1e3, "grade_ms": (t3 - t2) * 1e3}
+        return Segmentation(arms[0], arms[1], face, skin > 0, regions, thresholds, timings)

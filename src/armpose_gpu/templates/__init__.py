@@ -1,0 +1,8 @@
+"""CG model images (paper 2.3-2.5): the operator chain that grades a silhouette
+(dilate, thin, dilate, graded values), the renderer of model images, and the
+template library rendered once per camera and body and cached on disk."""
+
+from .library import TemplateLibrary
+from .model_image import ChainParams, ModelImageRenderer
+
+__all__ = ["TemplateLibrary", "ChainParams", "ModelImageRenderer"]

@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+
+import armpose_gpu as ap
+from armpose_gpu.model import quaternion as quat
+from armpose_gpu.model.pose import JOINTS, SIDES, as_pose_array, swing_twist
+from conftest import random_poses
+
+BODY = ap.BodyModel()
+
+
+def test_identity_pose_hangs_arms_straight_down():
+    j = ap.forward_kinematics(BODY, ap.Pose.rest())[0]
+    for s, side in enumerate(SIDES):
+        sh = np.array(BODY.shoulder_position(side))
+        np.testing.assert_allclose(j[s, 0], sh)
+        down = np.array([0, -1.0, 0])
+        np.testing.assert_allclose(j[s, 1], sh + BODY.upper_arm_length * down, atol=1e-12)
+        np.testing.assert_allclose(j[s, 3], sh + BODY.arm_length * down, atol=1e-12)
+
+
+def test_ninety_degrees_of_elbow_flexion_points_forearm_forward():
+    pose = ap.Pose(np.array([1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0]), np.pi / 2, np.pi / 2)
+    j = ap.forward_kinematics(BODY, pose)[0]
+    for s in range(2):
+        fore = j[s, 2] - j[s, 1]
+        np.testing.assert_allclose(fore / np.linalg.norm(fore), [0, 0, 1], atol=1e-12)
+
+
+def test_bone_lengths_are_kept_for_any_pose():
+    j = ap.forward_kinematics(BODY, random_poses(200))
+    np.testing.assert_allclose(np.linalg.norm(j[:, :, 1] - j[:, :, 0], axis=-1), BODY.upper_arm_length)
+    np.testing.assert_allclose(np.linalg.norm(j[:, :, 2] - j[:, :, 1], axis=-1), BODY.forearm_length)
+    np.testing.assert_allclose(np.linalg.norm(j[:, :, 3] - j[:, :, 2], axis=-1), BODY.hand_length)
+
+
+def test_elbow_angle_is_the_angle_between_the_links():
+    p = random_poses(100, seed=3)
+    j = ap.forward_kinematics(BODY, p)
+    u = j[:, :, 1] - j[:, :, 0]
+    f = j[:, :, 2] - j[:, :, 1]
+    cos = np.sum(u * f, -1) / np.linalg.norm(u, axis=-1) / np.linalg.norm(f, axis=-1)
+    np.testing.assert_allclose(np.arccos(np.clip(cos, -1, 1)), p[:, 8:10], atol=1e-9)
+
+
+def test_mirror_reflects_joints_through_the_mid_plane():
+    p = random_poses(50, seed=1)
+    j = ap.forward_kinematics(BODY, p)
+    jm = ap.forward_kinematics(BODY, ap.mirror_poses(p))
+    flip = np.array([-1.0, 1, 1])
+    np.testing.assert_allclose(jm[:, 0], j[:, 1] * flip, atol=1e-12)
+    np.testing.assert_allclose(jm[:, 1], j[:, 0] * flip, atol=1e-12)
+    np.testing.assert_allclose(ap.mirror_poses(ap.mirror_poses(p)), p, atol=1e-12)
+
+
+def test_pose_array_round_trip_and_normalisation():
+    pose = ap.Pose(np.array([2.0, 0, 0, 0]), np.array([0, 0, 0, 3.0]), 0.5, 1.0)
+    np.testing.assert_allclose(pose.left_shoulder, [1, 0, 0, 0])
+    again = ap.Pose.from_array(pose.to_array())
+    np.testing.assert_allclose(again.to_array(), pose.to_array())
+    assert as_pose_array([pose, pose]).shape == (2, 10)
+
+
+def test_swing_twist_recovers_the_parts():
+    rng = np.random.default_rng(4)
+    twist = rng.uniform(-3, 3, 100)
+    swing_axis = np.stack([rng.normal(size=100), np.zeros(100), rng.normal(size=100)], 1)
+    swing_angle = rng.uniform(0, 3, 100)
+    q = quat.multiply(quat.from_axis_angle(swing_axis, swing_angle), quat.from_axis_angle([0, -1.0, 0], twist))
+    s, t = swing_twist(q)
+    np.testing.assert_allclose(s, swing_angle, atol=1e-9)
+    np.testing.assert_allclose(t, twist, atol=1e-9)
+
+
+def test_joint_limits():
+    limits = ap.JointLimits()
+    p = np.tile(ap.Pose.rest().to_array(), (3, 1))
+    p[1, 8] = np.radians(170)  # elbow beyond its limit
+    p[2, 4:8] = quat.from_axis_angle([0, -1.0, 0], np.radians(170))  # twisted too far
+    assert limits.contains(p).tolist() == [True, False, False]
+    assert limits.clip(p)[1, 8] == pytest.approx(limits.elbow_max)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(left_shoulder=[0, 0, 0, 0]), "unit quaternion"),
+        (dict(left_shoulder=[1, 0, 0]), r"shape \(4,\)"),
+        (dict(left_elbow=float("nan")), "NaN"),
+    ],
+)
+def test_bad_pose_raises_clear_errors(kwargs, match):
+    args = dict(left_shoulder=[1, 0, 0, 0], right_shoulder=[1, 0, 0, 0], left_elbow=0.0, right_elbow=0.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        ap.Pose(**args)
+
+
+def test_bad_pose_arrays():
+    with pytest.raises(ValueError, match=r"shape \(N, 10\)"):
+        as_pose_array(np.zeros((3, 8)))
+    with pytest.raises(ValueError, match="NaN"):
+        as_pose_array(np.full((1, 10), np.nan))
+    assert len(JOINTS) == 4
