@@ -22,7 +22,7 @@ import numpy as np
 import trimesh
 
 from armpose_gpu.model.body import BodyModel
-from armpose_gpu.camera.camera.camera import Camera
+from armpose_gpu.camera.camera import Camera
 from armpose_gpu.model.pose import as_pose_array, forward_kinematics
 from armpose_gpu.model.solids import Label
 

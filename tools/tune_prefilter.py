@@ -19,7 +19,7 @@ import sys
 import numpy as np
 
 import armpose_gpu as ap
-from armpose_gpu.matching.config.config import MatchConfig, prefilter
+from armpose_gpu.matching.config import MatchConfig, prefilter
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
 from bench_accuracy import held_out_sequences

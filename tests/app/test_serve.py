@@ -482,13 +482,13 @@ def _sha(path):
 def test_serve_on_a_taken_port_fails_at_once_and_changes_nothing(tmp_path, monkeypatch, capsys):
     """Issue 21: the port is bound before the matcher is built or a recording is opened (even with --force)."""
     import armpose_gpu.app.capture
-    import armpose_gpu.matching.config.matcher
+    import armpose_gpu.matching.matcher
     from armpose_gpu.app.cli import main
 
     def must_not_run(*a, **k):
         raise AssertionError("built something before binding the port")
 
-    monkeypatch.setattr(armpose_gpu.matching.config.matcher, "Matcher", must_not_run)
+    monkeypatch.setattr(armpose_gpu.matching.matcher, "Matcher", must_not_run)
     monkeypatch.setattr(armpose_gpu.app.capture, "SyntheticSource", must_not_run)
     rec = tmp_path / "old.jsonl"
     rec.write_text('{"frame": 0}\n' * 50)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.camera.camera.calibration import (CalibrationBox, CalibrationError, _in_view, calibrate, calibrate_images, detect_box,
+from armpose_gpu.camera.calibration import (CalibrationBox, CalibrationError, _in_view, calibrate, calibrate_images, detect_box,
                                      read_correspondences, render_box_image, solve_dlt, working_volume_points)
 from armpose_gpu.app.cli import main
 

@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.matching.config.bone import BoneScorer, bone_boxes, bone_segments
+from armpose_gpu.matching.bone import BoneScorer, bone_boxes, bone_segments
 from armpose_gpu.templates.model_image import ModelImageRenderer
 from armpose_gpu.reference.bone import EMPTY, grade_bone, polyline, score_bone
 from armpose_gpu.reference.morphology import grade, grade_value_table
 from armpose_gpu.reference.score import eq2
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
-from armpose_gpu.segmentation.segmenter.segmenter import ArmInput, Segmenter, Status
+from armpose_gpu.segmentation.segmenter import ArmInput, Segmenter, Status
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)
