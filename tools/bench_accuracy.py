@@ -38,7 +38,7 @@ import armpose_gpu as ap
 from armpose_gpu.eval.depth_branches import depth_branches
 from armpose_gpu.eval.metrics import ArmErrors, arm_errors, pose_set_floor, summarise
 from armpose_gpu.poses.mocap import read_bvh, retarget
-from armpose_gpu.model.pose import forward_kinematics
+from armpose_gpu.model.pose import ELBOW, SHOULDER, forward_kinematics
 from armpose_gpu.model.solids import Label
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
@@ -129,13 +129,13 @@ def nearest_branch(body, camera, est: np.ndarray, truth: np.ndarray) -> np.ndarr
     """Per found arm of ``est``, its depth branch (same 2D joints) nearest to the truth."""
     out = est.copy()
     for s in (0, 1):
-        if np.isnan(est[8 + s]):
+        if np.isnan(est[ELBOW[s]]):
             continue
         branches = depth_branches(body, camera, est, s)
         jt = forward_kinematics(body, truth)[0, s]
         jb = forward_kinematics(body, branches)[:, s]
         k = int(np.argmin(np.linalg.norm(jb[:, 1:3] - jt[1:3], axis=-1).sum(axis=1)))
-        out[4 * s : 4 * s + 4], out[8 + s] = branches[k, 4 * s : 4 * s + 4], branches[k, 8 + s]
+        out[SHOULDER[s]], out[ELBOW[s]] = branches[k, SHOULDER[s]], branches[k, ELBOW[s]]
     return out
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from ..model import quaternion as quat
 from ..model.body import BodyModel
 from .outputs import OutputFile
+from ..model.pose import ELBOW, SHOULDER
 
 __all__ = ["Recorder", "bvh_text", "euler_zxy", "matrix_zxy"]
 
@@ -69,8 +70,8 @@ def bvh_text(body: BodyModel, poses: np.ndarray, fps: float) -> str:
     for p in poses:
         row = [0.0] * 6
         for s in range(2):
-            ang = np.degrees(euler_zxy(quat.to_matrix(p[4 * s : 4 * s + 4])))
-            row += [*ang, 0.0, -np.degrees(p[8 + s]), 0.0, 0.0, 0.0, 0.0]
+            ang = np.degrees(euler_zxy(quat.to_matrix(p[SHOULDER[s]])))
+            row += [*ang, 0.0, -np.degrees(p[ELBOW[s]]), 0.0, 0.0, 0.0, 0.0]
         row += [0.0, 0.0, 0.0]
         lines.append(" ".join(f"{v:.6f}" for v in row))
     return "\n".join(lines) + "\n"

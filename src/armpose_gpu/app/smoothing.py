@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from ..model.pose import ELBOW, SHOULDER
 
 __all__ = ["OneEuroFilter", "PoseFilter"]
 
@@ -72,8 +73,8 @@ class PoseFilter:
             q = self.quat[s](q, t)
             arm.shoulder_quat = q / np.linalg.norm(q)
             arm.elbow_angle = float(self.elbow[s](np.array([arm.elbow_angle]), t)[0])
-            pose[4 * s : 4 * s + 4] = arm.shoulder_quat
-            pose[8 + s] = arm.elbow_angle
+            pose[SHOULDER[s]] = arm.shoulder_quat
+            pose[ELBOW[s]] = arm.elbow_angle
         filled = np.where(np.isnan(pose), [1, 0, 0, 0, 1, 0, 0, 0, 0, 0], pose)
         joints = forward_kinematics(body, filled)[0]
         px = camera.project(joints, distort=True)  # pixels of the frame as given (the lens, if any)

@@ -16,7 +16,7 @@ import numpy as np
 from ..model import quaternion as quat
 from ..model.body import BodyModel
 from ..camera.camera import Camera
-from ..model.pose import forward_kinematics
+from ..model.pose import ELBOW, SHOULDER, forward_kinematics
 
 __all__ = ["depth_branches", "arm_pose_from_directions"]
 
@@ -74,10 +74,10 @@ def depth_branches(body: BodyModel, camera: Camera, pose: np.ndarray, side: int)
             w = o + tw * dw
             if np.linalg.norm(e - elbow) < 1e-3 and np.linalg.norm(w - wrist) < 1e-3:
                 continue
-            q, flex = arm_pose_from_directions(e - shoulder, w - e, pose[4 * side : 4 * side + 4])
+            q, flex = arm_pose_from_directions(e - shoulder, w - e, pose[SHOULDER[side]])
             row = pose.copy()
-            row[4 * side : 4 * side + 4] = q
-            row[8 + side] = flex
+            row[SHOULDER[side]] = q
+            row[ELBOW[side]] = flex
             if all(np.max(np.abs(forward_kinematics(body, row)[0, side, 1:3] - forward_kinematics(body, r)[0, side, 1:3])) > 1e-3 for r in out):
                 out.append(row)
     return np.stack(out)

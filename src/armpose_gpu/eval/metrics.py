@@ -6,7 +6,7 @@ import numpy as np
 
 from ..model.body import BodyModel
 from ..camera.camera import Camera
-from ..model.pose import forward_kinematics
+from ..model.pose import ELBOW, SHOULDER, forward_kinematics
 from ..poses.poseset import pose_features
 
 __all__ = ["ArmErrors", "arm_errors", "summarise", "pose_set_floor"]
@@ -34,7 +34,7 @@ def arm_errors(errors: list[ArmErrors], truth_pose: np.ndarray, est_pose: np.nda
         if not visible[s]:
             continue
         e = errors[s]
-        found = bool(ok[4 * s] and ok[8 + s])
+        found = bool(ok[SHOULDER[s].start] and ok[ELBOW[s]])
         e.found.append(found)
         if not found:
             for lst in (e.elbow2d, e.wrist2d, e.elbow3d, e.wrist3d, e.elbow_angle):
@@ -47,7 +47,7 @@ def arm_errors(errors: list[ArmErrors], truth_pose: np.ndarray, est_pose: np.nda
         e.wrist2d.append(float(np.linalg.norm(pe[s, 2] - pt[s, 2])))
         e.elbow3d.append(float(np.linalg.norm(je[s, 1] - jt[s, 1]) * 100))
         e.wrist3d.append(float(np.linalg.norm(je[s, 2] - jt[s, 2]) * 100))
-        e.elbow_angle.append(float(np.degrees(abs(est_pose[8 + s] - truth_pose[8 + s]))))
+        e.elbow_angle.append(float(np.degrees(abs(est_pose[ELBOW[s]] - truth_pose[ELBOW[s]]))))
 
 
 def summarise(e: ArmErrors) -> dict:
@@ -77,6 +77,6 @@ def pose_set_floor(library_poses: np.ndarray, truth: np.ndarray) -> np.ndarray:
     for s in range(2):
         d = np.linalg.norm(tru[:, None, s] - lib[None, :, s], axis=-1)
         k = np.argmin(d, axis=1)
-        out[:, 4 * s : 4 * s + 4] = library_poses[k, 4 * s : 4 * s + 4]
-        out[:, 8 + s] = library_poses[k, 8 + s]
+        out[:, SHOULDER[s]] = library_poses[k, SHOULDER[s]]
+        out[:, ELBOW[s]] = library_poses[k, ELBOW[s]]
     return out

@@ -17,7 +17,7 @@ import numpy as np
 from ..model import quaternion as quat
 from ..model.body import BodyModel
 from ..camera.camera import Camera, default_camera
-from ..model.pose import as_pose_array, forward_kinematics
+from ..model.pose import ELBOW, SHOULDER, as_pose_array, forward_kinematics
 from ..model.solids import N_CAPSULES, Label, capsules, static_solids
 from ..reference.silhouette import PRIM_BOX, PRIM_HEAD, cast_rays
 
@@ -217,6 +217,6 @@ def procedural_motion(n_frames: int, *, seed: int = 0, fps: float = 30.0) -> np.
         q_abd = quat.from_axis_angle(np.array([0.0, 0.0, sign]), abduct)
         q_flex = quat.from_axis_angle(np.array([-1.0, 0.0, 0.0]), flexion)
         q = quat.multiply(q_flex, quat.multiply(q_abd, q_twist))
-        out[:, 4 * s : 4 * s + 4] = quat.canonical(q)
-        out[:, 8 + s] = np.clip(elbow, 0, np.radians(150))
+        out[:, SHOULDER[s]] = quat.canonical(q)
+        out[:, ELBOW[s]] = np.clip(elbow, 0, np.radians(150))
     return out

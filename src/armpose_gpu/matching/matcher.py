@@ -22,7 +22,7 @@ from ..camera.camera import Camera
 from ..templates.library import TemplateLibrary
 from .config import MatchConfig, prefilter
 from ..templates.model_image import ChainParams, ModelImageRenderer, PoseScorer
-from ..model.pose import JOINTS, JointLimits, forward_kinematics
+from ..model.pose import ARM, ELBOW, JOINTS, JointLimits, SHOULDER, arm_mask, forward_kinematics
 from ..poses.poseset import PoseSet
 from .refinement import refine
 from ..segmentation.segmenter import BackgroundModel, SegmentationConfig, Segmenter
@@ -84,8 +84,8 @@ class FrameResult:
         row = np.full(10, np.nan)
         for s, a in enumerate(self.arms):
             if a.found:
-                row[4 * s : 4 * s + 4] = a.shoulder_quat
-                row[8 + s] = a.elbow_angle
+                row[SHOULDER[s]] = a.shoulder_quat
+                row[ELBOW[s]] = a.elbow_angle
         return row
 
     def to_dict(self) -> dict:
@@ -301,7 +301,7 @@ class Matcher:
         found = [a.usable for a in seg.arms]
         if any(found):
             prev = self._previous if self._previous is not None else est.pose
-            self._previous = np.where(np.repeat([found[0], found[1], found[0], found[1]], [4, 4, 1, 1]), est.pose, prev)
+            self._previous = np.where(arm_mask(*found), est.pose, prev)
         t5 = time.perf_counter()
         result.timings = {
             "segment_ms": (t1 - t0) * 1e3 - (first.total_ms if first is not None else 0.0), **{k: v for k, v in seg.timings.items()},
@@ -352,8 +352,7 @@ class Matcher:
             cand = np.tile(previous, (len(tracked), 1))
             for i, s in enumerate(tracked):
                 row = self.library.poses[self.library.pose_index[best[s][0]]]
-                cand[i, 4 * s : 4 * s + 4] = row[4 * s : 4 * s + 4]
-                cand[i, 8 + s] = row[8 + s]
+                cand[i, ARM[s]] = row[ARM[s]]
             compare = dict(zip(tracked, track_scorer.score(cand, tracked)))
         for s in search:
             if best[s] is None:
@@ -363,7 +362,7 @@ class Matcher:
             if source[s] is None and (previous is None or compare.get(s, sc) <= scores[s]):
                 arm = slice(4 * s, 4 * s + 4)
                 pose[arm] = self.library.poses[self.library.pose_index[t], arm]
-                pose[8 + s] = self.library.poses[self.library.pose_index[t], 8 + s]
+                pose[ELBOW[s]] = self.library.poses[self.library.pose_index[t], ELBOW[s]]
                 scores[s] = sc
                 source[s] = "template"
             elif source[s] is None:
@@ -428,7 +427,7 @@ class Matcher:
                 continue
             arms.append(ArmResult(
                 side=name, found=True, status=a.status.value,
-                shoulder_quat=pose[4 * s : 4 * s + 4].copy(), elbow_angle=float(pose[8 + s]),
+                shoulder_quat=pose[SHOULDER[s]].copy(), elbow_angle=float(pose[ELBOW[s]]),
                 joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
                 joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
                 score=float(scores[s]), template_score=template_scores[s], source=source[s],

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model import quaternion as quat
 from .config import MatchConfig
-from ..model.pose import JointLimits
+from ..model.pose import ARM, ELBOW, JointLimits
 
 __all__ = ["perturbations", "refine", "SHOULDER_SIGNS", "ELBOW_STEPS"]
 
@@ -31,7 +31,7 @@ def perturbations(pose: np.ndarray, side: int, shoulder_step: float, elbow_step:
     out = np.tile(pose, (16, 1))
     rot = quat.from_axis_angle(SHOULDER_SIGNS, np.full(8, shoulder_step * np.sqrt(3.0)))
     out[:8, k : k + 4] = quat.canonical(quat.multiply(pose[k : k + 4], rot))  # about the arm's own axes
-    out[8:, 8 + side] = np.clip(pose[8 + side] + elbow_step * ELBOW_STEPS, limits.elbow_min, limits.elbow_max)
+    out[8:, ELBOW[side]] = np.clip(pose[ELBOW[side]] + elbow_step * ELBOW_STEPS, limits.elbow_min, limits.elbow_max)
     return out
 
 
@@ -75,8 +75,7 @@ def refine(scorer, start: np.ndarray, scores, active, config: MatchConfig, limit
             if block[k] < best[s] - 1e-7:
                 best[s] = block[k]
                 row = cands[per * j + (1 if rescore else 0) + k]
-                pose[4 * s : 4 * s + 4] = row[4 * s : 4 * s + 4]
-                pose[8 + s] = row[8 + s]
+                pose[ARM[s]] = row[ARM[s]]
             else:
                 steps[s] *= config.step_shrink
                 if steps[s, 0] < config.min_step_fraction * config.shoulder_step:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from .._checks import check_finite_positive, read_json
 
-__all__ = ["BodyModel"]
+__all__ = ["BodyModel", "side_sign"]
 
 
 # no link, radius or offset of a person's upper body is longer than this (metres)
@@ -92,7 +92,7 @@ class BodyModel:
     # -- geometry -----------------------------------------------------------------
     def shoulder_position(self, side: str) -> tuple[float, float, float]:
         """World position of a shoulder joint; ``side`` is ``"left"`` or ``"right"``."""
-        sign = _side_sign(side)
+        sign = side_sign(side)
         return (sign * self.shoulder_width / 2, self.shoulder_height, 0.0)
 
     @property
@@ -140,7 +140,8 @@ class BodyModel:
             raise ValueError(f"body model file {path}: {exc}") from None
 
 
-def _side_sign(side: str) -> float:
+def side_sign(side: str) -> float:
+    """+1 for the subject's left arm, -1 for the right (the sign of its world X)."""
     if side == "left":
         return 1.0
     if side == "right":

@@ -24,7 +24,7 @@ import numpy as np
 
 from . import quaternion as quat
 from .._checks import as_array
-from .body import BodyModel, _side_sign
+from .body import BodyModel, side_sign
 
 __all__ = [
     "Pose",
@@ -32,6 +32,11 @@ __all__ = [
     "SIDES",
     "JOINTS",
     "REST_DIRECTION",
+    "POSE_WIDTH",
+    "SHOULDER",
+    "ELBOW",
+    "ARM",
+    "arm_mask",
     "as_pose_array",
     "forward_kinematics",
     "mirror_poses",
@@ -41,7 +46,20 @@ __all__ = [
 SIDES = ("left", "right")
 JOINTS = ("shoulder", "elbow", "wrist", "hand_tip")
 REST_DIRECTION = np.array([0.0, -1.0, 0.0])
+
+# -- the pose array's layout: the one place its columns are spelled out ----------------------------
 POSE_WIDTH = 10
+SHOULDER = (slice(0, 4), slice(4, 8))  # SHOULDER[side]: that arm's shoulder quaternion (w, x, y, z)
+ELBOW = (8, 9)  # ELBOW[side]: that arm's elbow flexion (radians)
+ARM = (np.array([0, 1, 2, 3, 8]), np.array([4, 5, 6, 7, 9]))  # ARM[side]: all of one arm's columns
+
+
+def arm_mask(left: bool, right: bool) -> np.ndarray:
+    """(10,) bool: True on the columns of the arms that are selected (for ``np.where``)."""
+    mask = np.zeros(POSE_WIDTH, dtype=bool)
+    mask[ARM[0]] = bool(left)
+    mask[ARM[1]] = bool(right)
+    return mask
 
 
 @dataclass(frozen=True)
@@ -76,13 +94,13 @@ class Pose:
     @classmethod
     def from_array(cls, row) -> "Pose":
         row = as_array(row, "pose row", (POSE_WIDTH,))
-        return cls(row[0:4], row[4:8], row[8], row[9])
+        return cls(row[SHOULDER[0]], row[SHOULDER[1]], row[ELBOW[0]], row[ELBOW[1]])
 
     def shoulder(self, side: str) -> np.ndarray:
-        return self.left_shoulder if _side_sign(side) > 0 else self.right_shoulder
+        return self.left_shoulder if side_sign(side) > 0 else self.right_shoulder
 
     def elbow(self, side: str) -> float:
-        return self.left_elbow if _side_sign(side) > 0 else self.right_elbow
+        return self.left_elbow if side_sign(side) > 0 else self.right_elbow
 
 
 def as_pose_array(poses) -> np.ndarray:
@@ -170,8 +188,8 @@ def forward_kinematics(body: BodyModel, poses) -> np.ndarray:
     n = len(p)
     out = np.empty((n, 2, 4, 3))
     for s, side in enumerate(SIDES):
-        q = p[:, 4 * s : 4 * s + 4]
-        flex = p[:, 8 + s]
+        q = p[:, SHOULDER[s]]
+        flex = p[:, ELBOW[s]]
         shoulder = np.broadcast_to(np.asarray(body.shoulder_position(side)), (n, 3))
         rot = quat.to_matrix(q)
         upper = rot @ REST_DIRECTION

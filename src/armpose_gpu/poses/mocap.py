@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model import quaternion as quat
-from ..model.pose import mirror_poses
+from ..model.pose import ELBOW, SHOULDER, mirror_poses
 
 __all__ = ["BvhClip", "read_bvh", "read_bvh_text", "read_joint_map", "bvh_clips", "clip_name", "retarget", "ArmTrack", "arm_track", "JOINT_NAMES"]
 
@@ -317,8 +317,8 @@ def poses_from_directions(upper: np.ndarray, fore: np.ndarray) -> np.ndarray:
             # columns: images of the arm's local X (flexion axis), Y (= -upper arm) and Z (forearm's bend side)
             m = np.stack([np.cross(-ub, w), -ub, w], axis=-1)
             q[bent] = quat.from_matrix(m)
-        out[:, 4 * s : 4 * s + 4] = quat.canonical(q)
-        out[:, 8 + s] = flex
+        out[:, SHOULDER[s]] = quat.canonical(q)
+        out[:, ELBOW[s]] = flex
     return out
 
 
