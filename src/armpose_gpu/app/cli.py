@@ -132,13 +132,13 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
             r = matcher.match_frame(frame)
             times.append(time.perf_counter() - t)
             if smooth is not None:
-                r = smooth(r, i / source.fps, matcher.body, matcher.full_camera)
+                r = smooth(r, i / source.fps, matcher.body, matcher.frame_camera)
             results.append(r)
             drawn = None
             if overlay:
                 fps = 1.0 / np.median(times[-30:]) if times else None
                 drawn = draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i],
-                                    segmentation=matcher.last_segmentation, camera=matcher.full_camera)
+                                    segmentation=matcher.last_segmentation, camera=matcher.frame_camera)
             rec.write(r, time=i / source.fps, overlay=drawn)
             bar(i + 1, source.count or i + 1)
         expected = source.count

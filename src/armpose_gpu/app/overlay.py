@@ -17,7 +17,7 @@ def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d:
 
     ``segmentation`` (the matcher's ``last_segmentation``), if given, outlines the
     extracted arm and face regions; ``truth2d`` (2, 4, 2) is drawn as thin white
-    lines (synthetic runs). ``camera`` (the matcher's ``full_camera``): with a lens,
+    lines (synthetic runs). ``camera`` (the matcher's ``frame_camera``): with a lens,
     the regions, found in the undistorted frame, are drawn through it onto the
     frame as given.
     """

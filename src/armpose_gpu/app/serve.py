@@ -138,12 +138,12 @@ class ServerState:
                     self.stop.wait(0.5)  # not a hot loop on a persistent fault
                 continue
             if self.pose_filter is not None:
-                result = self.pose_filter(result, slot.time, self.matcher.body, self.matcher.full_camera)
-            seg = getattr(self.matcher, "last_segmentation", None)
+                result = self.pose_filter(result, slot.time, self.matcher.body, self.matcher.frame_camera)
+            seg = self.matcher.last_segmentation
             msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
             text = json.dumps(msg)
             if self.recorder is not None:
-                overlay = (draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.full_camera)
+                overlay = (draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.frame_camera)
                            if self.recorder.video_path else None)
                 self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
             self.latest = (slot.frame, result, text, seg)
@@ -254,7 +254,7 @@ def make_app(state: ServerState):
         if state.latest is None:
             return None
         frame, result, _, seg = state.latest
-        drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=getattr(state.matcher, "full_camera", None))
+        drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=state.matcher.frame_camera)
         ok, buf = cv2.imencode(".jpg", drawn, [cv2.IMWRITE_JPEG_QUALITY, 80])
         return buf.tobytes() if ok else None
 

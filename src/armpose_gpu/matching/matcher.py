@@ -140,7 +140,7 @@ class Matcher:
         self._previous: np.ndarray | None = None
         self._frame_index = 0
         self.library: TemplateLibrary | None = None
-        self.last_segmentation = None
+        self._last_segmentation = None
         self.library_path: Path | None = None
         self.library_built = False  # whether the library was rendered (not found in the cache)
         if camera.image_size is not None:
@@ -152,7 +152,7 @@ class Matcher:
             self.camera.C, image_size=frame_size, distortion=self.camera.distortion)
         width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
         self.frame_size = tuple(frame_size)
-        self.full_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
+        self._frame_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
         # a lens: each frame (and the background) is undistorted once by the camera's remap table, and
         # the templates, segmentation and refinement see the ideal pinhole C (the library's key is C alone)
         self._lens = full if full.has_distortion else None
@@ -222,6 +222,19 @@ class Matcher:
             scale *= np.sqrt(0.8 * MAX_WINDOW_WORDS / worst)
         return scale, cam, params
 
+    @property
+    def frame_camera(self) -> Camera:
+        """The camera of the frames as given (their size, with the lens); None before the first background.
+
+        The pipeline itself works in the ideal (undistorted) camera at the working resolution."""
+        return self._frame_camera if self._ready else None
+
+    @property
+    def last_segmentation(self):
+        """The :class:`~armpose_gpu.segmentation.segmenter.Segmentation` of the last frame (None before one):
+        the regions the arms were found in, in the ideal camera's working pixels (the overlay maps them)."""
+        return self._last_segmentation
+
     def set_background(self, background) -> None:
         """The scene without the subject: (H, W, 3) uint8 BGR, a list of such frames (median), or a BackgroundModel."""
         bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
@@ -277,9 +290,9 @@ class Matcher:
             raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
         check_image(frame, "frame", size=self.frame_size)
         if self._lens is not None:
-            frame = self._lens.undistort_image(frame)  # last_segmentation is in the ideal camera's pixels
+            frame = self._lens.undistort_image(frame)  # the segmentation is in the ideal camera's pixels
         seg = self.segmenter.segment(frame)
-        self.last_segmentation = seg  # for overlays: the extracted regions
+        self._last_segmentation = seg  # for overlays: the extracted regions
         previous = self._previous if self.track else None
         split = False
         if previous is not None:
@@ -418,7 +431,7 @@ class Matcher:
         pose, scores, template_scores, source, counts, iterations = (
             est.pose, est.scores, est.template_scores, est.source, est.counts, est.iterations)
         joints = forward_kinematics(self.body, pose)[0]
-        px = self.full_camera.project(joints, distort=True)  # pixels of the frame as given
+        px = self._frame_camera.project(joints, distort=True)  # pixels of the frame as given
         arms = []
         for s, name in enumerate(SIDE_NAMES):
             a = inputs[s]
