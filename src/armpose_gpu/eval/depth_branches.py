@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import quaternion as quat
 from ..model.body import BodyModel
 from ..camera.camera import Camera
-from ..model.pose import ELBOW, SHOULDER, forward_kinematics
+from ..model.pose import ELBOW, SHOULDER, arm_from_directions, forward_kinematics
 
 __all__ = ["depth_branches", "arm_pose_from_directions"]
 
@@ -41,17 +40,8 @@ def arm_pose_from_directions(upper: np.ndarray, fore: np.ndarray, twist_hint: np
     """
     u = upper / np.linalg.norm(upper)
     f = fore / np.linalg.norm(fore)
-    cos_f = float(np.clip(u @ f, -1.0, 1.0))
-    flex = float(np.arccos(cos_f))
-    z = f - cos_f * u  # the local +Z: where the forearm bends to
-    if np.linalg.norm(z) < 1e-3:
-        z = quat.to_matrix(twist_hint) @ np.array([0.0, 0.0, 1.0])
-        z = z - (z @ u) * u
-    z /= np.linalg.norm(z)
-    y = -u  # the local +Y: rest direction is -Y
-    x = np.cross(y, z)
-    m = np.stack([x, y, z], axis=1)
-    return quat.canonical(quat.from_matrix(m)), flex
+    q, flex = arm_from_directions(u[None], f[None], twist_hint=np.asarray(twist_hint)[None], straight_tol=1e-3)
+    return q[0], float(flex[0])
 
 
 def depth_branches(body: BodyModel, camera: Camera, pose: np.ndarray, side: int) -> np.ndarray:

@@ -41,6 +41,7 @@ __all__ = [
     "forward_kinematics",
     "mirror_poses",
     "swing_twist",
+    "arm_from_directions",
 ]
 
 SIDES = ("left", "right")
@@ -157,6 +158,42 @@ class JointLimits:
         p = as_pose_array(poses)
         p[:, 8:10] = np.clip(p[:, 8:10], self.elbow_min, self.elbow_max)
         return p
+
+
+def arm_from_directions(upper: np.ndarray, fore: np.ndarray, *, twist_hint: np.ndarray | None = None,
+                        straight_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of forward kinematics for one arm: shoulder quaternions and elbow flexions.
+
+    ``upper``, ``fore`` (N, 3): unit directions of the upper arm and the forearm
+    (torso frame). Returns canonical quaternions (N, 4) that point the upper arm
+    along ``upper`` with the forearm bending toward ``fore``, and flexions (N,).
+    An arm is straight when the forearm leaves the upper arm's line by no more
+    than ``straight_tol`` (the norm of its perpendicular part); its twist is
+    then undetermined and is taken from ``twist_hint`` (N, 4) when given, or is
+    the swing's alone (the shortest rotation from the rest direction).
+    """
+    u = np.asarray(upper, dtype=np.float64)
+    f = np.asarray(fore, dtype=np.float64)
+    cos = np.clip(np.sum(u * f, -1), -1.0, 1.0)
+    flex = np.arccos(cos)
+    perp = f - cos[:, None] * u
+    pn = np.linalg.norm(perp, axis=-1)
+    bent = pn > straight_tol
+    if twist_hint is not None and not np.all(bent):
+        # straight arms keep the hint's twist: its local +Z, made perpendicular to the upper arm
+        hint_z = quat.rotate(np.asarray(twist_hint, dtype=np.float64)[~bent], np.array([0.0, 0.0, 1.0]))
+        ub = u[~bent]
+        perp[~bent] = hint_z - np.sum(hint_z * ub, -1)[:, None] * ub
+        pn[~bent] = np.linalg.norm(perp[~bent], axis=-1)
+        bent[:] = True
+    q = quat.from_two_vectors(np.broadcast_to(REST_DIRECTION, u.shape), u)  # swing only (straight arm)
+    if np.any(bent):
+        w = perp[bent] / pn[bent, None]
+        ub = u[bent]
+        # columns: images of the arm's local X (flexion axis), Y (= -upper arm) and Z (forearm's bend side)
+        m = np.stack([np.cross(-ub, w), -ub, w], axis=-1)
+        q[bent] = quat.from_matrix(m)
+    return quat.canonical(q), flex
 
 
 def swing_twist(q: np.ndarray, axis: np.ndarray = REST_DIRECTION) -> tuple[np.ndarray, np.ndarray]:

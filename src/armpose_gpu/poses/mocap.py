@@ -29,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model import quaternion as quat
-from ..model.pose import ELBOW, SHOULDER, mirror_poses
+from ..model.pose import ELBOW, POSE_WIDTH, SHOULDER, arm_from_directions, mirror_poses
 
 __all__ = ["BvhClip", "read_bvh", "read_bvh_text", "read_joint_map", "bvh_clips", "clip_name", "retarget", "ArmTrack", "arm_track", "JOINT_NAMES"]
 
@@ -301,24 +300,9 @@ def _unit(v: np.ndarray, clip: BvhClip, what: str) -> np.ndarray:
 
 def poses_from_directions(upper: np.ndarray, fore: np.ndarray) -> np.ndarray:
     """8-DOF pose rows (F, 10) from unit upper-arm and forearm directions (F, 2, 3)."""
-    f = len(upper)
-    out = np.empty((f, 10))
+    out = np.empty((len(upper), POSE_WIDTH))
     for s in range(2):
-        u, fo = upper[:, s], fore[:, s]
-        cos = np.clip(np.sum(u * fo, -1), -1.0, 1.0)
-        flex = np.arccos(cos)
-        perp = fo - cos[:, None] * u
-        pn = np.linalg.norm(perp, axis=-1)
-        bent = pn > 1e-6
-        q = quat.from_two_vectors(np.broadcast_to([0.0, -1.0, 0.0], u.shape), u)  # swing only (straight arm)
-        if np.any(bent):
-            w = perp[bent] / pn[bent, None]
-            ub = u[bent]
-            # columns: images of the arm's local X (flexion axis), Y (= -upper arm) and Z (forearm's bend side)
-            m = np.stack([np.cross(-ub, w), -ub, w], axis=-1)
-            q[bent] = quat.from_matrix(m)
-        out[:, SHOULDER[s]] = quat.canonical(q)
-        out[:, ELBOW[s]] = flex
+        out[:, SHOULDER[s]], out[:, ELBOW[s]] = arm_from_directions(upper[:, s], fore[:, s])
     return out
 
 
