@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model import quaternion as quat
 from .config import MatchConfig
-from ..model.pose import ARM, ELBOW, JointLimits
+from ..model.pose import ARM, ELBOW, SHOULDER, JointLimits
 
 __all__ = ["perturbations", "refine", "SHOULDER_SIGNS", "ELBOW_STEPS"]
 
@@ -27,10 +27,10 @@ ELBOW_STEPS = np.array([-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0])
 
 def perturbations(pose: np.ndarray, side: int, shoulder_step: float, elbow_step: float, limits: JointLimits) -> np.ndarray:
     """16 poses (16, 10): 8 shoulder then 8 elbow perturbations of arm ``side`` of ``pose``."""
-    k = 4 * side
+    sh = SHOULDER[side]
     out = np.tile(pose, (16, 1))
     rot = quat.from_axis_angle(SHOULDER_SIGNS, np.full(8, shoulder_step * np.sqrt(3.0)))
-    out[:8, k : k + 4] = quat.canonical(quat.multiply(pose[k : k + 4], rot))  # about the arm's own axes
+    out[:8, sh] = quat.canonical(quat.multiply(pose[sh], rot))  # about the arm's own axes
     out[8:, ELBOW[side]] = np.clip(pose[ELBOW[side]] + elbow_step * ELBOW_STEPS, limits.elbow_min, limits.elbow_max)
     return out
 

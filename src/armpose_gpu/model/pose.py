@@ -147,9 +147,9 @@ class JointLimits:
         """(N,) bool: which poses are inside the limits."""
         p = as_pose_array(poses)
         ok = np.ones(len(p), dtype=bool)
-        for k, e in ((0, 8), (4, 9)):
-            ok &= (p[:, e] >= self.elbow_min) & (p[:, e] <= self.elbow_max)
-            swing, twist = swing_twist(p[:, k : k + 4])
+        for s in (0, 1):
+            ok &= (p[:, ELBOW[s]] >= self.elbow_min) & (p[:, ELBOW[s]] <= self.elbow_max)
+            swing, twist = swing_twist(p[:, SHOULDER[s]])
             ok &= (swing >= self.twist_swing_max) | ((twist >= self.twist_min) & (twist <= self.twist_max))
         return ok
 
