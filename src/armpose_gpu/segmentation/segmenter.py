@@ -28,10 +28,7 @@ bright. Per frame, at the working resolution:
 
 from __future__ import annotations
 
-import dataclasses
 import time
-from dataclasses import dataclass, field
-from enum import Enum
 
 import cv2
 import numpy as np
@@ -40,6 +37,9 @@ from .._checks import check_backend, check_image, check_working_camera
 from ..model.body import BodyModel
 from ..camera.camera import Camera
 from ..templates.model_image import ChainParams, crop_nonzero
+from .background import BackgroundModel, estimate_noise_sigma
+from .config import SegmentationConfig, Status
+from .regions import ArmInput, Region, Segmentation, chain_disk, crop_region, half_resolution, label_regions
 
 __all__ = [
     "BackgroundModel",
@@ -51,194 +51,6 @@ __all__ = [
     "Segmenter",
     "estimate_noise_sigma",
 ]
-
-
-class Status(str, Enum):
-    FOUND = "found"
-    MISSING = "missing"
-    MERGED = "merged"
-
-
-def estimate_noise_sigma(gray: np.ndarray) -> float:
-    """Sensor noise sigma of one grey image (Immerkaer 1996: a Laplacian-difference mask)."""
-    g = np.asarray(gray, dtype=np.float64)
-    if g.shape[0] < 3 or g.shape[1] < 3:
-        return 0.0
-    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
-    conv = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
-    h, w = conv.shape
-    return float(np.sqrt(np.pi / 2) * np.abs(conv).sum() / (6.0 * w * h))
-
-
-class BackgroundModel:
-    """The scene without the subject: one frame or the median of several.
-
-    ``adapt_rate`` > 0 lets the model follow slow lighting drift while the
-    subject is present: only pixels outside the (dilated) foreground are
-    blended in, so the subject is never learned into the background.
-    """
-
-    def __init__(self, frames, *, adapt_rate: float = 0.0) -> None:
-        if frames is None:
-            raise ValueError("the background is None: give an image of the scene without the subject, "
-                             "(H, W, 3) uint8 BGR as cv2.imread reads it (was the file read?)")
-        if isinstance(frames, np.ndarray) and frames.ndim == 3:
-            frames = [frames]
-        try:
-            frames = list(frames)
-        except TypeError:
-            raise ValueError(f"the background must be an (H, W, 3) uint8 BGR image or a list of them, got {type(frames).__name__}") from None
-        if not frames:
-            raise ValueError("the background needs at least one frame without the subject")
-        first = check_image(frames[0], "background")
-        for i, f in enumerate(frames[1:], 1):
-            check_image(f, f"background frame {i}", size=(first.shape[1], first.shape[0]))
-        stack = np.stack(frames)
-        self.image = np.median(stack, axis=0).astype(np.uint8) if len(frames) > 1 else first.copy()
-        if len(frames) > 2:
-            self.noise_sigma = float(np.median(stack.astype(np.float32).std(axis=0)))
-        else:
-            self.noise_sigma = estimate_noise_sigma(cv2.cvtColor(first, cv2.COLOR_BGR2GRAY))
-        if not (0.0 <= adapt_rate <= 1.0):
-            raise ValueError(f"adapt_rate must be in [0, 1], got {adapt_rate}")
-        self.adapt_rate = float(adapt_rate)
-        self._float = self.image.astype(np.float32)
-
-    @property
-    def size(self) -> tuple[int, int]:
-        return (self.image.shape[1], self.image.shape[0])
-
-    def resized(self, size: tuple[int, int]) -> "BackgroundModel":
-        if size == self.size:
-            return self
-        out = BackgroundModel.__new__(BackgroundModel)
-        out.image = cv2.resize(self.image, size, interpolation=cv2.INTER_AREA)
-        scale = np.sqrt((self.size[0] * self.size[1]) / (size[0] * size[1]))
-        out.noise_sigma = self.noise_sigma / max(scale, 1.0)
-        out.adapt_rate = self.adapt_rate
-        out._float = out.image.astype(np.float32)
-        return out
-
-    def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
-        """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
-        if self.adapt_rate <= 0:
-            return
-        keep = cv2.dilate(foreground.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
-        blend = cv2.addWeighted(self._float, 1 - self.adapt_rate, frame.astype(np.float32), self.adapt_rate, 0)
-        self._float[keep] = blend[keep]
-        self.image = np.clip(np.rint(self._float), 0, 255).astype(np.uint8)
-
-
-@dataclass(frozen=True, kw_only=True)
-class SegmentationConfig:
-    """Thresholds; ``None`` chooses automatically (see the module docstring)."""
-
-    diff_threshold: float | None = None  # grey levels, largest channel difference
-    brightness_threshold: float | None = None  # grey level separating skin from the black shirt
-    min_area_at_640: float = 60.0  # pixels at 640 px width, scaled by (width/640)^2
-    noise_factor: float = 4.5  # auto diff threshold = max(min_diff, noise_factor * sigma)
-    min_diff: float = 18.0
-    # a face region this much larger than the head (or with a quarter of an arm's skin outside the
-    # head's expected place) is merged with an arm
-    face_area_factor: float = 1.4
-    reach_factor: float = 1.6  # how far (x the sleeve end's projected distance) an arm may start from its shoulder
-    # regions within reach of a shoulder compete by their distance to it minus this times the
-    # square root of their area, so that a speck of noise at the shoulder does not beat the arm
-    # a little farther away
-    size_weight: float = 0.5
-    # a region nearest to both shoulders holds both arms, unless another region of at least this
-    # fraction of a whole arm's skin (as the camera sees it) can take one side
-    split_area_fraction: float = 0.1
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is None and f.name in ("diff_threshold", "brightness_threshold"):
-                continue
-            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ValueError(f"SegmentationConfig.{f.name} must be a finite number >= 0, got {v!r}")
-
-
-@dataclass
-class Region:
-    """A connected skin region (working pixels)."""
-
-    mask: np.ndarray  # (h, w) bool, cropped to bbox
-    bbox: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
-    cog: np.ndarray  # (2,) centre of gravity
-    area: int
-    _pixels: np.ndarray | None = field(default=None, repr=False, compare=False)
-    # the mask dilated by the chain's disk (same bbox), where labeling already made it
-    dilated: np.ndarray | None = field(default=None, repr=False, compare=False)
-
-    def full_mask(self, size: tuple[int, int]) -> np.ndarray:
-        m = np.zeros((size[1], size[0]), bool)
-        x0, y0, x1, y1 = self.bbox
-        m[y0:y1, x0:x1] = self.mask
-        return m
-
-
-@dataclass
-class ArmInput:
-    """One arm of the input, ready for the prefilter (eq.3-7) and eq.(2)."""
-
-    side: int  # 0 left, 1 right
-    status: Status
-    region: Region | None = None
-    graded: np.ndarray | None = None  # (h, w) uint8 cropped to its nonzero bbox
-    bbox: tuple[int, int, int, int] | None = None  # of graded, working pixels
-    sum_p2: float = 0.0
-    best_effort: bool = False  # MERGED, and given its part of the shared region (face taken away, or split)
-
-    @property
-    def found(self) -> bool:
-        return self.status == Status.FOUND
-
-    @property
-    def usable(self) -> bool:
-        """Found, or merged with the face but separable (a best effort): worth matching."""
-        return (self.found or self.best_effort) and self.graded is not None
-
-    @property
-    def aspect(self) -> float:
-        if self.bbox is None:
-            return 0.0
-        x0, y0, x1, y1 = self.bbox
-        return (x1 - x0) / max(y1 - y0, 1)
-
-    @property
-    def centre(self) -> np.ndarray | None:
-        if self.bbox is None:
-            return None
-        x0, y0, x1, y1 = self.bbox
-        return np.array([(x0 + x1 - 1) / 2.0, (y0 + y1 - 1) / 2.0])
-
-
-@dataclass
-class Segmentation:
-    """What the matcher needs from one frame."""
-
-    left: ArmInput
-    right: ArmInput
-    face: Region | None
-    skin: np.ndarray  # (h, w) bool skin mask at the working resolution
-    regions: list[Region]
-    thresholds: dict
-    timings: dict = field(default_factory=dict)
-    shared: Region | None = None  # the region both arms were in, once it has been split
-
-    @property
-    def arms(self) -> tuple[ArmInput, ArmInput]:
-        return (self.left, self.right)
-
-
-def _crop_region(mask: np.ndarray, bbox: tuple) -> Region:
-    """A Region of the True pixels of ``mask`` (placed at ``bbox``'s corner), cropped to them."""
-    ys, xs = np.nonzero(mask)
-    x0, y0 = int(xs.min()), int(ys.min())
-    sub = mask[y0 : ys.max() + 1, x0 : xs.max() + 1]
-    bx, by = bbox[0] + x0, bbox[1] + y0
-    return Region(sub, (bx, by, bx + sub.shape[1], by + sub.shape[0]), np.array([xs.mean() + bbox[0], ys.mean() + bbox[1]]), int(len(ys)))
 
 
 class Segmenter:
@@ -289,11 +101,7 @@ class Segmenter:
                 + 2 * b.hand_radius * b.hand_length)
         self.arm_area_px = (self._f / depth) ** 2 * skin
         self._face_mask = self._expected_face_mask()
-        r = self.params.dilate_radius
-        # the chain's digital disk dx^2 + dy^2 <= r^2 (cv2's MORPH_ELLIPSE is a little larger), so
-        # that a labeled region of the dilated skin is exactly the chain's dilated mask
-        yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
-        self._disk = (xx * xx + yy * yy <= r * r).astype(np.uint8)
+        self._disk = chain_disk(self.params.dilate_radius)  # labeling's expansion: the chain's dilation
         self.roi = self._reach_roi()
         self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
@@ -358,7 +166,7 @@ class Segmenter:
         keep = self._outside_face(region)
         if np.count_nonzero(keep) < self.min_area:
             return None
-        return _crop_region(keep, region.bbox)
+        return crop_region(keep, region.bbox)
 
     # -- background ------------------------------------------------------------------------
     def set_background(self, background) -> None:
@@ -418,49 +226,8 @@ class Segmenter:
         return float(np.clip(np.argmax(between), 40, 200))
 
     def regions(self, skin: np.ndarray) -> list[Region]:
-        """Connected regions after the paper's expansion; each holds its own skin pixels."""
-        bx, by, bw, bh = cv2.boundingRect(skin)  # work only where there is skin
-        if bw == 0 or bh == 0:
-            return []
-        r = self.params.dilate_radius + 1
-        ih, iw = skin.shape
-        ox, oy = max(bx - r, 0), max(by - r, 0)
-        roi = skin[oy : min(by + bh + r, ih), ox : min(bx + bw + r, iw)]
-        grown = cv2.dilate(roi, self._disk)
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(grown, connectivity=8)
-        skin = roi
-        out = []
-        for k in range(1, n):
-            x, y, w, h, grown_area = stats[k]
-            if grown_area < self.min_area:  # the skin in it is smaller still
-                continue
-            grown_k = labels[y : y + h, x : x + w] == k
-            sub = grown_k & (skin[y : y + h, x : x + w] > 0)
-            mo = cv2.moments(sub.view(np.uint8), binaryImage=True)
-            area = int(mo["m00"])
-            if area < self.min_area:
-                continue
-            x, y = x + ox, y + oy
-            cog = np.array([mo["m10"] / area + x, mo["m01"] / area + y])
-            region = Region(sub, (int(x), int(y), int(x + w), int(y + h)), cog, area, dilated=grown_k)
-            out.append(region)
-        return out
-
-    @staticmethod
-    def _distance_to(region: Region, point: np.ndarray) -> float:
-        """Distance from ``point`` to the region's nearest skin pixel (0 on the region)."""
-        x0, y0, x1, y1 = region.bbox
-        ix, iy = int(round(point[0])), int(round(point[1]))
-        if x0 <= ix < x1 and y0 <= iy < y1 and region.mask[iy - y0, ix - x0]:
-            return 0.0
-        if region._pixels is None:
-            # from outside, the nearest pixel is on the region's boundary: only those are kept
-            m = np.ascontiguousarray(region.mask).view(np.uint8)
-            inner = cv2.erode(m, None, borderType=cv2.BORDER_CONSTANT, borderValue=0)
-            ys, xs = np.nonzero(m > inner)
-            region._pixels = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
-        d = region._pixels - point
-        return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+        """Connected regions after the paper's expansion (:func:`~.regions.label_regions`)."""
+        return label_regions(skin, self._disk, self.min_area)
 
     def assign(self, regions: list[Region]) -> tuple[Region | None, list[Status], list[Region | None]]:
         """Face region, and per arm (left, right) its status and region."""
@@ -468,13 +235,13 @@ class Segmenter:
         arm_regions: list[Region | None] = [None, None]
         face = None
         if regions:
-            d_head = [self._distance_to(r, self.head_px) for r in regions]
+            d_head = [r.distance_to(self.head_px) for r in regions]
             k = int(np.argmin(d_head))
             if d_head[k] <= 0.5 * self.head_radius_px:
                 face = regions[k]
         others = [r for r in regions if r is not face]
         w = self.config.size_weight
-        dist = np.array([[self._distance_to(r, self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
+        dist = np.array([[r.distance_to(self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
         cand = dist <= self.reach_px[None, :]
         d = dist - w * np.sqrt([[r.area] for r in others]).reshape(-1, 1)  # what the regions compete by
         # an arm merged with the face: the face region holds more than a face
@@ -483,7 +250,7 @@ class Segmenter:
         holds_arm = face is not None and self._face_holds_arm(face)
         if holds_arm:
             for s in range(2):
-                df = self._distance_to(face, self.shoulder_px[s])
+                df = face.distance_to(self.shoulder_px[s])
                 if df <= self.reach_px[s] and not np.any(dist[:, s] < df):
                     face_merged[s] = True
         best = [int(np.argmin(np.where(cand[:, s], d[:, s], np.inf))) if cand[:, s].any() else -1 for s in range(2)]
@@ -509,7 +276,7 @@ class Segmenter:
             if holds_arm:
                 extra = np.sqrt(max(face.area - self.face_area_px, 0.0))
                 for s in range(2):
-                    df = self._distance_to(face, self.shoulder_px[s])
+                    df = face.distance_to(self.shoulder_px[s])
                     if df <= self.reach_px[s]:
                         costs.append((df - w * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
             if costs:
@@ -525,7 +292,7 @@ class Segmenter:
                     arm_regions[s] = others[k]
                 return face, status, arm_regions
         for s in range(2):
-            if face_merged[s] and (best[s] < 0 or dist[best[s], s] > self._distance_to(face, self.shoulder_px[s])):
+            if face_merged[s] and (best[s] < 0 or dist[best[s], s] > face.distance_to(self.shoulder_px[s])):
                 status[s] = Status.MERGED
                 arm_regions[s] = face
             elif best[s] >= 0:
@@ -672,7 +439,7 @@ class Segmenter:
             keep = (labels == lab) & region.mask
             if np.count_nonzero(keep) < self.min_area:
                 return False
-            parts.append(_crop_region(keep, region.bbox))
+            parts.append(crop_region(keep, region.bbox))
         graded = self.grade(parts)
         if graded[0] is None or graded[1] is None:
             return False
@@ -684,19 +451,7 @@ class Segmenter:
         seg.shared = region
         return True
 
-    @staticmethod
-    def half_resolution(region: Region) -> Region:
-        """The region as a camera of half the resolution would see it (area-averaged mask >= 1/2)."""
-        x0, y0, x1, y1 = region.bbox
-        ex, ey = x0 - x0 % 2, y0 - y0 % 2
-        w = (x1 - ex + 1) // 2 * 2
-        h = (y1 - ey + 1) // 2 * 2
-        full = np.zeros((h, w), np.float32)
-        full[y0 - ey : y1 - ey, x0 - ex : x1 - ex] = region.mask
-        half = cv2.resize(full, (w // 2, h // 2), interpolation=cv2.INTER_AREA) >= 0.5
-        if not half.any():
-            return Region(np.zeros((1, 1), bool), (ex // 2, ey // 2, ex // 2 + 1, ey // 2 + 1), region.cog / 2, 0)
-        return _crop_region(half, (ex // 2, ey // 2))
+    half_resolution = staticmethod(half_resolution)
 
     def segment(self, frame: np.ndarray) -> Segmentation:
         """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""

@@ -1,0 +1,80 @@
+"""The background model: the scene without the subject (paper 2.4's background subtraction)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .._checks import check_image
+
+__all__ = ["BackgroundModel", "estimate_noise_sigma"]
+
+
+def estimate_noise_sigma(gray: np.ndarray) -> float:
+    """Sensor noise sigma of one grey image (Immerkaer 1996: a Laplacian-difference mask)."""
+    g = np.asarray(gray, dtype=np.float64)
+    if g.shape[0] < 3 or g.shape[1] < 3:
+        return 0.0
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+    conv = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
+    h, w = conv.shape
+    return float(np.sqrt(np.pi / 2) * np.abs(conv).sum() / (6.0 * w * h))
+
+
+class BackgroundModel:
+    """The scene without the subject: one frame or the median of several.
+
+    ``adapt_rate`` > 0 lets the model follow slow lighting drift while the
+    subject is present: only pixels outside the (dilated) foreground are
+    blended in, so the subject is never learned into the background.
+    """
+
+    def __init__(self, frames, *, adapt_rate: float = 0.0) -> None:
+        if frames is None:
+            raise ValueError("the background is None: give an image of the scene without the subject, "
+                             "(H, W, 3) uint8 BGR as cv2.imread reads it (was the file read?)")
+        if isinstance(frames, np.ndarray) and frames.ndim == 3:
+            frames = [frames]
+        try:
+            frames = list(frames)
+        except TypeError:
+            raise ValueError(f"the background must be an (H, W, 3) uint8 BGR image or a list of them, got {type(frames).__name__}") from None
+        if not frames:
+            raise ValueError("the background needs at least one frame without the subject")
+        first = check_image(frames[0], "background")
+        for i, f in enumerate(frames[1:], 1):
+            check_image(f, f"background frame {i}", size=(first.shape[1], first.shape[0]))
+        stack = np.stack(frames)
+        self.image = np.median(stack, axis=0).astype(np.uint8) if len(frames) > 1 else first.copy()
+        if len(frames) > 2:
+            self.noise_sigma = float(np.median(stack.astype(np.float32).std(axis=0)))
+        else:
+            self.noise_sigma = estimate_noise_sigma(cv2.cvtColor(first, cv2.COLOR_BGR2GRAY))
+        if not (0.0 <= adapt_rate <= 1.0):
+            raise ValueError(f"adapt_rate must be in [0, 1], got {adapt_rate}")
+        self.adapt_rate = float(adapt_rate)
+        self._float = self.image.astype(np.float32)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.image.shape[1], self.image.shape[0])
+
+    def resized(self, size: tuple[int, int]) -> "BackgroundModel":
+        if size == self.size:
+            return self
+        out = BackgroundModel.__new__(BackgroundModel)
+        out.image = cv2.resize(self.image, size, interpolation=cv2.INTER_AREA)
+        scale = np.sqrt((self.size[0] * self.size[1]) / (size[0] * size[1]))
+        out.noise_sigma = self.noise_sigma / max(scale, 1.0)
+        out.adapt_rate = self.adapt_rate
+        out._float = out.image.astype(np.float32)
+        return out
+
+    def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
+        """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
+        if self.adapt_rate <= 0:
+            return
+        keep = cv2.dilate(foreground.astype(np.uint8), np.ones((15, 15), np.uint8)) == 0
+        blend = cv2.addWeighted(self._float, 1 - self.adapt_rate, frame.astype(np.float32), self.adapt_rate, 0)
+        self._float[keep] = blend[keep]
+        self.image = np.clip(np.rint(self._float), 0, 255).astype(np.uint8)
