@@ -212,6 +212,33 @@ def cmd_run(args) -> int:
     return 0
 
 
+def _add_run(sub) -> None:
+    c = _command(sub, "run", "estimate arm poses in a video file (or a folder of images)",
+                 "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
+                 "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
+                 "written to temporary files and replace their targets only when every frame was processed.",
+                 "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
+                 "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
+                 "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth")
+    c.add_argument("video", help="video file or folder of images")
+    c.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
+    c.add_argument("--body", help="body.json (default: adult defaults)")
+    c.add_argument("--background", required=True, help="an image of the scene without the subject")
+    c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
+    c.add_argument("-o", "--out", required=True, help="JSON lines output, one result per frame")
+    c.add_argument("--overlay", help=f"write a video with the fitted arms drawn on it ({', '.join(VIDEO_SUFFIXES)})")
+    c.add_argument("--csv", help="also write the joint angles as CSV")
+    c.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
+    c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
+    c.add_argument("--smooth-cutoff", type=_cutoff, default=1.0, help="One Euro min cut-off in Hz")
+    c.add_argument("--smooth-beta", type=_beta, default=0.05, help="One Euro speed coefficient")
+    c.add_argument("--allow-partial", action="store_true",
+                   help="keep the results of a video that decodes to fewer frames than its container lists")
+    c.add_argument("--force", action="store_true", help=FORCE_HELP)
+    _matching_options(c)
+    c.set_defaults(func=cmd_run)
+
+
 def cmd_demo(args) -> int:
     from .outputs import staged_folder
 
@@ -291,6 +318,22 @@ def _demo_in(args, out: Path, work: Path) -> int:
     return 0
 
 
+def _add_demo(sub) -> None:
+    c = _command(sub, "demo", "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
+                 "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
+                 "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
+                 "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720")
+    c.add_argument("-o", "--out", default="armpose-demo", help="output folder")
+    c.add_argument("--frames", type=_positive_int, default=60, help="number of frames")
+    c.add_argument("--step", type=_positive_int, default=2, help="take every step-th frame of the 30 fps clip")
+    c.add_argument("--size", type=_size, default="640x480", help="frame size WIDTHxHEIGHT")
+    c.add_argument("--noise", type=_nonnegative_float, default=2.0, help="sensor noise sigma in grey levels")
+    c.add_argument("--seed", type=_count, default=0, help="seed of the sensor noise")
+    c.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing the demo's own files)")
+    _matching_options(c)
+    c.set_defaults(func=cmd_demo)
+
+
 def cmd_poses(args) -> int:
     from ..poses.poseset import PoseSet
 
@@ -310,6 +353,23 @@ def cmd_poses(args) -> int:
     if len(ps) < args.n:
         print(f"note: only {len(ps)} distinct poses inside the joint limits, fewer than the {args.n} asked for")
     return 0
+
+
+def _add_poses(sub) -> None:
+    c = _command(sub, "poses", "build a pose set from BVH motion-capture clips",
+                 "Retargets BVH clips to the 8-DOF arm model, drops poses outside the joint limits and samples\n"
+                 "N distinct poses (farthest-point sampling); the pose set records where it came from.",
+                 "  armpose-gpu poses walk.bvh dance.bvh.gz -o poses.npz\n"
+                 "  armpose-gpu poses rig.bvh -o poses.npz --n 2000 --joint-map map.json")
+    c.add_argument("clips", nargs="+", help="BVH files (.bvh or .bvh.gz)")
+    c.add_argument("-o", "--out", required=True, help="output .npz")
+    c.add_argument("--n", type=_positive_int, default=4796, help="number of poses (4796 as in the paper)")
+    c.add_argument("--no-mirror", action="store_true", help="do not add the left-right mirror of each frame")
+    c.add_argument("--joint-map", help='JSON naming the arm joints of another skeleton, e.g. {"left shoulder": "LeftArm"} '
+                   "(keys: left/right shoulder, elbow, wrist)")
+    c.add_argument("--seed", type=_count, default=0, help="seed of the sampling's first pose")
+    c.add_argument("--force", action="store_true", help=FORCE_HELP)
+    c.set_defaults(func=cmd_poses)
 
 
 def _load_inputs(args):
@@ -340,6 +400,19 @@ def cmd_build_library(args) -> int:
     print(f"{len(lib)} templates ({len(poses)} poses x 2 arms) at {cam.image_size[0]}x{cam.image_size[1]} {what}")
     print(f"library: {path} ({size / 1e6:.1f} MB on disk, {lib.nbytes / 1e6:.1f} MB in memory)")
     return 0
+
+
+def _add_build_library(sub) -> None:
+    c = _command(sub, "build-library", "render and grade the template library (cached)",
+                 "Renders and grades both arms of every pose for a camera and body, and caches the library where\n"
+                 "`run`, `demo` and `serve` look it up (the same working width rule as theirs).",
+                 "  armpose-gpu build-library --camera camera.json\n"
+                 "  armpose-gpu build-library --camera camera.json --body body.json --poses poses.npz --width 480")
+    c.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
+    c.add_argument("--body", help="body.json (default: adult defaults)")
+    c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
+    _library_options(c)
+    c.set_defaults(func=cmd_build_library)
 
 
 def cmd_calibration_target(args) -> int:
@@ -378,6 +451,29 @@ def cmd_calibration_target(args) -> int:
         print(f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) and glue on the {face} face")
     print(f"  {out / 'box.json'}: the box description (edit centre / yaw_deg / placements to where the box stands)")
     return 0
+
+
+def _add_calibration_target(sub) -> None:
+    c = _command(sub, "calibration-target", "write the printable pages and the description of a calibration box",
+                 "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
+                 "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
+                 "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
+                 "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
+                 "  armpose-gpu calibration-target -o calibration-box\n"
+                 "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300")
+    c.add_argument("-o", "--out", default="calibration-box", help="output folder")
+    c.add_argument("--size", type=_number(float, low=0.05, high=5.0, what=" metres"), nargs=3, default=(0.5, 0.5, 0.5),
+                   metavar=("W", "H", "D"), help="box width (X), height (Y), depth (Z) in metres")
+    c.add_argument("--grid", type=_number(int, low=1, high=20), nargs=2, default=(3, 3), metavar=("COLS", "ROWS"),
+                   help="markers per face")
+    c.add_argument("--centre", type=_number(float, low=-10.0, high=10.0, what=" metres"), nargs=3, default=(0.0, 0.25, 0.0),
+                   metavar=("X", "Y", "Z"), help="box centre in world metres (origin: the subject's waist centre)")
+    c.add_argument("--yaw", type=_number(float, low=-360.0, high=360.0, what=" degrees"), default=40.0,
+                   help="box rotation about +Y in degrees (40: two side faces seen)")
+    c.add_argument("--dpi", type=_number(float, low=0, low_open=True, high=2400.0, what=" dpi"), default=150.0,
+                   help="resolution of the printable pages")
+    c.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing its box files)")
+    c.set_defaults(func=cmd_calibration_target)
 
 
 def _show_paths(show: str, n: int) -> list[Path]:
@@ -490,6 +586,32 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def _add_calibrate(sub) -> None:
+    c = _command(sub, "calibrate", "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
+                 "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
+                 "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
+                 "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
+                 "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
+                 "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
+                 "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
+                 "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
+                 "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
+                 "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
+    c.add_argument("images", nargs="*", help="photo(s) of the box from the fixed camera, one per placement in box.json, in order")
+    c.add_argument("--box", help="box.json from calibration-target")
+    c.add_argument("--csv", help="instead of images: X,Y,Z,x,y correspondences measured by hand")
+    c.add_argument("--image-size", type=_number(int, low=16, high=16384), nargs=2, metavar=("W", "H"), help="frame size for --csv")
+    c.add_argument("-o", "--out", required=True, help="camera.json to write")
+    c.add_argument("--show", help="write check images with each photo's detected and reprojected points: this name for "
+                   "one photo, NAME_0.png, NAME_1.png, ... (one per photo, in order) for several")
+    c.add_argument("--no-distortion", action="store_true", help="fit the paper's 3x4 C only (no lens distortion)")
+    c.add_argument("--max-rms", type=_positive_float, default=2.0, help="refuse a fit whose reprojection RMS is above this (pixels)")
+    c.add_argument("--force", action="store_true", help=FORCE_HELP)
+    c.add_argument("--accept-implausible", action="store_true",
+                   help="write a fit that fails the plausibility checks (RMS over --max-rms, a non-positive focal length, ...)")
+    c.set_defaults(func=cmd_calibrate)
+
+
 def cmd_bench(args) -> int:
     from ..eval.bench import compare, print_report, run
 
@@ -506,6 +628,24 @@ def cmd_bench(args) -> int:
         write_text_atomic(out, json.dumps(res, indent=2) + "\n")
         print(f"json: {out}")
     return 0
+
+
+def _add_bench(sub) -> None:
+    c = _command(sub, "bench", "time every kernel and match_frame against NumPy and the adapter's ceilings",
+                 "Times each WGSL kernel against its NumPy reference and match_frame per mode, with the adapter's\n"
+                 "copy and arithmetic ceilings; medians of --repeat runs after a warm-up (docs/benchmarks.md).",
+                 "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n"
+                 "  armpose-gpu bench --compare before.json today.json")
+    c.add_argument("--size", type=_size, default="640x480", help="working resolution WIDTHxHEIGHT")
+    c.add_argument("--batch", type=_positive_int, default=64, help="poses per batch for the render and chain kernels")
+    c.add_argument("--candidates", type=_positive_int, default=512, help="candidates for the eq.(2) kernel")
+    c.add_argument("--frames", type=_positive_int, default=20, help="frames for match_frame")
+    c.add_argument("--repeat", type=_positive_int, default=5, help="timed repetitions per kernel (after one warm-up)")
+    c.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test (seconds)")
+    c.add_argument("--json", help="also write the results as JSON")
+    c.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs (runs nothing)")
+    c.add_argument("--force", action="store_true", help=FORCE_HELP)
+    c.set_defaults(func=cmd_bench)
 
 
 def _default_source() -> str:
@@ -645,11 +785,52 @@ def _serve_on(args, listener, source: str, body) -> int:
     return 0
 
 
+def _add_serve(sub) -> None:
+    c = _command(sub, "serve", "live camera to arm poses: a web page, a WebSocket stream of results, exports",
+                 "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
+                 "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
+                 "anything is built or written.",
+                 "  armpose-gpu serve --source synthetic\n"
+                 "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
+                 "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json")
+    c.add_argument("--source", help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)")
+    c.add_argument("--camera", help="camera.json (needed for a real source)")
+    c.add_argument("--body", help="body.json (default: adult defaults)")
+    c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
+    c.add_argument("--background", help="an image of the scene without the subject (or POST /background later)")
+    c.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
+    c.add_argument("--port", type=_port, default=8080, help="port (default: 8080; 0 picks a free one)")
+    c.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
+    c.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
+    c.add_argument("--synthetic-fps", type=_fps, default=30.0,
+                   help="frames/s --source synthetic plays, a camera's rate; more shows the matcher's top rate")
+    c.add_argument("--record-jsonl", help="record the results as JSON lines")
+    c.add_argument("--record-csv", help="record the joint angles as CSV")
+    c.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
+    c.add_argument("--record-video", help="record the overlay video (.mp4)")
+    c.add_argument("--fps", type=_fps, default=30.0, help="frame rate written into the BVH and video")
+    c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates (off: the raw stream)")
+    c.add_argument("--smooth-cutoff", type=_cutoff, default=1.0, help="One Euro min cut-off in Hz")
+    c.add_argument("--smooth-beta", type=_beta, default=0.05, help="One Euro speed coefficient")
+    c.add_argument("--max-frames", type=_positive_int, help="stop after this many results (tests, benchmarks)")
+    c.add_argument("--force", action="store_true", help="replace existing recording files (when the server stops; never an input)")
+    _matching_options(c)
+    c.set_defaults(func=cmd_serve)
+
+
 def cmd_info(args) -> int:
     from ..gpu.device import print_info
 
     print_info()
     return 0
+
+
+def _add_info(sub) -> None:
+    c = _command(sub, "info", "print the wgpu adapter in use",
+                 "Prints the wgpu adapter the kernels run on (ARMPOSE_GPU_ADAPTER picks one by name), or how to\n"
+                 "install Mesa's software Vulkan driver when there is none.",
+                 "  armpose-gpu info\n  ARMPOSE_GPU_ADAPTER=llvmpipe armpose-gpu info")
+    c.set_defaults(func=cmd_info)
 
 
 def _command(sub, name: str, help: str, description: str, examples: str) -> argparse.ArgumentParser:
@@ -665,184 +846,28 @@ WIDTH_HELP = ("working width in pixels: frames, templates and the template libra
               "or at the frame's own width if it is smaller (default: 640)")
 
 
+def _matching_options(p) -> None:
+    """The options of the commands that match frames (run, demo, serve)."""
+    p.add_argument("--no-refine", action="store_true", help="best template only (no section-2.6 refinement)")
+    p.add_argument("--no-track", action="store_true", help="full search on every frame")
+    p.add_argument("--refine-model", choices=("bone", "silhouette"), default="bone",
+                   help="refinement's model images: drawn bones (fast) or rendered silhouettes (6x slower)")
+    _library_options(p)
+
+
+def _library_options(p) -> None:
+    """Where the template library is built and kept (build-library and every command that matches)."""
+    p.add_argument("--width", type=_width, default=640, help=WIDTH_HELP)
+    p.add_argument("--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="armpose-gpu", description="Arm pose estimation by GPU template matching.", formatter_class=_HelpFormatter,
                 epilog="Run `armpose-gpu COMMAND --help` for a command's options and examples.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-
-    def matching_options(p):
-        p.add_argument("--no-refine", action="store_true", help="best template only (no section-2.6 refinement)")
-        p.add_argument("--no-track", action="store_true", help="full search on every frame")
-        p.add_argument("--refine-model", choices=("bone", "silhouette"), default="bone",
-                       help="refinement's model images: drawn bones (fast) or rendered silhouettes (6x slower)")
-        library_options(p)
-
-    def library_options(p):
-        p.add_argument("--width", type=_width, default=640, help=WIDTH_HELP)
-        p.add_argument("--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
-
-    d = _command(sub, "demo", "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
-                 "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
-                 "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
-                 "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720")
-    d.add_argument("-o", "--out", default="armpose-demo", help="output folder")
-    d.add_argument("--frames", type=_positive_int, default=60, help="number of frames")
-    d.add_argument("--step", type=_positive_int, default=2, help="take every step-th frame of the 30 fps clip")
-    d.add_argument("--size", type=_size, default="640x480", help="frame size WIDTHxHEIGHT")
-    d.add_argument("--noise", type=_nonnegative_float, default=2.0, help="sensor noise sigma in grey levels")
-    d.add_argument("--seed", type=_count, default=0, help="seed of the sensor noise")
-    d.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing the demo's own files)")
-    matching_options(d)
-    d.set_defaults(func=cmd_demo)
-
-    r = _command(sub, "run", "estimate arm poses in a video file (or a folder of images)",
-                 "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
-                 "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
-                 "written to temporary files and replace their targets only when every frame was processed.",
-                 "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
-                 "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
-                 "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth")
-    r.add_argument("video", help="video file or folder of images")
-    r.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
-    r.add_argument("--body", help="body.json (default: adult defaults)")
-    r.add_argument("--background", required=True, help="an image of the scene without the subject")
-    r.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
-    r.add_argument("-o", "--out", required=True, help="JSON lines output, one result per frame")
-    r.add_argument("--overlay", help=f"write a video with the fitted arms drawn on it ({', '.join(VIDEO_SUFFIXES)})")
-    r.add_argument("--csv", help="also write the joint angles as CSV")
-    r.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
-    r.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
-    r.add_argument("--smooth-cutoff", type=_cutoff, default=1.0, help="One Euro min cut-off in Hz")
-    r.add_argument("--smooth-beta", type=_beta, default=0.05, help="One Euro speed coefficient")
-    r.add_argument("--allow-partial", action="store_true",
-                   help="keep the results of a video that decodes to fewer frames than its container lists")
-    r.add_argument("--force", action="store_true", help=FORCE_HELP)
-    matching_options(r)
-    r.set_defaults(func=cmd_run)
-
-    ps = _command(sub, "poses", "build a pose set from BVH motion-capture clips",
-                  "Retargets BVH clips to the 8-DOF arm model, drops poses outside the joint limits and samples\n"
-                  "N distinct poses (farthest-point sampling); the pose set records where it came from.",
-                  "  armpose-gpu poses walk.bvh dance.bvh.gz -o poses.npz\n"
-                  "  armpose-gpu poses rig.bvh -o poses.npz --n 2000 --joint-map map.json")
-    ps.add_argument("clips", nargs="+", help="BVH files (.bvh or .bvh.gz)")
-    ps.add_argument("-o", "--out", required=True, help="output .npz")
-    ps.add_argument("--n", type=_positive_int, default=4796, help="number of poses (4796 as in the paper)")
-    ps.add_argument("--no-mirror", action="store_true", help="do not add the left-right mirror of each frame")
-    ps.add_argument("--joint-map", help='JSON naming the arm joints of another skeleton, e.g. {"left shoulder": "LeftArm"} '
-                    "(keys: left/right shoulder, elbow, wrist)")
-    ps.add_argument("--seed", type=_count, default=0, help="seed of the sampling's first pose")
-    ps.add_argument("--force", action="store_true", help=FORCE_HELP)
-    ps.set_defaults(func=cmd_poses)
-
-    bl = _command(sub, "build-library", "render and grade the template library (cached)",
-                  "Renders and grades both arms of every pose for a camera and body, and caches the library where\n"
-                  "`run`, `demo` and `serve` look it up (the same working width rule as theirs).",
-                  "  armpose-gpu build-library --camera camera.json\n"
-                  "  armpose-gpu build-library --camera camera.json --body body.json --poses poses.npz --width 480")
-    bl.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
-    bl.add_argument("--body", help="body.json (default: adult defaults)")
-    bl.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
-    library_options(bl)
-    bl.set_defaults(func=cmd_build_library)
-
-    ct = _command(sub, "calibration-target", "write the printable pages and the description of a calibration box",
-                  "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
-                  "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
-                  "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
-                  "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
-                  "  armpose-gpu calibration-target -o calibration-box\n"
-                  "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300")
-    ct.add_argument("-o", "--out", default="calibration-box", help="output folder")
-    ct.add_argument("--size", type=_number(float, low=0.05, high=5.0, what=" metres"), nargs=3, default=(0.5, 0.5, 0.5),
-                    metavar=("W", "H", "D"), help="box width (X), height (Y), depth (Z) in metres")
-    ct.add_argument("--grid", type=_number(int, low=1, high=20), nargs=2, default=(3, 3), metavar=("COLS", "ROWS"),
-                    help="markers per face")
-    ct.add_argument("--centre", type=_number(float, low=-10.0, high=10.0, what=" metres"), nargs=3, default=(0.0, 0.25, 0.0),
-                    metavar=("X", "Y", "Z"), help="box centre in world metres (origin: the subject's waist centre)")
-    ct.add_argument("--yaw", type=_number(float, low=-360.0, high=360.0, what=" degrees"), default=40.0,
-                    help="box rotation about +Y in degrees (40: two side faces seen)")
-    ct.add_argument("--dpi", type=_number(float, low=0, low_open=True, high=2400.0, what=" dpi"), default=150.0,
-                    help="resolution of the printable pages")
-    ct.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing its box files)")
-    ct.set_defaults(func=cmd_calibration_target)
-
-    ca = _command(sub, "calibrate", "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
-                  "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
-                  "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
-                  "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
-                  "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
-                  "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
-                  "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
-                  "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
-                  "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
-                  "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
-    ca.add_argument("images", nargs="*", help="photo(s) of the box from the fixed camera, one per placement in box.json, in order")
-    ca.add_argument("--box", help="box.json from calibration-target")
-    ca.add_argument("--csv", help="instead of images: X,Y,Z,x,y correspondences measured by hand")
-    ca.add_argument("--image-size", type=_number(int, low=16, high=16384), nargs=2, metavar=("W", "H"), help="frame size for --csv")
-    ca.add_argument("-o", "--out", required=True, help="camera.json to write")
-    ca.add_argument("--show", help="write check images with each photo's detected and reprojected points: this name for "
-                    "one photo, NAME_0.png, NAME_1.png, ... (one per photo, in order) for several")
-    ca.add_argument("--no-distortion", action="store_true", help="fit the paper's 3x4 C only (no lens distortion)")
-    ca.add_argument("--max-rms", type=_positive_float, default=2.0, help="refuse a fit whose reprojection RMS is above this (pixels)")
-    ca.add_argument("--force", action="store_true", help=FORCE_HELP)
-    ca.add_argument("--accept-implausible", action="store_true",
-                    help="write a fit that fails the plausibility checks (RMS over --max-rms, a non-positive focal length, ...)")
-    ca.set_defaults(func=cmd_calibrate)
-
-    be = _command(sub, "bench", "time every kernel and match_frame against NumPy and the adapter's ceilings",
-                  "Times each WGSL kernel against its NumPy reference and match_frame per mode, with the adapter's\n"
-                  "copy and arithmetic ceilings; medians of --repeat runs after a warm-up (docs/benchmarks.md).",
-                  "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n"
-                  "  armpose-gpu bench --compare before.json today.json")
-    be.add_argument("--size", type=_size, default="640x480", help="working resolution WIDTHxHEIGHT")
-    be.add_argument("--batch", type=_positive_int, default=64, help="poses per batch for the render and chain kernels")
-    be.add_argument("--candidates", type=_positive_int, default=512, help="candidates for the eq.(2) kernel")
-    be.add_argument("--frames", type=_positive_int, default=20, help="frames for match_frame")
-    be.add_argument("--repeat", type=_positive_int, default=5, help="timed repetitions per kernel (after one warm-up)")
-    be.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test (seconds)")
-    be.add_argument("--json", help="also write the results as JSON")
-    be.add_argument("--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs (runs nothing)")
-    be.add_argument("--force", action="store_true", help=FORCE_HELP)
-    be.set_defaults(func=cmd_bench)
-
-    sv = _command(sub, "serve", "live camera to arm poses: a web page, a WebSocket stream of results, exports",
-                  "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
-                  "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
-                  "anything is built or written.",
-                  "  armpose-gpu serve --source synthetic\n"
-                  "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
-                  "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json")
-    sv.add_argument("--source", help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)")
-    sv.add_argument("--camera", help="camera.json (needed for a real source)")
-    sv.add_argument("--body", help="body.json (default: adult defaults)")
-    sv.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
-    sv.add_argument("--background", help="an image of the scene without the subject (or POST /background later)")
-    sv.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
-    sv.add_argument("--port", type=_port, default=8080, help="port (default: 8080; 0 picks a free one)")
-    sv.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
-    sv.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
-    sv.add_argument("--synthetic-fps", type=_fps, default=30.0,
-                    help="frames/s --source synthetic plays, a camera's rate; more shows the matcher's top rate")
-    sv.add_argument("--record-jsonl", help="record the results as JSON lines")
-    sv.add_argument("--record-csv", help="record the joint angles as CSV")
-    sv.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
-    sv.add_argument("--record-video", help="record the overlay video (.mp4)")
-    sv.add_argument("--fps", type=_fps, default=30.0, help="frame rate written into the BVH and video")
-    sv.add_argument("--smooth", action="store_true", help="One Euro filter the estimates (off: the raw stream)")
-    sv.add_argument("--smooth-cutoff", type=_cutoff, default=1.0, help="One Euro min cut-off in Hz")
-    sv.add_argument("--smooth-beta", type=_beta, default=0.05, help="One Euro speed coefficient")
-    sv.add_argument("--max-frames", type=_positive_int, help="stop after this many results (tests, benchmarks)")
-    sv.add_argument("--force", action="store_true", help="replace existing recording files (when the server stops; never an input)")
-    matching_options(sv)
-    sv.set_defaults(func=cmd_serve)
-
-    i = _command(sub, "info", "print the wgpu adapter in use",
-                 "Prints the wgpu adapter the kernels run on (ARMPOSE_GPU_ADAPTER picks one by name), or how to\n"
-                 "install Mesa's software Vulkan driver when there is none.",
-                 "  armpose-gpu info\n  ARMPOSE_GPU_ADAPTER=llvmpipe armpose-gpu info")
-    i.set_defaults(func=cmd_info)
+    for add in (_add_demo, _add_run, _add_poses, _add_build_library,
+                _add_calibration_target, _add_calibrate, _add_bench, _add_serve, _add_info):
+        add(sub)
     return p
 
 
