@@ -59,3 +59,31 @@ def test_grow_buffer_sizes_stay_bindable(gpu):
         gens.add(b.generation)
     size = b.size
     assert not b.ensure(size - 1) and b.size == size  # never shrinks, no new buffer
+
+
+def test_pipelines_are_made_once_per_device(gpu):
+    """A second wrapper of a kernel on the same device reuses its module, layout and pipelines."""
+    from armpose_gpu.gpu.morphology import GradeKernel, ThinKernel
+    from armpose_gpu.gpu.score import ScoreKernel
+
+    a, b = ThinKernel(gpu), ThinKernel(gpu)
+    assert a.pipeline is b.pipeline and a.layout is b.layout and a.module is b.module
+    assert GradeKernel(gpu).pipeline is not a.pipeline  # another shader, another pipeline
+    s1, s2 = ScoreKernel(None, gpu), ScoreKernel(None, gpu)
+    assert all(s1.pipelines[e] is s2.pipelines[e] for e in ScoreKernel.entry_points)
+    assert s1.params is not s2.params  # each wrapper keeps its own buffers
+    assert any(key[0] == "thin" for key in gpu.pipelines)
+
+
+def test_submit_and_read_returns_the_copied_bytes(gpu):
+    import numpy as np
+    import wgpu
+
+    from armpose_gpu.gpu.kernel import GrowBuffer, Readback
+
+    src = GrowBuffer(gpu.device, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC | wgpu.BufferUsage.COPY_DST, label="t")
+    data = np.arange(37, dtype=np.uint8)
+    src.write(np.concatenate([data, np.zeros(3, np.uint8)]))
+    rb = Readback(gpu.device)
+    assert rb.submit_and_read(gpu.device.create_command_encoder(), src, 37) == data.tobytes()
+    assert rb.submit_and_read(gpu.device.create_command_encoder(), src.buffer, 5) == data[:5].tobytes()

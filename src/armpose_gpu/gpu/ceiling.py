@@ -39,10 +39,7 @@ class FlopsKernel(Kernel):
         self.out.ensure(4 * n)
         enc = self.device.create_command_encoder()
         self._dispatch(enc, self._bind("main", [self.params, self.out]), -(-n // 64))
-        self.readback.prepare(4 * n)
-        self.readback.copy(enc, self.out.buffer, 4 * n)
-        self.device.queue.submit([enc.finish()])
-        return np.frombuffer(self.readback.read(4 * n), np.float32).copy()
+        return np.frombuffer(self.readback.submit_and_read(enc, self.out, 4 * n), np.float32).copy()
 
 
 class CopyKernel(Kernel):
@@ -72,8 +69,5 @@ class CopyKernel(Kernel):
         enc = self.device.create_command_encoder()
         self._dispatch(enc, self._bind("main", [self.params, self.src, self.dst]), gx, gy)
         nbytes = 16 * n_vec4 if read else 16
-        self.readback.prepare(nbytes)
-        self.readback.copy(enc, self.dst.buffer, nbytes)
-        self.device.queue.submit([enc.finish()])
-        data = self.readback.read(nbytes)
+        data = self.readback.submit_and_read(enc, self.dst, nbytes)
         return np.frombuffer(data, np.float32).reshape(-1, 4).copy() if read else None

@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 __all__ = ["GPUUnavailableError", "Gpu", "get_gpu", "adapter_info", "INSTALL_HINT"]
@@ -37,10 +37,15 @@ class GPUUnavailableError(RuntimeError):
 
 @dataclass(frozen=True)
 class Gpu:
-    """The adapter and device that every kernel of this process shares."""
+    """The adapter and device that every kernel of this process shares.
+
+    ``pipelines``: the compiled kernels of this device (shader module, bind group
+    layout, pipelines), filled by :class:`armpose_gpu.gpu.kernel.Kernel` once per kernel.
+    """
 
     adapter: object
     device: object
+    pipelines: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def info(self) -> dict:

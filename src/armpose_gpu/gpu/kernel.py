@@ -1,12 +1,15 @@
 """The machinery that every kernel wrapper shares.
 
 * :class:`Kernel` owns one compute pipeline with an explicit bind group layout
-  (auto layouts silently drop unused bindings), made once per device.
+  (auto layouts silently drop unused bindings). The shader module, the layout
+  and the pipelines are made once per device and kept in ``Gpu.pipelines``
+  (wgpu does not cache pipelines), so a second wrapper of a kernel reuses them.
 * :class:`GrowBuffer` is a long-lived buffer that is only reallocated when a
   bigger size is needed; its ``generation`` tells a wrapper when a bind group
   must be rebuilt.
 * :class:`Readback` is a reusable MAP_READ staging buffer. Mapping it is how
-  this package waits for the GPU (see :mod:`armpose_gpu.gpu.device`).
+  this package waits for the GPU (see :mod:`armpose_gpu.gpu.device`);
+  :meth:`Readback.submit_and_read` ends every call that reads a result back.
 """
 
 from __future__ import annotations
@@ -78,6 +81,14 @@ class Readback:
     def prepare(self, nbytes: int) -> None:
         self.staging.ensure(nbytes)
 
+    def submit_and_read(self, encoder, src, nbytes: int) -> bytes:
+        """Copy the first ``nbytes`` of ``src`` (a GrowBuffer or GPUBuffer) after the work recorded in
+        ``encoder``, submit it and wait for the bytes: the end of every call that reads a result back."""
+        self.prepare(nbytes)
+        self.copy(encoder, src.buffer if isinstance(src, GrowBuffer) else src, nbytes)
+        self.device.queue.submit([encoder.finish()])
+        return self.read(nbytes)
+
     def read(self, nbytes: int) -> bytes:
         """Wait for the GPU and return the first ``nbytes`` of the staging buffer."""
         n4 = -(-nbytes // 4) * 4
@@ -88,6 +99,35 @@ class Readback:
         finally:
             buf.unmap()
         return data[:nbytes]
+
+
+def _compiled(gpu: Gpu, shader: str, bindings: tuple, entry_points: tuple, constants: dict | None):
+    """(module, bind group layout, pipeline per entry point) of a kernel, made once per device and
+    kept in ``gpu.pipelines`` under the shader, its bindings, its entry points and its constants."""
+    key = (shader, tuple(bindings), tuple(entry_points), tuple(sorted((constants or {}).items())))
+    hit = gpu.pipelines.get(key)
+    if hit is not None:
+        return hit
+    device = gpu.device
+    module = compile_shader(device, shader)
+    entries = []
+    for i, t in enumerate(bindings):
+        entry = {"binding": i, "visibility": wgpu.ShaderStage.COMPUTE}
+        if t in _TEXTURES:
+            entry["texture"] = {"sample_type": wgpu.TextureSampleType.uint, "view_dimension": _TEXTURES[t], "multisampled": False}
+        else:
+            entry["buffer"] = {"type": _BUFFER_TYPES[t]}
+        entries.append(entry)
+    layout = device.create_bind_group_layout(label=shader, entries=entries)
+    pipeline_layout = device.create_pipeline_layout(bind_group_layouts=[layout])
+    pipelines = {}
+    for entry in entry_points:
+        compute = {"module": module, "entry_point": entry}
+        if constants:
+            compute["constants"] = constants
+        pipelines[entry] = device.create_compute_pipeline(label=f"{shader}.{entry}", layout=pipeline_layout, compute=compute)
+    gpu.pipelines[key] = hit = (module, layout, pipelines)
+    return hit
 
 
 class Kernel:
@@ -106,25 +146,7 @@ class Kernel:
     def __init__(self, gpu: Gpu | None = None, *, constants: dict | None = None) -> None:
         self.gpu = gpu or get_gpu()
         self.device = self.gpu.device
-        self.module = compile_shader(self.device, self.shader)
-        entries = []
-        for i, t in enumerate(self.bindings):
-            entry = {"binding": i, "visibility": wgpu.ShaderStage.COMPUTE}
-            if t in _TEXTURES:
-                entry["texture"] = {"sample_type": wgpu.TextureSampleType.uint, "view_dimension": _TEXTURES[t], "multisampled": False}
-            else:
-                entry["buffer"] = {"type": _BUFFER_TYPES[t]}
-            entries.append(entry)
-        self.layout = self.device.create_bind_group_layout(label=self.shader, entries=entries)
-        pipeline_layout = self.device.create_pipeline_layout(bind_group_layouts=[self.layout])
-        self.pipelines = {}
-        for entry in self.entry_points:
-            compute = {"module": self.module, "entry_point": entry}
-            if constants:
-                compute["constants"] = constants
-            self.pipelines[entry] = self.device.create_compute_pipeline(
-                label=f"{self.shader}.{entry}", layout=pipeline_layout, compute=compute
-            )
+        self.module, self.layout, self.pipelines = _compiled(self.gpu, self.shader, self.bindings, self.entry_points, constants)
         self.pipeline = self.pipelines[self.entry_points[0]]
         self._bind_cache: dict = {}
 

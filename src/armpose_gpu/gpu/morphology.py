@@ -145,10 +145,7 @@ class GradedChain:
         encoder = self.device.create_command_encoder()
         buf, nbytes, stride = self.encode(encoder, self.masks, width=w, height=h, n=n,
                                           dilate_radius=dilate_radius, grade_radius=grade_radius, stop_after=stop_after)
-        self.readback.prepare(nbytes)
-        self.readback.copy(encoder, buf.buffer, nbytes)
-        self.device.queue.submit([encoder.finish()])
-        data = self.readback.read(nbytes)
+        data = self.readback.submit_and_read(encoder, buf, nbytes)
         if stop_after == "grade":
             return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w].copy()
         return bitmask.unpack(np.frombuffer(data, np.uint32).reshape(n, h, stride), w)

@@ -197,10 +197,7 @@ class ScoreKernel(Kernel):
         """One submit: the dispatch of ``n`` candidates and the readback of their scores."""
         enc = self.device.create_command_encoder()
         self._dispatch(enc, group, *self._groups(n), entry=entry)
-        self.readback.prepare(4 * n)
-        self.readback.copy(enc, self.scores.buffer, 4 * n)
-        self.device.queue.submit([enc.finish()])
-        return np.frombuffer(self.readback.read(4 * n), np.float32).copy()
+        return np.frombuffer(self.readback.submit_and_read(enc, self.scores, 4 * n), np.float32).copy()
 
     def encode_windows(self, encoder, windows: GrowBuffer, offsets: np.ndarray, arms: np.ndarray, *, width: int, height: int, qwords: int) -> int:
         """Record eq.(2) of graded windows (grade kernel output, window i at ``offsets[i]``,

@@ -145,19 +145,15 @@ class SilhouetteKernel(Kernel):
         encoder = self.device.create_command_encoder()
         w, h = int(size[0]), int(size[1])
         n, nbytes = self.encode(encoder, camera, body, poses, size=(w, h), offsets=offsets, mask_labels=mask_labels)
-        self.readback.prepare(nbytes)
-        self.readback.copy(encoder, self.labels.buffer, nbytes)
-        self.device.queue.submit([encoder.finish()])
-        return np.frombuffer(self.readback.read(nbytes), dtype=np.uint32).reshape(n, h, -(-w // 32)).copy()
+        data = self.readback.submit_and_read(encoder, self.labels, nbytes)
+        return np.frombuffer(data, dtype=np.uint32).reshape(n, h, -(-w // 32)).copy()
 
     def render(self, camera: Camera, body: BodyModel, poses, *, size, offsets=None) -> np.ndarray:
         """Label images ``(N, h, w)`` uint8, equal to the NumPy reference's ``render_labels``."""
         encoder = self.device.create_command_encoder()
         w, h = int(size[0]), int(size[1])
         n, nbytes = self.encode(encoder, camera, body, poses, size=(w, h), offsets=offsets)
-        self.readback.prepare(nbytes)
-        self.readback.copy(encoder, self.labels.buffer, nbytes)
-        self.device.queue.submit([encoder.finish()])
+        raw = self.readback.submit_and_read(encoder, self.labels, nbytes)
         words = -(-w // 4)
-        data = np.frombuffer(self.readback.read(nbytes), dtype=np.uint8)
+        data = np.frombuffer(raw, dtype=np.uint8)
         return data.reshape(n, h, words * 4)[:, :, :w].copy()
