@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.camera.calibration import (CalibrationBox, CalibrationError, _in_view, calibrate, calibrate_images, detect_box,
+from armpose_gpu.camera.fit import in_view
+from armpose_gpu.camera.calibration import (CalibrationBox, CalibrationError, calibrate, calibrate_images, detect_box,
                                      read_correspondences, render_box_image, solve_dlt, working_volume_points)
 from armpose_gpu.app.cli import main
 
@@ -24,7 +25,7 @@ def working_volume(n=2000):
 def volume_errors(fit, truth):
     """Frame-pixel errors over the working volume's grid (the points the true camera sees in its frame)."""
     W = working_volume_points(9)
-    W = W[_in_view(truth, W)]
+    W = W[in_view(truth, W)]
     return np.linalg.norm(fit.project(W, distort=True) - truth.project(W, distort=True), axis=1)
 
 
