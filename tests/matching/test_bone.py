@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.matching.bone import BoneScorer, bone_boxes, bone_segments
-from armpose_gpu.templates.model_image import ModelImageRenderer
+from armpose_gpu.matching.bone import bone_boxes, bone_segments
+from armpose_gpu.matching.scorers import BoneScorer
+from armpose_gpu.templates.renderer import ModelImageRenderer
 from armpose_gpu.reference.bone import EMPTY, grade_bone, polyline, score_bone
 from armpose_gpu.reference.morphology import grade, grade_value_table
 from armpose_gpu.reference.score import eq2

@@ -6,7 +6,7 @@ import pytest
 
 import armpose_gpu as ap
 from armpose_gpu.templates.library import LibraryError, TemplateLibrary, library_key
-from armpose_gpu.templates.model_image import ChainParams
+from armpose_gpu.templates.chain import ChainParams
 from armpose_gpu.poses.poseset import PoseSet
 from armpose_gpu.camera.camera import default_camera
 

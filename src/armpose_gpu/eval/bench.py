@@ -72,7 +72,8 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     from ..gpu.score import ScoreKernel
     from ..gpu.silhouette import SilhouetteKernel
     from ..templates.library import TemplateLibrary
-    from ..templates.model_image import ChainParams, ModelImageRenderer, PoseScorer
+    from ..templates import ChainParams, ModelImageRenderer
+    from ..matching.scorers import PoseScorer
     from ..reference import morphology as M
     from ..reference.score import score_library
     from ..reference.silhouette import render_labels
@@ -196,7 +197,7 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     record("refinement step (32 silhouettes)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
            fn=lambda: scorer.score(batch, sides))
     # the default refinement model: the same 32 poses as drawn bones, one dispatch
-    from ..matching.bone import BoneScorer
+    from ..matching.scorers import BoneScorer
 
     bones = BoneScorer(cam, body, params.grade_radius, kernel=kern)
     bones.set_inputs([inp, inp])

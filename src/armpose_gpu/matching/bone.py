@@ -26,15 +26,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import check_backend, check_working_camera
 from ..model.body import BodyModel
 from ..camera.camera import Camera
 from ..model.pose import as_pose_array, forward_kinematics
 from ..model.solids import static_solids
-from ..reference.bone import EMPTY, score_bone
+from ..reference.bone import EMPTY
 from ..reference.silhouette import _box_t, _capsule_t, _ellipsoid_t
 
-__all__ = ["bone_segments", "link_visibility", "bone_boxes", "BoneScorer", "START_RADII", "END_RADII",
+__all__ = ["bone_segments", "link_visibility", "bone_boxes", "START_RADII", "END_RADII",
            "SAMPLES_PER_LINK"]
 
 # where the skeleton of a thinned arm begins and ends, in radii: past the sleeve's end by
@@ -155,57 +154,3 @@ def bone_boxes(segments: np.ndarray, radius: int, image_size: tuple[int, int]) -
     box[:, [0, 2]] = np.clip(box[:, [0, 2]], 0, w)
     box[:, [1, 3]] = np.clip(box[:, [1, 3]], 0, h)
     return box.astype(np.int64)
-
-
-class BoneScorer:
-    """eq.(2) of poses' drawn bones against the current inputs; the PoseScorer interface.
-
-    ``kernel`` a :class:`~armpose_gpu.gpu.score.ScoreKernel` (GPU, one dispatch per
-    call) or None (the NumPy reference).
-    """
-
-    def __init__(self, camera: Camera, body: BodyModel, radius: int, *, backend: str = "wgpu", kernel=None,
-                 occlusion: bool = True) -> None:
-        check_working_camera(camera)
-        check_backend(backend)
-        if backend == "wgpu" and kernel is None:
-            raise ValueError("the wgpu backend needs a ScoreKernel")
-        self.camera = camera
-        self.body = body
-        self.radius = int(radius)
-        self.occlusion = bool(occlusion)
-        self._held = None
-        self.kernel = kernel if backend == "wgpu" else None
-        self._inputs = None
-
-    def set_inputs(self, arms) -> None:
-        self._inputs = arms
-        if self.kernel is not None:
-            self.kernel.set_inputs(arms)
-
-    def hold_visibility(self, pose) -> None:
-        """Score every pose of an arm with the visible stretches of that arm in ``pose`` (10,),
-        until ``hold_visibility(None)``. A refinement's perturbations move an arm by a few
-        degrees: computing its occlusion once per frame instead of per pose saves ~1 ms a call."""
-        if pose is None or not self.occlusion:
-            self._held = None
-            return
-        row = as_pose_array(pose)
-        self._held = link_visibility(self.camera, self.body, np.repeat(row, 2, axis=0), np.array([0, 1]))
-
-    def score(self, poses, sides) -> np.ndarray:
-        """eq.(2) (N,) of arm ``sides[i]``'s bone in ``poses[i]`` against that arm's input."""
-        p = as_pose_array(poses)
-        sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
-        visible = None
-        if self.occlusion and self._held is not None:
-            visible = self._held[sides]
-        seg = bone_segments(self.camera, self.body, p, sides, occlusion=self.occlusion, visible=visible)
-        boxes = bone_boxes(seg, self.radius, self.camera.image_size)
-        if self.kernel is not None:
-            return self.kernel.score_bones(seg, boxes, sides, self.radius).astype(np.float64)
-        out = np.empty(len(p))
-        for i in range(len(p)):
-            a = self._inputs[sides[i]]
-            out[i] = score_bone(a.graded, a.bbox, a.sum_p2 if a.graded is not None else 0.0, seg[i], boxes[i], self.radius)
-        return out

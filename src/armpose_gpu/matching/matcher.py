@@ -21,9 +21,12 @@ from ..model.body import BodyModel
 from ..camera.camera import Camera
 from ..templates.library import TemplateLibrary
 from .config import MatchConfig, prefilter
-from ..templates.model_image import ChainParams, ModelImageRenderer, PoseScorer
+from ..templates.chain import ChainParams
+from ..templates.renderer import ModelImageRenderer
+from .scorers import PoseScorer
 from ..model.pose import ARM, ELBOW, JOINTS, JointLimits, SHOULDER, arm_mask, forward_kinematics
 from ..poses.poseset import PoseSet
+from ..reference.score import sum_sq
 from .refinement import refine
 from ..segmentation.segmenter import BackgroundModel, SegmentationConfig, Segmenter
 
@@ -178,7 +181,7 @@ class Matcher:
         # refinement's scorer: drawn bones in one dispatch, or the rendered chain (PoseScorer)
         self.refine_scorer = self.scorer
         if self.refine and self.config.refine_model == "bone":
-            from .bone import BoneScorer
+            from .scorers import BoneScorer
 
             self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, backend=self.backend, kernel=score_kernel)
         # the coarse refinement stage: half the working resolution
@@ -206,7 +209,7 @@ class Matcher:
         """
         from ..gpu.bitmask import words_for
         from ..gpu.morphology import MAX_WINDOW_WORDS
-        from ..templates.model_image import arm_windows
+        from ..templates.chain import arm_windows
 
         for _ in range(8):
             cam = full if scale == 1.0 else full.scaled(scale)
@@ -409,7 +412,7 @@ class Matcher:
             graded = self.segmenter.grade(regions, params=self.coarse_params, image_size=self.coarse_camera.image_size)
             for s in range(2):
                 g = graded[s]
-                coarse_inputs.append(_Input(*g, float(np.sum(g[0].astype(np.float64) ** 2))) if g is not None else _Input(None, None, 0.0))
+                coarse_inputs.append(_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0))
             self.coarse_scorer.set_inputs(coarse_inputs)
             pose, _, done, _, steps, _ = refine(self.coarse_scorer, pose, None, found, cfg, self.limits, iterations=n_coarse)
             iterations += done

@@ -10,7 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["eq2", "cross_term", "score_library"]
+__all__ = ["eq2", "cross_term", "score_library", "sum_sq"]
+
+
+def sum_sq(image: np.ndarray) -> float:
+    """sum(p^2) of a graded image (u8), in float64: the self term of eq.(2) (0 for an empty image)."""
+    return float(np.sum(image.astype(np.float64) ** 2))
 
 
 def cross_term(p: np.ndarray, p_box, m: np.ndarray, m_box) -> float:

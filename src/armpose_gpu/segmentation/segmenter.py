@@ -36,7 +36,7 @@ import numpy as np
 from .._checks import check_backend, check_image, check_working_camera
 from ..model.body import BodyModel
 from ..camera.camera import Camera
-from ..templates.model_image import ChainParams, crop_nonzero
+from ..templates.chain import ChainParams, crop_nonzero
 from .background import BackgroundModel, estimate_noise_sigma
 from .config import SegmentationConfig, Status
 from .regions import ArmInput, Region, Segmentation, chain_disk, crop_region, half_resolution, label_regions

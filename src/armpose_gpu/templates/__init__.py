@@ -3,6 +3,7 @@
 template library rendered once per camera and body and cached on disk."""
 
 from .library import TemplateLibrary
-from .model_image import ChainParams, ModelImageRenderer
+from .chain import ChainParams, GradedCrop, arm_windows, crop_nonzero
+from .renderer import ModelImageRenderer
 
-__all__ = ["TemplateLibrary", "ChainParams", "ModelImageRenderer"]
+__all__ = ["TemplateLibrary", "ChainParams", "GradedCrop", "ModelImageRenderer", "arm_windows", "crop_nonzero"]

@@ -26,7 +26,9 @@ import numpy as np
 
 from ..model.body import BodyModel
 from ..camera.camera import Camera
-from .model_image import ChainParams, ModelImageRenderer
+from ..reference.score import sum_sq
+from .chain import ChainParams
+from .renderer import ModelImageRenderer
 from ..poses.poseset import PoseSet
 
 __all__ = ["TemplateLibrary", "LibraryError", "library_key", "default_cache_dir", "check_subject_in_view", "FORMAT_VERSION"]
@@ -201,7 +203,7 @@ class TemplateLibrary:
         offset = np.concatenate([[0], np.cumsum(sizes[:, 0] * sizes[:, 1])[:-1]]).astype(np.int64)
         data = np.concatenate([c.image.ravel() for c in crops]) if total else np.zeros(0, np.uint8)
         bbox = np.array([c.bbox for c in crops], dtype=np.int32).reshape(total, 4)
-        sum_m2 = np.array([np.sum(c.image.astype(np.float64) ** 2) for c in crops])
+        sum_m2 = np.array([sum_sq(c.image) for c in crops])
         return cls(
             key=library_key(camera, body, poses, params),
             image_size=tuple(camera.image_size),

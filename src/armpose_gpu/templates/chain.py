@@ -1,0 +1,82 @@
+"""The section-2.4 operator chain's parameters and what it leaves: the radii of
+dilate -> thin -> grade (the same chain grades the camera's input and the CG
+model images), graded images cropped to their nonzero box, and the windows
+that hold an arm's graded image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera.camera import Camera
+from ..model.body import BodyModel
+from ..model.pose import as_pose_array
+from ..model.solids import capsules
+
+__all__ = ["ChainParams", "GradedCrop", "arm_windows", "crop_nonzero", "REFERENCE_WIDTH"]
+
+REFERENCE_WIDTH = 640
+
+
+@dataclass(frozen=True)
+class ChainParams:
+    """Radii of the section-2.4 chain in working pixels (given at 640 px, scaled with the width)."""
+
+    dilate_radius: int
+    grade_radius: int
+
+    @classmethod
+    def for_width(cls, width: int, *, dilate_px_at_640: float = 5.0, grade_px_at_640: float = 10.0) -> "ChainParams":
+        s = width / REFERENCE_WIDTH
+        return cls(max(1, int(round(dilate_px_at_640 * s))), max(1, int(round(grade_px_at_640 * s))))
+
+    @property
+    def margin(self) -> int:
+        """Pixels a graded image can reach beyond its mask."""
+        return self.dilate_radius + self.grade_radius + 1
+
+
+@dataclass
+class GradedCrop:
+    """A graded arm image cropped to its nonzero bounding box."""
+
+    image: np.ndarray  # (h, w) uint8, empty (0, 0) when the arm is not visible
+    x0: int
+    y0: int
+
+    @property
+    def bbox(self) -> tuple[int, int, int, int]:
+        """(x0, y0, x1, y1), x1 and y1 exclusive."""
+        return (self.x0, self.y0, self.x0 + self.image.shape[1], self.y0 + self.image.shape[0])
+
+
+def arm_windows(camera: Camera, body: BodyModel, poses, side: int, margin: int) -> np.ndarray:
+    """Integer windows (N, 4) ``x0, y0, x1, y1`` that hold an arm's graded image.
+
+    Conservative: every capsule end's sphere is projected with its radius
+    (scaled by depth), plus ``margin``; clipped to the image. ``side`` 0 is
+    the subject's left arm, 1 the right.
+    """
+    caps = capsules(body, as_pose_array(poses))[:, 1 + 3 * side : 4 + 3 * side]  # (N, 3, 8)
+    pts = np.concatenate([caps[:, :, 0:3], caps[:, :, 4:7]], axis=1)  # (N, 6, 3)
+    radii = np.concatenate([caps[:, :, 3], caps[:, :, 3]], axis=1)
+    px = camera.project(pts)
+    r = camera.sphere_radius_px(pts, radii) + margin
+    x0 = np.floor((px[..., 0] - r).min(1))
+    y0 = np.floor((px[..., 1] - r).min(1))
+    x1 = np.ceil((px[..., 0] + r).max(1)) + 1
+    y1 = np.ceil((px[..., 1] + r).max(1)) + 1
+    w, h = camera.image_size
+    win = np.stack([np.clip(x0, 0, w), np.clip(y0, 0, h), np.clip(x1, 0, w), np.clip(y1, 0, h)], axis=1)
+    return win.astype(np.int64)
+
+
+def crop_nonzero(graded: np.ndarray, x0: int, y0: int) -> GradedCrop:
+    """``graded`` (placed at x0, y0) cropped to the bounding box of its nonzero values."""
+    ys = np.flatnonzero(graded.any(axis=1))
+    if len(ys) == 0:
+        return GradedCrop(np.zeros((0, 0), np.uint8), x0, y0)
+    xs = np.flatnonzero(graded.any(axis=0))
+    return GradedCrop(graded[ys[0] : ys[-1] + 1, xs[0] : xs[-1] + 1].copy(), x0 + int(xs[0]), y0 + int(ys[0]))

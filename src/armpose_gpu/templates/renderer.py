@@ -1,0 +1,86 @@
+"""CG model images of one arm, graded (paper 2.2 and 2.4), for batches of poses.
+
+For each (pose, arm): the arm's window is found on the host from the
+projected capsules, the silhouette kernel renders the arm's visible skin in
+that window as a bitmask, and dilate -> thin -> grade turn it into the
+graded "bone" image; each result is cropped to the bounding box of its
+nonzero values. ``backend="wgpu"`` runs the whole batch in one submit;
+``backend="numpy"`` runs the reference kernels (the oracle).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._checks import check_backend, check_working_camera
+from ..camera.camera import Camera
+from ..model.body import BodyModel
+from ..model.pose import as_pose_array
+from ..model.solids import Label
+from .chain import ChainParams, GradedCrop, arm_windows, crop_nonzero
+
+__all__ = ["ModelImageRenderer"]
+
+
+class ModelImageRenderer:
+    """Graded model images of arms for batches of poses, on the GPU or in NumPy.
+
+    ``camera`` is the working-resolution camera (with ``image_size``).
+    """
+
+    def __init__(self, camera: Camera, body: BodyModel, params: ChainParams | None = None, *, backend: str = "wgpu", gpu=None):
+        check_working_camera(camera)
+        check_backend(backend)
+        self.camera = camera
+        self.body = body
+        self.params = params or ChainParams.for_width(camera.image_size[0])
+        self.backend = backend
+        if backend == "wgpu":
+            from ..gpu.morphology import GradedChain
+            from ..gpu.silhouette import SilhouetteKernel
+
+            self.silhouette = SilhouetteKernel(gpu)
+            self.chain = GradedChain(self.silhouette.gpu)
+
+    def windows(self, poses, side: int) -> np.ndarray:
+        return arm_windows(self.camera, self.body, poses, side, self.params.margin)
+
+    def render(self, poses, sides) -> list[GradedCrop]:
+        """Graded crops of arm ``sides[i]`` (0 left, 1 right) in ``poses[i]``.
+
+        All (pose, arm) pairs are rendered in windows of one size (the largest
+        of the batch), in one GPU submit.
+        """
+        p = as_pose_array(poses)
+        sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
+        win = np.empty((len(p), 4), dtype=np.int64)
+        for s in (0, 1):
+            sel = sides == s
+            if sel.any():
+                win[sel] = self.windows(p[sel], s)
+        size = np.maximum(win[:, 2:] - win[:, :2], 1).max(axis=0)
+        w, h = int(size[0]), int(size[1])
+        labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
+        graded = self._render_windows(p, labels, win[:, :2], w, h)
+        out = []
+        for i in range(len(p)):
+            x0, y0, x1, y1 = win[i]
+            g = graded[i, : max(y1 - y0, 0), : max(x1 - x0, 0)]
+            out.append(crop_nonzero(g, int(x0), int(y0)))
+        return out
+
+    def _render_windows(self, poses, labels, offsets, w: int, h: int) -> np.ndarray:
+        pr = self.params
+        if self.backend == "numpy":
+            from ..reference.morphology import graded_chain
+            from ..reference.silhouette import render_labels
+
+            lab = render_labels(self.camera, self.body, poses, size=(w, h), offsets=offsets)
+            masks = lab == labels[:, None, None]
+            return graded_chain(masks, pr.dilate_radius, pr.grade_radius)
+        enc = self.silhouette.device.create_command_encoder()
+        n, _ = self.silhouette.encode(enc, self.camera, self.body, poses, size=(w, h), offsets=offsets, mask_labels=labels)
+        buf, nbytes, stride = self.chain.encode(enc, self.silhouette.labels, width=w, height=h, n=n,
+                                                dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
+        data = self.chain.readback.submit_and_read(enc, buf, nbytes)
+        return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]
