@@ -202,12 +202,12 @@ def test_no_traceback_from_any_command(scene, tmp_path, capsys):
 
 
 def test_an_unexpected_error_is_one_line_and_debug_shows_the_traceback(monkeypatch, capsys):
-    import armpose_gpu.app.cli as cli
+    import armpose_gpu.app.commands.adapter as adapter
 
     def broken(args):
         raise KeyError("a bug")
 
-    monkeypatch.setattr(cli, "cmd_info", broken)
+    monkeypatch.setattr(adapter, "cmd_info", broken)
     assert call(["info"]) == 1
     line = one_error(capsys, "internal error", "KeyError", "--debug")
     assert line.startswith("armpose-gpu: internal error")
@@ -379,7 +379,7 @@ def test_a_truncated_background_or_frame_is_refused_with_its_name(scene, tmp_pat
 
 
 def test_an_interrupted_demo_leaves_the_folder_as_it_was(tmp_path, monkeypatch, capsys):
-    import armpose_gpu.app.cli as cli
+    import armpose_gpu.app.commands.run as run
 
     out = tmp_path / "demo"
     out.mkdir()
@@ -388,7 +388,7 @@ def test_an_interrupted_demo_leaves_the_folder_as_it_was(tmp_path, monkeypatch, 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli, "_make_matcher", interrupted)  # after the video, camera and truth are written
+    monkeypatch.setattr(run, "_make_matcher", interrupted)  # after the video, camera and truth are written
     assert call(["demo", "-o", out, "--frames", "2", "--size", "320x240", "--force"]) == 130
     assert [p.name for p in out.iterdir()] == ["camera.json"]
     assert (out / "camera.json").read_text() == "yesterday's camera\n"
