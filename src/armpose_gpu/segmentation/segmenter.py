@@ -39,7 +39,9 @@ from ..camera.camera import Camera
 from ..templates.chain import ChainParams, crop_nonzero
 from .background import BackgroundModel, estimate_noise_sigma
 from .config import SegmentationConfig, Status
+from .projection import ProjectedBody
 from .regions import ArmInput, Region, Segmentation, chain_disk, crop_region, half_resolution, label_regions
+from .skin import skin_mask
 
 __all__ = [
     "BackgroundModel",
@@ -51,6 +53,11 @@ __all__ = [
     "Segmenter",
     "estimate_noise_sigma",
 ]
+
+
+def _projected(name: str) -> property:
+    """A read-only attribute of :class:`~.projection.ProjectedBody`, on the segmenter."""
+    return property(lambda self: getattr(self.projected, name), doc=f"``ProjectedBody.{name}`` of the working camera.")
 
 
 class Segmenter:
@@ -79,94 +86,24 @@ class Segmenter:
 
     # -- where the body projects ------------------------------------------------------
     def _geometry(self) -> None:
-        cam, b = self.camera, self.body
-        K, _, _ = cam.decompose()
-        self._f = float(max(K[0, 0], K[1, 1]))
-        head = np.array(b.head_centre)
-        self.head_px = cam.project(head)
-        self.head_radius_px = self._f * max(b.head_width, b.head_height) / 2 / cam.depth(head)
-        self.shoulder_px = np.stack([cam.project(b.shoulder_position(s)) for s in ("left", "right")])
-        depth = np.array([cam.depth(b.shoulder_position(s)) for s in ("left", "right")])
-        reach = b.sleeve_length + b.upper_arm_radius
-        self.reach_px = self.config.reach_factor * self._f * reach / depth + 2 * self.params.dilate_radius + 4
-        # face + neck as seen: the head ellipse and the neck column
-        a = self._f * b.head_width / 2 / cam.depth(head)
-        c = self._f * b.head_height / 2 / cam.depth(head)
-        neck = (self._f / cam.depth(head)) ** 2 * (2 * b.neck_radius) * (b.neck_length + b.torso_top)
-        self.face_area_px = np.pi * a * c + neck
-        self.min_area = self.config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
-        # the skin of a whole arm as seen (below the sleeve: upper arm, forearm, hand side on)
-        depth = float(np.mean([cam.depth(b.shoulder_position(s)) for s in ("left", "right")]))
-        skin = (2 * b.upper_arm_radius * (b.upper_arm_length - b.sleeve_length) + 2 * b.forearm_radius * b.forearm_length
-                + 2 * b.hand_radius * b.hand_length)
-        self.arm_area_px = (self._f / depth) ** 2 * skin
-        self._face_mask = self._expected_face_mask()
+        self.projected = ProjectedBody(self.camera, self.body, self.config, self.params)
         self._disk = chain_disk(self.params.dilate_radius)  # labeling's expansion: the chain's dilation
-        self.roi = self._reach_roi()
-        self._close_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
-    def _reach_roi(self) -> tuple[int, int, int, int]:
-        """The image box (x0, y0, x1, y1) that the head and the arms can reach: nothing else is segmented.
-
-        The hands reach at most ``arm_length`` (plus the hand's radius) from a
-        shoulder; the sphere of that radius around each shoulder, and the head,
-        are projected (sampled on their surface, with a margin of 1.3x the
-        projected radius and the operator chain's margin).
-        """
-        b = self.body
-        reach = b.arm_length + b.hand_radius
-        u, v = np.meshgrid(np.linspace(0, np.pi, 13), np.linspace(0, 2 * np.pi, 25))
-        sphere = np.stack([np.sin(u) * np.cos(v), np.cos(u), np.sin(u) * np.sin(v)], -1).reshape(-1, 3)
-        pts = [np.array(b.shoulder_position(s)) + reach * 1.05 * sphere for s in ("left", "right")]
-        pts.append(np.array(b.head_centre) + sphere * np.array([b.head_width, b.head_height, b.head_depth]))
-        pts = np.concatenate(pts)
-        iw, ih = self.camera.image_size
-        depth = self.camera.depth(pts)
-        if np.any(depth <= 0.05):  # the camera is inside the reach: segment everything
-            return (0, 0, iw, ih)
-        px = self.camera.project(pts)
-        m = self.params.margin + 8
-        x0, y0 = np.floor(px.min(axis=0)) - m
-        x1, y1 = np.ceil(px.max(axis=0)) + m
-        return (int(np.clip(x0, 0, iw)), int(np.clip(y0, 0, ih)), int(np.clip(x1, 0, iw)), int(np.clip(y1, 0, ih)))
-
-    def _expected_face_mask(self) -> np.ndarray:
-        """Where the model's head and neck are seen (the arms hanging), grown by the dilation radius plus 3 px."""
-        from ..model.pose import Pose
-        from ..model.solids import Label
-        from ..reference.silhouette import render_labels
-
-        iw, ih = self.camera.image_size
-        r = int(np.ceil(1.6 * self.head_radius_px)) + 4
-        x0, y0 = int(max(self.head_px[0] - r, 0)), int(max(self.head_px[1] - r, 0))
-        x1 = int(min(self.head_px[0] + r, iw))
-        neck = self.camera.project(self.body.neck_base)
-        y1 = int(min(max(self.head_px[1] + r, neck[1] + 4), ih))
-        mask = np.zeros((ih, iw), np.uint8)
-        if x1 > x0 and y1 > y0:
-            lab = render_labels(self.camera, self.body, Pose.rest(), size=(x1 - x0, y1 - y0), offsets=[(x0, y0)])[0]
-            mask[y0:y1, x0:x1] = lab == Label.FACE
-        g = self.params.dilate_radius + 3
-        return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
+    head_px = _projected("head_px")
+    head_radius_px = _projected("head_radius_px")
+    shoulder_px = _projected("shoulder_px")
+    reach_px = _projected("reach_px")
+    face_area_px = _projected("face_area_px")
+    arm_area_px = _projected("arm_area_px")
+    min_area = _projected("min_area")
+    roi = _projected("roi")
 
     def _face_holds_arm(self, face: Region) -> bool:
         """Is the face region more than a face: far larger than the model's, or with a quarter
         of an arm's skin outside where the model's face is seen (a smaller head than the model's)?"""
         if face.area > self.config.face_area_factor * self.face_area_px:
             return True
-        return np.count_nonzero(self._outside_face(face)) >= 0.25 * self.arm_area_px
-
-    def _outside_face(self, region: Region) -> np.ndarray:
-        """The region's mask (its bbox) less where the model's face is seen."""
-        x0, y0, x1, y1 = region.bbox
-        return region.mask & ~self._face_mask[y0:y1, x0:x1]
-
-    def _without_face(self, region: Region) -> Region | None:
-        """The part of a face-and-arm region outside the expected face, or None if too small."""
-        keep = self._outside_face(region)
-        if np.count_nonzero(keep) < self.min_area:
-            return None
-        return crop_region(keep, region.bbox)
+        return np.count_nonzero(self.projected.outside_face(face)) >= 0.25 * self.arm_area_px
 
     # -- background ------------------------------------------------------------------------
     def set_background(self, background) -> None:
@@ -185,45 +122,11 @@ class Segmenter:
 
     # -- the steps -------------------------------------------------------------------------------
     def skin_mask(self, frame: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used.
+        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used (:func:`~.skin.skin_mask`).
 
-        Only the box the body can reach (:meth:`_reach_roi`) is examined; the rest is 0.
+        Only the box the body can reach (:attr:`roi`) is examined; the rest is 0.
         """
-        bg = self._bg_work
-        cfg = self.config
-        x0, y0, x1, y1 = self.roi
-        skin = np.zeros(frame.shape[:2], np.uint8)
-        t_diff = cfg.diff_threshold if cfg.diff_threshold is not None else max(cfg.min_diff, cfg.noise_factor * bg.noise_sigma)
-        if x1 <= x0 or y1 <= y0:
-            return skin, {"diff": float(t_diff), "brightness": float(cfg.brightness_threshold or 0.0)}
-        f = frame[y0:y1, x0:x1]
-        d = cv2.absdiff(f, bg.image[y0:y1, x0:x1])
-        # any channel's difference above the threshold: threshold each channel to 255, then
-        # their grey mix is nonzero exactly where one was (5x faster than a channel maximum)
-        _, d3 = cv2.threshold(d, t_diff, 255, cv2.THRESH_BINARY)
-        _, fg = cv2.threshold(cv2.cvtColor(d3, cv2.COLOR_BGR2GRAY), 0, 1, cv2.THRESH_BINARY)
-        gray = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
-        t_b = float(cfg.brightness_threshold) if cfg.brightness_threshold is not None else self._otsu(gray, fg)
-        _, bright = cv2.threshold(gray, t_b, 1, cv2.THRESH_BINARY)
-        s = cv2.medianBlur(cv2.bitwise_and(fg, bright), 3)
-        skin[y0:y1, x0:x1] = cv2.morphologyEx(s, cv2.MORPH_CLOSE, self._close_kernel)
-        return skin, {"diff": float(t_diff), "brightness": float(t_b)}
-
-    @staticmethod
-    def _otsu(gray: np.ndarray, mask: np.ndarray) -> float:
-        """Otsu's threshold of the grey levels under ``mask`` (shirt vs skin), clamped to 40..200."""
-        hist = cv2.calcHist([gray], [0], mask, [256], [0, 256]).ravel().astype(np.float64)
-        total = hist.sum()
-        if total < 16:
-            return 60.0
-        levels = np.arange(256)
-        w0 = np.cumsum(hist)
-        m0 = np.cumsum(hist * levels)
-        w1 = total - w0
-        mean0 = np.divide(m0, w0, out=np.zeros(256), where=w0 > 0)
-        mean1 = np.divide(m0[-1] - m0, w1, out=np.zeros(256), where=w1 > 0)
-        between = w0 * w1 * (mean0 - mean1) ** 2
-        return float(np.clip(np.argmax(between), 40, 200))
+        return skin_mask(frame, self._bg_work, self.config, self.roi)
 
     def regions(self, skin: np.ndarray) -> list[Region]:
         """Connected regions after the paper's expansion (:func:`~.regions.label_regions`)."""
@@ -360,7 +263,7 @@ class Segmenter:
         a, b = seg.left, seg.right
         if not (a.status == b.status == Status.MERGED and a.region is not None and a.region is b.region):
             return None
-        return self._without_face(a.region)  # the face may be in the same region
+        return self.projected.without_face(a.region)  # the face may be in the same region
 
     def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
         """Best effort for both arms in one region: split it by an estimate of the pose.
@@ -464,7 +367,7 @@ class Segmenter:
         best_effort = [False, False]
         for side in range(2):
             if status[side] == Status.MERGED and face is not None and arm_regions[side] is face and status[1 - side] != Status.MERGED:
-                part = self._without_face(face)
+                part = self.projected.without_face(face)
                 if part is not None:
                     arm_regions[side] = part
                     best_effort[side] = True
