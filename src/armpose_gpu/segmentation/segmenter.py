@@ -37,6 +37,7 @@ from .._checks import check_backend, check_image, check_working_camera
 from ..model.body import BodyModel
 from ..camera.camera import Camera
 from ..templates.chain import ChainParams, crop_nonzero
+from .assignment import Assignment, assign_regions
 from .background import BackgroundModel, estimate_noise_sigma
 from .config import SegmentationConfig, Status
 from .projection import ProjectedBody
@@ -98,13 +99,6 @@ class Segmenter:
     min_area = _projected("min_area")
     roi = _projected("roi")
 
-    def _face_holds_arm(self, face: Region) -> bool:
-        """Is the face region more than a face: far larger than the model's, or with a quarter
-        of an arm's skin outside where the model's face is seen (a smaller head than the model's)?"""
-        if face.area > self.config.face_area_factor * self.face_area_px:
-            return True
-        return np.count_nonzero(self.projected.outside_face(face)) >= 0.25 * self.arm_area_px
-
     # -- background ------------------------------------------------------------------------
     def set_background(self, background) -> None:
         """One frame (H, W, 3) uint8 BGR without the subject, a list of them, or a BackgroundModel."""
@@ -132,76 +126,9 @@ class Segmenter:
         """Connected regions after the paper's expansion (:func:`~.regions.label_regions`)."""
         return label_regions(skin, self._disk, self.min_area)
 
-    def assign(self, regions: list[Region]) -> tuple[Region | None, list[Status], list[Region | None]]:
-        """Face region, and per arm (left, right) its status and region."""
-        status = [Status.MISSING, Status.MISSING]
-        arm_regions: list[Region | None] = [None, None]
-        face = None
-        if regions:
-            d_head = [r.distance_to(self.head_px) for r in regions]
-            k = int(np.argmin(d_head))
-            if d_head[k] <= 0.5 * self.head_radius_px:
-                face = regions[k]
-        others = [r for r in regions if r is not face]
-        w = self.config.size_weight
-        dist = np.array([[r.distance_to(self.shoulder_px[s]) for s in range(2)] for r in others]).reshape(-1, 2)
-        cand = dist <= self.reach_px[None, :]
-        d = dist - w * np.sqrt([[r.area] for r in others]).reshape(-1, 1)  # what the regions compete by
-        # an arm merged with the face: the face region holds more than a face
-        # and has skin near a shoulder that no other region is nearer to
-        face_merged = [False, False]
-        holds_arm = face is not None and self._face_holds_arm(face)
-        if holds_arm:
-            for s in range(2):
-                df = face.distance_to(self.shoulder_px[s])
-                if df <= self.reach_px[s] and not np.any(dist[:, s] < df):
-                    face_merged[s] = True
-        best = [int(np.argmin(np.where(cand[:, s], d[:, s], np.inf))) if cand[:, s].any() else -1 for s in range(2)]
-        if best[0] >= 0 and best[0] == best[1]:
-            # one region is the nearest to both shoulders: both arms in one region, unless
-            # another region can take one side
-            k = best[0]
-            alt = [None, None]
-            # another region takes one side only if it could be an arm: not a speck of noise
-            big = np.array([r.area >= self.config.split_area_fraction * self.arm_area_px for r in others], dtype=bool)
-            for s in range(2):
-                c = np.flatnonzero(cand[:, s] & big)
-                c = c[c != k]
-                if len(c):
-                    alt[s] = int(c[np.argmin(d[c, s])])
-            costs = []
-            if alt[1] is not None:
-                costs.append((d[k, 0] + d[alt[1], 1], (k, alt[1])))
-            if alt[0] is not None:
-                costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
-            # or the face region holds one arm (raised across the face)
-            # while the other arm's hand is near that arm's shoulder
-            if holds_arm:
-                extra = np.sqrt(max(face.area - self.face_area_px, 0.0))
-                for s in range(2):
-                    df = face.distance_to(self.shoulder_px[s])
-                    if df <= self.reach_px[s]:
-                        costs.append((df - w * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
-            if costs:
-                best = list(min(costs, key=lambda c: c[0])[1])
-                if "face" in best:
-                    s = best.index("face")
-                    status[s], arm_regions[s] = Status.MERGED, face
-                    status[1 - s], arm_regions[1 - s] = Status.FOUND, others[k]
-                    return face, status, arm_regions
-            else:
-                for s in range(2):
-                    status[s] = Status.MERGED
-                    arm_regions[s] = others[k]
-                return face, status, arm_regions
-        for s in range(2):
-            if face_merged[s] and (best[s] < 0 or dist[best[s], s] > face.distance_to(self.shoulder_px[s])):
-                status[s] = Status.MERGED
-                arm_regions[s] = face
-            elif best[s] >= 0:
-                status[s] = Status.FOUND
-                arm_regions[s] = others[best[s]]
-        return face, status, arm_regions
+    def assign(self, regions: list[Region]) -> Assignment:
+        """Face region, and per arm (left, right) its status and region (:func:`~.assignment.assign_regions`)."""
+        return assign_regions(regions, self.projected, self.config)
 
     def grade(self, regions: list[Region | None], *, params: ChainParams | None = None,
               image_size: tuple[int, int] | None = None) -> list[tuple[np.ndarray, tuple] | None]:

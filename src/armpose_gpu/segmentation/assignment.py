@@ -1,0 +1,159 @@
+"""Which region is the face, the left arm and the right arm (paper 2.4: by centre of gravity and area).
+
+The camera and the body model say where the head and the shoulders project
+(:class:`~.projection.ProjectedBody`). The face is the region at the head; an
+arm is the region whose skin comes closest to its shoulder within the reach
+of the sleeve's end, regions competing by that distance less
+``size_weight`` x the square root of their area (a speck of noise at the
+shoulder does not beat the arm a little farther away). A region that is the
+best for both shoulders is both arms MERGED, unless another region (or the
+face, holding one arm) can take one side; a face region holding more than a
+face, reaching toward a shoulder, is that arm MERGED with the face; no region
+near a shoulder is MISSING.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .config import SegmentationConfig, Status
+from .projection import ProjectedBody
+from .regions import Region
+
+__all__ = ["Assignment", "assign_regions", "face_holds_arm", "find_face"]
+
+
+class Assignment(NamedTuple):
+    """The face region, and per arm (left, right) its status and region."""
+
+    face: Region | None
+    status: list[Status]
+    regions: list[Region | None]
+
+
+def assign_regions(regions: list[Region], view: ProjectedBody, config: SegmentationConfig) -> Assignment:
+    """The face among ``regions``, and the region and status of each arm."""
+    face = find_face(regions, view)
+    arms = _Candidates([r for r in regions if r is not face], view, config.size_weight)
+    holds_arm = face is not None and face_holds_arm(face, view, config)
+    # an arm merged with the face: the face region holds more than a face
+    # and has skin near a shoulder that no other region is nearer to
+    face_merged = _sides_in_face(face, arms, view) if holds_arm else [False, False]
+    best = [arms.best(s) for s in range(2)]
+    if best[0] >= 0 and best[0] == best[1]:
+        # one region is the nearest to both shoulders: both arms in one region, unless
+        # another region can take one side
+        k = best[0]
+        shared = _share_out(k, face if holds_arm else None, arms, view, config)
+        if shared is None:
+            return Assignment(face, [Status.MERGED, Status.MERGED], [arms.regions[k], arms.regions[k]])
+        if "face" in shared:
+            s = shared.index("face")
+            status, arm_regions = [Status.MISSING, Status.MISSING], [None, None]
+            status[s], arm_regions[s] = Status.MERGED, face
+            status[1 - s], arm_regions[1 - s] = Status.FOUND, arms.regions[k]
+            return Assignment(face, status, arm_regions)
+        best = shared
+    return _by_side(face, face_merged, best, arms, view)
+
+
+def find_face(regions: list[Region], view: ProjectedBody) -> Region | None:
+    """The region nearest to the head's centre, if within half the head's radius of it."""
+    if not regions:
+        return None
+    d_head = [r.distance_to(view.head_px) for r in regions]
+    k = int(np.argmin(d_head))
+    return regions[k] if d_head[k] <= 0.5 * view.head_radius_px else None
+
+
+def face_holds_arm(face: Region, view: ProjectedBody, config: SegmentationConfig) -> bool:
+    """Is the face region more than a face: far larger than the model's, or with a quarter
+    of an arm's skin outside where the model's face is seen (a smaller head than the model's)?"""
+    if face.area > config.face_area_factor * view.face_area_px:
+        return True
+    return np.count_nonzero(view.outside_face(face)) >= 0.25 * view.arm_area_px
+
+
+class _Candidates:
+    """The regions other than the face, as arms of each shoulder (s = 0 left, 1 right)."""
+
+    def __init__(self, regions: list[Region], view: ProjectedBody, size_weight: float) -> None:
+        self.regions = regions
+        # (n, 2): each region's skin's distance to each shoulder, whether that is within reach,
+        # and what the regions compete by
+        self.dist = np.array([[r.distance_to(view.shoulder_px[s]) for s in range(2)] for r in regions]).reshape(-1, 2)
+        self.within = self.dist <= view.reach_px[None, :]
+        self.score = self.dist - size_weight * np.sqrt([[r.area] for r in regions]).reshape(-1, 1)
+
+    def best(self, s: int) -> int:
+        """The index of the best region within reach of shoulder ``s``, or -1."""
+        if not self.within[:, s].any():
+            return -1
+        return int(np.argmin(np.where(self.within[:, s], self.score[:, s], np.inf)))
+
+
+def _sides_in_face(face: Region, arms: _Candidates, view: ProjectedBody) -> list[bool]:
+    """Per shoulder: does the face region come within reach of it, and no other region nearer?"""
+    merged = [False, False]
+    for s in range(2):
+        df = face.distance_to(view.shoulder_px[s])
+        if df <= view.reach_px[s] and not np.any(arms.dist[:, s] < df):
+            merged[s] = True
+    return merged
+
+
+def _others_for_one_side(k: int, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig) -> list[int | None]:
+    """Per shoulder, the best region other than ``k`` that could be an arm (not a speck of noise), or None."""
+    alt: list[int | None] = [None, None]
+    big = np.array([r.area >= config.split_area_fraction * view.arm_area_px for r in arms.regions], dtype=bool)
+    for s in range(2):
+        c = np.flatnonzero(arms.within[:, s] & big)
+        c = c[c != k]
+        if len(c):
+            alt[s] = int(c[np.argmin(arms.score[c, s])])
+    return alt
+
+
+def _share_out(k: int, arm_face: Region | None, arms: _Candidates, view: ProjectedBody,
+               config: SegmentationConfig) -> list | None:
+    """Region ``k`` is the best for both shoulders: the cheapest way to give one side to another region.
+
+    Either another region takes one side, or the face region (``arm_face``,
+    given when it holds an arm) holds one arm, raised across the face, while
+    the other arm's hand is near that arm's shoulder. Returns (left, right) as
+    indices into ``arms.regions`` or ``"face"``; None if neither can: both
+    arms are in region ``k``.
+    """
+    d = arms.score
+    alt = _others_for_one_side(k, arms, view, config)
+    costs = []
+    if alt[1] is not None:
+        costs.append((d[k, 0] + d[alt[1], 1], (k, alt[1])))
+    if alt[0] is not None:
+        costs.append((d[alt[0], 0] + d[k, 1], (alt[0], k)))
+    if arm_face is not None:
+        extra = np.sqrt(max(arm_face.area - view.face_area_px, 0.0))
+        for s in range(2):
+            df = arm_face.distance_to(view.shoulder_px[s])
+            if df <= view.reach_px[s]:
+                costs.append((df - config.size_weight * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
+    if not costs:
+        return None
+    return list(min(costs, key=lambda c: c[0])[1])
+
+
+def _by_side(face: Region | None, face_merged: list[bool], best: list[int], arms: _Candidates,
+             view: ProjectedBody) -> Assignment:
+    """Each arm its best region, or the face region if that holds it and is nearer to its shoulder."""
+    status = [Status.MISSING, Status.MISSING]
+    arm_regions: list[Region | None] = [None, None]
+    for s in range(2):
+        if face_merged[s] and (best[s] < 0 or arms.dist[best[s], s] > face.distance_to(view.shoulder_px[s])):
+            status[s] = Status.MERGED
+            arm_regions[s] = face
+        elif best[s] >= 0:
+            status[s] = Status.FOUND
+            arm_regions[s] = arms.regions[best[s]]
+    return Assignment(face, status, arm_regions)
