@@ -29,8 +29,38 @@ def test_quick_bench_and_compare(gpu, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "ceiling:" in text and "match_frame:" in text and "frame budget" in text
     res = json.loads((tmp_path / "a.json").read_text())
-    assert {"silhouette", "dilate+thin", "grade", "score eq.(2)", "refinement step (32 silhouettes)",
-            "refinement step (32 bones)"} <= set(res["kernels"])
     assert res["meta"]["adapter"] and res["ceiling"]["gflops"] > 0
+    assert_bench_layout(res)
     assert main(["bench", "--compare", str(tmp_path / "a.json"), str(tmp_path / "a.json")]) == 0
     assert "1.00x" in capsys.readouterr().out
+
+
+def assert_bench_layout(res: dict) -> None:
+    """The JSON's keys and their order, which `bench --compare` and older result files rely on."""
+    assert list(res) == ["meta", "params", "kernels", "ceiling", "frame"]
+    assert list(res["meta"]) == ["adapter", "driver", "backend", "adapter_type", "timestamp_query", "cpu", "threads", "python",
+                                 "numpy", "wgpu", "opencv", "time"]
+    assert list(res["params"]) == ["size", "poses", "candidates", "frames", "repeat", "quick"]
+    timing = ["median_ms", "p10_ms", "p90_ms", "runs"]
+    assert list(res["ceiling"]) == ["gflops", "bandwidth_gbs", "flops_timing", "copy_timing"]
+    assert list(res["ceiling"]["flops_timing"]) == list(res["ceiling"]["copy_timing"]) == timing
+    row = ["gpu", "numpy", "unit", "units", "timestamps_ms", "gpu_rate", "numpy_rate", "speedup"]
+    flops, bandwidth = ["fraction_of_flops_ceiling"], ["fraction_of_bandwidth"]
+    rows = {"silhouette": row + flops, "dilate+thin": row + flops, "grade": row + flops,
+            "score eq.(2)": row + flops + bandwidth + ["macs_per_s"], "refinement step (32 silhouettes)": row,
+            "refinement step (32 bones)": row}
+    assert list(res["kernels"]) == list(rows)
+    timed = res["kernels"]["silhouette"]["timestamps_ms"] is not None  # the device has timestamp queries
+    for name, keys in rows.items():
+        k = res["kernels"][name]
+        assert list(k) == keys, name
+        assert list(k["gpu"]) == timing and list(k["numpy"]) == ["seconds", "units", "units_per_s"], name
+        assert (k["timestamps_ms"] is None) == (not timed or name == "grade"), name
+    frame = ["fps", "median_ms", "p10_ms", "p90_ms", "stages_ms"]
+    if timed:
+        frame += ["gpu_ms_per_shader", "dispatches", "host_and_overhead_ms"]
+    assert list(res["frame"]) == ["refine+track", "no refinement", "numpy, refine+track", "numpy, no refinement"]
+    for name in ("refine+track", "no refinement"):
+        assert list(res["frame"][name]) == frame, name
+    for name in ("numpy, refine+track", "numpy, no refinement"):
+        assert list(res["frame"][name]) == ["fps"], name

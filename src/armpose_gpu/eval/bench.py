@@ -14,9 +14,32 @@ from __future__ import annotations
 import os
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import cv2
 import numpy as np
+import wgpu
+
+import armpose_gpu as ap
+
+from .._checks import read_json
+from ..camera import default_camera
+from ..gpu import get_gpu
+from ..gpu.ceiling import CopyKernel, FlopsKernel
+from ..gpu.morphology import GradedChain
+from ..gpu.score import ScoreKernel
+from ..gpu.silhouette import SilhouetteKernel
+from ..gpu.timing import GpuTimer
+from ..matching.refinement import perturbations
+from ..matching.scorers import BoneScorer, PoseScorer
+from ..reference import morphology as M
+from ..reference.score import score_library
+from ..reference.silhouette import render_labels
+from ..segmentation.segmenter import ArmInput, Status
+from ..templates import ChainParams, ModelImageRenderer
+from ..templates.library import TemplateLibrary
+from .scene import SceneRenderer, procedural_motion
 
 __all__ = ["run", "print_report", "compare", "timeit"]
 
@@ -50,9 +73,6 @@ def _cpu_name() -> str:
 
 
 def metadata(gpu) -> dict:
-    import cv2
-    import wgpu
-
     info = gpu.info
     return {
         "adapter": info.get("device"), "driver": info.get("description"), "backend": info.get("backend_type"),
@@ -65,34 +85,31 @@ def metadata(gpu) -> dict:
 def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int = 20, repeat: int = 5, quick: bool = False,
         progress=print) -> dict:
     """Run every benchmark; returns the JSON-serialisable result."""
-    import armpose_gpu as ap
-    from ..gpu import get_gpu
-    from ..gpu.ceiling import CopyKernel, FlopsKernel
-    from ..gpu.morphology import GradedChain
-    from ..gpu.score import ScoreKernel
-    from ..gpu.silhouette import SilhouetteKernel
-    from ..templates.library import TemplateLibrary
-    from ..templates import ChainParams, ModelImageRenderer
-    from ..matching.scorers import PoseScorer
-    from ..reference import morphology as M
-    from ..reference.score import score_library
-    from ..reference.silhouette import render_labels
-    from ..matching.refinement import perturbations
-    from .scene import SceneRenderer, procedural_motion
-    from ..camera import default_camera
-
     if quick:
         size, poses, candidates, frames, repeat = (160, 120), 8, 64, 3, 2
     gpu = get_gpu()
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(0)  # drawn from in this order: the poses, the copy's data, the candidates
     out = {"meta": metadata(gpu), "params": {"size": list(size), "poses": poses, "candidates": candidates, "frames": frames,
                                               "repeat": repeat, "quick": quick}, "kernels": {}}
     cam = default_camera(size)
     body = ap.BodyModel()
     pose_rows = ap.PoseSet.default().poses[rng.choice(4796, poses, replace=False)]
 
-    # -- ceilings ----------------------------------------------------------------------------------
     progress("ceilings...")
+    out["ceiling"] = _ceilings(gpu, rng, repeat=repeat, quick=quick)
+    table = _KernelTable(out["kernels"], out["ceiling"], GpuTimer(gpu) if gpu.has_timestamps else None, progress)
+    progress("kernels...")
+    _silhouette(table, gpu, cam, body, pose_rows, size, repeat=repeat)
+    params, renderer = _thin_and_grade(table, gpu, cam, body, pose_rows, size, repeat=repeat)
+    kern, inp = _score(table, gpu, cam, body, pose_rows, rng, candidates, repeat=repeat)
+    _refinement_step(table, cam, body, params, renderer, kern, inp, pose_rows[0], repeat=repeat)
+    progress("match_frame...")
+    out["frame"] = _match_frame(cam, body, frames, table.timer, quick=quick, progress=progress)
+    return out
+
+
+def _ceilings(gpu, rng, *, repeat: int, quick: bool) -> dict:
+    """The adapter's f32 FMA rate (GFLOP/s) and storage-buffer copy bandwidth (GB/s), with their timings."""
     fk = FlopsKernel(gpu)
     n, iters = (4096, 64) if quick else (65536, 512)
     t = timeit(lambda: fk.run(n, iters), repeat=repeat)
@@ -102,48 +119,60 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     ck.upload(rng.random((nv, 4), np.float32))
     tc = timeit(lambda: ck.run(nv, read=False), repeat=repeat)
     gbs = 2 * 16 * nv / (tc["median_ms"] * 1e6)
-    out["ceiling"] = {"gflops": gflops, "bandwidth_gbs": gbs, "flops_timing": t, "copy_timing": tc}
+    return {"gflops": gflops, "bandwidth_gbs": gbs, "flops_timing": t, "copy_timing": tc}
 
-    from ..gpu.timing import GpuTimer
 
-    timer = GpuTimer(gpu) if gpu.has_timestamps else None
+def _ref_rate(fn, units) -> dict:
+    """One timed call of a NumPy reference on ``units`` units of work."""
+    t0 = time.perf_counter()
+    fn()
+    dt = time.perf_counter() - t0
+    return {"seconds": dt, "units": units, "units_per_s": units / dt}
 
-    def gpu_time(fn) -> dict | None:
+
+class _KernelTable:
+    """The ``kernels`` rows of the result: each kernel's rate beside its NumPy reference's and the ceilings."""
+
+    def __init__(self, rows: dict, ceiling: dict, timer: GpuTimer | None, progress: Callable[[str], None]) -> None:
+        self.rows, self.timer, self.progress = rows, timer, progress
+        self.gflops, self.gbs = ceiling["gflops"], ceiling["bandwidth_gbs"]
+
+    def gpu_time(self, fn) -> dict | None:
         """GPU milliseconds per shader of one more call, from timestamp queries."""
-        if timer is None:
+        if self.timer is None:
             return None
-        with timer:
+        with self.timer:
             fn()
-        return timer.milliseconds()
+        return self.timer.milliseconds()
 
-    def record(name, gpu_t, ref_t, units, unit, ops=None, bytes_=None, fn=None):
-        row = {"gpu": gpu_t, "numpy": ref_t, "unit": unit, "units": units, "timestamps_ms": gpu_time(fn) if fn else None,
+    def record(self, name, gpu_t, ref_t, units, unit, ops=None, bytes_=None, fn=None) -> None:
+        row = {"gpu": gpu_t, "numpy": ref_t, "unit": unit, "units": units, "timestamps_ms": self.gpu_time(fn) if fn else None,
                "gpu_rate": units / (gpu_t["median_ms"] / 1e3), "numpy_rate": ref_t["units_per_s"],
                "speedup": (units / (gpu_t["median_ms"] / 1e3)) / ref_t["units_per_s"]}
         if ops is not None:
-            row["fraction_of_flops_ceiling"] = ops / (gpu_t["median_ms"] / 1e3) / (gflops * 1e9)
+            row["fraction_of_flops_ceiling"] = ops / (gpu_t["median_ms"] / 1e3) / (self.gflops * 1e9)
         if bytes_ is not None:
-            row["fraction_of_bandwidth"] = bytes_ / (gpu_t["median_ms"] / 1e3) / (gbs * 1e9)
-        out["kernels"][name] = row
-        progress(f"  {name}: {row['gpu_rate']:.4g} {unit}/s, {row['speedup']:.1f}x NumPy")
+            row["fraction_of_bandwidth"] = bytes_ / (gpu_t["median_ms"] / 1e3) / (self.gbs * 1e9)
+        self.rows[name] = row
+        self.progress(f"  {name}: {row['gpu_rate']:.4g} {unit}/s, {row['speedup']:.1f}x NumPy")
 
-    def ref_rate(fn, units):
-        t0 = time.perf_counter()
-        fn()
-        dt = time.perf_counter() - t0
-        return {"seconds": dt, "units": units, "units_per_s": units / dt}
 
-    # -- silhouette: full frames ----------------------------------------------------------------------
-    progress("kernels...")
+def _silhouette(table: _KernelTable, gpu, cam, body, pose_rows, size, *, repeat: int) -> None:
+    """The silhouette kernel on full frames."""
     sk = SilhouetteKernel(gpu)
     w, h = size
+    poses = len(pose_rows)
     sil = lambda: sk.render(cam, body, pose_rows, size=size)  # noqa: E731
     ts = timeit(sil, repeat=repeat)
     k_ref = max(1, poses // 16)
-    record("silhouette", ts, ref_rate(lambda: render_labels(cam, body, pose_rows[:k_ref], size=size), k_ref * w * h),
-           poses * w * h, "pixels", ops=poses * w * h * FLOPS_PER_RAY, fn=sil)
+    table.record("silhouette", ts, _ref_rate(lambda: render_labels(cam, body, pose_rows[:k_ref], size=size), k_ref * w * h),
+                 poses * w * h, "pixels", ops=poses * w * h * FLOPS_PER_RAY, fn=sil)
 
-    # -- thin + grade on rendered arm windows -----------------------------------------------------------
+
+def _thin_and_grade(table: _KernelTable, gpu, cam, body, pose_rows, size, *, repeat: int):
+    """Dilate+thin, then grade, on rendered arm windows; returns the chain's parameters and the renderer."""
+    w = size[0]
+    poses = len(pose_rows)
     params = ChainParams.for_width(w)
     renderer = ModelImageRenderer(cam, body, params, gpu=gpu)
     win = renderer.windows(pose_rows, 0)
@@ -156,92 +185,75 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
     skel = M.thin(M.dilate(lab, params.dilate_radius))
     k_ref = max(1, poses // 8)
     iters = 2 * 14  # sub-iterations to converge on arm windows (typical)
-    record("dilate+thin", t_thin, ref_rate(lambda: M.thin(M.dilate(lab[:k_ref], params.dilate_radius)), k_ref), poses, "windows",
-           ops=words * OPS_PER_THIN_WORD_PASS * iters,
-           fn=lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius))
+    table.record("dilate+thin", t_thin, _ref_rate(lambda: M.thin(M.dilate(lab[:k_ref], params.dilate_radius)), k_ref), poses, "windows",
+                 ops=words * OPS_PER_THIN_WORD_PASS * iters,
+                 fn=lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius))
     # grade alone: the whole chain minus dilate+thin (both end in a readback)
     t_grade = {k: max(t_all[k] - t_thin[k], 1e-6) if k.endswith("_ms") else t_all[k] for k in t_all}
     t_grade["p10_ms"], t_grade["p90_ms"] = sorted((t_grade["p10_ms"], t_grade["p90_ms"]))
     px = int(ww) * int(wh) * poses
-    record("grade", t_grade, ref_rate(lambda: M.grade(skel[:k_ref], params.grade_radius), k_ref * int(ww) * int(wh)), px, "pixels",
-           ops=px * OPS_PER_GRADE_PIXEL)
+    table.record("grade", t_grade, _ref_rate(lambda: M.grade(skel[:k_ref], params.grade_radius), k_ref * int(ww) * int(wh)), px, "pixels",
+                 ops=px * OPS_PER_GRADE_PIXEL)
+    return params, renderer
 
-    # -- eq.(2) scoring against a library ----------------------------------------------------------------
+
+def _score(table: _KernelTable, gpu, cam, body, pose_rows, rng, candidates: int, *, repeat: int):
+    """Eq.(2) against a library of the poses, the input one of its own templates; returns the kernel and that input."""
     lib = TemplateLibrary.build(cam, body, ap.PoseSet(pose_rows), gpu=gpu)
     kern = ScoreKernel(lib, gpu)
     valid = np.flatnonzero(lib.valid & (lib.arm == 0))
     t0 = valid[0]
-    from ..segmentation.segmenter import ArmInput, Status
-
     inp = ArmInput(side=0, status=Status.FOUND, graded=lib.template(t0).copy(), bbox=tuple(int(v) for v in lib.bbox[t0]), sum_p2=float(lib.sum_m2[t0]))
     kern.set_inputs([inp, None])
     cand = valid[rng.integers(0, len(valid), candidates)]
-    x0 = np.maximum(lib.bbox[cand, 0], inp.bbox[0]); x1 = np.minimum(lib.bbox[cand, 2], inp.bbox[2])
-    y0 = np.maximum(lib.bbox[cand, 1], inp.bbox[1]); y1 = np.minimum(lib.bbox[cand, 3], inp.bbox[3])
+    x0 = np.maximum(lib.bbox[cand, 0], inp.bbox[0])
+    x1 = np.minimum(lib.bbox[cand, 2], inp.bbox[2])
+    y0 = np.maximum(lib.bbox[cand, 1], inp.bbox[1])
+    y1 = np.minimum(lib.bbox[cand, 3], inp.bbox[3])
     macs = int(np.sum(np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)))
     tsc = timeit(lambda: kern.score(cand), repeat=repeat)
     k_ref = max(1, candidates // 8)
-    record("score eq.(2)", tsc, ref_rate(lambda: score_library(inp.graded, inp.bbox, inp.sum_p2, lib, cand[:k_ref]), k_ref), candidates, "candidates",
-           ops=macs * OPS_PER_MAC, bytes_=2 * macs, fn=lambda: kern.score(cand))
-    out["kernels"]["score eq.(2)"]["macs_per_s"] = macs / (tsc["median_ms"] / 1e3)
+    table.record("score eq.(2)", tsc, _ref_rate(lambda: score_library(inp.graded, inp.bbox, inp.sum_p2, lib, cand[:k_ref]), k_ref), candidates, "candidates",
+                 ops=macs * OPS_PER_MAC, bytes_=2 * macs, fn=lambda: kern.score(cand))
+    table.rows["score eq.(2)"]["macs_per_s"] = macs / (tsc["median_ms"] / 1e3)
+    return kern, inp
 
-    # -- a refinement step: 32 perturbed poses rendered, graded, scored in one submit ----------------------------
+
+def _refinement_step(table: _KernelTable, cam, body, params, renderer, kern, inp, p, *, repeat: int) -> None:
+    """A refinement step: 32 perturbed poses of ``p`` rendered, graded and scored in one submit, then the same 32 as
+    drawn bones (the default refinement model) in one dispatch."""
     scorer = PoseScorer(renderer, kern)
     scorer.set_inputs([inp, inp])
-    p = pose_rows[0]
     batch = np.concatenate([perturbations(p, s, 0.1, 0.05, ap.JointLimits()) for s in (0, 1)])
     sides = np.repeat([0, 1], 16)
     trs = timeit(lambda: scorer.score(batch, sides), repeat=repeat)
     ref_scorer = PoseScorer(ModelImageRenderer(cam, body, params, backend="numpy"), None)
     ref_scorer.set_inputs([inp, inp])
-    record("refinement step (32 silhouettes)", trs, ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
-           fn=lambda: scorer.score(batch, sides))
-    # the default refinement model: the same 32 poses as drawn bones, one dispatch
-    from ..matching.scorers import BoneScorer
-
+    table.record("refinement step (32 silhouettes)", trs, _ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
+                 fn=lambda: scorer.score(batch, sides))
     bones = BoneScorer(cam, body, params.grade_radius, kernel=kern)
     bones.set_inputs([inp, inp])
     ref_bones = BoneScorer(cam, body, params.grade_radius, backend="numpy")
     ref_bones.set_inputs([inp, inp])
     trb = timeit(lambda: bones.score(batch, sides), repeat=repeat)
-    record("refinement step (32 bones)", trb, ref_rate(lambda: ref_bones.score(batch, sides), 1), 1, "steps",
-           fn=lambda: bones.score(batch, sides))
+    table.record("refinement step (32 bones)", trb, _ref_rate(lambda: ref_bones.score(batch, sides), 1), 1, "steps",
+                 fn=lambda: bones.score(batch, sides))
 
-    # -- the whole frame ---------------------------------------------------------------------------------
-    progress("match_frame...")
+
+def _match_frame(cam, body, frames: int, timer: GpuTimer | None, *, quick: bool, progress) -> dict:
+    """The whole ``match_frame`` per mode on a rendered clip: wgpu timed per frame (with the GPU's share where there
+    are timestamps), NumPy over one or two frames."""
     scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1)
     imgs = [scene.render(q).frame for q in procedural_motion(frames, seed=3)]
-    out["frame"] = {}
+    out = {}
     for name, kw in {"refine+track": dict(refine=True, track=True), "no refinement": dict(refine=False, track=False)}.items():
         m = ap.Matcher(cam, body, **kw)
         m.set_background(scene.background)
         m.match_frame(imgs[0])
-        times, stages = [], {}
-        for im in imgs:
-            t1 = time.perf_counter()
-            r = m.match_frame(im)
-            times.append((time.perf_counter() - t1) * 1e3)
-            for k, v in r.timings.items():
-                stages.setdefault(k, []).append(v)
-        out["frame"][name] = {"fps": 1e3 / float(np.median(times)), "median_ms": float(np.median(times)),
-                              "p10_ms": float(np.percentile(times, 10)), "p90_ms": float(np.percentile(times, 90)),
-                              "stages_ms": {k: float(np.median(v)) for k, v in stages.items()}}
+        out[name] = _frame_times(m, imgs)
         if timer is not None:
-            # one frame with every dispatch timestamped: GPU time per shader, the rest is host
-            # work (segmentation on the CPU, packing, uploads, submits, readbacks, Python)
-            per = []
-            for im in imgs[: min(5, len(imgs))]:
-                with timer:
-                    t1 = time.perf_counter()
-                    m.match_frame(im)
-                    wall = (time.perf_counter() - t1) * 1e3
-                per.append((wall, timer.milliseconds(), len(timer.labels)))
-            gpu_ms = {k: float(np.median([p[1].get(k, 0.0) for p in per])) for k in set().union(*[p[1] for p in per])}
-            wall = float(np.median([p[0] for p in per]))
-            out["frame"][name]["gpu_ms_per_shader"] = gpu_ms
-            out["frame"][name]["dispatches"] = int(np.median([p[2] for p in per]))
-            out["frame"][name]["host_and_overhead_ms"] = max(wall - sum(gpu_ms.values()), 0.0)
-        progress(f"  match_frame {name}: {out['frame'][name]['fps']:.1f} fps")
+            out[name].update(_frame_gpu_share(m, imgs, timer))
+        progress(f"  match_frame {name}: {out[name]['fps']:.1f} fps")
     n_np = 2 if not quick else 1
     for name, kw in {"numpy, refine+track": dict(refine=True, track=True), "numpy, no refinement": dict(refine=False, track=False)}.items():
         m = ap.Matcher(cam, body, backend="numpy", **kw)
@@ -249,8 +261,38 @@ def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int 
         t1 = time.perf_counter()
         for im in imgs[:n_np]:
             m.match_frame(im)
-        out["frame"][name] = {"fps": n_np / (time.perf_counter() - t1)}
+        out[name] = {"fps": n_np / (time.perf_counter() - t1)}
     return out
+
+
+def _frame_times(m, imgs) -> dict:
+    """Wall-clock milliseconds per frame over ``imgs``, and the median of each stage the result times."""
+    times, stages = [], {}
+    for im in imgs:
+        t1 = time.perf_counter()
+        r = m.match_frame(im)
+        times.append((time.perf_counter() - t1) * 1e3)
+        for k, v in r.timings.items():
+            stages.setdefault(k, []).append(v)
+    return {"fps": 1e3 / float(np.median(times)), "median_ms": float(np.median(times)),
+            "p10_ms": float(np.percentile(times, 10)), "p90_ms": float(np.percentile(times, 90)),
+            "stages_ms": {k: float(np.median(v)) for k, v in stages.items()}}
+
+
+def _frame_gpu_share(m, imgs, timer: GpuTimer) -> dict:
+    """Frames with every dispatch timestamped: GPU time per shader; the rest is host work (segmentation on the CPU,
+    packing, uploads, submits, readbacks, Python)."""
+    per = []
+    for im in imgs[: min(5, len(imgs))]:
+        with timer:
+            t1 = time.perf_counter()
+            m.match_frame(im)
+            wall = (time.perf_counter() - t1) * 1e3
+        per.append((wall, timer.milliseconds(), len(timer.labels)))
+    gpu_ms = {k: float(np.median([p[1].get(k, 0.0) for p in per])) for k in set().union(*[p[1] for p in per])}
+    wall = float(np.median([p[0] for p in per]))
+    return {"gpu_ms_per_shader": gpu_ms, "dispatches": int(np.median([p[2] for p in per])),
+            "host_and_overhead_ms": max(wall - sum(gpu_ms.values()), 0.0)}
 
 
 def print_report(res: dict) -> None:
@@ -288,8 +330,6 @@ def print_report(res: dict) -> None:
 
 
 def _read_run(path: str) -> dict:
-    from .._checks import read_json
-
     data = read_json(path, "benchmark result", "; write one with `armpose-gpu bench --json FILE`")
     if not isinstance(data, dict) or not {"meta", "kernels", "frame"} <= set(data):
         raise ValueError(f"{path} is not a result of `armpose-gpu bench --json` (it needs meta, kernels and frame)")
