@@ -42,6 +42,7 @@ from .background import BackgroundModel, estimate_noise_sigma
 from .config import SegmentationConfig, Status
 from .projection import ProjectedBody
 from .regions import ArmInput, Region, Segmentation, chain_disk, crop_region, half_resolution, label_regions
+from . import split
 from .skin import skin_mask
 
 __all__ = [
@@ -183,103 +184,19 @@ class Segmenter:
             return graded_chain(masks, dr, pr.grade_radius)
         return self.chain.run(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
 
-    def _merged_region(self, seg: "Segmentation") -> Region | None:
-        """The region both arms are in (the face's expected pixels taken away), or None if they are apart."""
-        if seg.shared is not None:
-            return seg.shared
-        a, b = seg.left, seg.right
-        if not (a.status == b.status == Status.MERGED and a.region is not None and a.region is b.region):
-            return None
-        return self.projected.without_face(a.region)  # the face may be in the same region
-
-    def split_merged(self, seg: "Segmentation", joints2d: np.ndarray) -> bool:
+    def split_merged(self, seg: Segmentation, joints2d: np.ndarray) -> bool:
         """Best effort for both arms in one region: split it by an estimate of the pose.
 
         ``joints2d`` (2, 4, 2): the pose's joints in working pixels (the previous
-        frame's, or a first estimate of this one). Each pixel of the shared
-        region goes to the arm whose projected links (shoulder-elbow-wrist-hand)
-        are nearer. Returns True if both halves are usable; the arms then carry
-        ``best_effort`` with their graded halves.
+        frame's, or a first estimate of this one). Returns True if both halves
+        are usable (:func:`~.split.split_merged`).
         """
-        region = self._merged_region(seg)
-        if region is None:
-            return False
-        ys, xs = np.nonzero(region.mask)
-        pts = np.stack([xs + region.bbox[0], ys + region.bbox[1]], axis=1).astype(np.float64)
-        dist = np.full((2, len(pts)), np.inf)
-        for s in range(2):
-            for k in range(3):
-                p0, p1 = joints2d[s, k], joints2d[s, k + 1]
-                d = p1 - p0
-                t = np.clip(((pts - p0) @ d) / max(d @ d, 1e-9), 0, 1)
-                dist[s] = np.minimum(dist[s], np.linalg.norm(pts - (p0 + t[:, None] * d), axis=1))
-        mine = np.zeros(region.mask.shape, np.uint8)
-        mine[ys, xs] = np.where(dist[0] <= dist[1], 1, 2)
-        return self._use_split(seg, region, mine)
+        return split.split_merged(seg, joints2d, self.projected, self.grade)
 
-    def split_merged_at_shoulders(self, seg: "Segmentation") -> bool:
-        """Best effort for both arms in one region with no estimate to split it by.
-
-        Each arm is grown from the region's pixels nearest its shoulder, one
-        pixel a step and only inside the region, so that a pixel goes to the
-        shoulder it is nearer to along the region (hands touching are cut where
-        they touch). A first split for matching; :meth:`split_merged` with the
-        estimate it gives draws the line again (crossed arms).
-        """
-        region = self._merged_region(seg)
-        if region is None:
-            return False
-        # grow through the whole region, the face included (an arm across the face goes on
-        # beyond it), from seeds outside the face; the face's pixels are dropped afterwards
-        whole = seg.left.region if seg.shared is None else region  # not split yet: the arms share it
-        x0, y0, x1, y1 = whole.bbox
-        mask = whole.mask.astype(np.uint8)
-        outside = np.zeros_like(mask, dtype=bool)
-        rx0, ry0, rx1, ry1 = region.bbox
-        outside[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0] = region.mask
-        ys, xs = np.nonzero(outside)
-        pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
-        labels = np.zeros(mask.shape, np.uint8)
-        seed_r = max(2.0, self.params.dilate_radius)
-        for s in range(2):
-            d = np.linalg.norm(pts - self.shoulder_px[s], axis=1)
-            near = np.linalg.norm(pts - pts[np.argmin(d)], axis=1) <= seed_r
-            labels[ys[near], xs[near]] = np.where(labels[ys[near], xs[near]] == 0, s + 1, 255)
-        if (labels == 1).sum() == 0 or (labels == 2).sum() == 0 or np.any(labels == 255):
-            return False  # both shoulders reach the region at one place: nothing to grow from
-        kernel = np.ones((3, 3), np.uint8)
-        while True:
-            free = (labels == 0) & (mask > 0)
-            grow = [cv2.dilate((labels == s + 1).astype(np.uint8), kernel).astype(bool) & free for s in range(2)]
-            if not (grow[0].any() or grow[1].any()):
-                break
-            labels[grow[0] & ~grow[1]] = 1
-            labels[grow[1] & ~grow[0]] = 2
-            both = grow[0] & grow[1]
-            if both.any():  # equally near both: the first arm's, so that the fronts stop
-                labels[both] = 1
-        labels[~outside] = 0
-        labels = labels[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0]
-        return self._use_split(seg, region, labels)
-
-    def _use_split(self, seg: "Segmentation", region: Region, labels: np.ndarray) -> bool:
-        """Give each arm the pixels of ``region`` labelled 1 (left) and 2 (right), graded."""
-        parts = []
-        for lab in (1, 2):
-            keep = (labels == lab) & region.mask
-            if np.count_nonzero(keep) < self.min_area:
-                return False
-            parts.append(crop_region(keep, region.bbox))
-        graded = self.grade(parts)
-        if graded[0] is None or graded[1] is None:
-            return False
-        for arm, part, g in zip(seg.arms, parts, graded):
-            arm.region = part
-            arm.graded, arm.bbox = g
-            arm.sum_p2 = float(np.sum(arm.graded.astype(np.float64) ** 2))
-            arm.best_effort = True
-        seg.shared = region
-        return True
+    def split_merged_at_shoulders(self, seg: Segmentation) -> bool:
+        """Best effort for both arms in one region with no estimate: grown from the shoulders
+        (:func:`~.split.split_merged_at_shoulders`)."""
+        return split.split_merged_at_shoulders(seg, self.projected, self.grade, self.params.dilate_radius)
 
     half_resolution = staticmethod(half_resolution)
 
