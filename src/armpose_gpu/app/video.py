@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import struct
+import zlib
 from pathlib import Path
 
 import cv2
@@ -57,58 +59,67 @@ def image_incomplete(data: bytes) -> str | None:
     file must hold the pixel array its header declares. Other formats are left
     to the decoder (None).
     """
-    import struct
-    import zlib
-
-    if data[:2] == b"\xff\xd8":  # JPEG
-        i = 2
-        while True:
-            while i < len(data) and data[i] == 0xFF and i + 1 < len(data) and data[i + 1] == 0xFF:
-                i += 1  # fill bytes
-            if i + 4 > len(data):
-                return "the JPEG ends inside its headers"
-            if data[i] != 0xFF:
-                return f"the JPEG has no segment marker at byte {i}"
-            marker = data[i + 1]
-            if marker == 0xD9:
-                return "the JPEG ends before its image data"
-            if 0xD0 <= marker <= 0xD7 or marker == 0x01:
-                i += 2
-                continue
-            (length,) = struct.unpack(">H", data[i + 2 : i + 4])
-            if i + 2 + length > len(data):
-                return "the JPEG ends inside a header segment"
-            i += 2 + length
-            if marker == 0xDA:  # start of scan: the entropy-coded data follow
-                break
-        if data.rfind(b"\xff\xd9", i) < 0:
-            return "the JPEG has no end-of-image marker FFD9: the file was cut short"
-        return None
+    if data[:2] == b"\xff\xd8":
+        return _jpeg_incomplete(data)
     if data[:8] == b"\x89PNG\r\n\x1a\n":
-        i = 8
-        while True:
-            if i + 12 > len(data):
-                return "the PNG ends before its IEND chunk: the file was cut short"
-            length, kind = struct.unpack(">I4s", data[i : i + 8])
-            end = i + 12 + length
-            if end > len(data):
-                return f"the PNG ends inside its {kind.decode('latin-1')} chunk: the file was cut short"
-            (crc,) = struct.unpack(">I", data[end - 4 : end])
-            if zlib.crc32(data[i + 4 : end - 4]) & 0xFFFFFFFF != crc:
-                return f"the PNG's {kind.decode('latin-1')} chunk has a wrong checksum"
-            if kind == b"IEND":
-                return None
-            i = end
+        return _png_incomplete(data)
     if data[:2] == b"BM" and len(data) >= 30:
-        offset = struct.unpack("<I", data[10:14])[0]
-        header = struct.unpack("<I", data[14:18])[0]
-        if header >= 40:
-            w, h, _, bits, compression = struct.unpack("<iiHHI", data[18:34])
-            if compression == 0 and w > 0 and bits in (1, 4, 8, 16, 24, 32):
-                stride = ((w * bits + 31) // 32) * 4
-                if offset + stride * abs(h) > len(data):
-                    return "the BMP holds fewer pixels than its header declares: the file was cut short"
-        return None
+        return _bmp_incomplete(data)
+    return None
+
+
+def _jpeg_incomplete(data: bytes) -> str | None:
+    i = 2
+    while True:
+        while i < len(data) and data[i] == 0xFF and i + 1 < len(data) and data[i + 1] == 0xFF:
+            i += 1  # fill bytes
+        if i + 4 > len(data):
+            return "the JPEG ends inside its headers"
+        if data[i] != 0xFF:
+            return f"the JPEG has no segment marker at byte {i}"
+        marker = data[i + 1]
+        if marker == 0xD9:
+            return "the JPEG ends before its image data"
+        if 0xD0 <= marker <= 0xD7 or marker == 0x01:
+            i += 2
+            continue
+        (length,) = struct.unpack(">H", data[i + 2 : i + 4])
+        if i + 2 + length > len(data):
+            return "the JPEG ends inside a header segment"
+        i += 2 + length
+        if marker == 0xDA:  # start of scan: the entropy-coded data follow
+            break
+    if data.rfind(b"\xff\xd9", i) < 0:
+        return "the JPEG has no end-of-image marker FFD9: the file was cut short"
+    return None
+
+
+def _png_incomplete(data: bytes) -> str | None:
+    i = 8
+    while True:
+        if i + 12 > len(data):
+            return "the PNG ends before its IEND chunk: the file was cut short"
+        length, kind = struct.unpack(">I4s", data[i : i + 8])
+        end = i + 12 + length
+        if end > len(data):
+            return f"the PNG ends inside its {kind.decode('latin-1')} chunk: the file was cut short"
+        (crc,) = struct.unpack(">I", data[end - 4 : end])
+        if zlib.crc32(data[i + 4 : end - 4]) & 0xFFFFFFFF != crc:
+            return f"the PNG's {kind.decode('latin-1')} chunk has a wrong checksum"
+        if kind == b"IEND":
+            return None
+        i = end
+
+
+def _bmp_incomplete(data: bytes) -> str | None:
+    offset = struct.unpack("<I", data[10:14])[0]
+    header = struct.unpack("<I", data[14:18])[0]
+    if header >= 40:
+        w, h, _, bits, compression = struct.unpack("<iiHHI", data[18:34])
+        if compression == 0 and w > 0 and bits in (1, 4, 8, 16, 24, 32):
+            stride = ((w * bits + 31) // 32) * 4
+            if offset + stride * abs(h) > len(data):
+                return "the BMP holds fewer pixels than its header declares: the file was cut short"
     return None
 
 
