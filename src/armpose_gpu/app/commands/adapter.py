@@ -27,10 +27,10 @@ def cmd_bench(args) -> int:
 
 def add_bench(sub) -> None:
     c = add_command(sub, "bench", "time every kernel and match_frame against NumPy and the adapter's ceilings",
-                 "Times each WGSL kernel against its NumPy reference and match_frame per mode, with the adapter's\n"
-                 "copy and arithmetic ceilings; medians of --repeat runs after a warm-up (docs/benchmarks.md).",
-                 "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n"
-                 "  armpose-gpu bench --compare before.json today.json")
+                    "Times each WGSL kernel against its NumPy reference and match_frame per mode, with the adapter's\n"
+                    "copy and arithmetic ceilings; medians of --repeat runs after a warm-up (docs/benchmarks.md).",
+                    "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n"
+                    "  armpose-gpu bench --compare before.json today.json")
     c.add_argument("--size", type=frame_size, default="640x480", help="working resolution WIDTHxHEIGHT")
     c.add_argument("--batch", type=positive_int, default=64, help="poses per batch for the render and chain kernels")
     c.add_argument("--candidates", type=positive_int, default=512, help="candidates for the eq.(2) kernel")
@@ -52,7 +52,7 @@ def cmd_info(args) -> int:
 
 def add_info(sub) -> None:
     c = add_command(sub, "info", "print the wgpu adapter in use",
-                 "Prints the wgpu adapter the kernels run on (ARMPOSE_GPU_ADAPTER picks one by name), or how to\n"
-                 "install Mesa's software Vulkan driver when there is none.",
-                 "  armpose-gpu info\n  ARMPOSE_GPU_ADAPTER=llvmpipe armpose-gpu info")
+                    "Prints the wgpu adapter the kernels run on (ARMPOSE_GPU_ADAPTER picks one by name), or how to\n"
+                    "install Mesa's software Vulkan driver when there is none.",
+                    "  armpose-gpu info\n  ARMPOSE_GPU_ADAPTER=llvmpipe armpose-gpu info")
     c.set_defaults(func=cmd_info)

@@ -58,12 +58,12 @@ def cmd_calibration_target(args) -> int:
 
 def add_calibration_target(sub) -> None:
     c = add_command(sub, "calibration-target", "write the printable pages and the description of a calibration box",
-                 "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
-                 "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
-                 "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
-                 "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
-                 "  armpose-gpu calibration-target -o calibration-box\n"
-                 "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300")
+                    "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
+                    "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
+                    "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
+                    "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
+                    "  armpose-gpu calibration-target -o calibration-box\n"
+                    "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300")
     c.add_argument("-o", "--out", default="calibration-box", help="output folder")
     c.add_argument("--size", type=number(float, low=0.05, high=5.0, what=" metres"), nargs=3, default=(0.5, 0.5, 0.5),
                    metavar=("W", "H", "D"), help="box width (X), height (Y), depth (Z) in metres")
@@ -110,17 +110,7 @@ def _draw_check(img, result, k, box) -> np.ndarray:
 
 
 def cmd_calibrate(args) -> int:
-    import cv2
-
-    from ...camera.calibration import (
-        CalibrationBox,
-        CalibrationError,
-        calibrate,
-        calibrate_images,
-        read_correspondences,
-    )
-    from ..outputs import OutputFile
-    from ..video import read_image
+    from ...camera.calibration import CalibrationError
 
     no_repeats("images", args.images)
     inputs = [*args.images, args.box, args.csv]
@@ -130,6 +120,29 @@ def cmd_calibrate(args) -> int:
     shows = _show_paths(args.show, n_shows) if args.show else []
     planned = output_paths(args, {"-o": args.out, **{f"--show ({p.name})": p for p in shows}}, inputs=inputs)
     out = planned["-o"]
+    result, images, boxes = _fit(args)
+    problems = result.problems(boxes[:1] if len(set(map(id, boxes))) == 1 else boxes, max_rms=args.max_rms)
+    why = None
+    if problems:
+        why = ("the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
+               "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
+               "to, and its size (docs/calibration.md)")
+        if not args.accept_implausible:  # refused on one line: the report of a fit that is not a camera means nothing
+            raise CalibrationError(why + "; nothing was written (--accept-implausible writes it anyway)")
+    _print_fit(result, why)
+    _write_camera_and_checks(out, shows, result, images, boxes)
+    print(f"camera: {out}")
+    if shows:
+        print(f"check image{'s' if len(shows) > 1 else ''}: {', '.join(map(str, shows))} "
+              "(blue: detected, green: reprojected, red: over 1 px off, yellow: box edges)")
+    return 0
+
+
+def _fit(args):
+    """The fit to ``--csv`` points or to the photos of the box; returns (result, the photos, the box of each photo)."""
+    from ...camera.calibration import CalibrationBox, calibrate, calibrate_images, read_correspondences
+    from ..video import read_image
+
     distortion = not args.no_distortion
     if args.csv:
         if args.images or args.box:
@@ -150,25 +163,31 @@ def cmd_calibrate(args) -> int:
         images = [read_image(p, strict=True) for p in args.images]  # a truncated photo is refused
         result = calibrate_images(images, box, distortion=distortion, names=[Path(p).name for p in args.images])
         boxes = box.placed() if len(box.placed()) > 1 else box.placed() * len(images)
-    problems = result.problems(boxes[:1] if len(set(map(id, boxes))) == 1 else boxes, max_rms=args.max_rms)
-    if problems:
-        why = ("the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
-               "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
-               "to, and its size (docs/calibration.md)")
-        if not args.accept_implausible:  # refused on one line: the report of a fit that is not a camera means nothing
-            raise CalibrationError(why + "; nothing was written (--accept-implausible writes it anyway)")
+    return result, images, boxes
+
+
+def _print_fit(result, why: str | None) -> None:
+    """The fit's report, its outliers and its warnings (``why``: the fit is implausible, written anyway)."""
     print(result.summary())
     if result.n_outliers:
         bad = np.flatnonzero(result.outliers)
         print(f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
               f"{np.round(result.errors[bad][:20], 2).tolist()} px")
-    if problems:
+    if why:
         print(f"warning: {why}; written anyway (--accept-implausible)")
     for w in result.warnings:
         print(f"warning: {w}")
-    if result.rms > 1.0 and not problems:
+    if result.rms > 1.0 and not why:
         print("warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)")
-    files = []  # every file is drawn and written to its temporary first, then all are moved into place
+
+
+def _write_camera_and_checks(out, shows, result, images, boxes) -> None:
+    """camera.json and the check images: every file drawn and written to its temporary first, then all moved into place."""
+    import cv2
+
+    from ..outputs import OutputFile
+
+    files = []
     try:
         camera_file = OutputFile(out, "-o")
         files.append(camera_file)
@@ -187,24 +206,19 @@ def cmd_calibrate(args) -> int:
     finally:
         for f in files:
             f.discard()
-    print(f"camera: {out}")
-    if shows:
-        print(f"check image{'s' if len(shows) > 1 else ''}: {', '.join(map(str, shows))} "
-              "(blue: detected, green: reprojected, red: over 1 px off, yellow: box edges)")
-    return 0
 
 
 def add_calibrate(sub) -> None:
     c = add_command(sub, "calibrate", "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
-                 "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
-                 "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
-                 "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
-                 "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
-                 "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
-                 "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
-                 "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
-                 "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
-                 "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
+                    "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
+                    "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
+                    "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
+                    "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
+                    "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
+                    "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
+                    "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
+                    "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
+                    "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
     c.add_argument("images", nargs="*", help="photo(s) of the box from the fixed camera, one per placement in box.json, in order")
     c.add_argument("--box", help="box.json from calibration-target")
     c.add_argument("--csv", help="instead of images: X,Y,Z,x,y correspondences measured by hand")

@@ -38,10 +38,10 @@ def cmd_poses(args) -> int:
 
 def add_poses(sub) -> None:
     c = add_command(sub, "poses", "build a pose set from BVH motion-capture clips",
-                 "Retargets BVH clips to the 8-DOF arm model, drops poses outside the joint limits and samples\n"
-                 "N distinct poses (farthest-point sampling); the pose set records where it came from.",
-                 "  armpose-gpu poses walk.bvh dance.bvh.gz -o poses.npz\n"
-                 "  armpose-gpu poses rig.bvh -o poses.npz --n 2000 --joint-map map.json")
+                    "Retargets BVH clips to the 8-DOF arm model, drops poses outside the joint limits and samples\n"
+                    "N distinct poses (farthest-point sampling); the pose set records where it came from.",
+                    "  armpose-gpu poses walk.bvh dance.bvh.gz -o poses.npz\n"
+                    "  armpose-gpu poses rig.bvh -o poses.npz --n 2000 --joint-map map.json")
     c.add_argument("clips", nargs="+", help="BVH files (.bvh or .bvh.gz)")
     c.add_argument("-o", "--out", required=True, help="output .npz")
     c.add_argument("--n", type=positive_int, default=4796, help="number of poses (4796 as in the paper)")
@@ -85,10 +85,10 @@ def cmd_build_library(args) -> int:
 
 def add_build_library(sub) -> None:
     c = add_command(sub, "build-library", "render and grade the template library (cached)",
-                 "Renders and grades both arms of every pose for a camera and body, and caches the library where\n"
-                 "`run`, `demo` and `serve` look it up (the same working width rule as theirs).",
-                 "  armpose-gpu build-library --camera camera.json\n"
-                 "  armpose-gpu build-library --camera camera.json --body body.json --poses poses.npz --width 480")
+                    "Renders and grades both arms of every pose for a camera and body, and caches the library where\n"
+                    "`run`, `demo` and `serve` look it up (the same working width rule as theirs).",
+                    "  armpose-gpu build-library --camera camera.json\n"
+                    "  armpose-gpu build-library --camera camera.json --body body.json --poses poses.npz --width 480")
     c.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
     c.add_argument("--body", help="body.json (default: adult defaults)")
     c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")

@@ -125,12 +125,12 @@ def cmd_run(args) -> int:
 
 def add_run(sub) -> None:
     c = add_command(sub, "run", "estimate arm poses in a video file (or a folder of images)",
-                 "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
-                 "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
-                 "written to temporary files and replace their targets only when every frame was processed.",
-                 "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
-                 "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
-                 "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth")
+                    "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
+                    "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
+                    "written to temporary files and replace their targets only when every frame was processed.",
+                    "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
+                    "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
+                    "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth")
     c.add_argument("video", help="video file or folder of images")
     c.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
     c.add_argument("--body", help="body.json (default: adult defaults)")
@@ -160,18 +160,11 @@ def cmd_demo(args) -> int:
 
 
 def _demo_in(args, out: Path, work: Path) -> int:
-    from importlib import resources
-
     import cv2
 
     from ...camera import default_camera
-    from ...eval.metrics import ArmErrors, arm_errors, summarise
-    from ...eval.scene import SceneRenderer
     from ...gpu.device import get_gpu
     from ...model.body import BodyModel
-    from ...model.mesh import body_mesh
-    from ...model.solids import Label
-    from ...poses.mocap import read_bvh, retarget
     from ..video import FrameSource
 
     camera = default_camera(args.size)
@@ -180,6 +173,38 @@ def _demo_in(args, out: Path, work: Path) -> int:
     print(f"adapter: {gpu.info.get('device')} ({gpu.info.get('backend_type')})")
 
     # 1. a synthetic video of held-out motion capture (not in the shipped pose set)
+    truth, truth2d, visible, video = _render_heldout(args, camera, body, work, out)
+
+    # 2. the main job on it, exactly as `armpose-gpu run` does
+    matcher = _make_matcher(args, camera, body)
+    matcher.set_background(cv2.imread(str(work / "background.png")))
+    source = FrameSource(video)
+    results, times = process_video(matcher, source, jsonl=work / "poses.jsonl", overlay=work / "overlay.mp4", truth=truth2d)
+    source.close()
+
+    _print_accuracy(args, truth, results, visible, body, camera)
+    steady = times[1:] if len(times) > 1 else times
+    print(f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}")
+    print("wrote:")
+    for name in ("demo.mkv", "background.png", "camera.json", "body.json", "truth.jsonl", "poses.jsonl", "overlay.mp4", "body.glb"):
+        print(f"  {out / name}")
+    return 0
+
+
+def _render_heldout(args, camera, body, work: Path, out: Path):
+    """The held-out clip rendered into ``work``: the video, its background, camera, body, truth and mesh.
+
+    Returns (the true poses, their 2D joints, whether each arm is visible per frame, the video's path).
+    """
+    from importlib import resources
+
+    import cv2
+
+    from ...eval.scene import SceneRenderer
+    from ...model.mesh import body_mesh
+    from ...model.solids import Label
+    from ...poses.mocap import read_bvh, retarget
+
     with resources.as_file(resources.files("armpose_gpu").joinpath("data/demo_heldout.bvh")) as clip:
         truth = retarget(read_bvh(clip))[:: args.step][: args.frames]
     scene = SceneRenderer(camera, body, noise_sigma=args.noise, seed=args.seed)
@@ -201,13 +226,12 @@ def _demo_in(args, out: Path, work: Path) -> int:
     writer.release()
     body_mesh(body, truth[0]).export(work / "body.glb")
     print(f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {out / video.name}")
+    return truth, truth2d, visible, video
 
-    # 2. the main job on it, exactly as `armpose-gpu run` does
-    matcher = _make_matcher(args, camera, body)
-    matcher.set_background(cv2.imread(str(work / "background.png")))
-    source = FrameSource(video)
-    results, times = process_video(matcher, source, jsonl=work / "poses.jsonl", overlay=work / "overlay.mp4", truth=truth2d)
-    source.close()
+
+def _print_accuracy(args, truth, results, visible, body, camera) -> None:
+    """Each arm's found rate and its wrist, elbow and elbow-angle errors against the truth."""
+    from ...eval.metrics import ArmErrors, arm_errors, summarise
 
     errors = [ArmErrors(), ArmErrors()]
     for t, r, vis in zip(truth, results, visible):
@@ -221,19 +245,13 @@ def _demo_in(args, out: Path, work: Path) -> int:
         print(f"  {side:5s} arm: found {m['found_rate']:.0%}, wrist error {f(m['wrist_2d_px']['median'])} px median "
               f"({f(m['wrist_2d_px']['p90'])} p90), elbow error {f(m['elbow_2d_px']['median'])} px, "
               f"elbow angle error {f(m['elbow_angle_deg']['median'])} deg median")
-    steady = times[1:] if len(times) > 1 else times
-    print(f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}")
-    print("wrote:")
-    for name in ("demo.mkv", "background.png", "camera.json", "body.json", "truth.jsonl", "poses.jsonl", "overlay.mp4", "body.glb"):
-        print(f"  {out / name}")
-    return 0
 
 
 def add_demo(sub) -> None:
     c = add_command(sub, "demo", "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
-                 "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
-                 "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
-                 "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720")
+                    "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
+                    "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
+                    "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720")
     c.add_argument("-o", "--out", default="armpose-demo", help="output folder")
     c.add_argument("--frames", type=positive_int, default=60, help="number of frames")
     c.add_argument("--step", type=positive_int, default=2, help="take every step-th frame of the 30 fps clip")

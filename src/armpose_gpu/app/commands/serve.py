@@ -158,12 +158,12 @@ def _serve_on(args, listener, source: str, body) -> int:
 
 def add_serve(sub) -> None:
     c = add_command(sub, "serve", "live camera to arm poses: a web page, a WebSocket stream of results, exports",
-                 "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
-                 "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
-                 "anything is built or written.",
-                 "  armpose-gpu serve --source synthetic\n"
-                 "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
-                 "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json")
+                    "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
+                    "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
+                    "anything is built or written.",
+                    "  armpose-gpu serve --source synthetic\n"
+                    "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
+                    "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json")
     c.add_argument("--source", help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)")
     c.add_argument("--camera", help="camera.json (needed for a real source)")
     c.add_argument("--body", help="body.json (default: adult defaults)")
