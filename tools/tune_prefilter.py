@@ -19,7 +19,8 @@ import sys
 import numpy as np
 
 import armpose_gpu as ap
-from armpose_gpu.matching.config import MatchConfig, prefilter
+from armpose_gpu.matching.config import MatchConfig
+from armpose_gpu.matching.prefilter import prefilter
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
 from bench_accuracy import held_out_sequences
@@ -39,12 +40,12 @@ def main() -> int:
     for seq in held_out_sequences(args.frames_per_clip, 2):
         for pose in seq:
             seg = m.segmenter.segment(scene.render(pose).frame)
-            m.scorer.set_inputs(seg.arms)
+            m.scoring.set_inputs(seg.arms)
             for side, arm in enumerate(seg.arms):
                 if not arm.usable:
                     continue
                 cand, _ = prefilter(lib, side, arm.bbox, MatchConfig(), enabled=False)
-                scores = m.scorer.kernel.score(cand)
+                scores = m.scoring.templates([cand], [side])
                 cases.append((side, arm.bbox, int(cand[np.argmin(scores)])))
     print(f"{len(cases)} arm inputs from held-out frames")
     print(" min_iou  max_aspect  max_centre   recall  median candidates")

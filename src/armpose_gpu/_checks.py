@@ -23,10 +23,12 @@ def read_json(path, what: str, missing_hint: str = ""):
 BACKENDS = ("wgpu", "numpy")
 
 
-def check_backend(backend: str) -> str:
-    if backend not in BACKENDS:
+def check_backend(backend) -> str:
+    """The backend's name: ``backend`` is a name or a backend object (:mod:`armpose_gpu.backend`)."""
+    name = getattr(backend, "name", backend)
+    if not isinstance(name, str) or name not in BACKENDS:
         raise ValueError(f"backend must be 'wgpu' or 'numpy', got {backend!r}")
-    return backend
+    return name
 
 
 def check_working_camera(camera) -> None:

@@ -5,7 +5,8 @@ import pytest
 
 import armpose_gpu as ap
 from armpose_gpu.templates.library import TemplateLibrary
-from armpose_gpu.matching.config import MatchConfig, bbox_iou, prefilter
+from armpose_gpu.matching.config import MatchConfig
+from armpose_gpu.matching.prefilter import bbox_iou, prefilter
 from armpose_gpu.poses.poseset import PoseSet
 from armpose_gpu.reference.score import cross_term, eq2, score_library
 from armpose_gpu.eval.scene import SceneRenderer

@@ -125,8 +125,8 @@ def test_scorer_backends_agree_on_a_frame(gpu, kernel):
     a, b = g.score(poses, sides), n.score(poses, sides)
     np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
     assert a[0] < 0.2 and a[1] < 0.2  # the true pose's bones fit the rendered arms
-    with pytest.raises(ValueError, match="ScoreKernel"):
-        BoneScorer(CAMERA, BODY, R)
+    with pytest.raises(ValueError, match="backend"):
+        BoneScorer(CAMERA, BODY, R, backend="cuda")
 
 
 def test_refine_model_is_checked():

@@ -17,8 +17,9 @@ from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readbac
 
 __all__ = ["ThinKernel", "GradeKernel", "GradedChain", "MAX_WINDOW_WORDS", "THIN_PARAMS", "GRADE_PARAMS"]
 
-MAX_WINDOW_WORDS = 2000  # thin.wgsl's workgroup memory: words * h per window
+MAX_WINDOW_WORDS = 2000  # thin.wgsl's workgroup memory (MAX_WORDS): words * h per window
 MAX_RADIUS = 31
+GRADE_TILE_H = 32  # grade.wgsl's TILE_H: output rows per workgroup
 
 THIN_PARAMS = np.dtype([("dims", "<u4", 4), ("extra", "<u4", 4)])
 GRADE_PARAMS = np.dtype([("dims", "<u4", 4), ("extra", "<u4", 4), ("table", "<u4", (256, 4))])
@@ -69,7 +70,8 @@ class ThinKernel(_WindowKernel):
         p["dims"] = (words, height, n, max_iterations)
         p["extra"][:2] = (width, _check_radius("dilate radius", dilate_radius))
         self._write_params(p)
-        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), 1, 1, n)
+        # one bind group per source: the chain thins the silhouette kernel's masks and uploaded ones
+        self._dispatch(encoder, self._bind(("main", id(src)), [self.params, src, dst]), 1, 1, n)
 
 
 class GradeKernel(_WindowKernel):
@@ -98,7 +100,7 @@ class GradeKernel(_WindowKernel):
             p["table"] = table.view("<u4").reshape(256, 4)
             self._write_params(p)
             self._last = key
-        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), words, -(-height // 32), n)
+        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), words, -(-height // GRADE_TILE_H), n)
         return qwords
 
 

@@ -11,90 +11,30 @@ the NumPy reference kernels.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .._checks import check_backend, check_image
-from ..model.body import BodyModel
+from ..backend import make_backend
 from ..camera.camera import Camera
-from ..templates.library import TemplateLibrary
-from .config import MatchConfig, prefilter
-from ..templates.chain import ChainParams
-from ..templates.renderer import ModelImageRenderer
-from .scorers import PoseScorer
-from ..model.pose import ARM, ELBOW, JOINTS, JointLimits, SHOULDER, arm_mask, forward_kinematics
+from ..model.body import BodyModel
+from ..model.pose import ARM, ELBOW, JOINTS, SHOULDER, JointLimits, arm_mask, forward_kinematics
 from ..poses.poseset import PoseSet
 from ..reference.score import sum_sq
-from .refinement import refine
 from ..segmentation.segmenter import BackgroundModel, SegmentationConfig, Segmenter
+from ..templates.chain import ChainParams
+from ..templates.library import TemplateLibrary
+from ..templates.renderer import ModelImageRenderer
+from .config import MatchConfig
+from .refinement import refine
+from .result import SIDE_NAMES, ArmResult, FrameResult
+from .scorers import BoneScorer, PoseScorer
+from .search import search_templates
+from .tracking import rescore_templates, score_previous
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
-
-SIDE_NAMES = ("left", "right")
-
-
-@dataclass
-class ArmResult:
-    """One arm's estimate. Pose fields are None when ``found`` is False."""
-
-    side: str
-    found: bool  # an estimate is given (status "found", or "merged" with the face: a best effort)
-    status: str  # found, missing, merged
-    shoulder_quat: np.ndarray | None = None  # (4,) w, x, y, z
-    elbow_angle: float | None = None  # radians
-    joints3d: dict = field(default_factory=dict)  # name -> (3,) world metres
-    joints2d: dict = field(default_factory=dict)  # name -> (2,) pixels of the input frame
-    score: float | None = None  # eq.(2) of the final pose (with the refinement's model image)
-    template_score: float | None = None  # eq.(2) of the first estimate
-    source: str | None = None  # "template" or "tracking"
-    candidates: int = 0
-    iterations: int = 0
-
-    def to_dict(self) -> dict:
-        return {
-            "side": self.side,
-            "found": self.found,
-            "status": self.status,
-            "shoulder_quat": None if self.shoulder_quat is None else [float(v) for v in self.shoulder_quat],
-            "elbow_angle": None if self.elbow_angle is None else float(self.elbow_angle),
-            "joints3d": {k: [float(x) for x in v] for k, v in self.joints3d.items()},
-            "joints2d": {k: [float(x) for x in v] for k, v in self.joints2d.items()},
-            "score": None if self.score is None else float(self.score),
-            "template_score": None if self.template_score is None else float(self.template_score),
-            "source": self.source,
-            "candidates": int(self.candidates),
-            "iterations": int(self.iterations),
-        }
-
-
-@dataclass
-class FrameResult:
-    """Both arms of one frame and the time each stage took (milliseconds)."""
-
-    left: ArmResult
-    right: ArmResult
-    timings: dict
-    frame_index: int = 0
-
-    @property
-    def arms(self) -> tuple[ArmResult, ArmResult]:
-        return (self.left, self.right)
-
-    def pose_array(self) -> np.ndarray:
-        """(10,) pose row of the estimate; NaN for an arm that was not found."""
-        row = np.full(10, np.nan)
-        for s, a in enumerate(self.arms):
-            if a.found:
-                row[SHOULDER[s]] = a.shoulder_quat
-                row[ELBOW[s]] = a.elbow_angle
-        return row
-
-    def to_dict(self) -> dict:
-        return {"frame": self.frame_index, "left": self.left.to_dict(), "right": self.right.to_dict(),
-                "timings": {k: float(v) for k, v in self.timings.items()}}
-
 
 class Matcher:
     """Estimates both arms' joint angles from frames of one calibrated camera.
@@ -162,41 +102,28 @@ class Matcher:
         if self._lens is not None:
             self._lens.undistort_maps()  # made once, here
         self.scale, self.work_camera, params = self._fit_working_resolution(full.undistorted(), width / frame_size[0])
-        gpu = self._gpu
-        if self.backend == "wgpu":
-            from ..gpu import get_gpu
-
-            gpu = gpu or get_gpu()
+        # one backend for every stage: on the GPU one device, one silhouette kernel and one chain
+        backend = make_backend(self.backend, self._gpu)
         self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
             self.work_camera, self.body, self.poses, params=params, cache_dir=self.cache_dir,
-            backend=self.backend, progress=self._progress, gpu=gpu)
-        self.segmenter = Segmenter(self.work_camera, self.body, config=self.segmentation_config, params=params, backend=self.backend, gpu=gpu)
-        renderer = ModelImageRenderer(self.work_camera, self.body, params, backend=self.backend, gpu=gpu)
-        score_kernel = None
-        if self.backend == "wgpu":
-            from ..gpu.score import ScoreKernel
-
-            score_kernel = ScoreKernel(self.library, gpu)
-        self.scorer = PoseScorer(renderer, score_kernel)
+            backend=backend, progress=self._progress)
+        self.segmenter = Segmenter(self.work_camera, self.body, config=self.segmentation_config, params=params, backend=backend)
+        # the inputs at the working resolution, shared by the template search, tracking and refinement
+        self.scoring = backend.scoring(self.library)
+        self.scorer = PoseScorer(ModelImageRenderer(self.work_camera, self.body, params, backend=backend), self.scoring)
         # refinement's scorer: drawn bones in one dispatch, or the rendered chain (PoseScorer)
+        self.refine_with_bones = self.refine and self.config.refine_model == "bone"
         self.refine_scorer = self.scorer
-        if self.refine and self.config.refine_model == "bone":
-            from .scorers import BoneScorer
-
-            self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, backend=self.backend, kernel=score_kernel)
-        # the coarse refinement stage: half the working resolution
+        if self.refine_with_bones:
+            self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, scoring=self.scoring)
+        # the coarse refinement stage: half the working resolution, inputs of its own
         self.coarse_scorer = None
         if (self.refine and self.config.refine_model == "silhouette" and self.config.coarse_iterations > 0
                 and self.work_camera.image_size[0] >= 256):
             self.coarse_camera = self.work_camera.scaled(0.5)
             self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
-            coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=self.backend, gpu=gpu)
-            coarse_kernel = None
-            if self.backend == "wgpu":
-                from ..gpu.score import ScoreKernel
-
-                coarse_kernel = ScoreKernel(None, gpu)
-            self.coarse_scorer = PoseScorer(coarse, coarse_kernel)
+            coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=backend)
+            self.coarse_scorer = PoseScorer(coarse, backend.scoring())
         self._ready = True
 
     def _fit_working_resolution(self, full: Camera, scale: float):
@@ -258,34 +185,6 @@ class Matcher:
         self._previous = None
 
     # -- per frame -----------------------------------------------------------------------------------
-    def _score_templates(self, arms, inputs) -> tuple[list, list]:
-        """Best template index and score per arm (None if not searched)."""
-        cands = []
-        for s in arms:
-            c, _ = prefilter(self.library, s, inputs[s].bbox, self.config, enabled=self.use_prefilter)
-            cands.append(c)
-        best = [None, None]
-        counts = [0, 0]
-        if not arms:
-            return best, counts
-        allc = np.concatenate(cands)
-        if self.backend == "wgpu":
-            scores = self.scorer.kernel.score(allc).astype(np.float64)
-        else:
-            from ..reference.score import score_library
-
-            scores = np.concatenate([score_library(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, self.library, c)
-                                     for s, c in zip(arms, cands)])
-        start = 0
-        for s, c in zip(arms, cands):
-            sc = scores[start : start + len(c)]
-            start += len(c)
-            if len(c):
-                k = int(np.argmin(sc))
-                best[s] = (int(c[k]), float(sc[k]))
-            counts[s] = len(c)
-        return best, counts
-
     def match_frame(self, frame) -> FrameResult:
         """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size)."""
         t0 = time.perf_counter()
@@ -337,10 +236,7 @@ class Matcher:
         ``previous``: a pose to track from (the previous frame's), or None to search only.
         """
         t1 = time.perf_counter()
-        self.scorer.set_inputs(inputs)
-        bones = self.refine_scorer is not self.scorer
-        if bones and self.backend == "numpy":  # on the GPU it shares the score kernel, inputs and all
-            self.refine_scorer.set_inputs(inputs)
+        self.scoring.set_inputs(inputs)  # the template search, tracking and refinement score through it
         track_scorer = self.refine_scorer  # the tracked pose is scored as the refinement will score it
         found = [a.usable for a in inputs]  # found, or merged and separable
         pose = previous.copy() if previous is not None else (
@@ -351,34 +247,29 @@ class Matcher:
         search = [s for s in (0, 1) if found[s]]
         # tracking: the previous refined pose, scored against this frame
         if previous is not None and search:
-            prev_scores = track_scorer.score(np.tile(previous, (len(search), 1)), search)
-            for s, sc in zip(list(search), prev_scores):
+            for s, sc in score_previous(track_scorer, previous, search).items():
                 scores[s] = sc
                 if sc <= self.config.track_score:
                     search.remove(s)
                     source[s] = "tracking"
                     template_scores[s] = float(sc)
         t2 = time.perf_counter()
-        best, counts = self._score_templates(search, inputs)
+        best, counts = search_templates(self.library, self.scoring, search, inputs, self.config,
+                                        use_prefilter=self.use_prefilter)
         t3 = time.perf_counter()
         tracked = [s for s in search if best[s] is not None and source[s] is None and previous is not None]
         compare = {}
-        if bones and tracked:
+        if self.refine_with_bones and tracked:
             # the tracked pose was scored with bones: so is the best template before they compete
-            cand = np.tile(previous, (len(tracked), 1))
-            for i, s in enumerate(tracked):
-                row = self.library.poses[self.library.pose_index[best[s][0]]]
-                cand[i, ARM[s]] = row[ARM[s]]
-            compare = dict(zip(tracked, track_scorer.score(cand, tracked)))
+            rows = [self.library.poses[self.library.pose_index[best[s][0]]] for s in tracked]
+            compare = rescore_templates(track_scorer, previous, tracked, rows)
         for s in search:
             if best[s] is None:
                 continue
             t, sc = best[s]
             template_scores[s] = sc
             if source[s] is None and (previous is None or compare.get(s, sc) <= scores[s]):
-                arm = slice(4 * s, 4 * s + 4)
-                pose[arm] = self.library.poses[self.library.pose_index[t], arm]
-                pose[ELBOW[s]] = self.library.poses[self.library.pose_index[t], ELBOW[s]]
+                pose[ARM[s]] = self.library.poses[self.library.pose_index[t], ARM[s]]
                 scores[s] = sc
                 source[s] = "template"
             elif source[s] is None:
@@ -394,7 +285,7 @@ class Matcher:
         """Section 2.6: with drawn bones at the working resolution; with silhouettes coarse to
         fine, the first iterations at half resolution, the rest at full."""
         cfg = self.config
-        if self.refine_scorer is not self.scorer:
+        if self.refine_with_bones:
             # bones: every iteration at the working resolution; the start is rescored with bones,
             # and what hides each arm is found once, for the start
             self.refine_scorer.hold_visibility(pose)
@@ -490,7 +381,6 @@ _DEFAULT: Matcher | None = None
 
 def default_matcher() -> Matcher:
     """The matcher behind :func:`match_frame`: the scene's front camera for the frame size, default body."""
-    global _DEFAULT
     return _DEFAULT
 
 

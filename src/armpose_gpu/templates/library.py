@@ -18,9 +18,9 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from ..reference.score import sum_sq
 from .chain import ChainParams
 from .renderer import ModelImageRenderer
 from ..poses.poseset import PoseSet
+
+if TYPE_CHECKING:
+    from ..backend import Backend
 
 __all__ = ["TemplateLibrary", "LibraryError", "library_key", "default_cache_dir", "check_subject_in_view", "FORMAT_VERSION"]
 
@@ -126,6 +129,7 @@ class TemplateLibrary:
     data: np.ndarray  # (S,) uint8
     poses: np.ndarray  # (N, 10) the pose set
     build_seconds: float = 0.0
+    _prefilter_tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # -- derived per-template quantities for the prefilter ------------------------------
     @property
@@ -149,6 +153,15 @@ class TemplateLibrary:
         """(T,) the arm is visible in the template."""
         return np.all(self.size > 0, axis=1)
 
+    def prefilter_table(self, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the prefilter (eq.3-7) compares for arm ``side``, made once: the visible templates'
+        indices (K,), their boxes (K, 4) float64, log aspect ratios (K,) and centres (K, 2)."""
+        if side not in self._prefilter_tables:
+            sel = np.flatnonzero((self.arm == side) & self.valid)
+            self._prefilter_tables[side] = (sel, self.bbox[sel].astype(np.float64),
+                                            np.log(np.maximum(self.aspect[sel], 1e-6)), self.centre[sel])
+        return self._prefilter_tables[side]
+
     def __len__(self) -> int:
         return len(self.arm)
 
@@ -171,12 +184,13 @@ class TemplateLibrary:
         poses: PoseSet,
         *,
         params: ChainParams | None = None,
-        backend: str = "wgpu",
+        backend: str | Backend = "wgpu",
         batch: int = 128,
         progress: Callable[[int, int], None] | None = None,
         gpu=None,
     ) -> "TemplateLibrary":
-        """Render and grade both arms of every pose. ``camera`` is at the working resolution."""
+        """Render and grade both arms of every pose. ``camera`` is at the working resolution;
+        ``backend`` a :class:`~armpose_gpu.backend.Backend` or its name ("wgpu" on ``gpu``, "numpy")."""
         if camera.image_size is None:
             raise ValueError("the camera needs image_size=(width, height) (the working resolution)")
         t0 = time.perf_counter()
@@ -283,7 +297,7 @@ class TemplateLibrary:
         *,
         params: ChainParams | None = None,
         cache_dir: str | Path | None = None,
-        backend: str = "wgpu",
+        backend: str | Backend = "wgpu",
         progress: Callable[[int, int], None] | None = None,
         gpu=None,
     ) -> tuple["TemplateLibrary", Path, bool]:

@@ -4,15 +4,16 @@ For each (pose, arm): the arm's window is found on the host from the
 projected capsules, the silhouette kernel renders the arm's visible skin in
 that window as a bitmask, and dilate -> thin -> grade turn it into the
 graded "bone" image; each result is cropped to the bounding box of its
-nonzero values. ``backend="wgpu"`` runs the whole batch in one submit;
-``backend="numpy"`` runs the reference kernels (the oracle).
+nonzero values. The backend (:mod:`armpose_gpu.backend`) renders: the GPU
+runs the whole batch in one submit, NumPy the reference kernels (the oracle).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .._checks import check_backend, check_working_camera
+from .._checks import check_working_camera
+from ..backend import Backend, make_backend
 from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.pose import as_pose_array
@@ -25,22 +26,17 @@ __all__ = ["ModelImageRenderer"]
 class ModelImageRenderer:
     """Graded model images of arms for batches of poses, on the GPU or in NumPy.
 
-    ``camera`` is the working-resolution camera (with ``image_size``).
+    ``camera`` is the working-resolution camera (with ``image_size``); ``backend``
+    a :class:`~armpose_gpu.backend.Backend` or its name ("wgpu" on ``gpu``, "numpy").
     """
 
-    def __init__(self, camera: Camera, body: BodyModel, params: ChainParams | None = None, *, backend: str = "wgpu", gpu=None):
+    def __init__(self, camera: Camera, body: BodyModel, params: ChainParams | None = None, *,
+                 backend: str | Backend = "wgpu", gpu=None):
         check_working_camera(camera)
-        check_backend(backend)
         self.camera = camera
         self.body = body
         self.params = params or ChainParams.for_width(camera.image_size[0])
-        self.backend = backend
-        if backend == "wgpu":
-            from ..gpu.morphology import GradedChain
-            from ..gpu.silhouette import SilhouetteKernel
-
-            self.silhouette = SilhouetteKernel(gpu)
-            self.chain = GradedChain(self.silhouette.gpu)
+        self.backend = make_backend(backend, gpu)
 
     def windows(self, poses, side: int) -> np.ndarray:
         return arm_windows(self.camera, self.body, poses, side, self.params.margin)
@@ -61,7 +57,7 @@ class ModelImageRenderer:
         size = np.maximum(win[:, 2:] - win[:, :2], 1).max(axis=0)
         w, h = int(size[0]), int(size[1])
         labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
-        graded = self._render_windows(p, labels, win[:, :2], w, h)
+        graded = self.backend.render_graded(self.camera, self.body, p, labels, win[:, :2], (w, h), self.params)
         out = []
         for i in range(len(p)):
             x0, y0, x1, y1 = win[i]
@@ -69,18 +65,3 @@ class ModelImageRenderer:
             out.append(crop_nonzero(g, int(x0), int(y0)))
         return out
 
-    def _render_windows(self, poses, labels, offsets, w: int, h: int) -> np.ndarray:
-        pr = self.params
-        if self.backend == "numpy":
-            from ..reference.morphology import graded_chain
-            from ..reference.silhouette import render_labels
-
-            lab = render_labels(self.camera, self.body, poses, size=(w, h), offsets=offsets)
-            masks = lab == labels[:, None, None]
-            return graded_chain(masks, pr.dilate_radius, pr.grade_radius)
-        enc = self.silhouette.device.create_command_encoder()
-        n, _ = self.silhouette.encode(enc, self.camera, self.body, poses, size=(w, h), offsets=offsets, mask_labels=labels)
-        buf, nbytes, stride = self.chain.encode(enc, self.silhouette.labels, width=w, height=h, n=n,
-                                                dilate_radius=pr.dilate_radius, grade_radius=pr.grade_radius)
-        data = self.chain.readback.submit_and_read(enc, buf, nbytes)
-        return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]

@@ -1,0 +1,74 @@
+"""What a frame's matching returns (DESIGN.md): an :class:`ArmResult` per arm in a :class:`FrameResult`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.pose import ELBOW, SHOULDER
+
+__all__ = ["ArmResult", "FrameResult", "SIDE_NAMES"]
+
+SIDE_NAMES = ("left", "right")
+
+
+@dataclass
+class ArmResult:
+    """One arm's estimate. Pose fields are None when ``found`` is False."""
+
+    side: str
+    found: bool  # an estimate is given (status "found", or "merged" with the face: a best effort)
+    status: str  # found, missing, merged
+    shoulder_quat: np.ndarray | None = None  # (4,) w, x, y, z
+    elbow_angle: float | None = None  # radians
+    joints3d: dict = field(default_factory=dict)  # name -> (3,) world metres
+    joints2d: dict = field(default_factory=dict)  # name -> (2,) pixels of the input frame
+    score: float | None = None  # eq.(2) of the final pose (with the refinement's model image)
+    template_score: float | None = None  # eq.(2) of the first estimate
+    source: str | None = None  # "template" or "tracking"
+    candidates: int = 0
+    iterations: int = 0
+
+    def to_dict(self) -> dict:
+        return {
+            "side": self.side,
+            "found": self.found,
+            "status": self.status,
+            "shoulder_quat": None if self.shoulder_quat is None else [float(v) for v in self.shoulder_quat],
+            "elbow_angle": None if self.elbow_angle is None else float(self.elbow_angle),
+            "joints3d": {k: [float(x) for x in v] for k, v in self.joints3d.items()},
+            "joints2d": {k: [float(x) for x in v] for k, v in self.joints2d.items()},
+            "score": None if self.score is None else float(self.score),
+            "template_score": None if self.template_score is None else float(self.template_score),
+            "source": self.source,
+            "candidates": int(self.candidates),
+            "iterations": int(self.iterations),
+        }
+
+
+@dataclass
+class FrameResult:
+    """Both arms of one frame and the time each stage took (milliseconds)."""
+
+    left: ArmResult
+    right: ArmResult
+    timings: dict
+    frame_index: int = 0
+
+    @property
+    def arms(self) -> tuple[ArmResult, ArmResult]:
+        return (self.left, self.right)
+
+    def pose_array(self) -> np.ndarray:
+        """(10,) pose row of the estimate; NaN for an arm that was not found."""
+        row = np.full(10, np.nan)
+        for s, a in enumerate(self.arms):
+            if a.found:
+                row[SHOULDER[s]] = a.shoulder_quat
+                row[ELBOW[s]] = a.elbow_angle
+        return row
+
+    def to_dict(self) -> dict:
+        return {"frame": self.frame_index, "left": self.left.to_dict(), "right": self.right.to_dict(),
+                "timings": {k: float(v) for k, v in self.timings.items()}}
