@@ -22,7 +22,7 @@ from .config import SegmentationConfig, Status
 from .projection import ProjectedBody
 from .regions import Region
 
-__all__ = ["Assignment", "assign_regions", "face_holds_arm", "find_face"]
+__all__ = ["Assignment", "assign_regions", "face_holds_arm", "find_face", "take_face_away"]
 
 
 class Assignment(NamedTuple):
@@ -57,6 +57,20 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
             return Assignment(face, status, arm_regions)
         best = shared
     return _by_side(face, face_merged, best, arms, view)
+
+
+def take_face_away(assignment: Assignment, view: ProjectedBody) -> tuple[list[Region | None], list[bool]]:
+    """An arm MERGED with the face alone (the other arm not merged) gets, as a best effort, the face region's
+    part outside the expected face, if large enough. Returns each arm's region and whether it is a best effort."""
+    face, status = assignment.face, assignment.status
+    arm_regions, best_effort = list(assignment.regions), [False, False]
+    for side in range(2):
+        if status[side] == Status.MERGED and face is not None and arm_regions[side] is face and status[1 - side] != Status.MERGED:
+            part = view.without_face(face)
+            if part is not None:
+                arm_regions[side] = part
+                best_effort[side] = True
+    return arm_regions, best_effort
 
 
 def find_face(regions: list[Region], view: ProjectedBody) -> Region | None:

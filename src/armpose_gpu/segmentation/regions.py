@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..reference.score import sum_sq
 from .config import Status
 
 __all__ = ["ArmInput", "Region", "Segmentation", "chain_disk", "crop_region", "half_resolution", "label_regions"]
@@ -62,6 +63,11 @@ class ArmInput:
     @property
     def found(self) -> bool:
         return self.status == Status.FOUND
+
+    def set_graded(self, graded: tuple[np.ndarray, tuple[int, int, int, int]]) -> None:
+        """Take a graded crop (image, bbox) and its sum of squares (eq.(2)'s self term)."""
+        self.graded, self.bbox = graded
+        self.sum_p2 = sum_sq(self.graded)
 
     @property
     def usable(self) -> bool:

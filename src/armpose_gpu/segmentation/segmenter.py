@@ -1,29 +1,34 @@
-"""Extracting the face and both arms from the camera image (paper 2.3-2.4).
+"""Extracting the face and both arms from the camera image (paper 2.3-2.4): the stage's steps in order.
 
 The user wears a black short-sleeved shirt, so the skin (face, forearms,
 hands, the lower upper arms) is what differs from the background AND is
-bright. Per frame, at the working resolution:
+bright. Per frame, at the working resolution, :class:`Segmenter` runs:
 
-1. foreground: the largest channel difference to the background model above
-   ``diff_threshold`` (default: from the background's noise statistics);
-2. skin: foreground pixels brighter than ``brightness_threshold`` (default:
-   Otsu's threshold over the foreground's grey levels, which separates the
-   black shirt from the skin);
-3. clean-up: a 3x3 median against salt noise, a closing against holes;
-4. regions: the paper's expansion by ``dilate_radius`` (5 px at 640) joins
-   fragments that noise split; connected components (OpenCV) give each
-   region's bounding box, centre of gravity and area; small ones are dropped;
-5. assignment: the camera and the body model say where the head and the
-   shoulders project. The face is the region at the head; an arm is the
-   region whose skin comes closest to its shoulder within the reach of the
-   sleeve's end. A region that is the best for both shoulders is both arms
-   MERGED; a face region holding more than a face, reaching toward a shoulder,
-   is that arm MERGED with the face; no region near a shoulder is MISSING.
-   MERGED arms are split for a best effort: by the face's expected pixels,
-   by a pose's projected links (``split_merged``), or, with no pose yet,
-   grown from the shoulders inside the region (``split_merged_at_shoulders``);
-6. graded input: each arm's mask goes through the same dilate -> thin ->
-   grade chain as the templates (GPU kernels, or their NumPy references).
+1. skin (:mod:`.skin`): the foreground is the largest channel difference to
+   the background model (:mod:`.background`) above ``diff_threshold``
+   (default: from the background's noise statistics); the skin is the
+   foreground brighter than ``brightness_threshold`` (default: Otsu's
+   threshold over the foreground's grey levels, which separates the black
+   shirt from the skin); a 3x3 median against salt noise, a closing against
+   holes;
+2. regions (:mod:`.regions`): the paper's expansion by ``dilate_radius`` (5 px
+   at 640) joins fragments that noise split; connected components (OpenCV)
+   give each region's bounding box, centre of gravity and area; small ones
+   are dropped;
+3. assignment (:mod:`.assignment`): the camera and the body model say where
+   the head and the shoulders project (:mod:`.projection`). The face is the
+   region at the head; an arm is the region whose skin comes closest to its
+   shoulder within the reach of the sleeve's end. A region that is the best
+   for both shoulders is both arms MERGED; a face region holding more than a
+   face, reaching toward a shoulder, is that arm MERGED with the face; no
+   region near a shoulder is MISSING;
+4. MERGED arms are split for a best effort (:mod:`.split`): by the face's
+   expected pixels, by a pose's projected links (``split_merged``), or, with
+   no pose yet, grown from the shoulders inside the region
+   (``split_merged_at_shoulders``);
+5. graded input (:mod:`.grading`): each arm's mask goes through the same
+   dilate -> thin -> grade chain as the templates (GPU kernels, or their
+   NumPy references), all arms in one batch.
 """
 
 from __future__ import annotations
@@ -34,18 +39,19 @@ import cv2
 import numpy as np
 
 from .._checks import check_backend, check_image, check_working_camera
-from ..backend import make_backend
 from ..model.body import BodyModel
 from ..camera.camera import Camera
-from ..templates.chain import ChainParams, crop_nonzero
-from .assignment import Assignment, assign_regions
+from ..templates.chain import ChainParams
+from . import split
+from .assignment import Assignment, assign_regions, take_face_away
 from .background import BackgroundModel, estimate_noise_sigma
 from .config import SegmentationConfig, Status
+from .grading import crop_windows, pack_windows
 from .projection import ProjectedBody
-from .regions import ArmInput, Region, Segmentation, chain_disk, crop_region, half_resolution, label_regions
-from . import split
+from .regions import ArmInput, Region, Segmentation, chain_disk, half_resolution, label_regions
 from .skin import skin_mask
 
+# Segmenter, and the names this module held before the stage was split into modules (still importable here)
 __all__ = [
     "BackgroundModel",
     "SegmentationConfig",
@@ -63,6 +69,19 @@ def _projected(name: str) -> property:
     return property(lambda self: getattr(self.projected, name), doc=f"``ProjectedBody.{name}`` of the working camera.")
 
 
+def _arm_input(side: int, status: Status, region: Region | None, best_effort: bool,
+               graded: tuple[np.ndarray, tuple] | None) -> ArmInput:
+    """One arm of a segmented frame; a FOUND arm whose region grades to nothing is MISSING."""
+    a = ArmInput(side=side, status=status, region=region, best_effort=best_effort)
+    if graded is not None:
+        a.set_graded(graded)
+    elif a.status == Status.FOUND:
+        a.status = Status.MISSING
+    else:
+        a.best_effort = False
+    return a
+
+
 class Segmenter:
     """Segments frames of one calibrated camera.
 
@@ -78,9 +97,13 @@ class Segmenter:
         self.body = body
         self.config = config or SegmentationConfig()
         self.params = params or ChainParams.for_width(camera.image_size[0])
+        self.backend = backend
         self.background: BackgroundModel | None = None
         self._bg_work: BackgroundModel | None = None
-        self.backend = make_backend(backend, gpu)  # the graded chain: the GPU kernels or their NumPy references
+        if backend == "wgpu":
+            from ..gpu.morphology import GradedChain
+
+            self.chain = GradedChain(gpu)
         self._geometry()
 
     # -- where the body projects ------------------------------------------------------
@@ -103,6 +126,11 @@ class Segmenter:
         bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
         self.background = bg
         self._bg_work = bg.resized(self.camera.image_size)
+
+    def _adapt_background(self, work: np.ndarray, skin: np.ndarray, diff_threshold: float) -> None:
+        """Let an adaptive background follow the lighting, away from the skin and the foreground."""
+        if self._bg_work is not None and self._bg_work.adapt_rate > 0:
+            self._bg_work.update(work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > diff_threshold))
 
     def _working_frame(self, frame: np.ndarray) -> np.ndarray:
         if self.background is None:
@@ -144,32 +172,26 @@ class Segmenter:
         # the window needs only the grade's reach around it
         pre = params == self.params and all(regions[i].dilated is not None for i in todo)
         m = params.grade_radius + 1 if pre else params.margin
-        iw, ih = image_size or self.camera.image_size
-        wins = []
-        for i in todo:
-            x0, y0, x1, y1 = regions[i].bbox
-            wins.append((max(x0 - m, 0), max(y0 - m, 0), min(x1 + m, iw), min(y1 + m, ih)))
-        wins = np.array(wins)
-        w = int((wins[:, 2] - wins[:, 0]).max())
-        h = int((wins[:, 3] - wins[:, 1]).max())
-        masks = np.zeros((len(todo), h, w), bool)
-        for j, i in enumerate(todo):
-            r = regions[i]
-            ox, oy = r.bbox[0] - wins[j, 0], r.bbox[1] - wins[j, 1]
-            masks[j, oy : oy + r.mask.shape[0], ox : ox + r.mask.shape[1]] = r.dilated if pre else r.mask
+        windows, masks = pack_windows([regions[i] for i in todo], m, image_size or self.camera.image_size, dilated=pre)
         graded = self._graded_chain(masks, params, dilated=pre)
-        for j, i in enumerate(todo):
-            ww, wh = wins[j, 2] - wins[j, 0], wins[j, 3] - wins[j, 1]
-            g = graded[j, :wh, :ww]
-            crop = crop_nonzero(g, int(wins[j, 0]), int(wins[j, 1]))
-            if crop.image.size:
-                out[i] = (crop.image, crop.bbox)
+        for i, crop in zip(todo, crop_windows(graded, windows)):
+            out[i] = crop
         return out
 
     def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None, *, dilated: bool = False) -> np.ndarray:
+        from ..gpu.bitmask import words_for
+        from ..gpu.morphology import MAX_WINDOW_WORDS
+
         pr = params or self.params
         dr = 0 if dilated else pr.dilate_radius
-        return self.backend.graded_chain(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
+        n, h, w = masks.shape
+        if self.backend == "numpy" or words_for(w) * h > MAX_WINDOW_WORDS:
+            # windows beyond the GPU thinning kernel's workgroup memory (a region of both
+            # arms and the face at a high working resolution) use the reference chain
+            from ..reference.morphology import graded_chain
+
+            return graded_chain(masks, dr, pr.grade_radius)
+        return self.chain.run(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
 
     def split_merged(self, seg: Segmentation, joints2d: np.ndarray) -> bool:
         """Best effort for both arms in one region: split it by an estimate of the pose.
@@ -194,29 +216,12 @@ class Segmenter:
         skin, thresholds = self.skin_mask(work)
         t1 = time.perf_counter()
         regions = self.regions(skin)
-        face, status, arm_regions = self.assign(regions)
-        best_effort = [False, False]
-        for side in range(2):
-            if status[side] == Status.MERGED and face is not None and arm_regions[side] is face and status[1 - side] != Status.MERGED:
-                part = self.projected.without_face(face)
-                if part is not None:
-                    arm_regions[side] = part
-                    best_effort[side] = True
+        assignment = self.assign(regions)
+        arm_regions, best_effort = take_face_away(assignment, self.projected)
         t2 = time.perf_counter()
         graded = self.grade(arm_regions)
         t3 = time.perf_counter()
-        arms = []
-        for s in range(2):
-            a = ArmInput(side=s, status=status[s], region=arm_regions[s], best_effort=best_effort[s])
-            if graded[s] is not None:
-                a.graded, a.bbox = graded[s]
-                a.sum_p2 = float(np.sum(a.graded.astype(np.float64) ** 2))
-            elif a.status == Status.FOUND:
-                a.status = Status.MISSING
-            else:
-                a.best_effort = False
-            arms.append(a)
-        if self._bg_work is not None and self._bg_work.adapt_rate > 0:
-            self._bg_work.update(work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > thresholds["diff"]))
+        arms = [_arm_input(s, assignment.status[s], arm_regions[s], best_effort[s], graded[s]) for s in range(2)]
+        self._adapt_background(work, skin, thresholds["diff"])
         timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": (t2 - t1) * 1e3, "grade_ms": (t3 - t2) * 1e3}
-        return Segmentation(arms[0], arms[1], face, skin > 0, regions, thresholds, timings)
+        return Segmentation(arms[0], arms[1], assignment.face, skin > 0, regions, thresholds, timings)

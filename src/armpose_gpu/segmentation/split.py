@@ -144,8 +144,7 @@ def use_split(seg: Segmentation, region: Region, labels: np.ndarray, min_area: f
         return False
     for arm, part, g in zip(seg.arms, parts, graded):
         arm.region = part
-        arm.graded, arm.bbox = g
-        arm.sum_p2 = float(np.sum(arm.graded.astype(np.float64) ** 2))
+        arm.set_graded(g)
         arm.best_effort = True
     seg.shared = region
     return True
