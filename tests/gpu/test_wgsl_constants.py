@@ -1,0 +1,118 @@
+"""The constants a shader declares agree with the Python that packs its inputs and sizes its dispatches.
+
+Every ``const NAME ... = value;`` and every entry point's ``@workgroup_size`` of
+each shader must be in the tables below: a shader that gains a constant or an
+entry point fails here until its Python counterpart is written down, so the
+two cannot drift apart silently.
+"""
+
+import re
+from importlib import resources
+
+import pytest
+
+from armpose_gpu.gpu import morphology, silhouette
+from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
+from armpose_gpu.gpu.score import ScoreKernel
+from armpose_gpu.gpu.shaders import load_source
+from armpose_gpu.model.solids import N_CAPSULES, Label
+
+SHADERS = sorted(p.name[: -len(".wgsl")] for p in resources.files("armpose_gpu.shaders").iterdir() if p.name.endswith(".wgsl"))
+
+# (shader, constant) -> the Python value it must equal, or None with the reason it has none
+CONSTANTS = {
+    ("silhouette", "POSE_VEC4"): silhouette.POSE_VEC4,  # vec4 rows per pose that pack_poses writes
+    ("silhouette", "N_CAPS"): N_CAPSULES,  # capsules per pose (model.solids)
+    ("silhouette", "FAR"): None,  # the shader's "no hit" distance; the reference uses np.inf
+    ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
+    ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
+    ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count
+    ("grade", "MAX_ROWS"): morphology.GRADE_TILE_H + 2 * morphology.MAX_RADIUS,  # rows a tile reads, radius <= MAX_RADIUS
+}
+
+# (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume
+WORKGROUPS = {
+    ("silhouette", "main"): (8, 8, 1),  # (ceil(words / 8), ceil(h / 8), n): 4 pixels a lane
+    ("silhouette", "mask"): (32, 8, 1),  # (words, ceil(h / 8), n): one 32-pixel word on 8 rows
+    ("thin", "main"): (64, 1, 1),  # one workgroup per window: (1, 1, n)
+    ("grade", "main"): (8, morphology.GRADE_TILE_H, 1),  # (words, ceil(h / GRADE_TILE_H), n)
+    ("score", "main"): (8, 8, 1),  # one workgroup per candidate, 64 lanes summed in workgroup memory
+    ("score", "windows_main"): (8, 8, 1),
+    ("score", "bones_main"): (8, 8, 1),
+    ("ceiling_flops", "main"): (64, 1, 1),  # (ceil(n / 64),)
+    ("ceiling_copy", "main"): (64, 1, 1),  # (ceil(n_vec4 / 64), ...)
+}
+
+ENTRY_POINTS = {"silhouette": silhouette.SilhouetteKernel.entry_points, "thin": morphology.ThinKernel.entry_points,
+                "grade": morphology.GradeKernel.entry_points, "score": ScoreKernel.entry_points,
+                "ceiling_flops": FlopsKernel.entry_points, "ceiling_copy": CopyKernel.entry_points}
+
+
+def wgsl_constants(source: str) -> dict:
+    """NAME -> value (int or float) of each module-scope ``const`` of a WGSL source."""
+    code = re.sub(r"//[^\n]*", "", source)
+    out = {}
+    for name, value in re.findall(r"\bconst\s+(\w+)\s*(?::\s*[\w<>]+\s*)?=\s*([^;]+);", code):
+        v = value.strip()
+        out[name] = float(v.rstrip("f")) if re.search(r"[.eE]", v) else int(v.rstrip("ui"))
+    return out
+
+
+def workgroup_sizes(source: str) -> dict:
+    """entry point -> (x, y, z) of each ``@compute @workgroup_size(...) fn``."""
+    code = re.sub(r"//[^\n]*", "", source)
+    out = {}
+    for dims, name in re.findall(r"@workgroup_size\(([^)]*)\)\s*fn\s+(\w+)", code):
+        d = [int(x.strip().rstrip("ui")) for x in dims.split(",") if x.strip()]
+        out[name] = tuple(d + [1] * (3 - len(d)))
+    return out
+
+
+def test_the_parser_reads_the_forms_used():
+    src = "const A: u32 = 2000u; // note\nconst B = 3.0e38;\n// const C: u32 = 1u;\n@compute @workgroup_size(8, 4)\nfn main() {}"
+    assert wgsl_constants(src) == {"A": 2000, "B": 3.0e38}
+    assert workgroup_sizes(src) == {"main": (8, 4, 1)}
+
+
+def test_every_shader_is_covered():
+    assert set(SHADERS) == set(ENTRY_POINTS)
+
+
+@pytest.mark.parametrize("shader", SHADERS)
+def test_constants_match_python(shader):
+    found = wgsl_constants(load_source(shader))
+    known = {name for (s, name) in CONSTANTS if s == shader}
+    assert set(found) <= known, f"{shader}.wgsl declares {sorted(set(found) - known)}: add them to CONSTANTS with their Python counterpart"
+    assert known <= set(found), f"{shader}.wgsl no longer declares {sorted(known - set(found))}"
+    for name, value in found.items():
+        want = CONSTANTS[(shader, name)]
+        if want is not None:
+            assert value == want, f"{shader}.wgsl {name} = {value}, Python says {want}"
+
+
+@pytest.mark.parametrize("shader", SHADERS)
+def test_workgroup_sizes_match_the_dispatches(shader):
+    sizes = workgroup_sizes(load_source(shader))
+    assert set(sizes) == set(ENTRY_POINTS[shader]), "the wrapper's entry_points and the shader's differ"
+    for entry, size in sizes.items():
+        assert (shader, entry) in WORKGROUPS, f"{shader}.wgsl {entry}: add its workgroup size to WORKGROUPS"
+        assert size == WORKGROUPS[(shader, entry)], (shader, entry, size)
+        assert size[0] * size[1] * size[2] <= 256  # WebGPU's default maxComputeInvocationsPerWorkgroup
+
+
+def test_thin_lanes_are_its_workgroup():
+    assert wgsl_constants(load_source("thin"))["WG"] == workgroup_sizes(load_source("thin"))["main"][0]
+
+
+def test_label_ids_in_the_silhouette_shader_are_the_python_labels():
+    # the shader writes its labels as literals; its header names them, and cap_label returns them
+    src = load_source("silhouette")
+    header = re.sub(r"\s*//\s*", " ", src[: src.index("struct Params")])
+    named = dict(re.findall(r"(\d) (background|left-arm skin|right-arm skin|face|shirt)", header))
+    assert named == {str(int(Label.BACKGROUND)): "background", str(int(Label.LEFT)): "left-arm skin",
+                     str(int(Label.RIGHT)): "right-arm skin", str(int(Label.FACE)): "face", str(int(Label.SHIRT)): "shirt"}
+    body = src[src.index("fn cap_label"): src.index("fn label_at")]
+    # capsule 0 (neck) is face, 1..3 the left arm, 4..6 the right (model.solids.CAPSULE_LABELS)
+    from armpose_gpu.model.solids import CAPSULE_LABELS
+
+    assert [int(v) for v in re.findall(r"return (\d+)u;", body)] == [int(CAPSULE_LABELS[0]), int(CAPSULE_LABELS[1]), int(CAPSULE_LABELS[4])]
