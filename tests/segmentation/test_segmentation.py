@@ -10,7 +10,7 @@ from armpose_gpu.model.solids import Label
 from armpose_gpu.reference.morphology import dilate, graded_chain
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
-from armpose_gpu.segmentation.segmenter import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
+from armpose_gpu.segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
 from conftest import TRAIN_CLIPS, touching_hands_pose
 
 SIZE = (640, 480)

@@ -1,0 +1,73 @@
+"""Which region is the face, the left arm and the right arm, on synthetic blobs around the projected body."""
+
+import numpy as np
+
+from armpose_gpu.segmentation import SegmentationConfig, Status
+from armpose_gpu.segmentation.assignment import assign_regions, face_holds_arm, find_face, take_face_away
+from synthetic_regions import box, ellipse, projected_body, region
+
+VIEW = projected_body()
+CONFIG = SegmentationConfig()
+# the default body seen at 640x480: head near (320, 185), left shoulder near (366, 240), right near (273, 240)
+FACE = ellipse(*VIEW.head_px, 22, 30)
+LEFT_ARM = box(380, 250, 400, 380)  # hanging beside the left shoulder (the image's right)
+RIGHT_ARM = box(240, 250, 260, 380)
+
+
+def test_three_blobs_are_the_face_the_left_arm_and_the_right_arm():
+    face, left, right = region(FACE), region(LEFT_ARM), region(RIGHT_ARM)
+    a = assign_regions([right, face, left], VIEW, CONFIG)
+    assert a.face is face
+    assert a.status == [Status.FOUND, Status.FOUND] and a.regions[0] is left and a.regions[1] is right
+    assert find_face([left, right], VIEW) is None  # no region at the head
+    assert not face_holds_arm(face, VIEW, CONFIG)
+
+
+def test_no_region_near_a_shoulder_is_missing():
+    a = assign_regions([region(FACE), region(LEFT_ARM), region(box(100, 420, 140, 460))], VIEW, CONFIG)
+    assert a.status == [Status.FOUND, Status.MISSING] and a.regions[1] is None
+    a = assign_regions([], VIEW, CONFIG)
+    assert a.face is None and a.status == [Status.MISSING, Status.MISSING] and a.regions == [None, None]
+
+
+def test_a_speck_at_the_shoulder_loses_to_the_larger_arm_a_little_farther():
+    speck, arm = region(box(364, 230, 369, 235)), region(box(386, 250, 406, 380))
+    a = assign_regions([region(FACE), speck, arm, region(RIGHT_ARM)], VIEW, CONFIG)
+    assert a.regions[0] is arm
+    # by distance alone the speck would win: the size weight is what decides
+    a = assign_regions([region(FACE), speck, arm, region(RIGHT_ARM)], VIEW, SegmentationConfig(size_weight=0.0))
+    assert a.regions[0] is speck
+
+
+def test_one_region_nearest_to_both_shoulders_is_both_arms_merged():
+    bar = region(box(250, 250, 390, 270))  # the forearms across the chest, hands touching
+    speck = region(box(250, 300, 260, 310))  # too small to be an arm
+    a = assign_regions([region(FACE), bar, speck], VIEW, CONFIG)
+    assert a.status == [Status.MERGED, Status.MERGED] and a.regions[0] is a.regions[1] is bar
+
+
+def test_another_region_large_enough_takes_one_side_of_the_shared_one():
+    bar, arm = region(box(250, 250, 390, 270)), region(box(230, 280, 250, 400))
+    a = assign_regions([region(FACE), bar, arm], VIEW, CONFIG)
+    assert a.status == [Status.FOUND, Status.FOUND] and a.regions[0] is bar and a.regions[1] is arm
+
+
+def test_an_arm_raised_to_the_face_is_merged_with_it_and_given_its_part_outside_the_face():
+    face_and_arm = region(ellipse(*VIEW.head_px, 22, 30, box(348, 195, 420, 215)))
+    right = region(RIGHT_ARM)
+    assert face_holds_arm(face_and_arm, VIEW, CONFIG)
+    a = assign_regions([face_and_arm, right], VIEW, CONFIG)
+    assert a.face is face_and_arm
+    assert a.status == [Status.MERGED, Status.FOUND] and a.regions[0] is face_and_arm and a.regions[1] is right
+    arm_regions, best_effort = take_face_away(a, VIEW)
+    assert best_effort == [True, False] and arm_regions[1] is right
+    part = arm_regions[0]
+    assert part.bbox[0] >= 340 and part.bbox[1] >= 195 and part.area < face_and_arm.area
+    assert a.regions[0] is face_and_arm  # the assignment itself is left as it was
+
+
+def test_assignment_is_independent_of_the_regions_order():
+    regs = [region(FACE), region(LEFT_ARM), region(RIGHT_ARM)]
+    a, b = assign_regions(regs, VIEW, CONFIG), assign_regions(regs[::-1], VIEW, CONFIG)
+    assert a.status == b.status and all(x is y for x, y in zip(a.regions, b.regions)) and a.face is b.face
+    assert np.allclose(a.regions[0].cog, [389.5, 314.5])

@@ -1,0 +1,62 @@
+"""The background model: a median of frames, its noise, and the adaptation that never learns the subject."""
+
+import numpy as np
+import pytest
+
+from armpose_gpu.segmentation import BackgroundModel, estimate_noise_sigma
+
+
+def noisy(sigma, n, seed=0, shape=(60, 80, 3)):
+    rng = np.random.default_rng(seed)
+    return [np.clip(np.rint(100 + sigma * rng.standard_normal(shape)), 0, 255).astype(np.uint8) for _ in range(n)]
+
+
+def test_the_median_of_frames_drops_what_passes_by():
+    frames = [np.full((60, 80, 3), 100, np.uint8) for _ in range(3)]
+    frames[1][10:20, 10:20] = 250  # someone walking through one frame
+    bg = BackgroundModel(frames)
+    assert np.all(bg.image == 100) and bg.size == (80, 60)
+    assert bg.noise_sigma == 0.0  # the median per-pixel spread
+
+
+def test_noise_from_several_frames_or_from_one():
+    assert 3.5 < BackgroundModel(noisy(5.0, 5)).noise_sigma < 5.5  # the median per-pixel spread of 5 samples
+    single = noisy(5.0, 1)[0]
+    # one frame: the grey image's noise, which the channels' mix averages down to about 0.67 sigma
+    assert 2.8 < BackgroundModel(single).noise_sigma < 4.0
+    assert BackgroundModel(single).image is not single  # a copy
+    assert estimate_noise_sigma(np.full((50, 50), 80.0)) == pytest.approx(0.0)
+    assert estimate_noise_sigma(np.zeros((2, 50))) == 0.0
+
+
+def test_resized_has_less_noise_per_pixel():
+    bg = BackgroundModel(noisy(4.0, 1)[0])
+    assert bg.resized(bg.size) is bg
+    half = bg.resized((40, 30))
+    assert half.size == (40, 30) and half.noise_sigma == pytest.approx(bg.noise_sigma / 2)
+
+
+def test_adaptation_follows_the_light_but_not_the_subject():
+    bg = BackgroundModel(np.full((60, 80, 3), 100, np.uint8), adapt_rate=0.5)
+    brighter = np.full((60, 80, 3), 120, np.uint8)
+    subject = np.zeros((60, 80), bool)
+    subject[20:30, 30:40] = True
+    bg.update(brighter, subject)
+    assert np.all(bg.image[:, :15] == 110)  # halfway, far from the subject
+    assert np.all(bg.image[13:37, 23:47] == 100)  # the subject and 7 px around it are kept
+    still = BackgroundModel(np.full((60, 80, 3), 100, np.uint8))
+    still.update(brighter, subject)
+    assert np.all(still.image == 100)  # adapt_rate 0: fixed
+
+
+def test_bad_backgrounds_are_refused_clearly():
+    with pytest.raises(ValueError, match="None"):
+        BackgroundModel(None)
+    with pytest.raises(ValueError, match="at least one frame"):
+        BackgroundModel([])
+    with pytest.raises(ValueError, match="adapt_rate"):
+        BackgroundModel(np.zeros((10, 10, 3), np.uint8), adapt_rate=1.5)
+    with pytest.raises(ValueError, match="frame 1"):
+        BackgroundModel([np.zeros((10, 10, 3), np.uint8), np.zeros((10, 12, 3), np.uint8)])
+    with pytest.raises(ValueError, match="image or a list"):
+        BackgroundModel(3)
