@@ -25,7 +25,7 @@ from armpose_gpu.eval.bench import metadata
 from armpose_gpu.gpu import get_gpu
 from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
 from armpose_gpu.camera.camera import default_camera
-from armpose_gpu.segmentation.segmenter import Segmenter
+from armpose_gpu.segmentation import Segmenter
 
 
 def main() -> int:

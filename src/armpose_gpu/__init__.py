@@ -18,7 +18,7 @@ from .matching.config import MatchConfig
 from .model.pose import JointLimits, Pose, forward_kinematics, mirror_poses
 from .poses.poseset import PoseSet
 from .model.solids import Label
-from .segmentation.segmenter import SegmentationConfig
+from .segmentation import SegmentationConfig
 
 __version__ = "0.1.0"
 

@@ -11,7 +11,7 @@ from armpose_gpu.poses.poseset import PoseSet
 from armpose_gpu.reference.score import cross_term, eq2, score_library
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
-from armpose_gpu.segmentation.segmenter import ArmInput, Segmenter, Status
+from armpose_gpu.segmentation import ArmInput, Segmenter, Status
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)

@@ -13,7 +13,7 @@ from armpose_gpu.reference.morphology import grade, grade_value_table
 from armpose_gpu.reference.score import eq2
 from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
-from armpose_gpu.segmentation.segmenter import ArmInput, Segmenter, Status
+from armpose_gpu.segmentation import ArmInput, Segmenter, Status
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)

@@ -36,7 +36,7 @@ from ..matching.scorers import BoneScorer, PoseScorer
 from ..reference import morphology as M
 from ..reference.score import score_library
 from ..reference.silhouette import render_labels
-from ..segmentation.segmenter import ArmInput, Status
+from ..segmentation import ArmInput, Status
 from ..templates import ChainParams, ModelImageRenderer
 from ..templates.library import TemplateLibrary
 from .scene import SceneRenderer, procedural_motion

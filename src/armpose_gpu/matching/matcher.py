@@ -23,7 +23,7 @@ from ..model.body import BodyModel
 from ..model.pose import ARM, ELBOW, JOINTS, SHOULDER, JointLimits, arm_mask, forward_kinematics
 from ..poses.poseset import PoseSet
 from ..reference.score import sum_sq
-from ..segmentation.segmenter import BackgroundModel, SegmentationConfig, Segmenter
+from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
 from ..templates.chain import ChainParams
 from ..templates.library import TemplateLibrary
 from ..templates.renderer import ModelImageRenderer
