@@ -46,6 +46,12 @@ struct Params {
 const POSE_VEC4: u32 = 20u;
 const N_CAPS: u32 = 7u;
 const FAR: f32 = 3.0e38;
+// the label ids (armpose_gpu.model.solids.Label; tests/gpu/test_wgsl_constants.py holds them equal)
+const LABEL_BACKGROUND: u32 = 0u;
+const LABEL_LEFT: u32 = 1u;
+const LABEL_RIGHT: u32 = 2u;
+const LABEL_FACE: u32 = 3u;
+const LABEL_SHIRT: u32 = 4u;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> poses: array<vec4<f32>>;
@@ -125,31 +131,31 @@ fn head_t(ro: vec3<f32>, rd: vec3<f32>) -> f32 {
 
 fn cap_label(k: u32) -> u32 {
     if (k == 0u) {
-        return 3u;
+        return LABEL_FACE;
     }
     if (k <= 3u) {
-        return 1u;
+        return LABEL_LEFT;
     }
-    return 2u;
+    return LABEL_RIGHT;
 }
 
 fn label_at(base: u32, px: f32, py: f32) -> u32 {
     if (px < 0.0 || py < 0.0 || px >= f32(params.image.x) || py >= f32(params.image.y)) {
-        return 0u;
+        return LABEL_BACKGROUND;
     }
     let ro = params.origin.xyz;
     let hom = vec3<f32>(px, py, 1.0);
     let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
     let rd = normalize(dir);
     var best = box_t(ro, rd);
-    var label = 4u;
+    var label = LABEL_SHIRT;
     if (best >= FAR) {
-        label = 0u;
+        label = LABEL_BACKGROUND;
     }
     let th = head_t(ro, rd);
     if (th < best) {
         best = th;
-        label = 3u;
+        label = LABEL_FACE;
     }
     for (var c = 0u; c < N_CAPS; c = c + 1u) {
         let a = poses[base + 2u * c];
@@ -161,7 +167,7 @@ fn label_at(base: u32, px: f32, py: f32) -> u32 {
             // the sleeve: shirt closer to the shoulder than b.w along the axis
             let axis = normalize(b.xyz - a.xyz);
             if (dot(ro + t * rd - a.xyz, axis) < b.w) {
-                label = 4u;
+                label = LABEL_SHIRT;
             }
         }
     }
@@ -208,14 +214,14 @@ fn wg_label(px: f32, py: f32) -> u32 {
     let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
     let rd = normalize(dir);
     var best = box_t(ro, rd);
-    var label = 4u;
+    var label = LABEL_SHIRT;
     if (best >= FAR) {
-        label = 0u;
+        label = LABEL_BACKGROUND;
     }
     let th = head_t(ro, rd);
     if (th < best) {
         best = th;
-        label = 3u;
+        label = LABEL_FACE;
     }
     for (var c = 0u; c < N_CAPS; c = c + 1u) {
         let a = wg_pose[2u * c];
@@ -226,7 +232,7 @@ fn wg_label(px: f32, py: f32) -> u32 {
             label = cap_label(c);
             let axis = normalize(b.xyz - a.xyz);
             if (dot(ro + t * rd - a.xyz, axis) < b.w) {
-                label = 4u;
+                label = LABEL_SHIRT;
             }
         }
     }

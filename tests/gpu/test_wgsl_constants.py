@@ -24,6 +24,11 @@ CONSTANTS = {
     ("silhouette", "POSE_VEC4"): silhouette.POSE_VEC4,  # vec4 rows per pose that pack_poses writes
     ("silhouette", "N_CAPS"): N_CAPSULES,  # capsules per pose (model.solids)
     ("silhouette", "FAR"): None,  # the shader's "no hit" distance; the reference uses np.inf
+    ("silhouette", "LABEL_BACKGROUND"): int(Label.BACKGROUND),  # the label ids of the label images
+    ("silhouette", "LABEL_LEFT"): int(Label.LEFT),
+    ("silhouette", "LABEL_RIGHT"): int(Label.RIGHT),
+    ("silhouette", "LABEL_FACE"): int(Label.FACE),
+    ("silhouette", "LABEL_SHIRT"): int(Label.SHIRT),
     ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
     ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count
@@ -104,15 +109,15 @@ def test_thin_lanes_are_its_workgroup():
     assert wgsl_constants(load_source("thin"))["WG"] == workgroup_sizes(load_source("thin"))["main"][0]
 
 
-def test_label_ids_in_the_silhouette_shader_are_the_python_labels():
-    # the shader writes its labels as literals; its header names them, and cap_label returns them
+def test_the_silhouette_shader_writes_labels_only_through_its_named_constants():
+    # the ids are consts checked above; the functions that choose a label use only those names
     src = load_source("silhouette")
-    header = re.sub(r"\s*//\s*", " ", src[: src.index("struct Params")])
-    named = dict(re.findall(r"(\d) (background|left-arm skin|right-arm skin|face|shirt)", header))
-    assert named == {str(int(Label.BACKGROUND)): "background", str(int(Label.LEFT)): "left-arm skin",
-                     str(int(Label.RIGHT)): "right-arm skin", str(int(Label.FACE)): "face", str(int(Label.SHIRT)): "shirt"}
-    body = src[src.index("fn cap_label"): src.index("fn label_at")]
+    for fn in ("fn cap_label", "fn label_at", "fn wg_label"):
+        body = src[src.index(fn) : src.index("\n}\n", src.index(fn))]
+        assert not re.search(r"(return|label =) \d+u;", body), f"{fn} writes a label id as a number literal"
     # capsule 0 (neck) is face, 1..3 the left arm, 4..6 the right (model.solids.CAPSULE_LABELS)
     from armpose_gpu.model.solids import CAPSULE_LABELS
 
-    assert [int(v) for v in re.findall(r"return (\d+)u;", body)] == [int(CAPSULE_LABELS[0]), int(CAPSULE_LABELS[1]), int(CAPSULE_LABELS[4])]
+    body = src[src.index("fn cap_label") : src.index("fn label_at")]
+    names = {"LABEL_FACE": Label.FACE, "LABEL_LEFT": Label.LEFT, "LABEL_RIGHT": Label.RIGHT}
+    assert [names[n] for n in re.findall(r"return (LABEL_\w+);", body)] == [CAPSULE_LABELS[0], CAPSULE_LABELS[1], CAPSULE_LABELS[4]]
