@@ -195,6 +195,12 @@ def test_a_client_that_stops_reading_is_dropped(server):
         raw.close()
 
 
+def chromium_home(tmp_path) -> dict:
+    """Chromium's home and XDG folders under ``tmp_path``: --user-data-dir alone leaves its crash-report
+    database (``~/.config/chromium/Crash Reports``) in the user's home."""
+    return {"HOME": str(tmp_path / "home"), "XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_CACHE_HOME": str(tmp_path / "cache")}
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="Debian's chromium is not installed")
 def test_page_in_headless_chromium_shows_the_overlay(server, tmp_path):
@@ -205,7 +211,8 @@ def test_page_in_headless_chromium_shows_the_overlay(server, tmp_path):
     subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                     "--disable-background-networking", "--disable-component-update", "--disable-sync",
                     f"--user-data-dir={tmp_path / 'profile'}", "--window-size=900,800", "--virtual-time-budget=8000",
-                    f"--screenshot={shot}", f"{url}/?token={TOKEN}"], capture_output=True, timeout=DEADLINE)
+                    f"--screenshot={shot}", f"{url}/?token={TOKEN}"], capture_output=True, timeout=DEADLINE,
+                   env={**os.environ, **chromium_home(tmp_path)})
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[0] > 300
     b, g, r = (img[..., k].astype(int) for k in range(3))
