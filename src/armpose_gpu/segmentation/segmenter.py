@@ -39,6 +39,7 @@ import cv2
 import numpy as np
 
 from .._checks import check_backend, check_image, check_working_camera
+from ..backend import make_backend
 from ..model.body import BodyModel
 from ..camera.camera import Camera
 from ..templates.chain import ChainParams
@@ -97,13 +98,9 @@ class Segmenter:
         self.body = body
         self.config = config or SegmentationConfig()
         self.params = params or ChainParams.for_width(camera.image_size[0])
-        self.backend = backend
         self.background: BackgroundModel | None = None
         self._bg_work: BackgroundModel | None = None
-        if backend == "wgpu":
-            from ..gpu.morphology import GradedChain
-
-            self.chain = GradedChain(gpu)
+        self.backend = make_backend(backend, gpu)  # the graded chain: the GPU kernels or their NumPy references
         self._geometry()
 
     # -- where the body projects ------------------------------------------------------
@@ -179,19 +176,9 @@ class Segmenter:
         return out
 
     def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None, *, dilated: bool = False) -> np.ndarray:
-        from ..gpu.bitmask import words_for
-        from ..gpu.morphology import MAX_WINDOW_WORDS
-
         pr = params or self.params
         dr = 0 if dilated else pr.dilate_radius
-        n, h, w = masks.shape
-        if self.backend == "numpy" or words_for(w) * h > MAX_WINDOW_WORDS:
-            # windows beyond the GPU thinning kernel's workgroup memory (a region of both
-            # arms and the face at a high working resolution) use the reference chain
-            from ..reference.morphology import graded_chain
-
-            return graded_chain(masks, dr, pr.grade_radius)
-        return self.chain.run(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
+        return self.backend.graded_chain(masks, dilate_radius=dr, grade_radius=pr.grade_radius)
 
     def split_merged(self, seg: Segmentation, joints2d: np.ndarray) -> bool:
         """Best effort for both arms in one region: split it by an estimate of the pose.
