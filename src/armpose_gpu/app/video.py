@@ -112,9 +112,13 @@ def _png_incomplete(data: bytes) -> str | None:
 
 
 def _bmp_incomplete(data: bytes) -> str | None:
+    if len(data) < 18:
+        return "the BMP ends inside its file header: the file was cut short"
     offset = struct.unpack("<I", data[10:14])[0]
     header = struct.unpack("<I", data[14:18])[0]
     if header >= 40:
+        if len(data) < 34:
+            return "the BMP ends inside its info header: the file was cut short"
         w, h, _, bits, compression = struct.unpack("<iiHHI", data[18:34])
         if compression == 0 and w > 0 and bits in (1, 4, 8, 16, 24, 32):
             stride = ((w * bits + 31) // 32) * 4

@@ -72,7 +72,12 @@ def _quiet_runtime_dir() -> None:
     # is the norm on headless machines; we never use a window, so give it a
     # private empty directory.
     if not os.environ.get("XDG_RUNTIME_DIR"):
-        os.environ["XDG_RUNTIME_DIR"] = tempfile.mkdtemp(prefix="armpose-gpu-xdg-")
+        import atexit
+        import shutil
+
+        path = tempfile.mkdtemp(prefix="armpose-gpu-xdg-")
+        os.environ["XDG_RUNTIME_DIR"] = path
+        atexit.register(shutil.rmtree, path, ignore_errors=True)  # one per process: removed at its exit
 
 
 @lru_cache(maxsize=1)
