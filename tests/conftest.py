@@ -30,7 +30,10 @@ def gpu():
 
 def require_lavapipe() -> bool:
     """CI (CI=true) or ARMPOSE_GPU_REQUIRE_LAVAPIPE=1 demand the software adapter."""
-    return os.environ.get("CI", "").lower() in ("1", "true", "yes") or os.environ.get("ARMPOSE_GPU_REQUIRE_LAVAPIPE") == "1"
+    return (
+        os.environ.get("CI", "").lower() in ("1", "true", "yes")
+        or os.environ.get("ARMPOSE_GPU_REQUIRE_LAVAPIPE") == "1"
+    )
 
 
 def pytest_configure(config):
@@ -65,7 +68,9 @@ def random_poses(n: int, seed: int = 0, *, max_elbow: float = 2.4) -> np.ndarray
 def touching_hands_pose() -> np.ndarray:
     """(10,) both forearms raised in front of the chest, the hands touching: one skin region."""
     q_l = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, 1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
-    q_r = quat.canonical(quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2)))
+    q_r = quat.canonical(
+        quat.multiply(quat.from_axis_angle([0, 0, -1.0], 0.5), quat.from_axis_angle([-1.0, 0, 0], 1.2))
+    )
     return np.concatenate([q_l, q_r, [1.9, 1.9]])
 
 

@@ -35,22 +35,26 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.eval.depth_branches import depth_branches
 from armpose_gpu.eval.metrics import ArmErrors, arm_errors, pose_set_floor, summarise
-from armpose_gpu.poses.mocap import read_bvh, retarget
+from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.model.pose import ELBOW, SHOULDER, forward_kinematics
 from armpose_gpu.model.solids import Label
-from armpose_gpu.eval.scene import SceneRenderer
-from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.poses.mocap import read_bvh, retarget
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from mesh_scene import MeshScene, MeshShape  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CLIPS = ROOT / "data" / "mocap" / "train"  # the project's copy (.bvh.gz), see data/mocap/SOURCES.md
-MODES = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False), "track": dict(refine=True, track=True),
-         # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
-         "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette"))}
+MODES = {
+    "template": dict(refine=False, track=False),
+    "refine": dict(refine=True, track=False),
+    "track": dict(refine=True, track=True),
+    # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
+    "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette")),
+}
 
 
 def held_out_sequences(frames_per_clip: int, step: int, windows: int = 1) -> list[np.ndarray]:
@@ -60,7 +64,9 @@ def held_out_sequences(frames_per_clip: int, step: int, windows: int = 1) -> lis
     for n in names:
         path = CLIPS / (n + ".gz")
         if not path.exists():
-            raise SystemExit(f"bench_accuracy: held-out clip {path} is missing (the project keeps it in data/mocap/train)")
+            raise SystemExit(
+                f"bench_accuracy: held-out clip {path} is missing (the project keeps it in data/mocap/train)"
+            )
         clip = retarget(read_bvh(path))
         span = frames_per_clip * step
         last = max(len(clip) - span, 0)
@@ -88,9 +94,18 @@ def run(args) -> dict:
     for sc_name in args.scenarios:
         sc = scenarios[sc_name]
         if sc.get("renderer") == "mesh":
-            scene = MeshScene(cam, model, MeshShape().scaled(sc.get("shape", 1.0)), noise_sigma=sc["noise_sigma"], seed=11)
+            scene = MeshScene(
+                cam, model, MeshShape().scaled(sc.get("shape", 1.0)), noise_sigma=sc["noise_sigma"], seed=11
+            )
         else:
-            scene = SceneRenderer(cam, sc["body"], noise_sigma=sc["noise_sigma"], seed=11, blobs=sc.get("blobs", 0), holes=sc.get("holes", 0))
+            scene = SceneRenderer(
+                cam,
+                sc["body"],
+                noise_sigma=sc["noise_sigma"],
+                seed=11,
+                blobs=sc.get("blobs", 0),
+                holes=sc.get("holes", 0),
+            )
         rendered = [[scene.render(p) for p in seq] for seq in seqs]
         res = {}
         floor_err = [ArmErrors(), ArmErrors()]
@@ -157,14 +172,18 @@ def main() -> int:
     res = run(args)
     print(f"{res['frames']} held-out frames in {res['stretches']} stretches of the held-out clips, 640x480")
     for sc, rows in res["scenarios"].items():
-        print(f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  elbow3d cm  wrist3d cm  elbow-angle deg   fps")
+        print(
+            f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  elbow3d cm  wrist3d cm  elbow-angle deg   fps"
+        )
         for mode, r in rows.items():
             for side in ("left", "right"):
                 a = r[side]
-                print(f"      {mode:15s} {side:5s}  {a['found_rate']:5.2f}  {fmt(a['elbow_2d_px']['median'])}/{fmt(a['elbow_2d_px']['p90'])}"
-                      f"    {fmt(a['wrist_2d_px']['median'])}/{fmt(a['wrist_2d_px']['p90'])}    {fmt(a['elbow_3d_cm']['median'])}"
-                      f"      {fmt(a['wrist_3d_cm']['median'])}      {fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
-                      + (f"   {r['fps']:5.1f}" if "fps" in r else ""))
+                print(
+                    f"      {mode:15s} {side:5s}  {a['found_rate']:5.2f}  {fmt(a['elbow_2d_px']['median'])}/{fmt(a['elbow_2d_px']['p90'])}"
+                    f"    {fmt(a['wrist_2d_px']['median'])}/{fmt(a['wrist_2d_px']['p90'])}    {fmt(a['elbow_3d_cm']['median'])}"
+                    f"      {fmt(a['wrist_3d_cm']['median'])}      {fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
+                    + (f"   {r['fps']:5.1f}" if "fps" in r else "")
+                )
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")
     return 0

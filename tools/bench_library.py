@@ -19,13 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
-
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.eval.bench import metadata
 from armpose_gpu.gpu import get_gpu
-from armpose_gpu.templates.library import TemplateLibrary
 from armpose_gpu.poses.poseset import PoseSet
-from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.templates.library import TemplateLibrary
 
 
 def main() -> int:
@@ -80,7 +79,9 @@ def main() -> int:
     }
     print(f"adapter: {result['meta']['adapter']} ({result['meta']['driver']})")
     print(f"library {w}x{h}: {len(poses)} poses, {len(lib)} templates")
-    print(f"  GPU build   {med:7.2f} s median of {args.repeat} (spread {min(times):.2f}-{max(times):.2f})  {gpu_rate:8.1f} templates/s")
+    print(
+        f"  GPU build   {med:7.2f} s median of {args.repeat} (spread {min(times):.2f}-{max(times):.2f})  {gpu_rate:8.1f} templates/s"
+    )
     print(f"  NumPy ref   {np_time:7.2f} s for {len(ref)} templates                 {np_rate:8.1f} templates/s")
     print(f"  speed-up    {gpu_rate / np_rate:7.1f}x")
     print(f"  size        {lib.nbytes / 1e6:.1f} MB in memory, {disk / 1e6:.1f} MB on disk")

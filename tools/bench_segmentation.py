@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
-from armpose_gpu.eval.bench import metadata
-from armpose_gpu.gpu import get_gpu
-from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
 from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.bench import metadata
+from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
+from armpose_gpu.gpu import get_gpu
 from armpose_gpu.segmentation import Segmenter
 
 
@@ -40,7 +40,13 @@ def main() -> int:
     scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1)
     frames = [scene.render(q).frame for q in procedural_motion(args.frames, seed=3)]
     gpu = get_gpu()
-    out = {"benchmark": "segmentation", "size": [w, h], "frames": len(frames), "meta": metadata(gpu), "armpose_gpu": ap.__version__}
+    out = {
+        "benchmark": "segmentation",
+        "size": [w, h],
+        "frames": len(frames),
+        "meta": metadata(gpu),
+        "armpose_gpu": ap.__version__,
+    }
     print(f"adapter: {out['meta']['adapter']} ({out['meta']['driver']}); {len(frames)} frames at {w}x{h}")
     for backend in ("wgpu", "numpy"):
         seg = Segmenter(cam, body, backend=backend)
@@ -54,14 +60,22 @@ def main() -> int:
             total.append((time.perf_counter() - t) * 1e3)
             for k, v in s.timings.items():
                 stages.setdefault(k, []).append(v)
-        row = {"total_ms": float(np.median(total)), "p10_ms": float(np.percentile(total, 10)), "p90_ms": float(np.percentile(total, 90))}
+        row = {
+            "total_ms": float(np.median(total)),
+            "p10_ms": float(np.percentile(total, 10)),
+            "p90_ms": float(np.percentile(total, 90)),
+        }
         row.update({k: float(np.median(v)) for k, v in stages.items()})
         out[backend] = row
-        print(f"  {backend:5s} {row['total_ms']:6.2f} ms median (p10 {row['p10_ms']:.2f}, p90 {row['p90_ms']:.2f})  "
-              + "  ".join(f"{k} {row[k]:.2f}" for k in stages))
+        print(
+            f"  {backend:5s} {row['total_ms']:6.2f} ms median (p10 {row['p10_ms']:.2f}, p90 {row['p90_ms']:.2f})  "
+            + "  ".join(f"{k} {row[k]:.2f}" for k in stages)
+        )
     out["speedup_vs_numpy"] = out["numpy"]["total_ms"] / out["wgpu"]["total_ms"]
     out["grade_speedup_vs_numpy"] = out["numpy"]["grade_ms"] / out["wgpu"]["grade_ms"]
-    print(f"  whole extraction {out['speedup_vs_numpy']:.2f}x faster on the GPU; grading {out['grade_speedup_vs_numpy']:.2f}x")
+    print(
+        f"  whole extraction {out['speedup_vs_numpy']:.2f}x faster on the GPU; grading {out['grade_speedup_vs_numpy']:.2f}x"
+    )
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0

@@ -73,8 +73,12 @@ async def viewers_phase(url: str, n: int, seconds: float) -> dict:
     raw = socket.create_connection((host, int(port)))
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # a small window, like a slow network
     reader, writer = await asyncio.open_connection(sock=raw, limit=1024)
-    writer.write((f"GET /ws HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                  "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+    writer.write(
+        (
+            f"GET /ws HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
     await writer.drain()
     writer.transport.pause_reading()
     async with aiohttp.ClientSession() as session:
@@ -85,8 +89,13 @@ async def viewers_phase(url: str, n: int, seconds: float) -> dict:
         await asyncio.gather(*tasks, return_exceptions=True)
     m = await loop.run_in_executor(None, metrics, url)
     writer.close()
-    return {"fps": fps, "received_min": min(received), "received_max": max(received), "clients_dropped": m["clients_dropped"],
-            "viewers_connected_at_end": m["clients"]}
+    return {
+        "fps": fps,
+        "received_min": min(received),
+        "received_max": max(received),
+        "clients_dropped": m["clients_dropped"],
+        "viewers_connected_at_end": m["clients"],
+    }
 
 
 def baseline_fps(args) -> float:
@@ -118,8 +127,12 @@ def main() -> int:
     p.add_argument("--refine", action="store_true")
     p.add_argument("--baseline-frames", type=int, default=150, help="frames of the match_frame baseline (0: none)")
     p.add_argument("--cache-dir", help="template libraries and the synthetic loop (default: armpose-gpu's cache)")
-    p.add_argument("--source-fps", type=float, default=30.0,
-                   help="the synthetic source's playback rate (default 30, a camera's: the served rate is at most this)")
+    p.add_argument(
+        "--source-fps",
+        type=float,
+        default=30.0,
+        help="the synthetic source's playback rate (default 30, a camera's: the served rate is at most this)",
+    )
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     base_mf = baseline_fps(args) if args.baseline_frames > 0 else float("nan")
@@ -146,13 +159,24 @@ def main() -> int:
         base = fps_over(url, args.phase)
         load = asyncio.run(viewers_phase(url, args.viewers, args.phase))
         after = fps_over(url, args.phase)
-        res = {"source_fps": args.source_fps, "match_frame_fps": base_mf, "fps_no_viewers": base, "fps_with_viewers": load["fps"], "fps_after": after,
-               "served_of_baseline": base / base_mf, "change": load["fps"] / base - 1.0,
-               **{k: v for k, v in load.items() if k != "fps"}}
-        print(f"matcher frame rate: {base:.2f} fps alone, {load['fps']:.2f} fps with {args.viewers} viewers and a slow one "
-              f"({res['change']:+.1%}), {after:.2f} fps after")
+        res = {
+            "source_fps": args.source_fps,
+            "match_frame_fps": base_mf,
+            "fps_no_viewers": base,
+            "fps_with_viewers": load["fps"],
+            "fps_after": after,
+            "served_of_baseline": base / base_mf,
+            "change": load["fps"] / base - 1.0,
+            **{k: v for k, v in load.items() if k != "fps"},
+        }
+        print(
+            f"matcher frame rate: {base:.2f} fps alone, {load['fps']:.2f} fps with {args.viewers} viewers and a slow one "
+            f"({res['change']:+.1%}), {after:.2f} fps after"
+        )
         print(f"served with no viewers: {base / base_mf:.0%} of the match_frame baseline ({base_mf:.2f} frames/s)")
-        print(f"viewers received {load['received_min']}-{load['received_max']} results each; clients dropped: {load['clients_dropped']}")
+        print(
+            f"viewers received {load['received_min']}-{load['received_max']} results each; clients dropped: {load['clients_dropped']}"
+        )
         if args.soak > 0:
             samples = []
             t0 = time.time()
@@ -161,8 +185,10 @@ def main() -> int:
                 time.sleep(10)
             res["rss_mb"] = samples
             first = samples[min(3, len(samples) - 1)][1]
-            print(f"soak {args.soak:.0f} s: resident memory {first:.1f} MB at 30 s, {samples[-1][1]:.1f} MB at the end "
-                  f"(max {max(s[1] for s in samples):.1f} MB)")
+            print(
+                f"soak {args.soak:.0f} s: resident memory {first:.1f} MB at 30 s, {samples[-1][1]:.1f} MB at the end "
+                f"(max {max(s[1] for s in samples):.1f} MB)"
+            )
         if args.json:
             args.json.write_text(json.dumps(res, indent=2) + "\n")
         return 0

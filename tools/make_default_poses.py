@@ -36,8 +36,12 @@ DEMO_FRAMES = 150
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--clips", type=Path, default=ROOT / "data" / "mocap" / "train",
-                    help="folder of .bvh or .bvh.gz clips (default: the project's copy, data/mocap/train)")
+    ap.add_argument(
+        "--clips",
+        type=Path,
+        default=ROOT / "data" / "mocap" / "train",
+        help="folder of .bvh or .bvh.gz clips (default: the project's copy, data/mocap/train)",
+    )
     ap.add_argument("--n", type=int, default=DEFAULT_POSE_COUNT)
     ap.add_argument("-o", "--out", type=Path, default=ROOT / "src" / "armpose_gpu" / "data" / "poses_default.npz")
     args = ap.parse_args()
@@ -48,12 +52,14 @@ def main() -> int:
         return 2
     ps = PoseSet.from_clips(clips, n=args.n, mirror=True)
     ps.provenance["held_out"] = [clip_name(c) for c in every if clip_name(c) in HELD_OUT]
-    ps.provenance.update({
-        "generator": "tools/make_default_poses.py",
-        "data": "CMU Graphics Lab Motion Capture Database, BVH conversions (see SOURCES.md beside the clips)",
-        "acknowledgement": CMU_ACKNOWLEDGEMENT,
-        "licence": "CMU: free for research and commercial use; may not be resold directly, even in converted form",
-    })
+    ps.provenance.update(
+        {
+            "generator": "tools/make_default_poses.py",
+            "data": "CMU Graphics Lab Motion Capture Database, BVH conversions (see SOURCES.md beside the clips)",
+            "acknowledgement": CMU_ACKNOWLEDGEMENT,
+            "licence": "CMU: free for research and commercial use; may not be resold directly, even in converted form",
+        }
+    )
     sources = args.clips.parent / "SOURCES.md"
     if sources.exists():
         ps.provenance["sources_md_sha256"] = hashlib.sha256(sources.read_bytes()).hexdigest()
@@ -64,10 +70,20 @@ def main() -> int:
         head, motion = read_bvh_text(demo).split("MOTION\n", 1)
         lines = motion.splitlines()
         out = args.out.parent / "demo_heldout.bvh"
-        out.write_text(head + "MOTION\n" + f"Frames: {DEMO_FRAMES}\n" + lines[1] + "\n" + "\n".join(lines[2 : 2 + DEMO_FRAMES]) + "\n")
+        out.write_text(
+            head
+            + "MOTION\n"
+            + f"Frames: {DEMO_FRAMES}\n"
+            + lines[1]
+            + "\n"
+            + "\n".join(lines[2 : 2 + DEMO_FRAMES])
+            + "\n"
+        )
         print(f"demo clip: first {DEMO_FRAMES} frames of held-out {DEMO_CLIP} -> {out}")
-    print(f"{len(ps)} poses from {len(clips)} clips ({ps.provenance['candidates']} candidates) -> {args.out} "
-          f"({args.out.stat().st_size / 1e3:.0f} kB)")
+    print(
+        f"{len(ps)} poses from {len(clips)} clips ({ps.provenance['candidates']} candidates) -> {args.out} "
+        f"({args.out.stat().st_size / 1e3:.0f} kB)"
+    )
     return 0
 
 

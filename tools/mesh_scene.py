@@ -21,8 +21,8 @@ import cv2
 import numpy as np
 import trimesh
 
-from armpose_gpu.model.body import BodyModel
 from armpose_gpu.camera.camera import Camera
+from armpose_gpu.model.body import BodyModel
 from armpose_gpu.model.pose import as_pose_array, forward_kinematics
 from armpose_gpu.model.solids import Label
 
@@ -43,12 +43,19 @@ class MeshShape:
     neck_radius: float = 0.05
     head_size: tuple = (0.085, 0.12, 0.105)  # half width, height, depth
 
-    def scaled(self, f: float) -> "MeshShape":
+    def scaled(self, f: float) -> MeshShape:
         """Every radius and the torso and head scaled by ``f`` (the lengths kept)."""
-        return MeshShape(self.shoulder_radius * f, self.sleeve_length, self.sleeve_radius * f,
-                         tuple(r * f for r in self.upper_arm_radii), tuple(r * f for r in self.forearm_radii),
-                         (self.hand_size[0] * f, self.hand_size[1] * f, self.hand_size[2]),
-                         tuple(r * f for r in self.torso_size), self.neck_radius * f, tuple(r * f for r in self.head_size))
+        return MeshShape(
+            self.shoulder_radius * f,
+            self.sleeve_length,
+            self.sleeve_radius * f,
+            tuple(r * f for r in self.upper_arm_radii),
+            tuple(r * f for r in self.forearm_radii),
+            (self.hand_size[0] * f, self.hand_size[1] * f, self.hand_size[2]),
+            tuple(r * f for r in self.torso_size),
+            self.neck_radius * f,
+            tuple(r * f for r in self.head_size),
+        )
 
 
 @dataclass
@@ -89,15 +96,30 @@ def _ellipsoid(centre, axes, radii, count=(14, 14)):
 class MeshScene:
     """Renders poses of a mesh body over a textured background (see the module docstring)."""
 
-    def __init__(self, camera: Camera, body: BodyModel | None = None, shape: MeshShape | None = None, *,
-                 noise_sigma: float = 3.0, seed: int = 0, skin_bgr=(105, 140, 190), shirt_bgr=(28, 26, 24),
-                 hair_bgr=(20, 24, 30), light_dir=(0.4, 0.7, 0.6), ambient: float = 0.45) -> None:
+    def __init__(
+        self,
+        camera: Camera,
+        body: BodyModel | None = None,
+        shape: MeshShape | None = None,
+        *,
+        noise_sigma: float = 3.0,
+        seed: int = 0,
+        skin_bgr=(105, 140, 190),
+        shirt_bgr=(28, 26, 24),
+        hair_bgr=(20, 24, 30),
+        light_dir=(0.4, 0.7, 0.6),
+        ambient: float = 0.45,
+    ) -> None:
         self.camera = camera
         self.body = body or BodyModel()
         self.shape = shape or MeshShape()
         self.noise_sigma = noise_sigma
         self.rng = np.random.default_rng(seed)
-        self.colours = {SKIN: np.array(skin_bgr, float), SHIRT: np.array(shirt_bgr, float), HAIR: np.array(hair_bgr, float)}
+        self.colours = {
+            SKIN: np.array(skin_bgr, float),
+            SHIRT: np.array(shirt_bgr, float),
+            HAIR: np.array(hair_bgr, float),
+        }
         light = np.asarray(light_dir, float)
         self.light = light / np.linalg.norm(light)
         self.ambient = ambient
@@ -107,8 +129,16 @@ class MeshScene:
         base = 60 + 25 * np.sin(xx / 97.0 + 1.3)[..., None] * np.array([1.0, 0.8, 0.6]) + 15 * (yy / h)[..., None]
         for _ in range(6):
             x0, y0 = int(rng.uniform(0, w)), int(rng.uniform(0, h))
-            cv2.ellipse(base, (x0, y0), (int(rng.uniform(20, 120)), int(rng.uniform(20, 90))), float(rng.uniform(0, 180)),
-                        0, 360, rng.uniform(30, 100, 3).tolist(), -1)
+            cv2.ellipse(
+                base,
+                (x0, y0),
+                (int(rng.uniform(20, 120)), int(rng.uniform(20, 90))),
+                float(rng.uniform(0, 180)),
+                0,
+                360,
+                rng.uniform(30, 100, 3).tolist(),
+                -1,
+            )
         self._background = np.clip(base, 0, 110)
         self.background = self._noisy(self._background)
 
@@ -126,15 +156,27 @@ class MeshScene:
         tv[:, 0] *= sh.torso_size[0]
         tv[:, 2] *= sh.torso_size[1]
         parts.append((tv, tf, SHIRT, Label.SHIRT))
-        cap, capf = _ellipsoid(np.array([0, y_top, 0.0]), np.eye(3), (sh.torso_size[0], 0.03, sh.torso_size[1]), (16, 24))
+        cap, capf = _ellipsoid(
+            np.array([0, y_top, 0.0]), np.eye(3), (sh.torso_size[0], 0.03, sh.torso_size[1]), (16, 24)
+        )
         parts.append((cap, capf, SHIRT, Label.SHIRT))
         neck = b.neck_base
-        nv, nf = _tube(np.array(neck) - [0, 0.02, 0], np.array(neck) + [0, b.neck_length + 0.03, 0], sh.neck_radius, sh.neck_radius)
+        nv, nf = _tube(
+            np.array(neck) - [0, 0.02, 0], np.array(neck) + [0, b.neck_length + 0.03, 0], sh.neck_radius, sh.neck_radius
+        )
         parts.append((nv, nf, SKIN, Label.FACE))
         hc = np.array(b.head_centre)
         parts.append((*_ellipsoid(hc, np.eye(3), sh.head_size, (20, 20)), SKIN, Label.FACE))
         hair = hc + np.array([0, 0.035, -0.02])
-        parts.append((*_ellipsoid(hair, np.eye(3), (sh.head_size[0] * 1.05, sh.head_size[1] * 0.8, sh.head_size[2] * 1.02), (20, 20)), HAIR, Label.FACE))
+        parts.append(
+            (
+                *_ellipsoid(
+                    hair, np.eye(3), (sh.head_size[0] * 1.05, sh.head_size[1] * 0.8, sh.head_size[2] * 1.02), (20, 20)
+                ),
+                HAIR,
+                Label.FACE,
+            )
+        )
         for s, lab in ((0, Label.LEFT), (1, Label.RIGHT)):
             S, E, W, T = j[s]
             up = (E - S) / np.linalg.norm(E - S)

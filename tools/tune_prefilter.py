@@ -17,13 +17,13 @@ import argparse
 import sys
 
 import numpy as np
+from bench_accuracy import held_out_sequences
 
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.matching.config import MatchConfig
 from armpose_gpu.matching.prefilter import prefilter
-from armpose_gpu.eval.scene import SceneRenderer
-from armpose_gpu.camera.camera import default_camera
-from bench_accuracy import held_out_sequences
 
 
 def main() -> int:
@@ -49,7 +49,14 @@ def main() -> int:
                 cases.append((side, arm.bbox, int(cand[np.argmin(scores)])))
     print(f"{len(cases)} arm inputs from held-out frames")
     print(" min_iou  max_aspect  max_centre   recall  median candidates")
-    for iou, asp, dist in [(0.6, 0.3, 20), (0.5, 0.4, 25), (0.45, 0.45, 30), (0.4, 0.5, 35), (0.3, 0.6, 45), (0.2, 0.8, 60)]:
+    for iou, asp, dist in [
+        (0.6, 0.3, 20),
+        (0.5, 0.4, 25),
+        (0.45, 0.45, 30),
+        (0.4, 0.5, 35),
+        (0.3, 0.6, 45),
+        (0.2, 0.8, 60),
+    ]:
         cfg = MatchConfig(min_iou=iou, max_aspect_diff=asp, max_centre_dist=dist)
         hit, counts = 0, []
         for side, bbox, win in cases:

@@ -11,18 +11,32 @@ See DESIGN.md for the conventions; the public API::
     result = matcher.match_frame(frame)
 """
 
-from .model.body import BodyModel
 from .camera.camera import Camera
-from .matching.matcher import ArmResult, FrameResult, Matcher, match_frame, set_background
 from .matching.config import MatchConfig
+from .matching.matcher import ArmResult, FrameResult, Matcher, match_frame, set_background
+from .model.body import BodyModel
 from .model.pose import JointLimits, Pose, forward_kinematics, mirror_poses
-from .poses.poseset import PoseSet
 from .model.solids import Label
+from .poses.poseset import PoseSet
 from .segmentation import SegmentationConfig
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "BodyModel", "Camera", "Pose", "JointLimits", "Label", "PoseSet", "Matcher", "MatchConfig", "SegmentationConfig",
-    "FrameResult", "ArmResult", "match_frame", "set_background", "forward_kinematics", "mirror_poses", "__version__",
+    "BodyModel",
+    "Camera",
+    "Pose",
+    "JointLimits",
+    "Label",
+    "PoseSet",
+    "Matcher",
+    "MatchConfig",
+    "SegmentationConfig",
+    "FrameResult",
+    "ArmResult",
+    "match_frame",
+    "set_background",
+    "forward_kinematics",
+    "mirror_poses",
+    "__version__",
 ]

@@ -20,6 +20,7 @@ def read_json(path, what: str, missing_hint: str = ""):
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"{what} {path} is not valid JSON: {exc}") from None
 
+
 BACKENDS = ("wgpu", "numpy")
 
 

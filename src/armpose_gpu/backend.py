@@ -49,7 +49,7 @@ class Backend:
     def render_graded(self, camera, body, poses, labels, offsets, size, params) -> np.ndarray:
         raise NotImplementedError
 
-    def scoring(self, library=None) -> "Scoring":
+    def scoring(self, library=None) -> Scoring:
         raise NotImplementedError
 
     def __repr__(self) -> str:
@@ -101,7 +101,7 @@ class NumpyBackend(Backend):
         masks = lab == labels[:, None, None]
         return reference_graded_chain(masks, params.dilate_radius, params.grade_radius)
 
-    def scoring(self, library=None) -> "NumpyScoring":
+    def scoring(self, library=None) -> NumpyScoring:
         return NumpyScoring(library)
 
 
@@ -117,8 +117,12 @@ class NumpyScoring(Scoring):
 
     def templates(self, candidates, arms):
         inputs = self._inputs
-        return np.concatenate([score_library(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, self.library, c)
-                               for s, c in zip(arms, candidates)])
+        return np.concatenate(
+            [
+                score_library(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, self.library, c)
+                for s, c in zip(arms, candidates)
+            ]
+        )
 
     def rendered(self, renderer, poses, sides):
         crops = renderer.render(poses, sides)
@@ -134,7 +138,9 @@ class NumpyScoring(Scoring):
         out = np.empty(len(segments))
         for i in range(len(segments)):
             a = self._inputs[sides[i]]
-            out[i] = score_bone(a.graded, a.bbox, a.sum_p2 if a.graded is not None else 0.0, segments[i], boxes[i], radius)
+            out[i] = score_bone(
+                a.graded, a.bbox, a.sum_p2 if a.graded is not None else 0.0, segments[i], boxes[i], radius
+            )
         return out
 
 
@@ -174,8 +180,15 @@ class WgpuBackend(Backend):
         """Record silhouette masks -> thin -> grade into ``encoder``; returns (n, buffer, nbytes, row stride in u32)."""
         w, h = size
         n, _ = self.silhouette.encode(encoder, camera, body, poses, size=(w, h), offsets=offsets, mask_labels=labels)
-        buf, nbytes, stride = self.chain.encode(encoder, self.silhouette.labels, width=w, height=h, n=n,
-                                                dilate_radius=params.dilate_radius, grade_radius=params.grade_radius)
+        buf, nbytes, stride = self.chain.encode(
+            encoder,
+            self.silhouette.labels,
+            width=w,
+            height=h,
+            n=n,
+            dilate_radius=params.dilate_radius,
+            grade_radius=params.grade_radius,
+        )
         return n, buf, nbytes, stride
 
     def render_graded(self, camera, body, poses, labels, offsets, size, params):
@@ -185,7 +198,7 @@ class WgpuBackend(Backend):
         data = self.chain.readback.submit_and_read(enc, buf, nbytes)
         return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]
 
-    def scoring(self, library=None) -> "WgpuScoring":
+    def scoring(self, library=None) -> WgpuScoring:
         from .gpu.score import ScoreKernel
 
         return WgpuScoring(ScoreKernel(library, self.gpu), library)
@@ -233,7 +246,9 @@ class WgpuScoring(Scoring):
         w, h = int(size[0]), int(size[1])
         labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
         enc = backend.gpu.device.create_command_encoder()
-        _, buf, _, qwords = backend.encode_graded(enc, renderer.camera, renderer.body, p, labels, win[:, :2], (w, h), renderer.params)
+        _, buf, _, qwords = backend.encode_graded(
+            enc, renderer.camera, renderer.body, p, labels, win[:, :2], (w, h), renderer.params
+        )
         # the window's pixels beyond its own (smaller) extent are still inside the image
         # and hold only this arm's bone, so scoring the padded window is exact
         nbytes = self.kernel.encode_windows(enc, buf, win[:, :2], sides, width=w, height=h, qwords=qwords)
@@ -247,7 +262,7 @@ class WgpuScoring(Scoring):
 _BACKENDS = {"wgpu": WgpuBackend, "numpy": NumpyBackend}
 
 
-def make_backend(backend: "str | Backend" = "wgpu", gpu=None) -> Backend:
+def make_backend(backend: str | Backend = "wgpu", gpu=None) -> Backend:
     """The backend of that name ("wgpu" on ``gpu``, default the process-wide device, or "numpy");
     a Backend object is returned as it is."""
     if isinstance(backend, Backend):

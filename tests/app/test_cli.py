@@ -8,7 +8,19 @@ from armpose_gpu.app.cli import main
 @pytest.mark.slow
 def test_demo_runs_the_main_job_on_held_out_motion(tmp_path, gpu, capsys):
     out = tmp_path / "demo"
-    args = ["demo", "-o", str(out), "--frames", "3", "--size", "320x240", "--width", "320", "--cache-dir", str(tmp_path / "cache")]
+    args = [
+        "demo",
+        "-o",
+        str(out),
+        "--frames",
+        "3",
+        "--size",
+        "320x240",
+        "--width",
+        "320",
+        "--cache-dir",
+        str(tmp_path / "cache"),
+    ]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "accuracy on 3 frames" in text and "frames/s" in text and "wrote:" in text
@@ -20,10 +32,28 @@ def test_demo_runs_the_main_job_on_held_out_motion(tmp_path, gpu, capsys):
     assert set(poses[0]) >= {"frame", "time", "left", "right", "timings"}
 
     # the same video through `armpose-gpu run`
-    run = ["run", str(out / "demo.mkv"), "--camera", str(out / "camera.json"), "--body", str(out / "body.json"),
-           "--background", str(out / "background.png"), "-o", str(tmp_path / "p.jsonl"), "--width", "320",
-           "--cache-dir", str(tmp_path / "cache"), "--no-refine", "--csv", str(tmp_path / "p.csv"),
-           "--bvh", str(tmp_path / "p.bvh"), "--smooth"]
+    run = [
+        "run",
+        str(out / "demo.mkv"),
+        "--camera",
+        str(out / "camera.json"),
+        "--body",
+        str(out / "body.json"),
+        "--background",
+        str(out / "background.png"),
+        "-o",
+        str(tmp_path / "p.jsonl"),
+        "--width",
+        "320",
+        "--cache-dir",
+        str(tmp_path / "cache"),
+        "--no-refine",
+        "--csv",
+        str(tmp_path / "p.csv"),
+        "--bvh",
+        str(tmp_path / "p.bvh"),
+        "--smooth",
+    ]
     assert main(run) == 0
     assert "3 frames" in capsys.readouterr().out
     assert len((tmp_path / "p.jsonl").read_text().splitlines()) == 3
@@ -38,7 +68,14 @@ def test_run_bad_inputs(tmp_path, capsys):
 
     default_camera((320, 240)).save(tmp_path / "camera.json")
     (tmp_path / "bg.png").write_bytes(b"not a png")
-    base = ["run", str(tmp_path / "none.mp4"), "--camera", str(tmp_path / "camera.json"), "-o", str(tmp_path / "o.jsonl")]
+    base = [
+        "run",
+        str(tmp_path / "none.mp4"),
+        "--camera",
+        str(tmp_path / "camera.json"),
+        "-o",
+        str(tmp_path / "o.jsonl"),
+    ]
     assert main(base + ["--background", str(tmp_path / "bg.png")]) == 2
     assert "not an image" in capsys.readouterr().err
     assert main(base + ["--background", str(tmp_path / "missing.png")]) == 2

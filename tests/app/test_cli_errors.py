@@ -43,8 +43,11 @@ def one_error(capsys, *words) -> str:
 
 
 def checksums(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -52,15 +55,44 @@ def scene(tmp_path_factory, gpu):
     """A 4-frame demo at 320x240 (video, camera, body, background) and a cache with its library."""
     root = tmp_path_factory.mktemp("cli")
     demo = root / "demo"
-    assert main(["demo", "-o", str(demo), "--frames", "4", "--size", "320x240", "--width", "320",
-                 "--cache-dir", str(root / "cache"), "--no-refine"]) == 0
+    assert (
+        main(
+            [
+                "demo",
+                "-o",
+                str(demo),
+                "--frames",
+                "4",
+                "--size",
+                "320x240",
+                "--width",
+                "320",
+                "--cache-dir",
+                str(root / "cache"),
+                "--no-refine",
+            ]
+        )
+        == 0
+    )
     return root, demo
 
 
 def run_args(scene, *extra):
     root, demo = scene
-    return ["run", demo / "demo.mkv", "--camera", demo / "camera.json", "--background", demo / "background.png",
-            "--width", "320", "--cache-dir", root / "cache", "--no-refine", *extra]
+    return [
+        "run",
+        demo / "demo.mkv",
+        "--camera",
+        demo / "camera.json",
+        "--background",
+        demo / "background.png",
+        "--width",
+        "320",
+        "--cache-dir",
+        root / "cache",
+        "--no-refine",
+        *extra,
+    ]
 
 
 # -- 1. --force loses nothing ---------------------------------------------------------------------------
@@ -84,7 +116,12 @@ def test_a_run_that_fails_partway_keeps_the_previous_files(scene, tmp_path, caps
         assert ok
         cv2.imwrite(str(frames / f"{k:03d}.png"), img if k < 2 else cv2.resize(img, (160, 120)))
     cap.release()
-    outs = {"-o": tmp_path / "p.jsonl", "--csv": tmp_path / "p.csv", "--bvh": tmp_path / "p.bvh", "--overlay": tmp_path / "o.mp4"}
+    outs = {
+        "-o": tmp_path / "p.jsonl",
+        "--csv": tmp_path / "p.csv",
+        "--bvh": tmp_path / "p.bvh",
+        "--overlay": tmp_path / "o.mp4",
+    }
     for path in outs.values():
         path.write_text("the good results of yesterday\n")
     args = run_args(scene, "--force", *[v for kv in outs.items() for v in kv])
@@ -139,8 +176,16 @@ def test_a_truncated_video_is_reported_and_writes_nothing(scene, tmp_path, capsy
     assert 0 < len((tmp_path / "p.jsonl").read_text().splitlines()) < 4
 
 
-@pytest.mark.parametrize("option, value", [("--smooth-beta", "nan"), ("--smooth-cutoff", "0"), ("--smooth-cutoff", "inf"),
-                                           ("--width", "10"), ("--width", "wide")])
+@pytest.mark.parametrize(
+    "option, value",
+    [
+        ("--smooth-beta", "nan"),
+        ("--smooth-cutoff", "0"),
+        ("--smooth-cutoff", "inf"),
+        ("--width", "10"),
+        ("--width", "wide"),
+    ],
+)
 def test_numeric_options_are_finite_and_in_range(scene, tmp_path, capsys, option, value):
     assert call(run_args(scene, "-o", tmp_path / "p.jsonl", "--smooth", option, value)) == 2
     one_error(capsys, option)
@@ -166,23 +211,56 @@ def test_build_library_builds_what_run_looks_up(scene, tmp_path, capsys):
     cam.save(tmp_path / "camera.json")
     poses = ap.PoseSet(ap.PoseSet.default().poses[:40])
     poses.save(tmp_path / "poses.npz")
-    assert call(["build-library", "--camera", tmp_path / "camera.json", "--poses", tmp_path / "poses.npz", "--cache-dir", cache]) == 0
+    assert (
+        call(
+            [
+                "build-library",
+                "--camera",
+                tmp_path / "camera.json",
+                "--poses",
+                tmp_path / "poses.npz",
+                "--cache-dir",
+                cache,
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "at 640x480" in out and "built in" in out
     m = ap.Matcher(cam, poses=ap.PoseSet.load(tmp_path / "poses.npz"), cache_dir=cache, refine=False)
     assert not m.library_built  # found in the cache that build-library filled
-    assert call(["build-library", "--camera", tmp_path / "camera.json", "--poses", tmp_path / "poses.npz", "--cache-dir", cache]) == 0
+    assert (
+        call(
+            [
+                "build-library",
+                "--camera",
+                tmp_path / "camera.json",
+                "--poses",
+                tmp_path / "poses.npz",
+                "--cache-dir",
+                cache,
+            ]
+        )
+        == 0
+    )
     assert "already cached" in capsys.readouterr().out
 
 
 def test_a_camera_that_does_not_see_the_subject_says_what_it_sees(tmp_path, capsys):
     C = default_camera((320, 240)).C @ np.array([[1, 0, 0, 3.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
     ap.Camera(C, image_size=(320, 240)).save(tmp_path / "camera.json")
-    assert call(["build-library", "--camera", tmp_path / "camera.json", "--cache-dir", tmp_path / "cache", "--width", "160"]) == 2
+    assert (
+        call(
+            ["build-library", "--camera", tmp_path / "camera.json", "--cache-dir", tmp_path / "cache", "--width", "160"]
+        )
+        == 2
+    )
     one_error(capsys, "does not see the subject", "shoulder at (")
     assert not list((tmp_path / "cache").glob("*.npz")) if (tmp_path / "cache").exists() else True
     behind = default_camera((320, 240)).C @ np.diag([1.0, 1.0, 1.0, 1.0])
-    behind = ap.Camera(behind @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 10.0], [0, 0, 0, 1]]), image_size=(320, 240))
+    behind = ap.Camera(
+        behind @ np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 10.0], [0, 0, 0, 1]]), image_size=(320, 240)
+    )
     with pytest.raises(ValueError, match="behind"):
         ap.Matcher(behind, cache_dir=tmp_path / "cache", backend="numpy")
 
@@ -239,7 +317,12 @@ def test_a_skeleton_with_other_joint_names_is_read_with_a_joint_map(tmp_path, ca
     assert call(["poses", tmp_path / "odd.bvh", "-o", tmp_path / "p.npz", "--n", "10"]) == 2
     one_error(capsys, "--joint-map", "left shoulder")
     (tmp_path / "map.json").write_text(json.dumps({"left shoulder": "upperarm_left_x"}))
-    assert call(["poses", tmp_path / "odd.bvh", "-o", tmp_path / "p.npz", "--n", "10", "--joint-map", tmp_path / "map.json"]) == 0
+    assert (
+        call(
+            ["poses", tmp_path / "odd.bvh", "-o", tmp_path / "p.npz", "--n", "10", "--joint-map", tmp_path / "map.json"]
+        )
+        == 0
+    )
     assert len(ap.PoseSet.load(tmp_path / "p.npz")) == 10
     (tmp_path / "map.json").write_text(json.dumps({"left shoulder joint": "x"}))
     assert call(["poses", tmp_path / "odd.bvh", "-o", tmp_path / "q.npz", "--joint-map", tmp_path / "map.json"]) == 2
@@ -272,7 +355,9 @@ def test_every_subcommand_has_help_with_a_description_an_example_and_its_default
             if action.option_strings and action.default not in (None, False, "==SUPPRESS==") and action.dest != "help":
                 assert "default" in formatter._get_help_string(action), (name, action.dest)  # shown in --help
         force = [a for a in parser._actions if "--force" in a.option_strings]
-        assert all(a.help and ("replac" in a.help or "write" in a.help) for a in force), name  # --force says what it does
+        assert all(a.help and ("replac" in a.help or "write" in a.help) for a in force), (
+            name
+        )  # --force says what it does
     assert call(["--help"]) == 0
     assert "COMMAND --help" in capsys.readouterr().out
 
@@ -283,16 +368,21 @@ def test_one_name_and_meaning_per_option():
     for name, parser in commands.items():
         for action in parser._actions:
             for opt in action.option_strings:
-                helps.setdefault(opt, set()).add((action.type.__name__ if action.type else "str"))
+                helps.setdefault(opt, set()).add(action.type.__name__ if action.type else "str")
     assert helps["--poses"] == {"str"}  # a pose set file wherever it appears
     assert len(helps["--width"]) == 1
 
 
 # -- the matrix: every subcommand with bad arguments ---------------------------------------------------------------------
 BAD = [
-    ["demo", "--frames", "0"], ["demo", "--step", "-1"], ["demo", "--size", "10x10"], ["demo", "--noise", "nan"],
-    ["demo", "--width", "0"], ["demo", "-o", "camera.json"],
-    ["run"], ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png"],
+    ["demo", "--frames", "0"],
+    ["demo", "--step", "-1"],
+    ["demo", "--size", "10x10"],
+    ["demo", "--noise", "nan"],
+    ["demo", "--width", "0"],
+    ["demo", "-o", "camera.json"],
+    ["run"],
+    ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png"],
     ["run", "missing.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "out.jsonl"],
     ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "video.mkv", "--force"],
     ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "existing.jsonl"],
@@ -303,41 +393,88 @@ BAD = [
     ["run", "video.mkv", "--camera", "camera.json", "--background", "text.json", "-o", "o.jsonl"],
     ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "o.jsonl", "--poses", "text.json"],
     ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "sub"],
-    ["poses"], ["poses", "clip.bvh", "-o", "p.npz", "--n", "0"], ["poses", "missing.bvh", "-o", "p.npz"],
-    ["poses", "text.json", "-o", "p.npz"], ["poses", "clip.bvh", "-o", "clip.bvh", "--force"],
-    ["build-library"], ["build-library", "--camera", "text.json"], ["build-library", "--camera", "camera.json", "--width", "-5"],
+    ["poses"],
+    ["poses", "clip.bvh", "-o", "p.npz", "--n", "0"],
+    ["poses", "missing.bvh", "-o", "p.npz"],
+    ["poses", "text.json", "-o", "p.npz"],
+    ["poses", "clip.bvh", "-o", "clip.bvh", "--force"],
+    ["build-library"],
+    ["build-library", "--camera", "text.json"],
+    ["build-library", "--camera", "camera.json", "--width", "-5"],
     ["build-library", "--camera", "camera.json", "--body", "text.json"],
-    ["calibration-target", "--dpi", "0"], ["calibration-target", "--size", "0", "1", "1"], ["calibration-target", "--grid", "0", "3"],
-    ["calibrate"], ["calibrate", "bg.png"], ["calibrate", "missing.png", "--box", "box.json", "-o", "cam.json"],
+    ["calibration-target", "--dpi", "0"],
+    ["calibration-target", "--size", "0", "1", "1"],
+    ["calibration-target", "--grid", "0", "3"],
+    ["calibrate"],
+    ["calibrate", "bg.png"],
+    ["calibrate", "missing.png", "--box", "box.json", "-o", "cam.json"],
     ["calibrate", "bg.png", "--box", "text.json", "-o", "cam.json"],
-    ["bench", "--compare", "a.json"], ["bench", "--compare", "a.json", "b.json"], ["bench", "--repeat", "0"],
-    ["bench", "--size", "axb"], ["bench", "--json", "sub"],
-    ["serve", "--port", "70000"], ["serve", "--port", "x"], ["serve", "--source", "0", "--camera", "missing.json"],
-    ["serve", "--smooth-beta", "nan"], ["serve", "--fps", "0"], ["serve", "--max-frames", "-1"],
-    ["info", "--bogus"], ["nosuchcommand"], [],
+    ["bench", "--compare", "a.json"],
+    ["bench", "--compare", "a.json", "b.json"],
+    ["bench", "--repeat", "0"],
+    ["bench", "--size", "axb"],
+    ["bench", "--json", "sub"],
+    ["serve", "--port", "70000"],
+    ["serve", "--port", "x"],
+    ["serve", "--source", "0", "--camera", "missing.json"],
+    ["serve", "--smooth-beta", "nan"],
+    ["serve", "--fps", "0"],
+    ["serve", "--max-frames", "-1"],
+    ["info", "--bogus"],
+    ["nosuchcommand"],
+    [],
     # found by trying the commands as a new user
     ["calibrate", "bg.png", "--box", "text.json", "-o", "bg.png", "--force"],
     ["calibrate", "bg.png", "--box", "text.json", "-o", "c.json", "--show", "c.txt"],
     ["calibrate", "bg.png", "--box", "text.json", "-o", "c.json", "--show", "c.json"],
     ["calibrate", "--csv", "text.json", "-o", "text.json", "--force"],
     ["calibrate", "empty.png", "--box", "text.json", "-o", "c.json"],
-    ["demo", "--size", "64x48"], ["demo", "--size", "99999x99999"], ["demo", "--seed", "-1"],
-    ["poses", "clip.bvh", "-o", "p.json"], ["poses", "clip.bvh", "./clip.bvh", "-o", "p.npz"],
-    ["calibrate", "bg.png", "bg.png", "--box", "text.json", "-o", "c.json"], ["poses", "clip.bvh", "-o", "p.npz", "--joint-map", "nope_map.json"],
-    ["run", "video.mkv", "--camera", "camera.json", "--background", "bg.png", "-o", "o.jsonl", "--smooth-cutoff", "1e308"],
+    ["demo", "--size", "64x48"],
+    ["demo", "--size", "99999x99999"],
+    ["demo", "--seed", "-1"],
+    ["poses", "clip.bvh", "-o", "p.json"],
+    ["poses", "clip.bvh", "./clip.bvh", "-o", "p.npz"],
+    ["calibrate", "bg.png", "bg.png", "--box", "text.json", "-o", "c.json"],
+    ["poses", "clip.bvh", "-o", "p.npz", "--joint-map", "nope_map.json"],
+    [
+        "run",
+        "video.mkv",
+        "--camera",
+        "camera.json",
+        "--background",
+        "bg.png",
+        "-o",
+        "o.jsonl",
+        "--smooth-cutoff",
+        "1e308",
+    ],
     ["run", "video.mkv", "--camera", "camera.json", "--background", "empty.png", "-o", "o.jsonl"],
     ["run", "video.mkv", "--camera", "camera.json", "--background", "sub", "-o", "o.jsonl"],
     ["run", "video.mkv", "--camera", "extra_camera.json", "--background", "bg.png", "-o", "o.jsonl"],
-    ["run", "video.mkv", "--camera", "camera.json", "--body", "big_body.json", "--background", "bg.png", "-o", "o.jsonl"],
+    [
+        "run",
+        "video.mkv",
+        "--camera",
+        "camera.json",
+        "--body",
+        "big_body.json",
+        "--background",
+        "bg.png",
+        "-o",
+        "o.jsonl",
+    ],
     ["build-library", "--camera", "camera.json", "--cache-dir", "camera.json"],
-    ["calibration-target", "--size", "5", "5", "5", "--dpi", "2400"], ["calibration-target", "-o", "sub"],
+    ["calibration-target", "--size", "5", "5", "5", "--dpi", "2400"],
+    ["calibration-target", "-o", "sub"],
     ["bench", "--compare", "bad_bench.json", "bad_bench.json"],
     ["serve", "--source", "clip.bvh", "--camera", "camera.json", "--record-jsonl", "camera.json", "--force"],
     ["serve", "--source", "synthetic", "--camera", "camera.json", "--record-jsonl", "camera.json", "--force"],
     ["serve", "--source", "synthetic", "--record-jsonl", "r.jsonl", "--record-csv", "r.jsonl"],
     ["serve", "--source", "synthetic", "--record-video", "r.xyz"],
-    ["serve", "--source", "nothere.mkv", "--camera", "camera.json"], ["serve", "--source", "sub", "--camera", "camera.json"],
-    ["serve", "--source", "video.mkv", "--camera", "camera.json"], ["serve", "--fps", "1e308"],
+    ["serve", "--source", "nothere.mkv", "--camera", "camera.json"],
+    ["serve", "--source", "sub", "--camera", "camera.json"],
+    ["serve", "--source", "video.mkv", "--camera", "camera.json"],
+    ["serve", "--fps", "1e308"],
     ["serve", "--source", "7", "--camera", "camera.json"],
 ]
 
@@ -353,7 +490,9 @@ def test_bad_arguments_give_one_line_exit_2_and_change_no_file(tmp_path, monkeyp
     Path("clip.bvh").write_text((DATA / "daz_cmu94_04_first30.bvh").read_text())
     Path("empty.png").write_bytes(b"")
     Path("nope_map.json").write_text(json.dumps({"left shoulder": "Nope"}))
-    Path("extra_camera.json").write_text(json.dumps({**json.loads(Path("camera.json").read_text()), "dist": [0.1, 0, 0, 0, 0]}))
+    Path("extra_camera.json").write_text(
+        json.dumps({**json.loads(Path("camera.json").read_text()), "dist": [0.1, 0, 0, 0, 0]})
+    )
     Path("big_body.json").write_text(json.dumps({"forearm_length": 25.0}))
     Path("bad_bench.json").write_text(json.dumps({"meta": {}, "kernels": {}, "frame": {}}))
     Path("sub").mkdir()

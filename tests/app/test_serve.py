@@ -17,10 +17,10 @@ import time
 import numpy as np
 import pytest
 
-from armpose_gpu.model import quaternion as quat
 from armpose_gpu.app.capture import CaptureThread
 from armpose_gpu.app.exports import euler_zxy, matrix_zxy
 from armpose_gpu.app.smoothing import OneEuroFilter
+from armpose_gpu.model import quaternion as quat
 
 TOKEN = "s3cret"
 # Every wait below is on a condition with a generous deadline, never a fixed sleep: on a loaded
@@ -51,10 +51,32 @@ def server(tmp_path_factory, gpu):
     It runs until test_recordings_and_bvh_reimport stops it with SIGINT (Ctrl-C), or the module ends.
     """
     d = tmp_path_factory.mktemp("serve")
-    cmd = [sys.executable, "-m", "armpose_gpu.app.cli", "serve", "--source", "synthetic", "--port", "0", "--token", TOKEN,
-           "--width", "320", "--no-refine", "--cache-dir", str(d / "cache"),
-           "--record-jsonl", str(d / "r.jsonl"), "--record-bvh", str(d / "r.bvh"), "--record-csv", str(d / "r.csv")]
-    err = open(d / "stderr.txt", "w")  # a file, not a pipe nobody reads: progress bars cannot fill it and block the server
+    cmd = [
+        sys.executable,
+        "-m",
+        "armpose_gpu.app.cli",
+        "serve",
+        "--source",
+        "synthetic",
+        "--port",
+        "0",
+        "--token",
+        TOKEN,
+        "--width",
+        "320",
+        "--no-refine",
+        "--cache-dir",
+        str(d / "cache"),
+        "--record-jsonl",
+        str(d / "r.jsonl"),
+        "--record-bvh",
+        str(d / "r.bvh"),
+        "--record-csv",
+        str(d / "r.csv"),
+    ]
+    err = open(
+        d / "stderr.txt", "w"
+    )  # a file, not a pipe nobody reads: progress bars cannot fill it and block the server
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, env={**os.environ, **SERVER_ENV})
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
@@ -123,14 +145,18 @@ def test_token_check_in_every_form():
     state = ServerState(matcher_factory=None, capture=None, token=TOKEN)
 
     def ok(query=None, header=None):
-        return _authorised(state, SimpleNamespace(query=query or {}, headers={"Authorization": header} if header else {}))
+        return _authorised(
+            state, SimpleNamespace(query=query or {}, headers={"Authorization": header} if header else {})
+        )
 
     assert ok(query={"token": TOKEN}) and not ok(query={"token": "wrong"}) and not ok()
     for header in (f"Bearer {TOKEN}", f"bearer {TOKEN}", f"BEARER {TOKEN}", f"  bEaReR \t {TOKEN}  "):
         assert ok(header=header), header  # RFC 7235: the scheme is case-insensitive
     for header in (f"Basic {TOKEN}", f"Bearer {TOKEN}x", f"Bearer{TOKEN}", "Bearer", TOKEN, f"Bearer {TOKEN[:-1]}"):
         assert not ok(header=header), header
-    assert _authorised(ServerState(matcher_factory=None, capture=None), SimpleNamespace(query={}, headers={}))  # no token set
+    assert _authorised(
+        ServerState(matcher_factory=None, capture=None), SimpleNamespace(query={}, headers={})
+    )  # no token set
 
 
 @pytest.mark.slow
@@ -182,8 +208,12 @@ def test_a_client_that_stops_reading_is_dropped(server):
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connecting: the window it offers stays small
     raw.settimeout(60)
     raw.connect((host, int(port)))
-    raw.sendall((f"GET /ws?token={TOKEN} HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
-                 "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+    raw.sendall(
+        (
+            f"GET /ws?token={TOKEN} HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
     try:
         # it never reads: after the ~16 KiB of kernel buffers on both ends hold a dozen results, the next byte
         # the kernel does not take drops it (SERVER_ENV); counted in results, not seconds
@@ -198,7 +228,11 @@ def test_a_client_that_stops_reading_is_dropped(server):
 def chromium_home(tmp_path) -> dict:
     """Chromium's home and XDG folders under ``tmp_path``: --user-data-dir alone leaves its crash-report
     database (``~/.config/chromium/Crash Reports``) in the user's home."""
-    return {"HOME": str(tmp_path / "home"), "XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    return {
+        "HOME": str(tmp_path / "home"),
+        "XDG_CONFIG_HOME": str(tmp_path / "config"),
+        "XDG_CACHE_HOME": str(tmp_path / "cache"),
+    }
 
 
 @pytest.mark.slow
@@ -208,11 +242,27 @@ def test_page_in_headless_chromium_shows_the_overlay(server, tmp_path):
 
     url, _, _ = server
     shot = tmp_path / "page.png"
-    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                    f"--user-data-dir={tmp_path / 'profile'}", "--window-size=900,800", "--virtual-time-budget=8000",
-                    f"--screenshot={shot}", f"{url}/?token={TOKEN}"], capture_output=True, timeout=DEADLINE,
-                   env={**os.environ, **chromium_home(tmp_path)})
+    subprocess.run(
+        [
+            "chromium",
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=900,800",
+            "--virtual-time-budget=8000",
+            f"--screenshot={shot}",
+            f"{url}/?token={TOKEN}",
+        ],
+        capture_output=True,
+        timeout=DEADLINE,
+        env={**os.environ, **chromium_home(tmp_path)},
+    )
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[0] > 300
     b, g, r = (img[..., k].astype(int) for k in range(3))
@@ -410,8 +460,9 @@ def test_server_survives_a_source_that_fails_every_few_seconds(gpu, tmp_path):
         return Dying()
 
     capture = CaptureThread("dying", opener=opener, max_backoff=0.5)
-    state = ServerState(matcher_factory=lambda: ap.Matcher(synth.camera, synth.body, refine=False, cache_dir=tmp_path),
-                        capture=capture)
+    state = ServerState(
+        matcher_factory=lambda: ap.Matcher(synth.camera, synth.body, refine=False, cache_dir=tmp_path), capture=capture
+    )
     state.matcher = state.matcher_factory()
     state.set_background(synth.background)
     ports = []
@@ -505,14 +556,28 @@ def test_serve_on_a_taken_port_fails_at_once_and_changes_nothing(tmp_path, monke
     holder.listen(1)
     port = holder.getsockname()[1]
     try:
-        rc = main(["serve", "--source", "synthetic", "--port", str(port), "--record-jsonl", str(rec), "--force",
-                   "--cache-dir", str(tmp_path / "cache")])
+        rc = main(
+            [
+                "serve",
+                "--source",
+                "synthetic",
+                "--port",
+                str(port),
+                "--record-jsonl",
+                str(rec),
+                "--force",
+                "--cache-dir",
+                str(tmp_path / "cache"),
+            ]
+        )
     finally:
         holder.close()
     out = capsys.readouterr()
     assert rc == 2
     lines = out.err.strip().splitlines()
-    assert lines == [f"armpose-gpu: error: port {port} on 127.0.0.1 is in use; choose another --port (0 picks a free one)"]
+    assert lines == [
+        f"armpose-gpu: error: port {port} on 127.0.0.1 is in use; choose another --port (0 picks a free one)"
+    ]
     assert "Traceback" not in out.err + out.out
     assert (_sha(rec), rec.stat().st_mtime_ns) == before  # the recording given with --force is untouched
     assert not (tmp_path / "cache").exists()  # nothing rendered or built
@@ -522,7 +587,12 @@ def test_serve_on_a_taken_port_fails_at_once_and_changes_nothing(tmp_path, monke
 def test_serve_on_a_host_that_does_not_resolve_is_one_clear_error(tmp_path, capsys):
     from armpose_gpu.app.cli import main
 
-    assert main(["serve", "--source", "synthetic", "--host", "no-such-host.invalid", "--cache-dir", str(tmp_path / "cache")]) == 2
+    assert (
+        main(
+            ["serve", "--source", "synthetic", "--host", "no-such-host.invalid", "--cache-dir", str(tmp_path / "cache")]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert err.startswith("armpose-gpu: error: --host 'no-such-host.invalid' is not an address of this machine")
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "cache").exists()

@@ -7,14 +7,27 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.camera.fit import in_view
-from armpose_gpu.camera.calibration import (CalibrationBox, CalibrationError, calibrate, calibrate_images, detect_box,
-                                     read_correspondences, render_box_image, solve_dlt, working_volume_points)
 from armpose_gpu.app.cli import main
+from armpose_gpu.camera.calibration import (
+    CalibrationBox,
+    CalibrationError,
+    calibrate,
+    calibrate_images,
+    detect_box,
+    read_correspondences,
+    render_box_image,
+    solve_dlt,
+    working_volume_points,
+)
+from armpose_gpu.camera.fit import in_view
 
 # four placements spread over the arms' working volume, one photo each
-PLACEMENTS = [{"centre": [0, 0.25, 0], "yaw_deg": 40}, {"centre": [-0.6, 0.25, 0.1], "yaw_deg": 20},
-              {"centre": [0.6, 0.25, 0.1], "yaw_deg": 60}, {"centre": [0, 0.95, 0], "yaw_deg": 40}]
+PLACEMENTS = [
+    {"centre": [0, 0.25, 0], "yaw_deg": 40},
+    {"centre": [-0.6, 0.25, 0.1], "yaw_deg": 20},
+    {"centre": [0.6, 0.25, 0.1], "yaw_deg": 60},
+    {"centre": [0, 0.95, 0], "yaw_deg": 40},
+]
 EYES = [(0.0, 1.2, 2.5), (0.8, 1.0, 2.3), (-0.6, 1.5, 2.4)]
 
 
@@ -154,8 +167,16 @@ def test_cli_target_and_calibrate(tmp_path, capsys):
     assert (tmp_path / "box" / "face_front.png").exists()
     truth = ap.Camera.look_at(eye=(-0.6, 1.5, 2.4), target=(0, 0.4, 0), image_size=(1280, 720))
     cv2.imwrite(str(tmp_path / "photo.png"), render_box_image(box, truth, seed=5))
-    args = ["calibrate", str(tmp_path / "photo.png"), "--box", str(tmp_path / "box" / "box.json"),
-            "-o", str(tmp_path / "camera.json"), "--show", str(tmp_path / "check.png")]
+    args = [
+        "calibrate",
+        str(tmp_path / "photo.png"),
+        "--box",
+        str(tmp_path / "box" / "box.json"),
+        "-o",
+        str(tmp_path / "camera.json"),
+        "--show",
+        str(tmp_path / "check.png"),
+    ]
     assert main(args) == 0
     assert "reprojection RMS" in capsys.readouterr().out
     cam = ap.Camera.load(tmp_path / "camera.json")
@@ -163,7 +184,19 @@ def test_cli_target_and_calibrate(tmp_path, capsys):
     assert (tmp_path / "check.png").exists()
     assert main(args) == 2  # no overwrite
     (tmp_path / "broken.png").write_bytes(b"nope")
-    assert main(["calibrate", str(tmp_path / "broken.png"), "--box", str(tmp_path / "box" / "box.json"), "-o", str(tmp_path / "c2.json")]) == 2
+    assert (
+        main(
+            [
+                "calibrate",
+                str(tmp_path / "broken.png"),
+                "--box",
+                str(tmp_path / "box" / "box.json"),
+                "-o",
+                str(tmp_path / "c2.json"),
+            ]
+        )
+        == 2
+    )
     assert "not an image" in capsys.readouterr().err
 
 
@@ -171,8 +204,11 @@ def test_cli_target_and_calibrate(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("k1, eye", [(-0.05, EYES[0]), (-0.1, EYES[1]), (-0.2, EYES[2])])
 def test_lens_distortion_is_recovered(k1, eye):
-    truth = ap.Camera(ap.Camera.look_at(eye=eye, target=(0, 0.4, 0), image_size=(640, 480)).C, image_size=(640, 480),
-                      distortion=(k1, 0, 0, 0, 0))
+    truth = ap.Camera(
+        ap.Camera.look_at(eye=eye, target=(0, 0.4, 0), image_size=(640, 480)).C,
+        image_size=(640, 480),
+        distortion=(k1, 0, 0, 0, 0),
+    )
     box = CalibrationBox(placements=PLACEMENTS)
     images = [render_box_image(b, truth, seed=i) for i, b in enumerate(box.placed())]
     r = calibrate_images(images, box)
@@ -206,8 +242,11 @@ def photos(tmp_path_factory):
     import cv2
 
     d = tmp_path_factory.mktemp("photos")
-    truth = ap.Camera(ap.Camera.look_at(eye=EYES[0], target=(0, 0.4, 0), image_size=(640, 480)).C, image_size=(640, 480),
-                      distortion=LENS)
+    truth = ap.Camera(
+        ap.Camera.look_at(eye=EYES[0], target=(0, 0.4, 0), image_size=(640, 480)).C,
+        image_size=(640, 480),
+        distortion=LENS,
+    )
     box = CalibrationBox(placements=PLACEMENTS)
     box.save(d / "box.json")
     paths = []
@@ -230,7 +269,10 @@ def refused(capsys, args, match, written):
 def test_cli_calibrates_through_a_lens_with_one_check_image_per_photo(photos, tmp_path, capsys):
     d, paths, truth = photos
     out = tmp_path / "camera.json"
-    assert main(["calibrate", *paths, "--box", str(d / "box.json"), "-o", str(out), "--show", str(tmp_path / "check.png")]) == 0
+    assert (
+        main(["calibrate", *paths, "--box", str(d / "box.json"), "-o", str(out), "--show", str(tmp_path / "check.png")])
+        == 0
+    )
     text = capsys.readouterr().out
     assert "expected error in the working volume" in text and "leave-one-placement-out" in text
     cam = ap.Camera.load(out)
@@ -239,7 +281,10 @@ def test_cli_calibrates_through_a_lens_with_one_check_image_per_photo(photos, tm
     assert [p.name for p in sorted(tmp_path.glob("check_*.png"))] == [f"check_{k}.png" for k in range(4)]
     assert not (tmp_path / "check.png").exists()
     # --no-distortion keeps the paper's 3x4 C
-    assert main(["calibrate", *paths, "--box", str(d / "box.json"), "-o", str(tmp_path / "c34.json"), "--no-distortion"]) == 0
+    assert (
+        main(["calibrate", *paths, "--box", str(d / "box.json"), "-o", str(tmp_path / "c34.json"), "--no-distortion"])
+        == 0
+    )
     assert "distortion" not in json.loads((tmp_path / "c34.json").read_text())
 
 
@@ -253,26 +298,47 @@ def test_cli_refuses_bad_input(photos, tmp_path, capsys):
 
     jpg = cv2.imencode(".jpg", cv2.imread(paths[0]))[1].tobytes()
     (tmp_path / "cut.jpg").write_bytes(jpg[: len(jpg) // 2])
-    refused(capsys, ["calibrate", str(tmp_path / "cut.jpg"), *paths[1:], "--box", box, "-o", str(out)],
-            "cut.jpg is truncated or damaged (the JPEG has no end-of-image marker FFD9", [out])
+    refused(
+        capsys,
+        ["calibrate", str(tmp_path / "cut.jpg"), *paths[1:], "--box", box, "-o", str(out)],
+        "cut.jpg is truncated or damaged (the JPEG has no end-of-image marker FFD9",
+        [out],
+    )
     png = Path(paths[0]).read_bytes()
     (tmp_path / "cut.png").write_bytes(png[: len(png) - 100])
-    refused(capsys, ["calibrate", str(tmp_path / "cut.png"), *paths[1:], "--box", box, "-o", str(out)],
-            "cut.png is truncated or damaged (the PNG ends", [out])
+    refused(
+        capsys,
+        ["calibrate", str(tmp_path / "cut.png"), *paths[1:], "--box", box, "-o", str(out)],
+        "cut.png is truncated or damaged (the PNG ends",
+        [out],
+    )
     # a box.json without its size
     data = json.loads((d / "box.json").read_text())
     del data["size"]
     (tmp_path / "nosize.json").write_text(json.dumps(data))
-    refused(capsys, ["calibrate", *paths, "--box", str(tmp_path / "nosize.json"), "-o", str(out)],
-            "missing required field(s) ['size']", [out])
+    refused(
+        capsys,
+        ["calibrate", *paths, "--box", str(tmp_path / "nosize.json"), "-o", str(out)],
+        "missing required field(s) ['size']",
+        [out],
+    )
     # photos in the wrong order for their placements, and placements left out
-    err = refused(capsys, ["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--show", str(tmp_path / "c.png")],
-                  "the fit is implausible", [out, tmp_path / "c_0.png"])
+    err = refused(
+        capsys,
+        ["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--show", str(tmp_path / "c.png")],
+        "the fit is implausible",
+        [out, tmp_path / "c_0.png"],
+    )
     assert "reprojection RMS" in err and "nothing was written (--accept-implausible writes it anyway)" in err
     del data["placements"]
     data["size"] = [0.5, 0.5, 0.5]
     (tmp_path / "noplace.json").write_text(json.dumps(data))
-    refused(capsys, ["calibrate", *paths, "--box", str(tmp_path / "noplace.json"), "-o", str(out)], "the fit is implausible", [out])
+    refused(
+        capsys,
+        ["calibrate", *paths, "--box", str(tmp_path / "noplace.json"), "-o", str(out)],
+        "the fit is implausible",
+        [out],
+    )
     # --force only replaces files; --accept-implausible writes it anyway, with the warning
     assert main(["calibrate", *paths[::-1], "--box", box, "-o", str(out), "--force"]) == 2
     assert not out.exists()
@@ -281,8 +347,9 @@ def test_cli_refuses_bad_input(photos, tmp_path, capsys):
     assert "written anyway (--accept-implausible)" in capsys.readouterr().out and out.exists()
 
 
-@pytest.mark.parametrize("option", [["--dpi", "0"], ["--dpi", "-3"], ["--size", "0.5", "nan", "0.5"], ["--grid", "0", "3"],
-                                    ["--dpi", "5"]])
+@pytest.mark.parametrize(
+    "option", [["--dpi", "0"], ["--dpi", "-3"], ["--size", "0.5", "nan", "0.5"], ["--grid", "0", "3"], ["--dpi", "5"]]
+)
 def test_cli_target_refuses_bad_options_before_writing(option, tmp_path, capsys):
     out = tmp_path / "box"
     try:

@@ -119,7 +119,9 @@ def test_distortion_matches_opencv_and_round_trips():
 def test_distort_and_undistort_images_invert_each_other():
     c = ap.Camera(cam().C, image_size=(640, 480), distortion=(-0.15, 0, 0, 0, 0))
     ys, xs = np.mgrid[0:560, 0:720]
-    ideal = np.ascontiguousarray(np.stack([np.sin(xs / 9.0), np.cos(ys / 7.0), np.sin((xs + ys) / 11.0)], -1) * 100 + 128).astype(np.uint8)
+    ideal = np.ascontiguousarray(
+        np.stack([np.sin(xs / 9.0), np.cos(ys / 7.0), np.sin((xs + ys) / 11.0)], -1) * 100 + 128
+    ).astype(np.uint8)
     frame = c.distort_image(ideal, origin=(-40, -40))
     assert frame.shape == (480, 640, 3)
     back = c.undistort_image(frame).astype(float)
@@ -149,10 +151,10 @@ def test_matcher_through_a_lens_matches_as_well_as_without(gpu, tmp_path):
     same frames without the lens; joints2d are pixels of the distorted frames."""
     from pathlib import Path
 
-    from armpose_gpu.eval.metrics import ArmErrors, arm_errors, summarise
-    from armpose_gpu.poses.mocap import read_bvh, retarget
-    from armpose_gpu.eval.scene import SceneRenderer
     from armpose_gpu.camera.camera import default_camera
+    from armpose_gpu.eval.metrics import ArmErrors, arm_errors, summarise
+    from armpose_gpu.eval.scene import SceneRenderer
+    from armpose_gpu.poses.mocap import read_bvh, retarget
 
     ideal = default_camera((640, 480))
     lens = ap.Camera(ideal.C, image_size=(640, 480), distortion=(-0.2, 0, 0, 0, 0))
@@ -164,8 +166,10 @@ def test_matcher_through_a_lens_matches_as_well_as_without(gpu, tmp_path):
     crop = (slice(m, m + 480), slice(m, m + 640))
     poses = ap.PoseSet(ap.PoseSet.default().poses[::3])
     errs = {}
-    for name, cam, view in (("plain", ideal, lambda im: np.ascontiguousarray(im[crop])),
-                            ("lens", lens, lambda im: lens.distort_image(im, origin=(-m, -m)))):
+    for name, cam, view in (
+        ("plain", ideal, lambda im: np.ascontiguousarray(im[crop])),
+        ("lens", lens, lambda im: lens.distort_image(im, origin=(-m, -m))),
+    ):
         matcher = ap.Matcher(cam, ap.BodyModel(), poses=poses, working_width=320, cache_dir=tmp_path, gpu=gpu)
         matcher.set_background(view(scene.background))
         e = [ArmErrors(), ArmErrors()]
@@ -197,7 +201,9 @@ def test_overlay_draws_the_regions_through_the_lens():
     ideal = np.zeros((240, 320), np.uint8)  # working resolution, half the frame
     cv2.ellipse(ideal, (40, 35), (22, 12), 30, 0, 360, 255, -1)  # an arm near the corner, where the lens bends most
     ys, xs = np.nonzero(ideal)
-    region = SimpleNamespace(mask=ideal[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1] > 0, bbox=(xs.min(), ys.min()))
+    region = SimpleNamespace(
+        mask=ideal[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1] > 0, bbox=(xs.min(), ys.min())
+    )
     seg = SimpleNamespace(skin=ideal > 0, arms=[SimpleNamespace(region=region, side=0)], face=None)
     full = cv2.resize(ideal, (640, 480), interpolation=cv2.INTER_NEAREST)
     frame_mask = lens.distort_image(np.dstack([full] * 3))[..., 0] > 127  # where the frame as given shows it

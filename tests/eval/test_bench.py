@@ -38,17 +38,34 @@ def test_quick_bench_and_compare(gpu, tmp_path, capsys):
 def assert_bench_layout(res: dict) -> None:
     """The JSON's keys and their order, which `bench --compare` and older result files rely on."""
     assert list(res) == ["meta", "params", "kernels", "ceiling", "frame"]
-    assert list(res["meta"]) == ["adapter", "driver", "backend", "adapter_type", "timestamp_query", "cpu", "threads", "python",
-                                 "numpy", "wgpu", "opencv", "time"]
+    assert list(res["meta"]) == [
+        "adapter",
+        "driver",
+        "backend",
+        "adapter_type",
+        "timestamp_query",
+        "cpu",
+        "threads",
+        "python",
+        "numpy",
+        "wgpu",
+        "opencv",
+        "time",
+    ]
     assert list(res["params"]) == ["size", "poses", "candidates", "frames", "repeat", "quick"]
     timing = ["median_ms", "p10_ms", "p90_ms", "runs"]
     assert list(res["ceiling"]) == ["gflops", "bandwidth_gbs", "flops_timing", "copy_timing"]
     assert list(res["ceiling"]["flops_timing"]) == list(res["ceiling"]["copy_timing"]) == timing
     row = ["gpu", "numpy", "unit", "units", "timestamps_ms", "gpu_rate", "numpy_rate", "speedup"]
     flops, bandwidth = ["fraction_of_flops_ceiling"], ["fraction_of_bandwidth"]
-    rows = {"silhouette": row + flops, "dilate+thin": row + flops, "grade": row + flops,
-            "score eq.(2)": row + flops + bandwidth + ["macs_per_s"], "refinement step (32 silhouettes)": row,
-            "refinement step (32 bones)": row}
+    rows = {
+        "silhouette": row + flops,
+        "dilate+thin": row + flops,
+        "grade": row + flops,
+        "score eq.(2)": row + flops + bandwidth + ["macs_per_s"],
+        "refinement step (32 silhouettes)": row,
+        "refinement step (32 bones)": row,
+    }
     assert list(res["kernels"]) == list(rows)
     timed = res["kernels"]["silhouette"]["timestamps_ms"] is not None  # the device has timestamp queries
     for name, keys in rows.items():

@@ -3,9 +3,9 @@
 import numpy as np
 
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.eval.depth_branches import depth_branches
 from armpose_gpu.model.pose import forward_kinematics
-from armpose_gpu.camera.camera import default_camera
 
 CAMERA = default_camera((640, 480))
 BODY = ap.BodyModel()

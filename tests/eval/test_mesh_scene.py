@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.eval.metrics import ArmErrors, arm_errors
-from armpose_gpu.poses.mocap import read_bvh, retarget
-from armpose_gpu.model.solids import Label
 from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.metrics import ArmErrors, arm_errors
+from armpose_gpu.model.solids import Label
+from armpose_gpu.poses.mocap import read_bvh, retarget
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
 from mesh_scene import MeshScene, MeshShape  # noqa: E402

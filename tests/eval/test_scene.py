@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.model.solids import Label
-from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
 from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
+from armpose_gpu.model.solids import Label
 
 
 @pytest.fixture(scope="module")

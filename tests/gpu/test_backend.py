@@ -3,6 +3,7 @@ and eq.(2) scores (within the tolerances of the kernel tests), with the properti
 
 import numpy as np
 import pytest
+from test_morphology import random_masks
 
 import armpose_gpu as ap
 from armpose_gpu._checks import check_backend
@@ -14,8 +15,8 @@ from armpose_gpu.poses.poseset import PoseSet
 from armpose_gpu.segmentation.segmenter import ArmInput, Status
 from armpose_gpu.templates.library import TemplateLibrary
 from armpose_gpu.templates.renderer import ModelImageRenderer
+
 from conftest import random_poses
-from test_morphology import random_masks
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)
@@ -33,8 +34,13 @@ def library(backends):
 
 
 def as_input(library, t):
-    return ArmInput(side=int(library.arm[t]), status=Status.FOUND, graded=library.template(t).copy(),
-                    bbox=tuple(int(v) for v in library.bbox[t]), sum_p2=float(library.sum_m2[t]))
+    return ArmInput(
+        side=int(library.arm[t]),
+        status=Status.FOUND,
+        graded=library.template(t).copy(),
+        bbox=tuple(int(v) for v in library.bbox[t]),
+        sum_p2=float(library.sum_m2[t]),
+    )
 
 
 def pair(library):
@@ -150,7 +156,7 @@ def test_bone_scores_agree_identical_zero_disjoint_one(backends):
     np.testing.assert_allclose(got[0], got[1], rtol=1e-5, atol=1e-6)
     for scores in got:
         assert scores[0] < 1e-3 and scores[1] < 1e-3  # each input is its bone, rounded to u8
-        np.testing.assert_array_equal(scores[len(seg):], 1.0)
+        np.testing.assert_array_equal(scores[len(seg) :], 1.0)
 
 
 def test_rendered_pose_scores_agree(backends, library):
@@ -159,8 +165,9 @@ def test_rendered_pose_scores_agree(backends, library):
 
     inputs = pair(library)
     renderer = ModelImageRenderer(CAMERA, BODY, backend=backends[0])
-    poses = np.concatenate([library.poses[library.pose_index[[int(np.flatnonzero(library.valid)[0])]]],
-                            random_poses(9, seed=6)])
+    poses = np.concatenate(
+        [library.poses[library.pose_index[[int(np.flatnonzero(library.valid)[0])]]], random_poses(9, seed=6)]
+    )
     sides = np.array([0] + [0, 1] * 4 + [1])
     fused = backends[0].scoring()
     fused.set_inputs(inputs)

@@ -5,6 +5,7 @@ import sys
 import pytest
 
 from armpose_gpu.gpu.shaders import ShaderCompileError, compile_shader, load_source
+
 from conftest import require_lavapipe
 
 
@@ -25,7 +26,9 @@ def test_adapter_info_is_reported(gpu):
 
 def test_unknown_adapter_name_gives_clear_error():
     env = dict(os.environ, ARMPOSE_GPU_ADAPTER="no-such-gpu-9000")
-    r = subprocess.run([sys.executable, "-m", "armpose_gpu.app.cli", "info"], env=env, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "armpose_gpu.app.cli", "info"], env=env, capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 2
     assert "no-such-gpu-9000" in r.stderr and "mesa-vulkan-drivers" in r.stderr
     assert "Traceback" not in r.stderr
@@ -81,7 +84,9 @@ def test_submit_and_read_returns_the_copied_bytes(gpu):
 
     from armpose_gpu.gpu.kernel import GrowBuffer, Readback
 
-    src = GrowBuffer(gpu.device, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC | wgpu.BufferUsage.COPY_DST, label="t")
+    src = GrowBuffer(
+        gpu.device, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC | wgpu.BufferUsage.COPY_DST, label="t"
+    )
     data = np.arange(37, dtype=np.uint8)
     src.write(np.concatenate([data, np.zeros(3, np.uint8)]))
     rb = Readback(gpu.device)

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.gpu.shaders import check_uniform_dtype, load_source
 from armpose_gpu.reference import morphology as M
 from armpose_gpu.reference.silhouette import render_labels
-from armpose_gpu.camera.camera import default_camera
+
 from conftest import random_poses
 
 
@@ -45,7 +46,9 @@ def test_uniform_layouts(name, dtype):
     check_uniform_dtype(load_source(name), "Params", getattr(morphology, dtype))
 
 
-@pytest.mark.parametrize("masks", [random_masks(), random_masks(4, 64, 64, seed=3), rendered_arms()], ids=["random", "random64", "arms"])
+@pytest.mark.parametrize(
+    "masks", [random_masks(), random_masks(4, 64, 64, seed=3), rendered_arms()], ids=["random", "random64", "arms"]
+)
 @pytest.mark.parametrize("radius", [1, 5, 12])
 def test_dilate_kernel_equals_reference(chain, masks, radius):
     got = chain.run(masks, dilate_radius=radius, grade_radius=1, stop_after="dilate")

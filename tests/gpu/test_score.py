@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.templates.library import TemplateLibrary
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.matching.config import MatchConfig
 from armpose_gpu.matching.prefilter import bbox_iou, prefilter
 from armpose_gpu.poses.poseset import PoseSet
 from armpose_gpu.reference.score import cross_term, eq2, score_library
-from armpose_gpu.eval.scene import SceneRenderer
-from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.segmentation import ArmInput, Segmenter, Status
+from armpose_gpu.templates.library import TemplateLibrary
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)
@@ -31,8 +31,13 @@ def kernel(library, gpu):
 
 
 def as_input(library, t, side=None):
-    return ArmInput(side=int(library.arm[t]) if side is None else side, status=Status.FOUND, graded=library.template(t).copy(),
-                    bbox=tuple(int(v) for v in library.bbox[t]), sum_p2=float(library.sum_m2[t]))
+    return ArmInput(
+        side=int(library.arm[t]) if side is None else side,
+        status=Status.FOUND,
+        graded=library.template(t).copy(),
+        bbox=tuple(int(v) for v in library.bbox[t]),
+        sum_p2=float(library.sum_m2[t]),
+    )
 
 
 def test_uniform_layout():
@@ -60,8 +65,12 @@ def test_kernel_equals_reference_on_templates_as_inputs(library, kernel):
         kernel.set_inputs(inputs)
         cand = np.concatenate([left, right])
         got = kernel.score(cand)
-        want = np.concatenate([score_library(inputs[0].graded, inputs[0].bbox, inputs[0].sum_p2, library, left),
-                               score_library(inputs[1].graded, inputs[1].bbox, inputs[1].sum_p2, library, right)])
+        want = np.concatenate(
+            [
+                score_library(inputs[0].graded, inputs[0].bbox, inputs[0].sum_p2, library, left),
+                score_library(inputs[1].graded, inputs[1].bbox, inputs[1].sum_p2, library, right),
+            ]
+        )
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
         assert not np.isnan(got).any()
         # the template itself is the winner with a score of 0

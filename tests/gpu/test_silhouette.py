@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.gpu.shaders import check_uniform_dtype, load_source
 from armpose_gpu.model.mesh import body_mesh
 from armpose_gpu.model.solids import Label, capsules
 from armpose_gpu.reference.silhouette import render_labels
-from armpose_gpu.camera.camera import default_camera
+
 from conftest import iou, random_poses
 
 BODY = ap.BodyModel()

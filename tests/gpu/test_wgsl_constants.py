@@ -17,7 +17,9 @@ from armpose_gpu.gpu.score import ScoreKernel
 from armpose_gpu.gpu.shaders import load_source
 from armpose_gpu.model.solids import N_CAPSULES, Label
 
-SHADERS = sorted(p.name[: -len(".wgsl")] for p in resources.files("armpose_gpu.shaders").iterdir() if p.name.endswith(".wgsl"))
+SHADERS = sorted(
+    p.name[: -len(".wgsl")] for p in resources.files("armpose_gpu.shaders").iterdir() if p.name.endswith(".wgsl")
+)
 
 # (shader, constant) -> the Python value it must equal, or None with the reason it has none
 CONSTANTS = {
@@ -32,7 +34,8 @@ CONSTANTS = {
     ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
     ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count
-    ("grade", "MAX_ROWS"): morphology.GRADE_TILE_H + 2 * morphology.MAX_RADIUS,  # rows a tile reads, radius <= MAX_RADIUS
+    ("grade", "MAX_ROWS"): morphology.GRADE_TILE_H
+    + 2 * morphology.MAX_RADIUS,  # rows a tile reads, radius <= MAX_RADIUS
 }
 
 # (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume
@@ -48,9 +51,14 @@ WORKGROUPS = {
     ("ceiling_copy", "main"): (64, 1, 1),  # (ceil(n_vec4 / 64), ...)
 }
 
-ENTRY_POINTS = {"silhouette": silhouette.SilhouetteKernel.entry_points, "thin": morphology.ThinKernel.entry_points,
-                "grade": morphology.GradeKernel.entry_points, "score": ScoreKernel.entry_points,
-                "ceiling_flops": FlopsKernel.entry_points, "ceiling_copy": CopyKernel.entry_points}
+ENTRY_POINTS = {
+    "silhouette": silhouette.SilhouetteKernel.entry_points,
+    "thin": morphology.ThinKernel.entry_points,
+    "grade": morphology.GradeKernel.entry_points,
+    "score": ScoreKernel.entry_points,
+    "ceiling_flops": FlopsKernel.entry_points,
+    "ceiling_copy": CopyKernel.entry_points,
+}
 
 
 def wgsl_constants(source: str) -> dict:
@@ -87,7 +95,9 @@ def test_every_shader_is_covered():
 def test_constants_match_python(shader):
     found = wgsl_constants(load_source(shader))
     known = {name for (s, name) in CONSTANTS if s == shader}
-    assert set(found) <= known, f"{shader}.wgsl declares {sorted(set(found) - known)}: add them to CONSTANTS with their Python counterpart"
+    assert set(found) <= known, (
+        f"{shader}.wgsl declares {sorted(set(found) - known)}: add them to CONSTANTS with their Python counterpart"
+    )
     assert known <= set(found), f"{shader}.wgsl no longer declares {sorted(known - set(found))}"
     for name, value in found.items():
         want = CONSTANTS[(shader, name)]
@@ -120,4 +130,8 @@ def test_the_silhouette_shader_writes_labels_only_through_its_named_constants():
 
     body = src[src.index("fn cap_label") : src.index("fn label_at")]
     names = {"LABEL_FACE": Label.FACE, "LABEL_LEFT": Label.LEFT, "LABEL_RIGHT": Label.RIGHT}
-    assert [names[n] for n in re.findall(r"return (LABEL_\w+);", body)] == [CAPSULE_LABELS[0], CAPSULE_LABELS[1], CAPSULE_LABELS[4]]
+    assert [names[n] for n in re.findall(r"return (LABEL_\w+);", body)] == [
+        CAPSULE_LABELS[0],
+        CAPSULE_LABELS[1],
+        CAPSULE_LABELS[4],
+    ]

@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.matching.bone import bone_boxes, bone_segments
 from armpose_gpu.matching.scorers import BoneScorer
-from armpose_gpu.templates.renderer import ModelImageRenderer
 from armpose_gpu.reference.bone import EMPTY, grade_bone, polyline, score_bone
 from armpose_gpu.reference.morphology import grade, grade_value_table
 from armpose_gpu.reference.score import eq2
-from armpose_gpu.eval.scene import SceneRenderer
-from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.segmentation import ArmInput, Segmenter, Status
+from armpose_gpu.templates.renderer import ModelImageRenderer
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)
@@ -56,7 +56,9 @@ def test_kernel_equals_reference(kernel):
     inputs = [bone_input(pts[0], 0), bone_input(pts[1], 1)]
     kernel.set_inputs(inputs)
     got = kernel.score_bones(pts, boxes, sides, R)
-    want = [score_bone(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, p, b, R) for p, b, s in zip(pts, boxes, sides)]
+    want = [
+        score_bone(inputs[s].graded, inputs[s].bbox, inputs[s].sum_p2, p, b, R) for p, b, s in zip(pts, boxes, sides)
+    ]
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
     assert got[0] < 1e-3 and got[1] < 1e-3  # each input is (the rounding of) the first two bones
     assert np.argmin(got[::2]) == 0 and np.argmin(got[1::2]) == 0
@@ -72,12 +74,16 @@ def test_identical_scores_zero_disjoint_one_empty_no_nan(kernel):
     assert eq2(float(np.sum(exact * exact)), float(np.sum(exact * exact)), float(np.sum(exact * exact))) == 0.0
     far = pts + np.array([200.0, 150.0])
     kernel.set_inputs([inp, None])
-    got = kernel.score_bones(np.concatenate([pts, far]), np.concatenate([box, bone_boxes(far, R, SIZE)]), np.array([0, 0]), R)
+    got = kernel.score_bones(
+        np.concatenate([pts, far]), np.concatenate([box, bone_boxes(far, R, SIZE)]), np.array([0, 0]), R
+    )
     assert got[0] < 1e-3 and got[1] == 1.0
     # no input for the arm, and a bone entirely outside the image: 1, never NaN
     off = pts - np.array([500.0, 500.0])
     kernel.set_inputs([None, None])
-    got = kernel.score_bones(np.concatenate([pts, off]), np.concatenate([box, bone_boxes(off, R, SIZE)]), np.array([0, 1]), R)
+    got = kernel.score_bones(
+        np.concatenate([pts, off]), np.concatenate([box, bone_boxes(off, R, SIZE)]), np.array([0, 1]), R
+    )
     assert np.all(got == 1.0)
     assert score_bone(None, None, 0.0, off[0], bone_boxes(off, R, SIZE)[0], R) == 1.0
 
@@ -147,7 +153,10 @@ def test_hidden_links_are_cut_and_empty_segments_are_absent(kernel):
     boxes = bone_boxes(np.stack([seg, cut, np.stack([EMPTY] * 6).reshape(3, 2, 2)]), R, SIZE)
     assert tuple(boxes[2]) == (0, 0, 0, 0)  # nothing visible: an empty box
     got = kernel.score_bones(np.stack([seg, cut, cut]), np.stack([box, boxes[1], boxes[2]]), np.zeros(3, np.int64), R)
-    want = [score_bone(inp.graded, inp.bbox, inp.sum_p2, x, b, R) for x, b in zip((seg, cut, cut), (box, boxes[1], boxes[2]))]
+    want = [
+        score_bone(inp.graded, inp.bbox, inp.sum_p2, x, b, R)
+        for x, b in zip((seg, cut, cut), (box, boxes[1], boxes[2]))
+    ]
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
     assert got[0] < got[1] < 1.0 and got[2] == 1.0
 

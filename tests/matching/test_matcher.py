@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.eval.metrics import ArmErrors, arm_errors, summarise
-from armpose_gpu.poses.mocap import read_bvh, retarget
-from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.metrics import ArmErrors, arm_errors, summarise
+from armpose_gpu.eval.scene import SceneRenderer
+from armpose_gpu.poses.mocap import read_bvh, retarget
+
 from conftest import touching_hands_pose
 
 SIZE = (640, 480)
@@ -69,8 +70,11 @@ def test_result_has_the_design_fields(matcher, frames):
 def test_refinement_improves_on_the_best_template(gpu, poses, scene, frames, tmp_path_factory):
     truth, imgs = frames
     errs = {}
-    modes = {"template": dict(refine=False, track=False), "refine": dict(refine=True, track=False),
-             "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette"))}
+    modes = {
+        "template": dict(refine=False, track=False),
+        "refine": dict(refine=True, track=False),
+        "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette")),
+    }
     for name, kw in modes.items():
         m = make(poses, tmp_path_factory, **kw)
         m.set_background(scene.background)
@@ -129,8 +133,15 @@ def test_touching_hands_are_found_in_a_single_frame(gpu, poses, scene, tmp_path_
 
 def test_module_level_match_frame(gpu, poses, scene, frames, tmp_path_factory):
     truth, imgs = frames
-    ap.set_background(scene.background, camera=CAMERA, body=BODY, poses=poses, working_width=320,
-                      cache_dir=tmp_path_factory.mktemp("c"), refine=False)
+    ap.set_background(
+        scene.background,
+        camera=CAMERA,
+        body=BODY,
+        poses=poses,
+        working_width=320,
+        cache_dir=tmp_path_factory.mktemp("c"),
+        refine=False,
+    )
     r = ap.match_frame(imgs[0])
     assert r.left.found and r.right.found
 

@@ -8,6 +8,7 @@ from armpose_gpu.matching.refinement import ELBOW_STEPS, SHOULDER_SIGNS, perturb
 from armpose_gpu.model import JointLimits
 from armpose_gpu.model import quaternion as quat
 from armpose_gpu.model.pose import ARM, ELBOW, SHOULDER
+
 from conftest import random_poses
 
 

@@ -4,6 +4,7 @@ import pytest
 import armpose_gpu as ap
 from armpose_gpu.model import quaternion as quat
 from armpose_gpu.model.pose import JOINTS, SIDES, as_pose_array, swing_twist
+
 from conftest import random_poses
 
 BODY = ap.BodyModel()

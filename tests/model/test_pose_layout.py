@@ -4,6 +4,7 @@ import numpy as np
 
 import armpose_gpu as ap
 from armpose_gpu.model.pose import ARM, ELBOW, POSE_WIDTH, SHOULDER, arm_from_directions, arm_mask, forward_kinematics
+
 from conftest import random_poses
 
 

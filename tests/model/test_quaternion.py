@@ -42,7 +42,9 @@ def test_identity_and_conjugate_inverse():
     q = random_quats(30)
     identity = np.array([1.0, 0.0, 0.0, 0.0])
     np.testing.assert_allclose(quat.multiply(q, identity), q, atol=1e-15)
-    np.testing.assert_allclose(quat.canonical(quat.multiply(q, quat.conjugate(q))), np.broadcast_to(identity, q.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        quat.canonical(quat.multiply(q, quat.conjugate(q))), np.broadcast_to(identity, q.shape), atol=1e-12
+    )
 
 
 def test_rotate_matches_the_matrix():
@@ -55,7 +57,9 @@ def test_rotate_matches_the_matrix():
 def test_from_axis_angle_turns_by_that_angle_about_that_axis(angle):
     axis = np.array([0.0, 0.0, 2.0])  # not unit: normalised
     q = quat.from_axis_angle(axis, angle)
-    np.testing.assert_allclose(quat.rotate(q, np.array([1.0, 0.0, 0.0])), [np.cos(angle), np.sin(angle), 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        quat.rotate(q, np.array([1.0, 0.0, 0.0])), [np.cos(angle), np.sin(angle), 0.0], atol=1e-12
+    )
     np.testing.assert_allclose(quat.rotate(q, axis), axis, atol=1e-12)
 
 

@@ -5,6 +5,7 @@ import pytest
 
 import armpose_gpu as ap
 from armpose_gpu.poses.mocap import BvhError, arm_track, read_bvh, retarget
+
 from conftest import TRAIN_CLIPS
 
 DATA = Path(__file__).parents[1] / "data"
@@ -87,7 +88,9 @@ def test_bad_files_give_clear_errors(tmp_path):
     (tmp_path / "short.bvh").write_text(text[: len(text) // 2])
     with pytest.raises(BvhError, match="MOTION has"):
         read_bvh(tmp_path / "short.bvh")
-    (tmp_path / "nan.bvh").write_text(text.replace("Frames: 30", "Frames: 30", 1).rsplit("\n", 2)[0] + "\nnan " * 132 + "\n")
+    (tmp_path / "nan.bvh").write_text(
+        text.replace("Frames: 30", "Frames: 30", 1).rsplit("\n", 2)[0] + "\nnan " * 132 + "\n"
+    )
     with pytest.raises(BvhError):
         read_bvh(tmp_path / "nan.bvh")
 

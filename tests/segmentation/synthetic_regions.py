@@ -16,7 +16,9 @@ SIZE = (640, 480)
 def projected_body(config: SegmentationConfig | None = None) -> ProjectedBody:
     """The default body as the default 640x480 camera sees it (head near (320, 185), shoulders near
     (366, 240) left and (273, 240) right, an arm's reach about 71 px)."""
-    return ProjectedBody(default_camera(SIZE), ap.BodyModel(), config or SegmentationConfig(), ChainParams.for_width(SIZE[0]))
+    return ProjectedBody(
+        default_camera(SIZE), ap.BodyModel(), config or SegmentationConfig(), ChainParams.for_width(SIZE[0])
+    )
 
 
 def canvas() -> np.ndarray:

@@ -1,10 +1,10 @@
 """Which region is the face, the left arm and the right arm, on synthetic blobs around the projected body."""
 
 import numpy as np
+from synthetic_regions import box, ellipse, projected_body, region
 
 from armpose_gpu.segmentation import SegmentationConfig, Status
 from armpose_gpu.segmentation.assignment import assign_regions, face_holds_arm, find_face, take_face_away
-from synthetic_regions import box, ellipse, projected_body, region
 
 VIEW = projected_body()
 CONFIG = SegmentationConfig()

@@ -1,9 +1,9 @@
 """Where the body is seen: the geometry the assignment and the split measure regions against."""
 
 import numpy as np
+from synthetic_regions import SIZE, box, ellipse, projected_body, region
 
 from armpose_gpu.segmentation import SegmentationConfig
-from synthetic_regions import SIZE, box, ellipse, projected_body, region
 
 
 def test_head_above_the_shoulders_and_the_left_shoulder_on_the_image_right():

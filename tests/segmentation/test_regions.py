@@ -21,7 +21,9 @@ def test_blobs_apart_are_regions_and_fragments_close_by_join():
     a, b = sorted(regions, key=lambda r: r.cog[0])
     assert a.area == 20 * 10 + 20 * 6 and b.area == 400
     assert np.allclose(b.cog, [89.5, 69.5])
-    assert np.array_equal(a.full_mask((120, 100)), s.astype(bool) & (np.arange(120) < 40)[None, :] & (np.arange(100) < 50)[:, None])
+    assert np.array_equal(
+        a.full_mask((120, 100)), s.astype(bool) & (np.arange(120) < 40)[None, :] & (np.arange(100) < 50)[:, None]
+    )
     # the expanded mask is the chain's dilation of the region's skin, over the same bbox
     x0, y0, x1, y1 = b.bbox
     assert np.array_equal(dilate(b.full_mask((120, 100)), 5)[y0:y1, x0:x1], b.dilated)

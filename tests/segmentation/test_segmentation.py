@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.poses.mocap import read_bvh, retarget
-from armpose_gpu.model.solids import Label
-from armpose_gpu.reference.morphology import dilate, graded_chain
-from armpose_gpu.eval.scene import SceneRenderer
 from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.scene import SceneRenderer
+from armpose_gpu.model.solids import Label
+from armpose_gpu.poses.mocap import read_bvh, retarget
+from armpose_gpu.reference.morphology import dilate, graded_chain
 from armpose_gpu.segmentation import BackgroundModel, SegmentationConfig, Segmenter, Status, estimate_noise_sigma
+
 from conftest import TRAIN_CLIPS, touching_hands_pose
 
 SIZE = (640, 480)

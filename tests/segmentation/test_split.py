@@ -1,11 +1,17 @@
 """Both arms in one region, split in two: by a pose's links, or grown from the shoulders."""
 
 import numpy as np
+from synthetic_regions import SIZE, box, projected_body, region
 
 from armpose_gpu.segmentation import ArmInput, Segmentation, Status
-from armpose_gpu.segmentation.split import (grow_from_shoulders, labels_by_links, merged_region, split_merged,
-                                            split_merged_at_shoulders, use_split)
-from synthetic_regions import SIZE, box, projected_body, region
+from armpose_gpu.segmentation.split import (
+    grow_from_shoulders,
+    labels_by_links,
+    merged_region,
+    split_merged,
+    split_merged_at_shoulders,
+    use_split,
+)
 
 VIEW = projected_body()  # shoulders near (366, 240) left and (273, 240) right
 BAR = box(275, 245, 365, 265)  # the forearms across the chest from shoulder to shoulder, below the face
@@ -25,7 +31,9 @@ def merged(mask):
 def test_split_by_the_pose_gives_each_arm_the_pixels_nearer_its_links():
     seg = merged(BAR)
     # the left arm's links down the image right, the right arm's down the image left
-    joints = np.array([[[350, 240], [350, 300], [350, 340], [350, 360]], [[290, 240], [290, 300], [290, 340], [290, 360]]], float)
+    joints = np.array(
+        [[[350, 240], [350, 300], [350, 340], [350, 360]], [[290, 240], [290, 300], [290, 340], [290, 360]]], float
+    )
     assert split_merged(seg, joints, VIEW, outline)
     left, right = (a.region.full_mask(SIZE) for a in seg.arms)
     assert np.array_equal(left | right, BAR) and not np.any(left & right)
@@ -52,7 +60,9 @@ def test_split_at_the_shoulders_grows_each_arm_from_its_shoulder():
     mid = (VIEW.shoulder_px[0, 0] + VIEW.shoulder_px[1, 0]) / 2
     assert abs(np.nonzero(left)[1].min() - mid) <= 2 and abs(np.nonzero(right)[1].max() - mid) <= 2
     # the shared region is kept: a pose can draw the line again
-    joints = np.array([[[350, 240], [350, 300], [350, 340], [350, 360]], [[290, 240], [290, 300], [290, 340], [290, 360]]], float)
+    joints = np.array(
+        [[[350, 240], [350, 300], [350, 340], [350, 360]], [[290, 240], [290, 300], [290, 340], [290, 360]]], float
+    )
     assert split_merged(seg, joints, VIEW, outline)
 
 

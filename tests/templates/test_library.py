@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 import armpose_gpu as ap
-from armpose_gpu.templates.library import LibraryError, TemplateLibrary, library_key
-from armpose_gpu.templates.chain import ChainParams
-from armpose_gpu.poses.poseset import PoseSet
 from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.poses.poseset import PoseSet
+from armpose_gpu.templates.chain import ChainParams
+from armpose_gpu.templates.library import LibraryError, TemplateLibrary, library_key
 
 SIZE = (320, 240)
 CAMERA = default_camera(SIZE)
@@ -103,7 +103,15 @@ def test_cli_build_library(tmp_path, gpu, capsys):
 
     CAMERA.save(tmp_path / "camera.json")
     PoseSet(PoseSet.default().poses[:6]).save(tmp_path / "poses.npz")
-    args = ["build-library", "--camera", str(tmp_path / "camera.json"), "--poses", str(tmp_path / "poses.npz"), "--cache-dir", str(tmp_path / "cache")]
+    args = [
+        "build-library",
+        "--camera",
+        str(tmp_path / "camera.json"),
+        "--poses",
+        str(tmp_path / "poses.npz"),
+        "--cache-dir",
+        str(tmp_path / "cache"),
+    ]
     assert main(args) == 0
     out = capsys.readouterr()
     assert "12 templates" in out.out and "MB on disk" in out.out and "templates/s" in out.err

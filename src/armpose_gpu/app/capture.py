@@ -29,7 +29,15 @@ __all__ = ["CaptureThread", "open_source", "SyntheticSource", "FrameSlot", "load
 
 SYNTH_FORMAT = 1  # bump when the cached loop's layout or the way it is rendered changes
 # the modules whose code decides the rendered pixels: their source is part of the cache key
-_RENDERER_MODULES = ("eval.scene", "model.solids", "model.pose", "model.body", "camera.camera", "model.quaternion", "reference.silhouette")
+_RENDERER_MODULES = (
+    "eval.scene",
+    "model.solids",
+    "model.pose",
+    "model.body",
+    "camera.camera",
+    "model.quaternion",
+    "reference.silhouette",
+)
 
 
 def _renderer_digest() -> str:
@@ -51,9 +59,19 @@ def synthetic_loop_key(camera, body, poses: np.ndarray, *, seed: int, noise_sigm
     h = hashlib.sha256()
     h.update(np.round(camera.C / np.linalg.norm(camera.C), 12).astype("<f8").tobytes())
     h.update(np.ascontiguousarray(poses, dtype="<f8").tobytes())
-    h.update(json.dumps({"format": SYNTH_FORMAT, "image_size": list(camera.image_size), "body": body.to_dict(),
-                         "seed": int(seed), "noise_sigma": float(noise_sigma), "renderer": _renderer_digest()},
-                        sort_keys=True).encode())
+    h.update(
+        json.dumps(
+            {
+                "format": SYNTH_FORMAT,
+                "image_size": list(camera.image_size),
+                "body": body.to_dict(),
+                "seed": int(seed),
+                "noise_sigma": float(noise_sigma),
+                "renderer": _renderer_digest(),
+            },
+            sort_keys=True,
+        ).encode()
+    )
     return h.hexdigest()[:32]
 
 
@@ -66,8 +84,14 @@ def _render_loop(camera, body, poses: np.ndarray, *, seed: int, noise_sigma: flo
     scene = SceneRenderer(camera, body, noise_sigma=noise_sigma, seed=seed)
     w, h = camera.image_size
     n = len(poses)
-    out = {"frames": np.empty((n, h, w, 3), np.uint8), "poses": np.empty((n, 10)), "joints3d": np.empty((n, 2, 4, 3)),
-           "joints2d": np.empty((n, 2, 4, 2)), "labels": np.empty((n, h, w), np.uint8), "background": scene.background}
+    out = {
+        "frames": np.empty((n, h, w, 3), np.uint8),
+        "poses": np.empty((n, 10)),
+        "joints3d": np.empty((n, 2, 4, 3)),
+        "joints2d": np.empty((n, 2, 4, 2)),
+        "labels": np.empty((n, h, w), np.uint8),
+        "background": scene.background,
+    }
     for i in range(n):
         fr = scene.render(poses[i], index=i)
         out["frames"][i], out["poses"][i], out["labels"][i] = fr.frame, fr.pose, fr.labels
@@ -77,8 +101,9 @@ def _render_loop(camera, body, poses: np.ndarray, *, seed: int, noise_sigma: flo
     return out
 
 
-def load_or_render_loop(camera, body, poses: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.0, cache_dir=None,
-                        progress=None) -> tuple[dict, Path, bool]:
+def load_or_render_loop(
+    camera, body, poses: np.ndarray, *, seed: int = 0, noise_sigma: float = 2.0, cache_dir=None, progress=None
+) -> tuple[dict, Path, bool]:
     """The synthetic loop's frames and truth, rendered once and cached (like the template library).
 
     Returns (arrays, path, rendered). The file is ``synthetic-<key>.npz`` in ``cache_dir`` (default: the
@@ -122,13 +147,22 @@ class SyntheticSource:
     called while the loop is rendered.
     """
 
-    def __init__(self, size=(640, 480), fps: float = 30.0, seed: int = 0, *, noise_sigma: float = 2.0, cache_dir=None,
-                 progress=None, n_frames: int | None = None) -> None:
+    def __init__(
+        self,
+        size=(640, 480),
+        fps: float = 30.0,
+        seed: int = 0,
+        *,
+        noise_sigma: float = 2.0,
+        cache_dir=None,
+        progress=None,
+        n_frames: int | None = None,
+    ) -> None:
         from importlib import resources
 
+        from ..camera import default_camera
         from ..model.body import BodyModel
         from ..poses.mocap import read_bvh, retarget
-        from ..camera import default_camera
 
         self.camera = default_camera(size)
         self.body = BodyModel()
@@ -139,7 +173,8 @@ class SyntheticSource:
                 raise ValueError(f"n_frames must be at least 1, got {n_frames}")
             poses = poses[:n_frames]
         self.loop, self.cache_path, self.rendered = load_or_render_loop(
-            self.camera, self.body, poses, seed=seed, noise_sigma=noise_sigma, cache_dir=cache_dir, progress=progress)
+            self.camera, self.body, poses, seed=seed, noise_sigma=noise_sigma, cache_dir=cache_dir, progress=progress
+        )
         self.poses = self.loop["poses"]
         self.fps = fps
         self.index = 0
@@ -163,8 +198,14 @@ class SyntheticSource:
         k = self.index % len(self.poses)
         lp = self.loop
         frame = lp["frames"][k].copy()  # the consumer may keep or draw on it; the loop stays intact
-        self.truth = SceneFrame(frame=frame, pose=lp["poses"][k], joints3d=lp["joints3d"][k], joints2d=lp["joints2d"][k],
-                                labels=lp["labels"][k], index=self.index)
+        self.truth = SceneFrame(
+            frame=frame,
+            pose=lp["poses"][k],
+            joints3d=lp["joints3d"][k],
+            joints2d=lp["joints2d"][k],
+            labels=lp["labels"][k],
+            index=self.index,
+        )
         self.index += 1
         return True, frame
 
@@ -230,7 +271,7 @@ class CaptureThread:
         self.source = None
         self._thread = threading.Thread(target=self._run, name="armpose-capture", daemon=True)
 
-    def start(self) -> "CaptureThread":
+    def start(self) -> CaptureThread:
         self._thread.start()
         return self
 

@@ -16,13 +16,26 @@ from .commands.common import CliError, HelpFormatter, Parser
 __all__ = ["main"]
 
 # in the order of `armpose-gpu --help`
-COMMANDS = (run.add_demo, run.add_run, library.add_poses, library.add_build_library, calibrate.add_calibration_target,
-            calibrate.add_calibrate, adapter.add_bench, serve.add_serve, adapter.add_info)
+COMMANDS = (
+    run.add_demo,
+    run.add_run,
+    library.add_poses,
+    library.add_build_library,
+    calibrate.add_calibration_target,
+    calibrate.add_calibrate,
+    adapter.add_bench,
+    serve.add_serve,
+    adapter.add_info,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = Parser(prog="armpose-gpu", description="Arm pose estimation by GPU template matching.", formatter_class=HelpFormatter,
-               epilog="Run `armpose-gpu COMMAND --help` for a command's options and examples.")
+    p = Parser(
+        prog="armpose-gpu",
+        description="Arm pose estimation by GPU template matching.",
+        formatter_class=HelpFormatter,
+        epilog="Run `armpose-gpu COMMAND --help` for a command's options and examples.",
+    )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
     for add in COMMANDS:
         add(sub)
@@ -86,8 +99,11 @@ def main(argv: list[str] | None = None) -> int:
         end_line()
         if debug:
             raise
-        print(f"armpose-gpu: internal error: {type(exc).__name__}: {_one_line(exc)} "
-              "(rerun with --debug for the traceback, and please report it)", file=sys.stderr)
+        print(
+            f"armpose-gpu: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            "(rerun with --debug for the traceback, and please report it)",
+            file=sys.stderr,
+        )
         return 1
     finally:
         if previous is not None:

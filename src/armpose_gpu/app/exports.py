@@ -21,8 +21,8 @@ import numpy as np
 
 from ..model import quaternion as quat
 from ..model.body import BodyModel
-from .outputs import OutputFile
 from ..model.pose import ELBOW, SHOULDER
+from .outputs import OutputFile
 
 __all__ = ["Recorder", "bvh_text", "euler_zxy", "matrix_zxy"]
 
@@ -39,33 +39,62 @@ def matrix_zxy(angles: np.ndarray) -> np.ndarray:
     """``Rz(z) @ Rx(x) @ Ry(y)`` for angles (..., 3) = (z, x, y) in radians."""
     z, x, y = np.moveaxis(np.asarray(angles, dtype=np.float64), -1, 0)
     cz, sz, cx, sx, cy, sy = np.cos(z), np.sin(z), np.cos(x), np.sin(x), np.cos(y), np.sin(y)
-    return np.stack([
-        np.stack([cz * cy - sz * sx * sy, -sz * cx, cz * sy + sz * sx * cy], -1),
-        np.stack([sz * cy + cz * sx * sy, cz * cx, sz * sy - cz * sx * cy], -1),
-        np.stack([-cx * sy, sx, cx * cy], -1),
-    ], -2)
+    return np.stack(
+        [
+            np.stack([cz * cy - sz * sx * sy, -sz * cx, cz * sy + sz * sx * cy], -1),
+            np.stack([sz * cy + cz * sx * sy, cz * cx, sz * sy - cz * sx * cy], -1),
+            np.stack([-cx * sy, sx, cx * cy], -1),
+        ],
+        -2,
+    )
 
 
 def bvh_text(body: BodyModel, poses: np.ndarray, fps: float) -> str:
     """A BVH file of the arm motion ``poses`` (N, 10)."""
     cm = 100.0
-    lines = ["HIERARCHY", "ROOT Waist", "{", "  OFFSET 0.000000 0.000000 0.000000",
-             "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"]
+    lines = [
+        "HIERARCHY",
+        "ROOT Waist",
+        "{",
+        "  OFFSET 0.000000 0.000000 0.000000",
+        "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation",
+    ]
     for side, sign in (("Left", 1.0), ("Right", -1.0)):
         sx = sign * body.shoulder_width / 2 * cm
         lines += [
-            f"  JOINT {side}Shoulder", "  {", f"    OFFSET {sx:.6f} {body.shoulder_height * cm:.6f} 0.000000",
+            f"  JOINT {side}Shoulder",
+            "  {",
+            f"    OFFSET {sx:.6f} {body.shoulder_height * cm:.6f} 0.000000",
             "    CHANNELS 3 Zrotation Xrotation Yrotation",
-            f"    JOINT {side}Elbow", "    {", f"      OFFSET 0.000000 {-body.upper_arm_length * cm:.6f} 0.000000",
+            f"    JOINT {side}Elbow",
+            "    {",
+            f"      OFFSET 0.000000 {-body.upper_arm_length * cm:.6f} 0.000000",
             "      CHANNELS 3 Zrotation Xrotation Yrotation",
-            f"      JOINT {side}Wrist", "      {", f"        OFFSET 0.000000 {-body.forearm_length * cm:.6f} 0.000000",
+            f"      JOINT {side}Wrist",
+            "      {",
+            f"        OFFSET 0.000000 {-body.forearm_length * cm:.6f} 0.000000",
             "        CHANNELS 3 Zrotation Xrotation Yrotation",
-            "        End Site", "        {", f"          OFFSET 0.000000 {-body.hand_length * cm:.6f} 0.000000", "        }",
-            "      }", "    }", "  }",
+            "        End Site",
+            "        {",
+            f"          OFFSET 0.000000 {-body.hand_length * cm:.6f} 0.000000",
+            "        }",
+            "      }",
+            "    }",
+            "  }",
         ]
     neck = (body.shoulder_height + body.torso_top) * cm
-    lines += ["  JOINT Neck", "  {", f"    OFFSET 0.000000 {neck:.6f} 0.000000", "    CHANNELS 3 Zrotation Xrotation Yrotation",
-              "    End Site", "    {", f"      OFFSET 0.000000 {(body.neck_length + body.head_height) * cm:.6f} 0.000000", "    }", "  }", "}"]
+    lines += [
+        "  JOINT Neck",
+        "  {",
+        f"    OFFSET 0.000000 {neck:.6f} 0.000000",
+        "    CHANNELS 3 Zrotation Xrotation Yrotation",
+        "    End Site",
+        "    {",
+        f"      OFFSET 0.000000 {(body.neck_length + body.head_height) * cm:.6f} 0.000000",
+        "    }",
+        "  }",
+        "}",
+    ]
     lines += ["MOTION", f"Frames: {len(poses)}", f"Frame Time: {1.0 / fps:.7f}"]
     for p in poses:
         row = [0.0] * 6
@@ -85,8 +114,11 @@ class Recorder:
     failed) removes the temporary files and leaves the targets as they were.
     """
 
-    CSV_FIELDS = ["frame", "time"] + [f"{side}_{k}" for side in ("left", "right") for k in
-                                      ("found", "status", "qw", "qx", "qy", "qz", "elbow_deg", "wrist_x", "wrist_y", "wrist_z", "score")]
+    CSV_FIELDS = ["frame", "time"] + [
+        f"{side}_{k}"
+        for side in ("left", "right")
+        for k in ("found", "status", "qw", "qx", "qy", "qz", "elbow_deg", "wrist_x", "wrist_y", "wrist_z", "score")
+    ]
 
     def __init__(self, *, body: BodyModel, fps: float = 30.0, jsonl=None, csv_path=None, bvh=None, video=None) -> None:
         self.body = body
@@ -124,10 +156,21 @@ class Recorder:
                 a = d[side]
                 q = a["shoulder_quat"] or [None] * 4
                 w = a["joints3d"].get("wrist", [None] * 3)
-                row.update({f"{side}_found": int(a["found"]), f"{side}_status": a["status"],
-                            f"{side}_qw": q[0], f"{side}_qx": q[1], f"{side}_qy": q[2], f"{side}_qz": q[3],
-                            f"{side}_elbow_deg": None if a["elbow_angle"] is None else np.degrees(a["elbow_angle"]),
-                            f"{side}_wrist_x": w[0], f"{side}_wrist_y": w[1], f"{side}_wrist_z": w[2], f"{side}_score": a["score"]})
+                row.update(
+                    {
+                        f"{side}_found": int(a["found"]),
+                        f"{side}_status": a["status"],
+                        f"{side}_qw": q[0],
+                        f"{side}_qx": q[1],
+                        f"{side}_qy": q[2],
+                        f"{side}_qz": q[3],
+                        f"{side}_elbow_deg": None if a["elbow_angle"] is None else np.degrees(a["elbow_angle"]),
+                        f"{side}_wrist_x": w[0],
+                        f"{side}_wrist_y": w[1],
+                        f"{side}_wrist_z": w[2],
+                        f"{side}_score": a["score"],
+                    }
+                )
             self._csv.writerow(row)
         if self.bvh_path:
             p = result.pose_array()
@@ -139,8 +182,9 @@ class Recorder:
 
             img = overlay if overlay is not None else frame
             if self._writer is None:
-                self._writer = cv2.VideoWriter(str(self._video_temp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps,
-                                               (img.shape[1], img.shape[0]))
+                self._writer = cv2.VideoWriter(
+                    str(self._video_temp), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (img.shape[1], img.shape[0])
+                )
                 if not self._writer.isOpened():
                     raise OSError(f"OpenCV cannot write the video {self.video_path}; use an .mp4 file")
             self._writer.write(img)

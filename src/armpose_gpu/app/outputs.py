@@ -20,8 +20,15 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["OutputError", "OutputFile", "plan_outputs", "check_video_writable", "write_text_atomic", "staged_folder",
-           "VIDEO_SUFFIXES"]
+__all__ = [
+    "OutputError",
+    "OutputFile",
+    "plan_outputs",
+    "check_video_writable",
+    "write_text_atomic",
+    "staged_folder",
+    "VIDEO_SUFFIXES",
+]
 
 # containers OpenCV's bundled FFmpeg writes with the mp4v codec
 VIDEO_SUFFIXES = (".mp4", ".m4v", ".mov", ".avi", ".mkv")
@@ -58,7 +65,9 @@ class OutputFile:
     def open_temp(self) -> Path:
         """Create the temporary file beside the target (same suffix, so writers pick the same format)."""
         if self.temp is None:
-            fd, name = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=f".partial{self.path.suffix}", dir=self.path.parent)
+            fd, name = tempfile.mkstemp(
+                prefix=f".{self.path.name}.", suffix=f".partial{self.path.suffix}", dir=self.path.parent
+            )
             os.close(fd)
             self.temp = Path(name)
         return self.temp
@@ -97,8 +106,10 @@ def check_video_writable(path: Path, option: str = "--overlay") -> None:
     import cv2
 
     if path.suffix.lower() not in VIDEO_SUFFIXES:
-        raise OutputError(f"{option} {path}: cannot write a video with the extension {path.suffix or '(none)'!r}; "
-                          f"use one of {', '.join(VIDEO_SUFFIXES)}")
+        raise OutputError(
+            f"{option} {path}: cannot write a video with the extension {path.suffix or '(none)'!r}; "
+            f"use one of {', '.join(VIDEO_SUFFIXES)}"
+        )
     fd, name = tempfile.mkstemp(prefix=".armpose-probe.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:
@@ -111,8 +122,9 @@ def check_video_writable(path: Path, option: str = "--overlay") -> None:
         raise OutputError(f"{option} {path}: this OpenCV build cannot write {path.suffix} videos; use .mp4")
 
 
-def plan_outputs(outputs: dict[str, str | Path | None], *, inputs=(), force: bool = False,
-                 videos: tuple[str, ...] = ()) -> dict[str, OutputFile | None]:
+def plan_outputs(
+    outputs: dict[str, str | Path | None], *, inputs=(), force: bool = False, videos: tuple[str, ...] = ()
+) -> dict[str, OutputFile | None]:
     """Check a command's outputs before it starts; returns an :class:`OutputFile` per option (None where not given).
 
     outputs : option name (as the user typed it, e.g. ``"-o"``) -> path or None
@@ -128,22 +140,28 @@ def plan_outputs(outputs: dict[str, str | Path | None], *, inputs=(), force: boo
             continue
         path = Path(value)
         if path.is_dir():
-            raise OutputError(f"{option} {path} is a folder; give a file name inside it, e.g. {path / 'out'}{path.suffix}")
+            raise OutputError(
+                f"{option} {path} is a folder; give a file name inside it, e.g. {path / 'out'}{path.suffix}"
+            )
         if not path.parent.is_dir():
             raise OutputError(f"{option} {path}: folder {path.parent} does not exist; create it first")
         if not os.access(path.parent, os.W_OK):
             raise OutputError(f"{option} {path}: folder {path.parent} is not writable; choose another place")
         for inp in input_paths:
             if _same_file(path, inp):
-                raise OutputError(f"{option} {path} is also an input of this command; writing it would destroy the input "
-                                  "(choose another output name; --force does not change this)")
+                raise OutputError(
+                    f"{option} {path} is also an input of this command; writing it would destroy the input "
+                    "(choose another output name; --force does not change this)"
+                )
         key = path.resolve()
         if key in seen:
             raise OutputError(f"{option} and {seen[key]} are the same file {path}; give each output its own name")
         seen[key] = option
         if path.exists() and not force:
-            raise OutputError(f"{option} {path} exists; choose another name or pass --force to replace it "
-                              "(it is replaced only when the command succeeds)")
+            raise OutputError(
+                f"{option} {path} exists; choose another name or pass --force to replace it "
+                "(it is replaced only when the command succeeds)"
+            )
         if option in videos:
             check_video_writable(path, option)
         planned[option] = OutputFile(path, option)

@@ -11,8 +11,15 @@ _COLOURS = {"left": (60, 60, 255), "right": (60, 220, 60)}  # BGR: left arm red,
 _LINKS = (("shoulder", "elbow"), ("elbow", "wrist"), ("wrist", "hand_tip"))
 
 
-def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d: np.ndarray | None = None,
-                segmentation=None, camera=None) -> np.ndarray:
+def draw_result(
+    frame: np.ndarray,
+    result,
+    *,
+    fps: float | None = None,
+    truth2d: np.ndarray | None = None,
+    segmentation=None,
+    camera=None,
+) -> np.ndarray:
     """A copy of ``frame`` with the fitted arms, their angles and the frame rate drawn on it.
 
     ``segmentation`` (the matcher's ``last_segmentation``), if given, outlines the
@@ -27,7 +34,9 @@ def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d:
     if segmentation is not None:
         work_w = segmentation.skin.shape[1]
         k = img.shape[1] / work_w
-        regions = [(a.region, _COLOURS["left" if a.side == 0 else "right"]) for a in segmentation.arms if a.region is not None]
+        regions = [
+            (a.region, _COLOURS["left" if a.side == 0 else "right"]) for a in segmentation.arms if a.region is not None
+        ]
         if segmentation.face is not None:
             regions.append((segmentation.face, (220, 180, 120)))
         for region, colour in regions:
@@ -53,12 +62,23 @@ def draw_result(frame: np.ndarray, result, *, fps: float | None = None, truth2d:
                 pb = tuple(int(round(v)) for v in arm.joints2d[b])
                 cv2.line(img, pa, pb, colour, 3 * scale, cv2.LINE_AA)
             for name in ("shoulder", "elbow", "wrist"):
-                cv2.circle(img, tuple(int(round(v)) for v in arm.joints2d[name]), 4 * scale, (255, 255, 255), -1, cv2.LINE_AA)
+                cv2.circle(
+                    img, tuple(int(round(v)) for v in arm.joints2d[name]), 4 * scale, (255, 255, 255), -1, cv2.LINE_AA
+                )
             text = f"{arm.side}: elbow {np.degrees(arm.elbow_angle):5.1f} deg  eq2 {arm.score:.3f}"
         else:
             text = f"{arm.side}: {arm.status}"
         cv2.putText(img, text, (8 * scale, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, colour, scale, cv2.LINE_AA)
         y += 20 * scale
     if fps is not None:
-        cv2.putText(img, f"{fps:5.1f} fps", (8 * scale, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, (255, 255, 255), scale, cv2.LINE_AA)
+        cv2.putText(
+            img,
+            f"{fps:5.1f} fps",
+            (8 * scale, y),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5 * scale,
+            (255, 255, 255),
+            scale,
+            cv2.LINE_AA,
+        )
     return img

@@ -37,7 +37,9 @@ __all__ = ["ServerState", "run_server", "bind_socket", "make_app", "PAGE"]
 # client that stops reading is dropped after a few results, however slowly the matcher runs).
 QUEUE_SIZE = 8  # results a client may fall behind before it is dropped (ARMPOSE_GPU_WS_QUEUE)
 SEND_BUFFER = 32 * 1024  # bytes of kernel send buffer (ARMPOSE_GPU_WS_SNDBUF)
-MAX_PENDING = 256 * 1024  # bytes the kernel did not take yet, held for the client, before it is dropped (ARMPOSE_GPU_WS_MAX_PENDING)
+MAX_PENDING = (
+    256 * 1024
+)  # bytes the kernel did not take yet, held for the client, before it is dropped (ARMPOSE_GPU_WS_MAX_PENDING)
 
 
 def _env_int(name: str, default: int, minimum: int = 1) -> int:
@@ -143,8 +145,11 @@ class ServerState:
             msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
             text = json.dumps(msg)
             if self.recorder is not None:
-                overlay = (draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.frame_camera)
-                           if self.recorder.video_path else None)
+                overlay = (
+                    draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.frame_camera)
+                    if self.recorder.video_path
+                    else None
+                )
                 self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
             self.latest = (slot.frame, result, text, seg)
             self.frames_processed += 1
@@ -169,7 +174,7 @@ class ServerState:
             except asyncio.QueueFull:
                 self._drop(client)
 
-    def _drop(self, client: "_Client") -> None:
+    def _drop(self, client: _Client) -> None:
         self.clients.discard(client)
         if not client.dropped:
             self.clients_dropped += 1
@@ -218,7 +223,9 @@ def make_app(state: ServerState):
     @web.middleware
     async def auth(request, handler):
         if request.path != "/health" and not _authorised(state, request):
-            return web.json_response({"error": "a valid token is needed: ?token=... or Authorization: Bearer ..."}, status=401)
+            return web.json_response(
+                {"error": "a valid token is needed: ?token=... or Authorization: Bearer ..."}, status=401
+            )
         return await handler(request)
 
     async def page(request):
@@ -227,19 +234,35 @@ def make_app(state: ServerState):
     async def health(request):
         src = state.capture.state
         ok = src == "ok" and state.status in ("ok", "starting")
-        return web.json_response({
-            "status": "ok" if ok else "degraded", "matcher": state.status, "source": src, "source_error": state.capture.error,
-            "frames": state.frames_processed, "fps": round(state.fps, 2), "uptime_s": round(time.time() - state.started, 1),
-        })
+        return web.json_response(
+            {
+                "status": "ok" if ok else "degraded",
+                "matcher": state.status,
+                "source": src,
+                "source_error": state.capture.error,
+                "frames": state.frames_processed,
+                "fps": round(state.fps, 2),
+                "uptime_s": round(time.time() - state.started, 1),
+            }
+        )
 
     async def metrics(request):
         cap = state.capture
-        return web.json_response({
-            "frames_processed": state.frames_processed, "frames_read": cap.frames_read, "frames_dropped": cap.frames_dropped,
-            "source_reconnects": cap.reconnects, "errors": state.errors, "gpu_resets": state.gpu_resets,
-            "clients": len(state.clients), "clients_dropped": state.clients_dropped, "fps": round(state.fps, 2),
-            "stage_ms": {k: round(v, 3) for k, v in state.stage_ms.items()}, "last_error": state.last_error,
-        })
+        return web.json_response(
+            {
+                "frames_processed": state.frames_processed,
+                "frames_read": cap.frames_read,
+                "frames_dropped": cap.frames_dropped,
+                "source_reconnects": cap.reconnects,
+                "errors": state.errors,
+                "gpu_resets": state.gpu_resets,
+                "clients": len(state.clients),
+                "clients_dropped": state.clients_dropped,
+                "fps": round(state.fps, 2),
+                "stage_ms": {k: round(v, 3) for k, v in state.stage_ms.items()},
+                "last_error": state.last_error,
+            }
+        )
 
     async def latest(request):
         if state.latest is None:
@@ -308,10 +331,17 @@ def make_app(state: ServerState):
         return ws
 
     app = web.Application(middlewares=[auth])
-    app.add_routes([
-        web.get("/", page), web.get("/health", health), web.get("/metrics", metrics), web.get("/latest", latest),
-        web.get("/overlay.jpg", overlay), web.post("/background", background), web.get("/ws", websocket),
-    ])
+    app.add_routes(
+        [
+            web.get("/", page),
+            web.get("/health", health),
+            web.get("/metrics", metrics),
+            web.get("/latest", latest),
+            web.get("/overlay.jpg", overlay),
+            web.post("/background", background),
+            web.get("/ws", websocket),
+        ]
+    )
     return app
 
 
@@ -326,7 +356,9 @@ def bind_socket(host: str = "127.0.0.1", port: int = 8080) -> socket.socket:
     if not 0 <= int(port) <= 65535:
         raise OSError(errno.EINVAL, f"port {port} is not in 0..65535")
     err: OSError | None = None
-    for family, type_, proto, _, addr in socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE):
+    for family, type_, proto, _, addr in socket.getaddrinfo(
+        host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+    ):
         sock = socket.socket(family, type_, proto)
         try:
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as aiohttp does: TIME_WAIT is no obstacle

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from ..model.pose import ELBOW, SHOULDER
 
 __all__ = ["OneEuroFilter", "PoseFilter"]

@@ -158,8 +158,10 @@ class FrameSource:
                 if first is None:
                     first = (f, img.shape[1], img.shape[0])
                 elif (img.shape[1], img.shape[0]) != first[1:]:
-                    raise ValueError(f"{f} is {img.shape[1]}x{img.shape[0]} but the folder's first image {first[0].name} is "
-                                     f"{first[1]}x{first[2]}; every image of a folder must have the camera's size")
+                    raise ValueError(
+                        f"{f} is {img.shape[1]}x{img.shape[0]} but the folder's first image {first[0].name} is "
+                        f"{first[1]}x{first[2]}; every image of a folder must have the camera's size"
+                    )
                 yield img
             return
         while True:

@@ -7,6 +7,7 @@ import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
+
 import cv2
 import numpy as np
 
@@ -59,7 +60,9 @@ class CalibrationBox:
         places = []
         for k, pl in enumerate(self.placements):
             if not isinstance(pl, dict) or "centre" not in pl:
-                raise CalibrationError(f"placement {k} must be an object with \"centre\": [x, y, z] and optional \"yaw_deg\"")
+                raise CalibrationError(
+                    f'placement {k} must be an object with "centre": [x, y, z] and optional "yaw_deg"'
+                )
             c = tuple(float(v) for v in pl["centre"])
             if len(c) != 3 or not np.all(np.isfinite(c)):
                 raise CalibrationError(f"placement {k}: centre must be three numbers (metres)")
@@ -163,21 +166,36 @@ class CalibrationBox:
                 x0 = int(round((ox + c * cell + (cell - m) / 2) * px_per_m))
                 y0 = int(round((oy + r * cell + (cell - m) / 2) * px_per_m))
                 img[y0 : y0 + side, x0 : x0 + side] = marker
-        cv2.putText(img, f"armpose-gpu box: {face}", (int(0.2 * self.page_margin * px_per_m), int(0.7 * self.page_margin * px_per_m)),
-                    cv2.FONT_HERSHEY_SIMPLEX, max(0.4, px_per_m / 4000), 0, max(1, int(px_per_m / 2000)), cv2.LINE_AA)
+        cv2.putText(
+            img,
+            f"armpose-gpu box: {face}",
+            (int(0.2 * self.page_margin * px_per_m), int(0.7 * self.page_margin * px_per_m)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            max(0.4, px_per_m / 4000),
+            0,
+            max(1, int(px_per_m / 2000)),
+            cv2.LINE_AA,
+        )
         return img
 
-    def placed(self) -> list["CalibrationBox"]:
+    def placed(self) -> list[CalibrationBox]:
         """One box per placement (just this one when it was never moved)."""
         if not self.placements:
             return [self]
-        return [dataclasses.replace(self, centre=p["centre"], yaw_deg=p["yaw_deg"], placements=()) for p in self.placements]
+        return [
+            dataclasses.replace(self, centre=p["centre"], yaw_deg=p["yaw_deg"], placements=()) for p in self.placements
+        ]
 
     # -- files -------------------------------------------------------------------------------
     def to_dict(self) -> dict:
         return {
-            "size": list(self.size), "centre": list(self.centre), "yaw_deg": self.yaw_deg, "grid": list(self.grid),
-            "marker_fraction": self.marker_fraction, "dictionary": self.dictionary, "faces": list(self.faces),
+            "size": list(self.size),
+            "centre": list(self.centre),
+            "yaw_deg": self.yaw_deg,
+            "grid": list(self.grid),
+            "marker_fraction": self.marker_fraction,
+            "dictionary": self.dictionary,
+            "faces": list(self.faces),
             "page_margin": self.page_margin,
             "placements": [{"centre": list(p["centre"]), "yaw_deg": p["yaw_deg"]} for p in self.placements],
             "_comment": "metres; world frame: origin at the subject's waist centre, +Y up, +Z toward the camera, +X to the subject's left",
@@ -187,7 +205,7 @@ class CalibrationBox:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
-    def load(cls, path: str | Path) -> "CalibrationBox":
+    def load(cls, path: str | Path) -> CalibrationBox:
         path = Path(path)
         try:
             data = read_json(path, "box file", "; make one with `armpose-gpu calibration-target`")
@@ -197,8 +215,11 @@ class CalibrationBox:
             raise CalibrationError(f"box file {path} must hold a JSON object")
         problems = box_schema_problems(data)
         if problems:
-            raise CalibrationError(f"box file {path}: " + "; ".join(problems)
-                                   + " (`armpose-gpu calibration-target` writes every field; docs/calibration.md)")
+            raise CalibrationError(
+                f"box file {path}: "
+                + "; ".join(problems)
+                + " (`armpose-gpu calibration-target` writes every field; docs/calibration.md)"
+            )
         data = {k: v for k, v in data.items() if k != "_comment"}
         try:
             return cls(**data)
@@ -250,19 +271,49 @@ def box_schema_problems(data) -> list[str]:
     if not placements:
         missing += [k for k in ("centre", "yaw_deg") if k not in data]
     if missing:
-        out.append(f"missing required field(s) {missing}" + ("" if placements or "placements" in missing else
-                                                             " (centre and yaw_deg may instead be given per photo in placements)"))
+        out.append(
+            f"missing required field(s) {missing}"
+            + (
+                ""
+                if placements or "placements" in missing
+                else " (centre and yaw_deg may instead be given per photo in placements)"
+            )
+        )
     checks = {
         "size": lambda v: _numbers(v, 3, 0.05, 5.0, "size", "metres"),
         "centre": lambda v: _numbers(v, 3, -10.0, 10.0, "centre", "metres"),
-        "yaw_deg": lambda v: None if _is_number(v) and -360 <= v <= 360 else f"yaw_deg must be a number of degrees in [-360, 360], got {json.dumps(v)}",
-        "grid": lambda v: None if isinstance(v, list) and len(v) == 2 and all(isinstance(a, int) and not isinstance(a, bool) and 1 <= a <= 20 for a in v)
-        else f"grid must be [columns, rows], integers 1-20, got {json.dumps(v)}",
-        "marker_fraction": lambda v: None if _is_number(v) and 0.2 <= v <= 0.95 else f"marker_fraction must be a number in [0.2, 0.95], got {json.dumps(v)}",
-        "dictionary": lambda v: None if isinstance(v, str) and v in _DICTIONARIES else f"dictionary must name an OpenCV ArUco dictionary such as \"DICT_5X5_250\", got {json.dumps(v)}",
-        "faces": lambda v: None if isinstance(v, list) and v and all(f in FACES for f in v) and len(set(v)) == len(v)
-        else f"faces must be a list of distinct names out of {list(FACES)}, got {json.dumps(v)}",
-        "page_margin": lambda v: None if _is_number(v) and 0 <= v <= 0.5 else f"page_margin must be a number of metres in [0, 0.5], got {json.dumps(v)}",
+        "yaw_deg": lambda v: (
+            None
+            if _is_number(v) and -360 <= v <= 360
+            else f"yaw_deg must be a number of degrees in [-360, 360], got {json.dumps(v)}"
+        ),
+        "grid": lambda v: (
+            None
+            if isinstance(v, list)
+            and len(v) == 2
+            and all(isinstance(a, int) and not isinstance(a, bool) and 1 <= a <= 20 for a in v)
+            else f"grid must be [columns, rows], integers 1-20, got {json.dumps(v)}"
+        ),
+        "marker_fraction": lambda v: (
+            None
+            if _is_number(v) and 0.2 <= v <= 0.95
+            else f"marker_fraction must be a number in [0.2, 0.95], got {json.dumps(v)}"
+        ),
+        "dictionary": lambda v: (
+            None
+            if isinstance(v, str) and v in _DICTIONARIES
+            else f'dictionary must name an OpenCV ArUco dictionary such as "DICT_5X5_250", got {json.dumps(v)}'
+        ),
+        "faces": lambda v: (
+            None
+            if isinstance(v, list) and v and all(f in FACES for f in v) and len(set(v)) == len(v)
+            else f"faces must be a list of distinct names out of {list(FACES)}, got {json.dumps(v)}"
+        ),
+        "page_margin": lambda v: (
+            None
+            if _is_number(v) and 0 <= v <= 0.5
+            else f"page_margin must be a number of metres in [0, 0.5], got {json.dumps(v)}"
+        ),
         "_comment": lambda v: None,
     }
     for k, check in checks.items():
@@ -273,11 +324,11 @@ def box_schema_problems(data) -> list[str]:
     if "placements" in data:
         pl = data["placements"]
         if not isinstance(pl, list):
-            out.append(f"placements must be a list of {{\"centre\": [x, y, z], \"yaw_deg\": a}}, got {json.dumps(pl)}")
+            out.append(f'placements must be a list of {{"centre": [x, y, z], "yaw_deg": a}}, got {json.dumps(pl)}')
         else:
             for k, p in enumerate(pl):
                 if not isinstance(p, dict):
-                    out.append(f"placement {k} must be an object {{\"centre\": [x, y, z], \"yaw_deg\": a}}")
+                    out.append(f'placement {k} must be an object {{"centre": [x, y, z], "yaw_deg": a}}')
                     continue
                 extra = sorted(set(p) - {"centre", "yaw_deg"})
                 lacking = [f for f in ("centre", "yaw_deg") if f not in p]
@@ -293,8 +344,16 @@ def box_schema_problems(data) -> list[str]:
 
 
 # -- synthetic images for validation ----------------------------------------------------------------
-def render_box_image(box: CalibrationBox, camera: Camera, *, noise_sigma: float = 2.0, blur_sigma: float = 0.6,
-                     seed: int = 0, px_per_m: float = 8000.0, supersample: int = 3) -> np.ndarray:
+def render_box_image(
+    box: CalibrationBox,
+    camera: Camera,
+    *,
+    noise_sigma: float = 2.0,
+    blur_sigma: float = 0.6,
+    seed: int = 0,
+    px_per_m: float = 8000.0,
+    supersample: int = 3,
+) -> np.ndarray:
     """The box photographed by ``camera``: each visible face's page warped by its exact homography.
 
     The warp runs at ``supersample`` times the resolution and is area-averaged
@@ -308,15 +367,18 @@ def render_box_image(box: CalibrationBox, camera: Camera, *, noise_sigma: float 
     """
     if camera.has_distortion and supersample <= 1:
         w, h = camera.image_size
-        edge = np.concatenate([np.stack([np.linspace(0, w - 1, 64), np.full(64, y)], 1) for y in (0, h - 1)]
-                              + [np.stack([np.full(64, x), np.linspace(0, h - 1, 64)], 1) for x in (0, w - 1)])
+        edge = np.concatenate(
+            [np.stack([np.linspace(0, w - 1, 64), np.full(64, y)], 1) for y in (0, h - 1)]
+            + [np.stack([np.full(64, x), np.linspace(0, h - 1, 64)], 1) for x in (0, w - 1)]
+        )
         ideal = camera.undistort_points(edge)
         lo = np.floor(np.minimum(ideal.min(axis=0), 0)) - 4
         hi = np.ceil(np.maximum(ideal.max(axis=0), [w - 1, h - 1])) + 4
         shift = np.array([[1, 0, -lo[0]], [0, 1, -lo[1]], [0, 0, 1.0]])
         canvas = Camera(shift @ camera.C, image_size=(int(hi[0] - lo[0]) + 1, int(hi[1] - lo[1]) + 1))
-        img = render_box_image(box, canvas, noise_sigma=0.0, blur_sigma=blur_sigma, seed=seed, px_per_m=px_per_m,
-                               supersample=1).astype(np.float32)
+        img = render_box_image(
+            box, canvas, noise_sigma=0.0, blur_sigma=blur_sigma, seed=seed, px_per_m=px_per_m, supersample=1
+        ).astype(np.float32)
         img = camera.distort_image(img, origin=lo)
         img = img + np.random.default_rng(seed + 2).normal(0, noise_sigma, img.shape)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)
@@ -326,7 +388,9 @@ def render_box_image(box: CalibrationBox, camera: Camera, *, noise_sigma: float 
         up = np.array([[s, 0, (s - 1) / 2], [0, s, (s - 1) / 2], [0, 0, 1.0]])
         w, h = camera.image_size
         hi = Camera(up @ camera.C, image_size=(w * s, h * s), distortion=camera.distortion)
-        big = render_box_image(box, hi, noise_sigma=0.0, blur_sigma=blur_sigma * s, seed=seed, px_per_m=px_per_m, supersample=1)
+        big = render_box_image(
+            box, hi, noise_sigma=0.0, blur_sigma=blur_sigma * s, seed=seed, px_per_m=px_per_m, supersample=1
+        )
         img = cv2.resize(big.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
         img = img + np.random.default_rng(seed + 1).normal(0, noise_sigma, img.shape)
         return np.clip(np.rint(img), 0, 255).astype(np.uint8)

@@ -24,17 +24,41 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
+
 import numpy as np
 
-from .camera import Camera
 from .box import FACES, CalibrationBox, CalibrationError, box_schema_problems, render_box_image
-from .fit import (LENS_NAMES, WORKING_VOLUME, camera_of, check_points, fit_params, project_params, refine_krt, solve_dlt,
-                  uncertainty, working_volume_points)
+from .camera import Camera
+from .fit import (
+    LENS_NAMES,
+    WORKING_VOLUME,
+    camera_of,
+    check_points,
+    fit_params,
+    project_params,
+    refine_krt,
+    solve_dlt,
+    uncertainty,
+    working_volume_points,
+)
 from .markers import detect_box
 
-__all__ = ["CalibrationBox", "CalibrationResult", "CalibrationError", "detect_box", "solve_dlt", "refine_krt",
-           "WORKING_VOLUME", "working_volume_points", "box_schema_problems", "calibrate", "calibrate_images",
-           "read_correspondences", "render_box_image", "FACES"]
+__all__ = [
+    "CalibrationBox",
+    "CalibrationResult",
+    "CalibrationError",
+    "detect_box",
+    "solve_dlt",
+    "refine_krt",
+    "WORKING_VOLUME",
+    "working_volume_points",
+    "box_schema_problems",
+    "calibrate",
+    "calibrate_images",
+    "read_correspondences",
+    "render_box_image",
+    "FACES",
+]
 
 
 @dataclass
@@ -65,24 +89,35 @@ class CalibrationResult:
 
     def summary(self) -> str:
         K, R, t = self.camera.decompose()
-        text = (f"{self.n_points} points used ({self.n_outliers} outliers left out): reprojection RMS {self.rms:.3f} px, "
-                f"max {self.max_error:.3f} px; camera centre {np.round(self.camera.center, 3).tolist()} m, "
-                f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} px, principal point ({K[0, 2]:.1f}, {K[1, 2]:.1f})")
+        text = (
+            f"{self.n_points} points used ({self.n_outliers} outliers left out): reprojection RMS {self.rms:.3f} px, "
+            f"max {self.max_error:.3f} px; camera centre {np.round(self.camera.center, 3).tolist()} m, "
+            f"fx {K[0, 0]:.1f} fy {K[1, 1]:.1f} px, principal point ({K[0, 2]:.1f}, {K[1, 2]:.1f})"
+        )
         if self.camera.has_distortion:
-            text += ("; distortion k1 k2 p1 p2 k3 " + " ".join(f"{v:.4f}" for v in self.camera.distortion)
-                     + f" (fitted: {' '.join(self.lens_terms)})")
+            text += (
+                "; distortion k1 k2 p1 p2 k3 "
+                + " ".join(f"{v:.4f}" for v in self.camera.distortion)
+                + f" (fitted: {' '.join(self.lens_terms)})"
+            )
         elif self.params is not None:
             text += "; no lens distortion (3x4 model)"
         if np.isfinite(self.volume_error_max):
-            text += (f"\nexpected error in the working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, "
-                     f"from the fit's covariance; it leaves out what the lens model cannot represent, so with one "
-                     f"placement the true error can be twice it): {self.volume_error_rms:.2f} px RMS, "
-                     f"{self.volume_error_max:.2f} px largest")
+            text += (
+                f"\nexpected error in the working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, "
+                f"from the fit's covariance; it leaves out what the lens model cannot represent, so with one "
+                f"placement the true error can be twice it): {self.volume_error_rms:.2f} px RMS, "
+                f"{self.volume_error_max:.2f} px largest"
+            )
         if self.holdout_rms:
             views = self.holdout_views or list(range(len(self.holdout_rms)))
-            text += ("\nleave-one-placement-out: each placement's points predicted by the fit to the others: "
-                     + ", ".join(f"placement {v}: " + ("no fit" if not np.isfinite(e) else f"{e:.2f} px RMS")
-                                 for v, e in zip(views, self.holdout_rms)))
+            text += (
+                "\nleave-one-placement-out: each placement's points predicted by the fit to the others: "
+                + ", ".join(
+                    f"placement {v}: " + ("no fit" if not np.isfinite(e) else f"{e:.2f} px RMS")
+                    for v, e in zip(views, self.holdout_rms)
+                )
+            )
         return text
 
     def problems(self, boxes=(), *, max_rms: float = 2.0) -> list[str]:
@@ -94,7 +129,9 @@ class CalibrationResult:
             out.append(f"the focal length is not positive (fx {self.params[0]:.1f}, fy {self.params[1]:.1f} px)")
         size = cam.image_size
         if size is not None and min(K[0, 0], K[1, 1]) < 0.1 * max(size):
-            out.append(f"the focal length {min(K[0, 0], K[1, 1]):.1f} px is implausibly short for a {size[0]}x{size[1]} frame")
+            out.append(
+                f"the focal length {min(K[0, 0], K[1, 1]):.1f} px is implausibly short for a {size[0]}x{size[1]} frame"
+            )
         if not (0.8 < K[0, 0] / K[1, 1] < 1.25):
             out.append(f"fx {K[0, 0]:.1f} and fy {K[1, 1]:.1f} px differ too much for square pixels")
         if size is not None and not (0 <= K[0, 2] <= size[0] and 0 <= K[1, 2] <= size[1]):
@@ -106,12 +143,16 @@ class CalibrationResult:
         for k, b in enumerate(boxes):
             local = (cam.center - np.array(b.centre)) @ b.rotation()
             if np.all(np.abs(local) <= np.array(b.size) / 2 + 0.05):
-                out.append(f"the camera centre {np.round(cam.center, 2).tolist()} m lies inside the box"
-                           + (f" (placement {k})" if len(boxes) > 1 else ""))
+                out.append(
+                    f"the camera centre {np.round(cam.center, 2).tolist()} m lies inside the box"
+                    + (f" (placement {k})" if len(boxes) > 1 else "")
+                )
                 break
         if cam.has_distortion and size is not None:
             # the lens model must not fold over inside the frame: r_d grows with r up to the corners
-            corners = cam._normalised(np.array([[0, 0], [size[0] - 1, 0], [0, size[1] - 1], [size[0] - 1, size[1] - 1]], float))
+            corners = cam._normalised(
+                np.array([[0, 0], [size[0] - 1, 0], [0, size[1] - 1], [size[0] - 1, size[1] - 1]], float)
+            )
             k1, k2, _, _, k3 = cam.distortion
             r2 = np.linspace(0, 1.1 * float(np.max(np.sum(corners**2, axis=1))), 200)
             if np.any(1 + 3 * k1 * r2 + 5 * k2 * r2**2 + 7 * k3 * r2**3 <= 0):
@@ -119,8 +160,16 @@ class CalibrationResult:
         return out
 
 
-def calibrate(X: np.ndarray, x: np.ndarray, *, image_size=None, outlier_px: float = 2.0, distortion: bool = True,
-              views=None, holdout: bool = True) -> CalibrationResult:
+def calibrate(
+    X: np.ndarray,
+    x: np.ndarray,
+    *,
+    image_size=None,
+    outlier_px: float = 2.0,
+    distortion: bool = True,
+    views=None,
+    holdout: bool = True,
+) -> CalibrationResult:
     """C (and the lens, unless ``distortion=False``) from 3D-2D correspondences.
 
     Normalised DLT, Levenberg-Marquardt over fx, fy, cx, cy, R, t, then with
@@ -155,15 +204,29 @@ def calibrate(X: np.ndarray, x: np.ndarray, *, image_size=None, outlier_px: floa
             f"the fit is implausible: its C is singular (fx {params[0]:.1f}, fy {params[1]:.1f} px, reprojection RMS "
             f"{float(np.sqrt(np.mean(used**2))):.1f} px), no real camera. Check that the photos are given in the order of "
             "box.json's placements (one photo per placement), that box.json lists every placement the box was moved to, "
-            "and its size (docs/calibration.md)") from None
-    result = CalibrationResult(cam, float(np.sqrt(np.mean(used**2))), float(used.max()), int((~out).sum()), int(out.sum()),
-                               err, out, X, x, views, params=params, lens_terms=tuple(LENS_NAMES[i] for i in lens))
+            "and its size (docs/calibration.md)"
+        ) from None
+    result = CalibrationResult(
+        cam,
+        float(np.sqrt(np.mean(used**2))),
+        float(used.max()),
+        int((~out).sum()),
+        int(out.sum()),
+        err,
+        out,
+        X,
+        x,
+        views,
+        params=params,
+        lens_terms=tuple(LENS_NAMES[i] for i in lens),
+    )
     uncertainty(result, X[~out], x[~out], views[~out], holdout, lens, box_views=box_views)
     return result
 
 
-def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortion: bool = True,
-                     names: list[str] | None = None) -> CalibrationResult:
+def calibrate_images(
+    images: list[np.ndarray], box: CalibrationBox, *, distortion: bool = True, names: list[str] | None = None
+) -> CalibrationResult:
     """Calibrate from one or more images of the box (the same fixed camera).
 
     With ``box.placements``, image i shows the box at placement i (the box was
@@ -177,7 +240,9 @@ def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortio
         raise CalibrationError(f"the images differ in size {sorted(sizes)}; use images of one camera")
     boxes = box.placed()
     if len(boxes) > 1 and len(boxes) != len(images):
-        raise CalibrationError(f"the box file lists {len(boxes)} placements but {len(images)} image(s) were given; give one image per placement, in order")
+        raise CalibrationError(
+            f"the box file lists {len(boxes)} placements but {len(images)} image(s) were given; give one image per placement, in order"
+        )
     if len(boxes) == 1:
         boxes = boxes * len(images)
     X, x, photos = [], [], []
@@ -192,7 +257,8 @@ def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortio
     if empty and len(images) > 1:  # a photo that adds nothing would leave its placement out silently
         raise CalibrationError(
             f"no marker of the box was found in {', '.join(empty)} ({len(empty)} of {len(images)} photos): blurred, "
-            "too dark, or not the box? Retake it, or leave it out together with its placement in box.json")
+            "too dark, or not the box? Retake it, or leave it out together with its placement in box.json"
+        )
     X, x, photos = np.concatenate(X), np.concatenate(x), np.concatenate(photos)
     placement = photos if len(box.placed()) > 1 else np.zeros(len(X), int)
     if len(X) == 0:
@@ -204,8 +270,9 @@ def calibrate_images(images: list[np.ndarray], box: CalibrationBox, *, distortio
     result.photos = photos
     few = [f"{names[k]} ({c} points)" for k, c in enumerate(counts) if 0 < c < 0.25 * max(counts)]
     if few:
-        result.warnings.append(f"few markers were found in {', '.join(few)}: check focus and light there, or that "
-                               "the box faces the camera")
+        result.warnings.append(
+            f"few markers were found in {', '.join(few)}: check focus and light there, or that the box faces the camera"
+        )
     return result
 
 

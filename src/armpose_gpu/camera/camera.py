@@ -63,7 +63,9 @@ class Camera:
         self._Minv = np.linalg.inv(C[:, :3])
         self._focal: float | None = None  # of decompose(), for sphere_radius_px
         if image_size is not None:
-            bad = ValueError(f"image_size must be two positive integers [width, height] such as [640, 480], got {image_size!r}")
+            bad = ValueError(
+                f"image_size must be two positive integers [width, height] such as [640, 480], got {image_size!r}"
+            )
             if isinstance(image_size, (str, bytes)) or not hasattr(image_size, "__len__") or len(image_size) != 2:
                 raise bad
             try:
@@ -81,7 +83,9 @@ class Camera:
         except (TypeError, ValueError):
             raise ValueError(f"distortion must be 5 numbers (k1, k2, p1, p2, k3), got {distortion!r}") from None
         if dist.shape != (5,) or not np.all(np.isfinite(dist)):
-            raise ValueError(f"distortion must be 5 finite numbers (k1, k2, p1, p2, k3), OpenCV's order, got {distortion!r}")
+            raise ValueError(
+                f"distortion must be 5 finite numbers (k1, k2, p1, p2, k3), OpenCV's order, got {distortion!r}"
+            )
         self._dist = dist + 0.0  # no -0.0
         self._dist.setflags(write=False)
         self._K: np.ndarray | None = None  # of decompose(), for the distortion model
@@ -126,7 +130,7 @@ class Camera:
         return self.distort_points(px) if distort else px
 
     # -- lens distortion ---------------------------------------------------------
-    def undistorted(self) -> "Camera":
+    def undistorted(self) -> Camera:
         """The ideal pinhole camera (the same C and size, no distortion) that the pipeline works in."""
         if not self.has_distortion:
             return self
@@ -145,7 +149,9 @@ class Camera:
 
     def _pixels(self, xy: np.ndarray) -> np.ndarray:
         K = self._intrinsics()
-        return np.stack([K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2], K[1, 1] * xy[..., 1] + K[1, 2]], axis=-1)
+        return np.stack(
+            [K[0, 0] * xy[..., 0] + K[0, 1] * xy[..., 1] + K[0, 2], K[1, 1] * xy[..., 1] + K[1, 2]], axis=-1
+        )
 
     def _lens(self, xy: np.ndarray) -> np.ndarray:
         """OpenCV's model on normalised coordinates (..., 2)."""
@@ -153,8 +159,10 @@ class Camera:
         x, y = xy[..., 0], xy[..., 1]
         r2 = x * x + y * y
         radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        return np.stack([x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-                         y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y], axis=-1)
+        return np.stack(
+            [x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y],
+            axis=-1,
+        )
 
     def distort_points(self, pixels) -> np.ndarray:
         """Ideal pixels (..., 2) (eq.(1)) -> pixels of the frame as the lens gives it."""
@@ -219,7 +227,9 @@ class Camera:
         if not self.has_distortion:
             return frame
         if self.image_size is not None and (frame.shape[1], frame.shape[0]) != self.image_size:
-            raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]} but the camera is {self.image_size[0]}x{self.image_size[1]}")
+            raise ValueError(
+                f"frame is {frame.shape[1]}x{frame.shape[0]} but the camera is {self.image_size[0]}x{self.image_size[1]}"
+            )
         m1, m2 = self.undistort_maps()
         return cv2.remap(frame, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
@@ -265,7 +275,7 @@ class Camera:
         return self.rays(np.stack([xs, ys], axis=-1).astype(np.float64))
 
     # -- resolution --------------------------------------------------------------
-    def scaled(self, s: float) -> "Camera":
+    def scaled(self, s: float) -> Camera:
         """The camera at a working resolution: ``diag(s, s, 1) @ C`` (DESIGN.md)."""
         s = float(s)
         if not np.isfinite(s) or s <= 0:
@@ -306,7 +316,7 @@ class Camera:
         return K, R, t
 
     @classmethod
-    def from_krt(cls, K, R, t, *, image_size=None) -> "Camera":
+    def from_krt(cls, K, R, t, *, image_size=None) -> Camera:
         K = as_array(K, "K", (3, 3))
         R = as_array(R, "R", (3, 3))
         t = as_array(t, "t", (3,))
@@ -321,7 +331,7 @@ class Camera:
         up=(0.0, 1.0, 0.0),
         image_size: tuple[int, int] = (640, 480),
         fov_y_deg: float = 45.0,
-    ) -> "Camera":
+    ) -> Camera:
         """A camera at ``eye`` looking at ``target`` (world metres), square pixels, centred principal point."""
         eye = as_array(eye, "eye", (3,))
         target = as_array(target, "target", (3,))
@@ -353,7 +363,7 @@ class Camera:
         return d
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Camera":
+    def from_dict(cls, data: dict) -> Camera:
         if not isinstance(data, dict) or "C" not in data:
             raise ValueError('a camera must be a JSON object with a "C" entry (3 rows of 4 numbers)')
         unknown = sorted(set(data) - {"C", "image_size", "distortion"})
@@ -365,7 +375,7 @@ class Camera:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
-    def load(cls, path: str | Path) -> "Camera":
+    def load(cls, path: str | Path) -> Camera:
         data = read_json(path, "camera file", "; make one with `armpose-gpu calibrate`")
         try:
             return cls.from_dict(data)
@@ -377,8 +387,11 @@ class Camera:
             return NotImplemented
         a = self._C / np.linalg.norm(self._C)
         b = other._C / np.linalg.norm(other._C)
-        return (bool(np.allclose(a, b, atol=1e-12)) and self.image_size == other.image_size
-                and bool(np.allclose(self._dist, other._dist, rtol=0, atol=1e-12)))
+        return (
+            bool(np.allclose(a, b, atol=1e-12))
+            and self.image_size == other.image_size
+            and bool(np.allclose(self._dist, other._dist, rtol=0, atol=1e-12))
+        )
 
     __hash__ = None  # mutable-free but compared by value
 

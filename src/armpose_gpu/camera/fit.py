@@ -3,17 +3,31 @@ Levenberg-Marquardt over K, R, t and the lens, with the lens model chosen by BIC
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
 
-from .camera import Camera
 from .box import CalibrationError
-from typing import TYPE_CHECKING
+from .camera import Camera
 
 if TYPE_CHECKING:
     from .calibration import CalibrationResult
 
-__all__ = ["solve_dlt", "refine_krt", "fit_params", "camera_of", "check_points", "project_params", "uncertainty", "in_view", "working_volume_points", "WORKING_VOLUME", "LENS_NAMES", "LENS_MODELS"]
+__all__ = [
+    "solve_dlt",
+    "refine_krt",
+    "fit_params",
+    "camera_of",
+    "check_points",
+    "project_params",
+    "uncertainty",
+    "in_view",
+    "working_volume_points",
+    "WORKING_VOLUME",
+    "LENS_NAMES",
+    "LENS_MODELS",
+]
 
 
 # -- solving --------------------------------------------------------------------------------------------
@@ -49,8 +63,8 @@ def solve_dlt(X: np.ndarray, x: np.ndarray) -> np.ndarray:
     x = np.asarray(x, np.float64)
     check_points(X, x)
     T3, T2 = _normaliser(X), _normaliser(x)
-    Xn = (np.c_[X, np.ones(len(X))] @ T3.T)
-    xn = (np.c_[x, np.ones(len(x))] @ T2.T)
+    Xn = np.c_[X, np.ones(len(X))] @ T3.T
+    xn = np.c_[x, np.ones(len(x))] @ T2.T
     n = len(X)
     A = np.zeros((2 * n, 12))
     A[0::2, 0:4] = Xn
@@ -88,7 +102,10 @@ def project_params(params: np.ndarray, X: np.ndarray) -> np.ndarray:
         k1, k2, p1, p2, k3 = params[10:15]
         r2 = x * x + y * y
         radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        x, y = (x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x), y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y)
+        x, y = (
+            x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+            y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y,
+        )
     return np.stack([fx * x + cx, fy * y + cy], axis=1)
 
 
@@ -125,8 +142,9 @@ def _prior_info(n_params: int) -> np.ndarray:
     return info
 
 
-def _levenberg_marquardt(params: np.ndarray, X: np.ndarray, x: np.ndarray, *, iterations: int = 100,
-                         free: np.ndarray | None = None) -> np.ndarray:
+def _levenberg_marquardt(
+    params: np.ndarray, X: np.ndarray, x: np.ndarray, *, iterations: int = 100, free: np.ndarray | None = None
+) -> np.ndarray:
     """Levenberg-Marquardt (Marquardt's diagonal damping) on the reprojection error (and the lens prior).
 
     ``free``: which parameters move (bool mask); the others keep their values.
@@ -180,7 +198,9 @@ def camera_of(params: np.ndarray, image_size=None) -> Camera:
 
 def refine_krt(C0: np.ndarray, X: np.ndarray, x: np.ndarray, *, iterations: int = 100) -> np.ndarray:
     """Levenberg-Marquardt over fx, fy, cx, cy, R, t (zero skew) from an initial C; returns C."""
-    params = _levenberg_marquardt(_params_of(C0), np.asarray(X, np.float64), np.asarray(x, np.float64), iterations=iterations)
+    params = _levenberg_marquardt(
+        _params_of(C0), np.asarray(X, np.float64), np.asarray(x, np.float64), iterations=iterations
+    )
     K = np.array([[params[0], 0, params[2]], [0, params[1], params[3]], [0, 0, 1.0]])
     return K @ np.hstack([_rodrigues(params[4:7]), params[7:10, None]])
 
@@ -192,8 +212,9 @@ LENS_NAMES = ("k1", "k2", "p1", "p2", "k3")
 LENS_MODELS = ((0,), (0, 1), (0, 1, 2, 3), (0, 1, 2, 3, 4))
 
 
-def fit_params(X: np.ndarray, x: np.ndarray, distortion: bool, start: np.ndarray | None = None,
-         lens: tuple | None = None) -> tuple[np.ndarray, tuple]:
+def fit_params(
+    X: np.ndarray, x: np.ndarray, distortion: bool, start: np.ndarray | None = None, lens: tuple | None = None
+) -> tuple[np.ndarray, tuple]:
     """The parameters (10, or 15 with distortion) of the fit and the lens terms that were free.
 
     DLT, pinhole LM, then the lens models of LENS_MODELS from the simplest:
@@ -242,8 +263,16 @@ def in_view(camera: Camera, X: np.ndarray) -> np.ndarray:
     return ok
 
 
-def uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views: np.ndarray, holdout: bool, lens: tuple,
-                 *, box_views: bool = True) -> None:
+def uncertainty(
+    result: CalibrationResult,
+    X: np.ndarray,
+    x: np.ndarray,
+    views: np.ndarray,
+    holdout: bool,
+    lens: tuple,
+    *,
+    box_views: bool = True,
+) -> None:
     """The working-volume error from the covariance, leave-one-placement-out, and the warnings."""
     params = result.params
     cam = result.camera
@@ -258,7 +287,9 @@ def uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views: 
     # the covariance of the free parameters: the points' information (residual variance sigma2) and the
     # lens prior's; the lens terms left out count as known (zero)
     cov = np.zeros((p, p))
-    cov[np.ix_(free, free)] = np.linalg.pinv(J.T @ J / sigma2 + np.diag(_prior_info(p)[free] / PRIOR_PX**2), rcond=1e-12)
+    cov[np.ix_(free, free)] = np.linalg.pinv(
+        J.T @ J / sigma2 + np.diag(_prior_info(p)[free] / PRIOR_PX**2), rcond=1e-12
+    )
     W = working_volume_points()
     W = W[in_view(cam, W)]
     if len(W):
@@ -280,23 +311,39 @@ def uncertainty(result: CalibrationResult, X: np.ndarray, x: np.ndarray, views: 
         result.holdout_views = [int(g) for g in groups]
     w = result.warnings
     if len(groups) < 2 and box_views:
-        w.append("one placement of the box: C is extrapolated from one box to the arms' whole reach; "
-                 "photograph the box at 3-4 placements across the working volume (docs/calibration.md)")
+        w.append(
+            "one placement of the box: C is extrapolated from one box to the arms' whole reach; "
+            "photograph the box at 3-4 placements across the working volume (docs/calibration.md)"
+        )
     depth = cam.depth(X) / np.linalg.norm(cam.C[2, :3])
     spread = (np.percentile(depth, 95) - np.percentile(depth, 5)) / max(np.median(depth), 1e-9)
     if spread < 0.1:
-        w.append(f"the points span only {100 * spread:.0f} % of their distance in depth: place the box nearer and "
-                 "farther too, or turn it so that its faces recede")
+        w.append(
+            f"the points span only {100 * spread:.0f} % of their distance in depth: place the box nearer and "
+            "farther too, or turn it so that its faces recede"
+        )
     if np.isfinite(result.volume_error_max) and result.volume_error_max > 0.5:
-        w.append(f"the working volume's expected error reaches {result.volume_error_max:.2f} px: add placements "
-                 "where the arms reach (left, right, raised)")
+        w.append(
+            f"the working volume's expected error reaches {result.volume_error_max:.2f} px: add placements "
+            "where the arms reach (left, right, raised)"
+        )
     if result.holdout_rms and np.nanmax(result.holdout_rms) > 2 * result.rms + 0.3:
-        w.append(f"a placement's points are predicted with {np.nanmax(result.holdout_rms):.2f} px RMS by the others' fit: "
-                 "check that placement's centre and yaw_deg in box.json, and the lens model")
+        w.append(
+            f"a placement's points are predicted with {np.nanmax(result.holdout_rms):.2f} px RMS by the others' fit: "
+            "check that placement's centre and yaw_deg in box.json, and the lens model"
+        )
     if p > N_PINHOLE and cam.image_size is not None:
         wid, hei = cam.image_size
-        corner = float(np.max(np.linalg.norm(cam._normalised(np.array([[0, 0], [wid - 1, hei - 1], [wid - 1, 0], [0, hei - 1]], float)), axis=1)))
+        corner = float(
+            np.max(
+                np.linalg.norm(
+                    cam._normalised(np.array([[0, 0], [wid - 1, hei - 1], [wid - 1, 0], [0, hei - 1]], float)), axis=1
+                )
+            )
+        )
         reach = float(np.max(np.linalg.norm(cam._normalised(cam.undistort_points(x)), axis=1)))
         if reach < 0.5 * corner:
-            w.append("the box's points cover only the middle of the frame: the lens distortion is extrapolated toward "
-                     "the corners; take a photo with the box nearer an edge of the frame")
+            w.append(
+                "the box's points cover only the middle of the frame: the lens distortion is extrapolated toward "
+                "the corners; take a photo with the box nearer an edge of the frame"
+            )

@@ -59,7 +59,12 @@ def timeit(fn, *, warmup: int = 1, repeat: int = 5) -> dict:
         fn()
         t.append(time.perf_counter() - t0)
     t = np.array(t) * 1e3
-    return {"median_ms": float(np.median(t)), "p10_ms": float(np.percentile(t, 10)), "p90_ms": float(np.percentile(t, 90)), "runs": len(t)}
+    return {
+        "median_ms": float(np.median(t)),
+        "p10_ms": float(np.percentile(t, 10)),
+        "p90_ms": float(np.percentile(t, 90)),
+        "runs": len(t),
+    }
 
 
 def _cpu_name() -> str:
@@ -75,22 +80,48 @@ def _cpu_name() -> str:
 def metadata(gpu) -> dict:
     info = gpu.info
     return {
-        "adapter": info.get("device"), "driver": info.get("description"), "backend": info.get("backend_type"),
-        "adapter_type": info.get("adapter_type"), "timestamp_query": "timestamp-query" in gpu.adapter.features,
-        "cpu": _cpu_name(), "threads": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-        "wgpu": wgpu.__version__, "opencv": cv2.__version__, "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "adapter": info.get("device"),
+        "driver": info.get("description"),
+        "backend": info.get("backend_type"),
+        "adapter_type": info.get("adapter_type"),
+        "timestamp_query": "timestamp-query" in gpu.adapter.features,
+        "cpu": _cpu_name(),
+        "threads": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "wgpu": wgpu.__version__,
+        "opencv": cv2.__version__,
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S"),
     }
 
 
-def run(*, size=(640, 480), poses: int = 64, candidates: int = 512, frames: int = 20, repeat: int = 5, quick: bool = False,
-        progress=print) -> dict:
+def run(
+    *,
+    size=(640, 480),
+    poses: int = 64,
+    candidates: int = 512,
+    frames: int = 20,
+    repeat: int = 5,
+    quick: bool = False,
+    progress=print,
+) -> dict:
     """Run every benchmark; returns the JSON-serialisable result."""
     if quick:
         size, poses, candidates, frames, repeat = (160, 120), 8, 64, 3, 2
     gpu = get_gpu()
     rng = np.random.default_rng(0)  # drawn from in this order: the poses, the copy's data, the candidates
-    out = {"meta": metadata(gpu), "params": {"size": list(size), "poses": poses, "candidates": candidates, "frames": frames,
-                                              "repeat": repeat, "quick": quick}, "kernels": {}}
+    out = {
+        "meta": metadata(gpu),
+        "params": {
+            "size": list(size),
+            "poses": poses,
+            "candidates": candidates,
+            "frames": frames,
+            "repeat": repeat,
+            "quick": quick,
+        },
+        "kernels": {},
+    }
     cam = default_camera(size)
     body = ap.BodyModel()
     pose_rows = ap.PoseSet.default().poses[rng.choice(4796, poses, replace=False)]
@@ -146,9 +177,16 @@ class _KernelTable:
         return self.timer.milliseconds()
 
     def record(self, name, gpu_t, ref_t, units, unit, ops=None, bytes_=None, fn=None) -> None:
-        row = {"gpu": gpu_t, "numpy": ref_t, "unit": unit, "units": units, "timestamps_ms": self.gpu_time(fn) if fn else None,
-               "gpu_rate": units / (gpu_t["median_ms"] / 1e3), "numpy_rate": ref_t["units_per_s"],
-               "speedup": (units / (gpu_t["median_ms"] / 1e3)) / ref_t["units_per_s"]}
+        row = {
+            "gpu": gpu_t,
+            "numpy": ref_t,
+            "unit": unit,
+            "units": units,
+            "timestamps_ms": self.gpu_time(fn) if fn else None,
+            "gpu_rate": units / (gpu_t["median_ms"] / 1e3),
+            "numpy_rate": ref_t["units_per_s"],
+            "speedup": (units / (gpu_t["median_ms"] / 1e3)) / ref_t["units_per_s"],
+        }
         if ops is not None:
             row["fraction_of_flops_ceiling"] = ops / (gpu_t["median_ms"] / 1e3) / (self.gflops * 1e9)
         if bytes_ is not None:
@@ -165,8 +203,15 @@ def _silhouette(table: _KernelTable, gpu, cam, body, pose_rows, size, *, repeat:
     sil = lambda: sk.render(cam, body, pose_rows, size=size)  # noqa: E731
     ts = timeit(sil, repeat=repeat)
     k_ref = max(1, poses // 16)
-    table.record("silhouette", ts, _ref_rate(lambda: render_labels(cam, body, pose_rows[:k_ref], size=size), k_ref * w * h),
-                 poses * w * h, "pixels", ops=poses * w * h * FLOPS_PER_RAY, fn=sil)
+    table.record(
+        "silhouette",
+        ts,
+        _ref_rate(lambda: render_labels(cam, body, pose_rows[:k_ref], size=size), k_ref * w * h),
+        poses * w * h,
+        "pixels",
+        ops=poses * w * h * FLOPS_PER_RAY,
+        fn=sil,
+    )
 
 
 def _thin_and_grade(table: _KernelTable, gpu, cam, body, pose_rows, size, *, repeat: int):
@@ -179,21 +224,38 @@ def _thin_and_grade(table: _KernelTable, gpu, cam, body, pose_rows, size, *, rep
     ww, wh = (win[:, 2:] - win[:, :2]).max(axis=0)
     lab = render_labels(cam, body, pose_rows, size=(int(ww), int(wh)), offsets=win[:, :2]) == 1
     chain = GradedChain(gpu)
-    t_thin = timeit(lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius, stop_after="thin"), repeat=repeat)
-    t_all = timeit(lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius), repeat=repeat)
+    t_thin = timeit(
+        lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius, stop_after="thin"),
+        repeat=repeat,
+    )
+    t_all = timeit(
+        lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius), repeat=repeat
+    )
     words = -(-int(ww) // 32) * int(wh) * poses
     skel = M.thin(M.dilate(lab, params.dilate_radius))
     k_ref = max(1, poses // 8)
     iters = 2 * 14  # sub-iterations to converge on arm windows (typical)
-    table.record("dilate+thin", t_thin, _ref_rate(lambda: M.thin(M.dilate(lab[:k_ref], params.dilate_radius)), k_ref), poses, "windows",
-                 ops=words * OPS_PER_THIN_WORD_PASS * iters,
-                 fn=lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius))
+    table.record(
+        "dilate+thin",
+        t_thin,
+        _ref_rate(lambda: M.thin(M.dilate(lab[:k_ref], params.dilate_radius)), k_ref),
+        poses,
+        "windows",
+        ops=words * OPS_PER_THIN_WORD_PASS * iters,
+        fn=lambda: chain.run(lab, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius),
+    )
     # grade alone: the whole chain minus dilate+thin (both end in a readback)
     t_grade = {k: max(t_all[k] - t_thin[k], 1e-6) if k.endswith("_ms") else t_all[k] for k in t_all}
     t_grade["p10_ms"], t_grade["p90_ms"] = sorted((t_grade["p10_ms"], t_grade["p90_ms"]))
     px = int(ww) * int(wh) * poses
-    table.record("grade", t_grade, _ref_rate(lambda: M.grade(skel[:k_ref], params.grade_radius), k_ref * int(ww) * int(wh)), px, "pixels",
-                 ops=px * OPS_PER_GRADE_PIXEL)
+    table.record(
+        "grade",
+        t_grade,
+        _ref_rate(lambda: M.grade(skel[:k_ref], params.grade_radius), k_ref * int(ww) * int(wh)),
+        px,
+        "pixels",
+        ops=px * OPS_PER_GRADE_PIXEL,
+    )
     return params, renderer
 
 
@@ -203,7 +265,13 @@ def _score(table: _KernelTable, gpu, cam, body, pose_rows, rng, candidates: int,
     kern = ScoreKernel(lib, gpu)
     valid = np.flatnonzero(lib.valid & (lib.arm == 0))
     t0 = valid[0]
-    inp = ArmInput(side=0, status=Status.FOUND, graded=lib.template(t0).copy(), bbox=tuple(int(v) for v in lib.bbox[t0]), sum_p2=float(lib.sum_m2[t0]))
+    inp = ArmInput(
+        side=0,
+        status=Status.FOUND,
+        graded=lib.template(t0).copy(),
+        bbox=tuple(int(v) for v in lib.bbox[t0]),
+        sum_p2=float(lib.sum_m2[t0]),
+    )
     kern.set_inputs([inp, None])
     cand = valid[rng.integers(0, len(valid), candidates)]
     x0 = np.maximum(lib.bbox[cand, 0], inp.bbox[0])
@@ -213,8 +281,16 @@ def _score(table: _KernelTable, gpu, cam, body, pose_rows, rng, candidates: int,
     macs = int(np.sum(np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None)))
     tsc = timeit(lambda: kern.score(cand), repeat=repeat)
     k_ref = max(1, candidates // 8)
-    table.record("score eq.(2)", tsc, _ref_rate(lambda: score_library(inp.graded, inp.bbox, inp.sum_p2, lib, cand[:k_ref]), k_ref), candidates, "candidates",
-                 ops=macs * OPS_PER_MAC, bytes_=2 * macs, fn=lambda: kern.score(cand))
+    table.record(
+        "score eq.(2)",
+        tsc,
+        _ref_rate(lambda: score_library(inp.graded, inp.bbox, inp.sum_p2, lib, cand[:k_ref]), k_ref),
+        candidates,
+        "candidates",
+        ops=macs * OPS_PER_MAC,
+        bytes_=2 * macs,
+        fn=lambda: kern.score(cand),
+    )
     table.rows["score eq.(2)"]["macs_per_s"] = macs / (tsc["median_ms"] / 1e3)
     return kern, inp
 
@@ -229,15 +305,27 @@ def _refinement_step(table: _KernelTable, cam, body, params, renderer, kern, inp
     trs = timeit(lambda: scorer.score(batch, sides), repeat=repeat)
     ref_scorer = PoseScorer(ModelImageRenderer(cam, body, params, backend="numpy"), None)
     ref_scorer.set_inputs([inp, inp])
-    table.record("refinement step (32 silhouettes)", trs, _ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32), 1, "steps",
-                 fn=lambda: scorer.score(batch, sides))
+    table.record(
+        "refinement step (32 silhouettes)",
+        trs,
+        _ref_rate(lambda: ref_scorer.score(batch[:4], sides[:4]), 4 / 32),
+        1,
+        "steps",
+        fn=lambda: scorer.score(batch, sides),
+    )
     bones = BoneScorer(cam, body, params.grade_radius, kernel=kern)
     bones.set_inputs([inp, inp])
     ref_bones = BoneScorer(cam, body, params.grade_radius, backend="numpy")
     ref_bones.set_inputs([inp, inp])
     trb = timeit(lambda: bones.score(batch, sides), repeat=repeat)
-    table.record("refinement step (32 bones)", trb, _ref_rate(lambda: ref_bones.score(batch, sides), 1), 1, "steps",
-                 fn=lambda: bones.score(batch, sides))
+    table.record(
+        "refinement step (32 bones)",
+        trb,
+        _ref_rate(lambda: ref_bones.score(batch, sides), 1),
+        1,
+        "steps",
+        fn=lambda: bones.score(batch, sides),
+    )
 
 
 def _match_frame(cam, body, frames: int, timer: GpuTimer | None, *, quick: bool, progress) -> dict:
@@ -246,7 +334,10 @@ def _match_frame(cam, body, frames: int, timer: GpuTimer | None, *, quick: bool,
     scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1)
     imgs = [scene.render(q).frame for q in procedural_motion(frames, seed=3)]
     out = {}
-    for name, kw in {"refine+track": dict(refine=True, track=True), "no refinement": dict(refine=False, track=False)}.items():
+    for name, kw in {
+        "refine+track": dict(refine=True, track=True),
+        "no refinement": dict(refine=False, track=False),
+    }.items():
         m = ap.Matcher(cam, body, **kw)
         m.set_background(scene.background)
         m.match_frame(imgs[0])
@@ -255,7 +346,10 @@ def _match_frame(cam, body, frames: int, timer: GpuTimer | None, *, quick: bool,
             out[name].update(_frame_gpu_share(m, imgs, timer))
         progress(f"  match_frame {name}: {out[name]['fps']:.1f} fps")
     n_np = 2 if not quick else 1
-    for name, kw in {"numpy, refine+track": dict(refine=True, track=True), "numpy, no refinement": dict(refine=False, track=False)}.items():
+    for name, kw in {
+        "numpy, refine+track": dict(refine=True, track=True),
+        "numpy, no refinement": dict(refine=False, track=False),
+    }.items():
         m = ap.Matcher(cam, body, backend="numpy", **kw)
         m.set_background(scene.background)
         t1 = time.perf_counter()
@@ -274,9 +368,13 @@ def _frame_times(m, imgs) -> dict:
         times.append((time.perf_counter() - t1) * 1e3)
         for k, v in r.timings.items():
             stages.setdefault(k, []).append(v)
-    return {"fps": 1e3 / float(np.median(times)), "median_ms": float(np.median(times)),
-            "p10_ms": float(np.percentile(times, 10)), "p90_ms": float(np.percentile(times, 90)),
-            "stages_ms": {k: float(np.median(v)) for k, v in stages.items()}}
+    return {
+        "fps": 1e3 / float(np.median(times)),
+        "median_ms": float(np.median(times)),
+        "p10_ms": float(np.percentile(times, 10)),
+        "p90_ms": float(np.percentile(times, 90)),
+        "stages_ms": {k: float(np.median(v)) for k, v in stages.items()},
+    }
 
 
 def _frame_gpu_share(m, imgs, timer: GpuTimer) -> dict:
@@ -291,23 +389,32 @@ def _frame_gpu_share(m, imgs, timer: GpuTimer) -> dict:
         per.append((wall, timer.milliseconds(), len(timer.labels)))
     gpu_ms = {k: float(np.median([p[1].get(k, 0.0) for p in per])) for k in set().union(*[p[1] for p in per])}
     wall = float(np.median([p[0] for p in per]))
-    return {"gpu_ms_per_shader": gpu_ms, "dispatches": int(np.median([p[2] for p in per])),
-            "host_and_overhead_ms": max(wall - sum(gpu_ms.values()), 0.0)}
+    return {
+        "gpu_ms_per_shader": gpu_ms,
+        "dispatches": int(np.median([p[2] for p in per])),
+        "host_and_overhead_ms": max(wall - sum(gpu_ms.values()), 0.0),
+    }
 
 
 def print_report(res: dict) -> None:
     m = res["meta"]
     c = res["ceiling"]
-    print(f"adapter {m['adapter']} ({m['driver']}, {m['backend']}); CPU {m['cpu']}, {m['threads']} threads; "
-          f"timestamp queries: {'yes' if m['timestamp_query'] else 'no (wall clock only)'}")
+    print(
+        f"adapter {m['adapter']} ({m['driver']}, {m['backend']}); CPU {m['cpu']}, {m['threads']} threads; "
+        f"timestamp queries: {'yes' if m['timestamp_query'] else 'no (wall clock only)'}"
+    )
     print(f"ceiling: {c['gflops']:.1f} GFLOP/s (f32 FMA), {c['bandwidth_gbs']:.1f} GB/s (storage copy)")
-    print(f"{'kernel':28s} {'GPU median':>11s} {'p10-p90':>15s} {'rate':>14s} {'NumPy rate':>12s} {'speed-up':>8s} {'of FLOP/s':>9s} {'of GB/s':>8s}")
+    print(
+        f"{'kernel':28s} {'GPU median':>11s} {'p10-p90':>15s} {'rate':>14s} {'NumPy rate':>12s} {'speed-up':>8s} {'of FLOP/s':>9s} {'of GB/s':>8s}"
+    )
     for name, k in res["kernels"].items():
         g = k["gpu"]
         frac = k.get("fraction_of_flops_ceiling")
         bw = k.get("fraction_of_bandwidth")
-        print(f"{name:28s} {g['median_ms']:9.2f} ms {g['p10_ms']:6.2f}-{g['p90_ms']:6.2f} ms {k['gpu_rate']:10.4g} {k['unit'][:3]}/s "
-              f"{k['numpy_rate']:10.4g}/s {k['speedup']:7.1f}x {'' if frac is None else f'{frac:8.1%}':>9s} {'' if bw is None else f'{bw:7.1%}':>8s}")
+        print(
+            f"{name:28s} {g['median_ms']:9.2f} ms {g['p10_ms']:6.2f}-{g['p90_ms']:6.2f} ms {k['gpu_rate']:10.4g} {k['unit'][:3]}/s "
+            f"{k['numpy_rate']:10.4g}/s {k['speedup']:7.1f}x {'' if frac is None else f'{frac:8.1%}':>9s} {'' if bw is None else f'{bw:7.1%}':>8s}"
+        )
     stamps = {name: k["timestamps_ms"] for name, k in res["kernels"].items() if k.get("timestamps_ms")}
     if stamps:
         print("GPU time from timestamp queries (one call, ms per shader):")
@@ -325,8 +432,10 @@ def print_report(res: dict) -> None:
         print(f"frame budget ({name}, median ms): " + ", ".join(f"{k[:-3]} {v:.1f}" for k, v in f["stages_ms"].items()))
         if "gpu_ms_per_shader" in f:
             gpu = ", ".join(f"{k} {v:.1f}" for k, v in sorted(f["gpu_ms_per_shader"].items(), key=lambda kv: -kv[1]))
-            print(f"  GPU by timestamps ({f['dispatches']} dispatches): {gpu}; host, uploads, submits, readbacks and Python: "
-                  f"{f['host_and_overhead_ms']:.1f}")
+            print(
+                f"  GPU by timestamps ({f['dispatches']} dispatches): {gpu}; host, uploads, submits, readbacks and Python: "
+                f"{f['host_and_overhead_ms']:.1f}"
+            )
 
 
 def _read_run(path: str) -> dict:
@@ -342,13 +451,16 @@ def compare(a_path: str, b_path: str) -> None:
     try:
         _print_comparison(a, b)
     except (KeyError, TypeError, ValueError, ZeroDivisionError, AttributeError) as exc:
-        raise ValueError(f"{a_path} and {b_path} are not two results of `armpose-gpu bench --json` "
-                         f"({type(exc).__name__}: {exc})") from None
+        raise ValueError(
+            f"{a_path} and {b_path} are not two results of `armpose-gpu bench --json` ({type(exc).__name__}: {exc})"
+        ) from None
 
 
 def _print_comparison(a: dict, b: dict) -> None:
-    lines = [f"A: {a['meta']['adapter']} {a['meta']['time']}   B: {b['meta']['adapter']} {b['meta']['time']}",
-             f"{'':28s} {'A':>12s} {'B':>12s} {'B/A':>7s}"]
+    lines = [
+        f"A: {a['meta']['adapter']} {a['meta']['time']}   B: {b['meta']['adapter']} {b['meta']['time']}",
+        f"{'':28s} {'A':>12s} {'B':>12s} {'B/A':>7s}",
+    ]
     for name in a["kernels"]:
         if name in b["kernels"]:
             ra, rb = float(a["kernels"][name]["gpu_rate"]), float(b["kernels"][name]["gpu_rate"])

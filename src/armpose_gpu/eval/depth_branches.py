@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
 from ..model.pose import ELBOW, SHOULDER, arm_from_directions, forward_kinematics
 
 __all__ = ["depth_branches", "arm_pose_from_directions"]
@@ -68,6 +68,10 @@ def depth_branches(body: BodyModel, camera: Camera, pose: np.ndarray, side: int)
             row = pose.copy()
             row[SHOULDER[side]] = q
             row[ELBOW[side]] = flex
-            if all(np.max(np.abs(forward_kinematics(body, row)[0, side, 1:3] - forward_kinematics(body, r)[0, side, 1:3])) > 1e-3 for r in out):
+            if all(
+                np.max(np.abs(forward_kinematics(body, row)[0, side, 1:3] - forward_kinematics(body, r)[0, side, 1:3]))
+                > 1e-3
+                for r in out
+            ):
                 out.append(row)
     return np.stack(out)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
 from ..model.pose import ELBOW, SHOULDER, forward_kinematics
 from ..poses.poseset import pose_features
 
@@ -24,8 +24,14 @@ class ArmErrors:
         self.elbow_angle: list[float] = []
 
 
-def arm_errors(errors: list[ArmErrors], truth_pose: np.ndarray, est_pose: np.ndarray, body: BodyModel, camera: Camera,
-               visible: tuple[bool, bool] = (True, True)) -> None:
+def arm_errors(
+    errors: list[ArmErrors],
+    truth_pose: np.ndarray,
+    est_pose: np.ndarray,
+    body: BodyModel,
+    camera: Camera,
+    visible: tuple[bool, bool] = (True, True),
+) -> None:
     """Append the errors of an estimate (10,) (NaN arms: not found) against the truth (10,)."""
     jt = forward_kinematics(body, truth_pose)[0]
     pt = camera.project(jt)

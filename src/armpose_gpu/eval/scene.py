@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..camera.camera import Camera
 from ..model import quaternion as quat
 from ..model.body import BodyModel
-from ..camera.camera import Camera, default_camera
 from ..model.pose import ELBOW, SHOULDER, as_pose_array, forward_kinematics
 from ..model.solids import N_CAPSULES, Label, capsules, static_solids
 from ..reference.silhouette import PRIM_BOX, PRIM_HEAD, cast_rays

@@ -121,12 +121,17 @@ def get_gpu() -> Gpu:
     # timestamp queries, where the adapter has them, let the benchmark read GPU time
     features = [f for f in ("timestamp-query",) if f in adapter.features]
     try:
-        device = adapter.request_device_sync(required_features=features, required_limits={
-            "max-storage-buffer-binding-size": adapter.limits["max-storage-buffer-binding-size"],
-            "max-buffer-size": adapter.limits["max-buffer-size"],
-        })
+        device = adapter.request_device_sync(
+            required_features=features,
+            required_limits={
+                "max-storage-buffer-binding-size": adapter.limits["max-storage-buffer-binding-size"],
+                "max-buffer-size": adapter.limits["max-buffer-size"],
+            },
+        )
     except Exception as exc:
-        raise GPUUnavailableError(f"the adapter {adapter_info(adapter).get('device')} refused a device ({exc}). " + INSTALL_HINT) from None
+        raise GPUUnavailableError(
+            f"the adapter {adapter_info(adapter).get('device')} refused a device ({exc}). " + INSTALL_HINT
+        ) from None
     return Gpu(adapter=adapter, device=device)
 
 

@@ -20,7 +20,16 @@ import wgpu
 from .device import Gpu, get_gpu
 from .shaders import compile_shader
 
-__all__ = ["Kernel", "GrowBuffer", "Readback", "UNIFORM", "STORAGE_RO", "STORAGE_RW", "TEXTURE_U32", "TEXTURE_U32_ARRAY"]
+__all__ = [
+    "Kernel",
+    "GrowBuffer",
+    "Readback",
+    "UNIFORM",
+    "STORAGE_RO",
+    "STORAGE_RW",
+    "TEXTURE_U32",
+    "TEXTURE_U32_ARRAY",
+]
 
 UNIFORM = "uniform"
 STORAGE_RO = "read-only-storage"
@@ -114,7 +123,11 @@ def _compiled(gpu: Gpu, shader: str, bindings: tuple, entry_points: tuple, const
     for i, t in enumerate(bindings):
         entry = {"binding": i, "visibility": wgpu.ShaderStage.COMPUTE}
         if t in _TEXTURES:
-            entry["texture"] = {"sample_type": wgpu.TextureSampleType.uint, "view_dimension": _TEXTURES[t], "multisampled": False}
+            entry["texture"] = {
+                "sample_type": wgpu.TextureSampleType.uint,
+                "view_dimension": _TEXTURES[t],
+                "multisampled": False,
+            }
         else:
             entry["buffer"] = {"type": _BUFFER_TYPES[t]}
         entries.append(entry)
@@ -125,7 +138,9 @@ def _compiled(gpu: Gpu, shader: str, bindings: tuple, entry_points: tuple, const
         compute = {"module": module, "entry_point": entry}
         if constants:
             compute["constants"] = constants
-        pipelines[entry] = device.create_compute_pipeline(label=f"{shader}.{entry}", layout=pipeline_layout, compute=compute)
+        pipelines[entry] = device.create_compute_pipeline(
+            label=f"{shader}.{entry}", layout=pipeline_layout, compute=compute
+        )
     gpu.pipelines[key] = hit = (module, layout, pipelines)
     return hit
 
@@ -146,15 +161,15 @@ class Kernel:
     def __init__(self, gpu: Gpu | None = None, *, constants: dict | None = None) -> None:
         self.gpu = gpu or get_gpu()
         self.device = self.gpu.device
-        self.module, self.layout, self.pipelines = _compiled(self.gpu, self.shader, self.bindings, self.entry_points, constants)
+        self.module, self.layout, self.pipelines = _compiled(
+            self.gpu, self.shader, self.bindings, self.entry_points, constants
+        )
         self.pipeline = self.pipelines[self.entry_points[0]]
         self._bind_cache: dict = {}
 
     def _bind(self, key, buffers: list) -> object:
         """A bind group for ``buffers`` (GrowBuffer, GPUBuffer or GPUTextureView), rebuilt only when one changed."""
-        stamp = tuple(
-            (id(b), b.generation) if isinstance(b, GrowBuffer) else (id(b), 0) for b in buffers
-        )
+        stamp = tuple((id(b), b.generation) if isinstance(b, GrowBuffer) else (id(b), 0) for b in buffers)
         hit = self._bind_cache.get(key)
         if hit is not None and hit[0] == stamp:
             return hit[1]
@@ -172,7 +187,9 @@ class Kernel:
     def _dispatch(self, encoder, group, x: int, y: int = 1, z: int = 1, *, entry: str | None = None) -> None:
         limit = self.device.limits["max-compute-workgroups-per-dimension"]
         if max(x, y, z) > limit:
-            raise ValueError(f"{self.shader}: dispatch ({x}, {y}, {z}) exceeds the adapter's limit {limit}; use smaller batches")
+            raise ValueError(
+                f"{self.shader}: dispatch ({x}, {y}, {z}) exceeds the adapter's limit {limit}; use smaller batches"
+            )
         timer = Kernel.timer
         if timer is not None and timer.device is self.device:
             pass_ = encoder.begin_compute_pass(label=self.shader, timestamp_writes=timer.writes(self.shader))

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import wgpu
 
-from . import bitmask
 from ..reference.morphology import grade_value_table
+from . import bitmask
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
 __all__ = ["ThinKernel", "GradeKernel", "GradedChain", "MAX_WINDOW_WORDS", "THIN_PARAMS", "GRADE_PARAMS"]
@@ -41,7 +41,9 @@ class _WindowKernel(Kernel):
 
     def __init__(self, gpu=None) -> None:
         super().__init__(gpu)
-        self.params = self.device.create_buffer(label=f"{self.shader}.params", size=self.params_dtype.itemsize, usage=_UNIFORM)
+        self.params = self.device.create_buffer(
+            label=f"{self.shader}.params", size=self.params_dtype.itemsize, usage=_UNIFORM
+        )
 
     def _write_params(self, p: np.ndarray) -> None:
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
@@ -57,8 +59,18 @@ class ThinKernel(_WindowKernel):
     shader = "thin"
     params_dtype = THIN_PARAMS
 
-    def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int,
-               dilate_radius: int, max_iterations: int = 256) -> None:
+    def encode(
+        self,
+        encoder,
+        src,
+        dst: GrowBuffer,
+        *,
+        width: int,
+        height: int,
+        n: int,
+        dilate_radius: int,
+        max_iterations: int = 256,
+    ) -> None:
         words = bitmask.words_for(width)
         if words * height > MAX_WINDOW_WORDS:
             raise ValueError(
@@ -123,16 +135,38 @@ class GradedChain:
         self.readback = Readback(self.device, label="chain.readback")
         self.run(np.zeros((1, 8, 8), bool), dilate_radius=1, grade_radius=1)  # warm-up: compile all three
 
-    def encode(self, encoder, src, *, width: int, height: int, n: int, dilate_radius: int, grade_radius: int, stop_after: str = "grade"):
+    def encode(
+        self,
+        encoder,
+        src,
+        *,
+        width: int,
+        height: int,
+        n: int,
+        dilate_radius: int,
+        grade_radius: int,
+        stop_after: str = "grade",
+    ):
         """Record the chain on bitmasks in ``src``; returns (buffer, nbytes, row stride in u32)."""
         words = bitmask.words_for(width)
         if stop_after == "dilate":
-            self.thin.encode(encoder, src, self.skeleton, width=width, height=height, n=n, dilate_radius=dilate_radius, max_iterations=0)
+            self.thin.encode(
+                encoder,
+                src,
+                self.skeleton,
+                width=width,
+                height=height,
+                n=n,
+                dilate_radius=dilate_radius,
+                max_iterations=0,
+            )
             return self.skeleton, n * height * words * 4, words
         self.thin.encode(encoder, src, self.skeleton, width=width, height=height, n=n, dilate_radius=dilate_radius)
         if stop_after == "thin":
             return self.skeleton, n * height * words * 4, words
-        qwords = self.grade.encode(encoder, self.skeleton, self.graded, width=width, height=height, n=n, radius=grade_radius)
+        qwords = self.grade.encode(
+            encoder, self.skeleton, self.graded, width=width, height=height, n=n, radius=grade_radius
+        )
         return self.graded, n * height * qwords * 4, qwords
 
     def run(self, masks: np.ndarray, *, dilate_radius: int, grade_radius: int, stop_after: str = "grade") -> np.ndarray:
@@ -145,8 +179,16 @@ class GradedChain:
         n, h, w = m.shape
         self.masks.write(bitmask.pack(m))
         encoder = self.device.create_command_encoder()
-        buf, nbytes, stride = self.encode(encoder, self.masks, width=w, height=h, n=n,
-                                          dilate_radius=dilate_radius, grade_radius=grade_radius, stop_after=stop_after)
+        buf, nbytes, stride = self.encode(
+            encoder,
+            self.masks,
+            width=w,
+            height=h,
+            n=n,
+            dilate_radius=dilate_radius,
+            grade_radius=grade_radius,
+            stop_after=stop_after,
+        )
         data = self.readback.submit_and_read(encoder, buf, nbytes)
         if stop_after == "grade":
             return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w].copy()

@@ -21,8 +21,16 @@ from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIF
 
 __all__ = ["ScoreKernel", "PARAMS_DTYPE", "pack_atlas"]
 
-PARAMS_DTYPE = np.dtype([("ibox0", "<i4", 4), ("ibox1", "<i4", 4), ("org", "<i4", 4), ("sums", "<f4", 4), ("dims", "<u4", 4),
-                         ("org4", "<i4", (2, 4))])  # per arm, the texel column where each shifted copy starts
+PARAMS_DTYPE = np.dtype(
+    [
+        ("ibox0", "<i4", 4),
+        ("ibox1", "<i4", 4),
+        ("org", "<i4", 4),
+        ("sums", "<f4", 4),
+        ("dims", "<u4", 4),
+        ("org4", "<i4", (2, 4)),
+    ]
+)  # per arm, the texel column where each shifted copy starts
 MAX_GROUPS_X = 65535
 
 
@@ -53,7 +61,17 @@ class ScoreKernel(Kernel):
     against drawn bones (entry ``bones_main``, refinement's fast model, :mod:`armpose_gpu.matching.bone`)."""
 
     shader = "score"
-    bindings = (UNIFORM, TEXTURE_U32, TEXTURE_U32_ARRAY, STORAGE_RO, STORAGE_RO, STORAGE_RO, STORAGE_RW, STORAGE_RO, TEXTURE_U32)
+    bindings = (
+        UNIFORM,
+        TEXTURE_U32,
+        TEXTURE_U32_ARRAY,
+        STORAGE_RO,
+        STORAGE_RO,
+        STORAGE_RO,
+        STORAGE_RW,
+        STORAGE_RO,
+        TEXTURE_U32,
+    )
     entry_points = ("main", "windows_main", "bones_main")
 
     def __init__(self, library=None, gpu=None) -> None:
@@ -61,7 +79,9 @@ class ScoreKernel(Kernel):
         super().__init__(gpu)
         d = self.device
         usage_s = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST
-        self.params = d.create_buffer(label="score.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST)
+        self.params = d.create_buffer(
+            label="score.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
+        )
         self.table = GrowBuffer(d, usage_s, label="score.table")
         self.window_table = GrowBuffer(d, usage_s, label="score.window_table")
         self.bone_table = GrowBuffer(d, usage_s, label="score.bone_table")
@@ -89,8 +109,14 @@ class ScoreKernel(Kernel):
     def _empty_library():
         from types import SimpleNamespace
 
-        return SimpleNamespace(size=np.ones((1, 2), np.int64), valid=np.zeros(1, bool), arm=np.zeros(1, np.uint8),
-                               bbox=np.zeros((1, 4), np.int32), sum_m2=np.zeros(1), template=None)
+        return SimpleNamespace(
+            size=np.ones((1, 2), np.int64),
+            valid=np.zeros(1, bool),
+            arm=np.zeros(1, np.uint8),
+            bbox=np.zeros((1, 4), np.int32),
+            sum_m2=np.zeros(1),
+            template=None,
+        )
 
     # -- the library on the GPU ------------------------------------------------------------
     def _upload_library(self, library) -> None:
@@ -102,10 +128,14 @@ class ScoreKernel(Kernel):
         padded[:, 0] = -(-padded[:, 0] // 4) * 4  # x positions stay multiples of 4: whole texels
         pos, layers = pack_atlas(padded, layer_size)
         if layers > d.limits["max-texture-array-layers"]:
-            raise ValueError(f"the template library needs {layers} atlas layers, the adapter allows {d.limits['max-texture-array-layers']}")
+            raise ValueError(
+                f"the template library needs {layers} atlas layers, the adapter allows {d.limits['max-texture-array-layers']}"
+            )
         used_h = layer_size if layers > 1 else int(max(1, (pos[:, 1] + sizes[:, 1]).max()))
         self.atlas = d.create_texture(
-            label="score.atlas", size=(layer_size // 4, used_h, layers), format=wgpu.TextureFormat.rgba8uint,
+            label="score.atlas",
+            size=(layer_size // 4, used_h, layers),
+            format=wgpu.TextureFormat.rgba8uint,
             usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
         )
         host = np.zeros((layers, used_h, layer_size), np.uint8)
@@ -114,8 +144,12 @@ class ScoreKernel(Kernel):
             w, h = sizes[i]
             host[l, y : y + h, x : x + w] = library.template(i)
         for l in range(layers):
-            d.queue.write_texture({"texture": self.atlas, "origin": (0, 0, l)}, host[l], {"bytes_per_row": layer_size, "rows_per_image": used_h},
-                                  (layer_size // 4, used_h, 1))
+            d.queue.write_texture(
+                {"texture": self.atlas, "origin": (0, 0, l)},
+                host[l],
+                {"bytes_per_row": layer_size, "rows_per_image": used_h},
+                (layer_size // 4, used_h, 1),
+            )
         self.atlas_view = self.atlas.create_view(dimension=wgpu.TextureViewDimension.d2_array)
         table = np.zeros((len(sizes), 2, 4), np.int32)
         table[:, 0, :3] = pos
@@ -136,7 +170,9 @@ class ScoreKernel(Kernel):
         if self._input_tex is None or w > self._input_size[0] or h > self._input_size[1]:
             size = (max(w, self._input_size[0], 64), max(h, self._input_size[1], 64))
             self._input_tex = self.device.create_texture(
-                label="score.inputs", size=(size[0], size[1], 1), format=wgpu.TextureFormat.r8uint,
+                label="score.inputs",
+                size=(size[0], size[1], 1),
+                format=wgpu.TextureFormat.r8uint,
                 usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
             )
             self._input_view = self._input_tex.create_view()
@@ -144,7 +180,12 @@ class ScoreKernel(Kernel):
         host = np.zeros((h, w), np.uint8)
         host[: crops[0].shape[0], : crops[0].shape[1]] = crops[0]
         host[crops[0].shape[0] :, : crops[1].shape[1]] = crops[1]
-        self.device.queue.write_texture({"texture": self._input_tex}, np.ascontiguousarray(host), {"bytes_per_row": w, "rows_per_image": h}, (w, h, 1))
+        self.device.queue.write_texture(
+            {"texture": self._input_tex},
+            np.ascontiguousarray(host),
+            {"bytes_per_row": w, "rows_per_image": h},
+            (w, h, 1),
+        )
         p = np.zeros((), PARAMS_DTYPE)
         for k, a in enumerate(arms):
             box = a.bbox if a is not None and a.graded is not None else (0, 0, 0, 0)
@@ -158,7 +199,9 @@ class ScoreKernel(Kernel):
         if self._input4_tex is None or 4 * w4 > self._input4_size[0] or h > self._input4_size[1]:
             size = (max(4 * w4, self._input4_size[0], 64), max(h, self._input4_size[1], 64))
             self._input4_tex = self.device.create_texture(
-                label="score.inputs4", size=(size[0], size[1], 1), format=wgpu.TextureFormat.rgba8uint,
+                label="score.inputs4",
+                size=(size[0], size[1], 1),
+                format=wgpu.TextureFormat.rgba8uint,
                 usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
             )
             self._input4_view = self._input4_tex.create_view()
@@ -172,7 +215,9 @@ class ScoreKernel(Kernel):
                 host4[row : row + ch, x : x + cw] = c
                 p["org4"][k, shift] = w4 * shift
             row += ch
-        self.device.queue.write_texture({"texture": self._input4_tex}, host4, {"bytes_per_row": 16 * w4, "rows_per_image": h}, (4 * w4, h, 1))
+        self.device.queue.write_texture(
+            {"texture": self._input4_tex}, host4, {"bytes_per_row": 16 * w4, "rows_per_image": h}, (4 * w4, h, 1)
+        )
         self._params = p
 
     def _groups(self, n: int) -> tuple[int, int]:
@@ -189,8 +234,20 @@ class ScoreKernel(Kernel):
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.cand.write(cand)
         self.scores.ensure(4 * n)
-        group = self._bind("main", [self.params, self._input_view, self.atlas_view, self.table, self.cand, self.sum_m2, self.scores, self.dummy,
-                                    self._input4_view])
+        group = self._bind(
+            "main",
+            [
+                self.params,
+                self._input_view,
+                self.atlas_view,
+                self.table,
+                self.cand,
+                self.sum_m2,
+                self.scores,
+                self.dummy,
+                self._input4_view,
+            ],
+        )
         return self._run(group, n, "main")
 
     def _run(self, group, n: int, entry: str) -> np.ndarray:
@@ -199,7 +256,17 @@ class ScoreKernel(Kernel):
         self._dispatch(enc, group, *self._groups(n), entry=entry)
         return np.frombuffer(self.readback.submit_and_read(enc, self.scores, 4 * n), np.float32).copy()
 
-    def encode_windows(self, encoder, windows: GrowBuffer, offsets: np.ndarray, arms: np.ndarray, *, width: int, height: int, qwords: int) -> int:
+    def encode_windows(
+        self,
+        encoder,
+        windows: GrowBuffer,
+        offsets: np.ndarray,
+        arms: np.ndarray,
+        *,
+        width: int,
+        height: int,
+        qwords: int,
+    ) -> int:
         """Record eq.(2) of graded windows (grade kernel output, window i at ``offsets[i]``,
         arm ``arms[i]``) against the inputs; returns the byte count of the scores."""
         n = len(offsets)
@@ -211,8 +278,20 @@ class ScoreKernel(Kernel):
         p["dims"] = (n, width, height, qwords)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.scores.ensure(4 * n)
-        group = self._bind("windows", [self.params, self._input_view, self.atlas_view, self.window_table, self.dummy, self.dummy, self.scores, windows,
-                                       self._input4_view])
+        group = self._bind(
+            "windows",
+            [
+                self.params,
+                self._input_view,
+                self.atlas_view,
+                self.window_table,
+                self.dummy,
+                self.dummy,
+                self.scores,
+                windows,
+                self._input4_view,
+            ],
+        )
         self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
         return 4 * n
 
@@ -232,6 +311,18 @@ class ScoreKernel(Kernel):
         p["dims"] = (n, 0, 0, 0)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.scores.ensure(4 * n)
-        group = self._bind("bones", [self.params, self._input_view, self.atlas_view, self.bone_table, self.dummy, self.dummy, self.scores, self.dummy,
-                                     self._input4_view])
+        group = self._bind(
+            "bones",
+            [
+                self.params,
+                self._input_view,
+                self.atlas_view,
+                self.bone_table,
+                self.dummy,
+                self.dummy,
+                self.scores,
+                self.dummy,
+                self._input4_view,
+            ],
+        )
         return self._run(group, n, "bones_main")

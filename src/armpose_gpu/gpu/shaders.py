@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 import sys
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 
 import numpy as np
@@ -21,7 +21,7 @@ class ShaderCompileError(RuntimeError):
     """A WGSL module failed to compile; the message holds the compiler's words."""
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_source(name: str) -> str:
     """The text of ``shaders/<name>.wgsl`` as installed with the package."""
     try:
@@ -48,10 +48,18 @@ def compile_shader(device, name: str, source: str | None = None):
 
 # -- uniform layout checks ---------------------------------------------------------
 _WGSL_TYPES = {  # type -> (size, align) per WGSL's host-shareable layout rules
-    "f32": (4, 4), "u32": (4, 4), "i32": (4, 4),
-    "vec2<f32>": (8, 8), "vec2<u32>": (8, 8), "vec2<i32>": (8, 8),
-    "vec3<f32>": (12, 16), "vec3<u32>": (12, 16), "vec3<i32>": (12, 16),
-    "vec4<f32>": (16, 16), "vec4<u32>": (16, 16), "vec4<i32>": (16, 16),
+    "f32": (4, 4),
+    "u32": (4, 4),
+    "i32": (4, 4),
+    "vec2<f32>": (8, 8),
+    "vec2<u32>": (8, 8),
+    "vec2<i32>": (8, 8),
+    "vec3<f32>": (12, 16),
+    "vec3<u32>": (12, 16),
+    "vec3<i32>": (12, 16),
+    "vec4<f32>": (16, 16),
+    "vec4<u32>": (16, 16),
+    "vec4<i32>": (16, 16),
 }
 
 

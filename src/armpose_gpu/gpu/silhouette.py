@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import wgpu
 
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
 from ..model.solids import N_CAPSULES, capsules, static_solids
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
@@ -71,7 +71,11 @@ class SilhouetteKernel(Kernel):
     def __init__(self, gpu=None) -> None:
         super().__init__(gpu)
         d = self.device
-        self.params = d.create_buffer(label="silhouette.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST)
+        self.params = d.create_buffer(
+            label="silhouette.params",
+            size=PARAMS_DTYPE.itemsize,
+            usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST,
+        )
         self.poses = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST, label="silhouette.poses")
         self.labels = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC, label="silhouette.labels")
         self.readback = Readback(d, label="silhouette.readback")
@@ -115,7 +119,9 @@ class SilhouetteKernel(Kernel):
         return rows
 
     # -- the call ------------------------------------------------------------------------
-    def encode(self, encoder, camera: Camera, body: BodyModel, poses, *, size, offsets=None, mask_labels=None) -> tuple[int, int]:
+    def encode(
+        self, encoder, camera: Camera, body: BodyModel, poses, *, size, offsets=None, mask_labels=None
+    ) -> tuple[int, int]:
         """Upload and record the dispatch into ``encoder``; returns (n_poses, output nbytes).
 
         Without ``mask_labels`` the output is packed labels (4 per u32); with

@@ -1,8 +1,8 @@
 """GPU time per kernel from timestamp queries (where the adapter has them), beside the wall clock.
 
-    with GpuTimer(gpu) as timer:
-        kernel_call()              # every compute pass records its start and end
-    timer.milliseconds()           # {shader name: GPU milliseconds, summed over its passes}
+with GpuTimer(gpu) as timer:
+    kernel_call()              # every compute pass records its start and end
+timer.milliseconds()           # {shader name: GPU milliseconds, summed over its passes}
 """
 
 from __future__ import annotations
@@ -22,7 +22,9 @@ class GpuTimer:
         self.device = gpu.device
         self.capacity = capacity
         self.queries = self.device.create_query_set(type=wgpu.QueryType.timestamp, count=2 * capacity)
-        self.resolve = self.device.create_buffer(size=16 * capacity, usage=wgpu.BufferUsage.QUERY_RESOLVE | wgpu.BufferUsage.COPY_SRC)
+        self.resolve = self.device.create_buffer(
+            size=16 * capacity, usage=wgpu.BufferUsage.QUERY_RESOLVE | wgpu.BufferUsage.COPY_SRC
+        )
         self.labels: list[str] = []
 
     def writes(self, label: str) -> dict:
@@ -32,7 +34,7 @@ class GpuTimer:
         self.labels.append(label)
         return {"query_set": self.queries, "beginning_of_pass_write_index": 2 * i, "end_of_pass_write_index": 2 * i + 1}
 
-    def __enter__(self) -> "GpuTimer":
+    def __enter__(self) -> GpuTimer:
         self.labels.clear()
         Kernel.timer = self
         return self

@@ -8,5 +8,16 @@ from .prefilter import bbox_iou, prefilter
 from .result import ArmResult, FrameResult
 from .scorers import BoneScorer, PoseScorer
 
-__all__ = ["MatchConfig", "Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher",
-           "prefilter", "bbox_iou", "PoseScorer", "BoneScorer"]
+__all__ = [
+    "MatchConfig",
+    "Matcher",
+    "FrameResult",
+    "ArmResult",
+    "match_frame",
+    "set_background",
+    "default_matcher",
+    "prefilter",
+    "bbox_iou",
+    "PoseScorer",
+    "BoneScorer",
+]

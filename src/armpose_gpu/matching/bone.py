@@ -26,15 +26,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
 from ..model.pose import as_pose_array, forward_kinematics
 from ..model.solids import static_solids
 from ..reference.bone import EMPTY
 from ..reference.silhouette import _box_t, _capsule_t, _ellipsoid_t
 
-__all__ = ["bone_segments", "link_visibility", "bone_boxes", "START_RADII", "END_RADII",
-           "SAMPLES_PER_LINK"]
+__all__ = ["bone_segments", "link_visibility", "bone_boxes", "START_RADII", "END_RADII", "SAMPLES_PER_LINK"]
 
 # where the skeleton of a thinned arm begins and ends, in radii: past the sleeve's end by
 # half an upper-arm radius, and 1.25 hand radii short of the finger tips (the hand capsule's
@@ -93,16 +92,22 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     rd = d / np.maximum(dist, 1e-9)[:, None]
     front = dist - np.broadcast_to(radii[None, :, None], pts.shape[:3]).reshape(-1)
     solids = static_solids(body)
-    nearest = np.minimum(_box_t(o, rd, solids.box_min, solids.box_max),
-                         _ellipsoid_t(o, rd, solids.head_centre, solids.head_radii))
+    nearest = np.minimum(
+        _box_t(o, rd, solids.box_min, solids.box_max), _ellipsoid_t(o, rd, solids.head_centre, solids.head_radii)
+    )
     nearest = np.minimum(nearest, _capsule_t(o, rd, solids.neck_a, solids.neck_b, solids.neck_radius))
     per_ray = 3 * len(ts)
     fore = (ob[:, 3] - ob[:, 2]) / body.hand_length
     hand_end = ob[:, 3] - body.hand_radius * fore
-    for ca, cb, r in ((ob[:, 0], ob[:, 1], body.upper_arm_radius), (ob[:, 1], ob[:, 2], body.forearm_radius),
-                      (ob[:, 2], hand_end, body.hand_radius)):
-        nearest = np.minimum(nearest, _capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0),
-                                                 np.full(len(rd), r)))
+    for ca, cb, r in (
+        (ob[:, 0], ob[:, 1], body.upper_arm_radius),
+        (ob[:, 1], ob[:, 2], body.forearm_radius),
+        (ob[:, 2], hand_end, body.hand_radius),
+    ):
+        nearest = np.minimum(
+            nearest,
+            _capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0), np.full(len(rd), r)),
+        )
     seen = (nearest >= front).reshape(n, 3, len(ts))
     if seen.all():
         return out
@@ -116,8 +121,9 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     return out
 
 
-def bone_segments(camera: Camera, body: BodyModel, poses, sides, *, occlusion: bool = True,
-                  visible: np.ndarray | None = None) -> np.ndarray:
+def bone_segments(
+    camera: Camera, body: BodyModel, poses, sides, *, occlusion: bool = True, visible: np.ndarray | None = None
+) -> np.ndarray:
     """(N, 3, 2, 2) pixels of the bone's links (upper arm's skin, forearm, hand) as segments
     (start, end): their visible stretches (``visible`` (N, 3, 2) as from :func:`link_visibility`,
     computed here when None and ``occlusion``); a wholly hidden link is ``EMPTY``."""

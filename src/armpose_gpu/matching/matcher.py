@@ -36,6 +36,7 @@ from .tracking import rescore_templates, score_previous
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
 
+
 class Matcher:
     """Estimates both arms' joint angles from frames of one calibrated camera.
 
@@ -53,11 +54,24 @@ class Matcher:
     cache_dir : where template libraries are cached
     """
 
-    def __init__(self, camera: Camera, body: BodyModel | None = None, *, backend: str = "wgpu", refine: bool = True,
-                 track: bool = True, poses: PoseSet | None = None, working_width: int | None = 640,
-                 config: MatchConfig | None = None, segmentation: SegmentationConfig | None = None,
-                 prefilter: bool = True, cache_dir: str | Path | None = None, limits: JointLimits | None = None,
-                 progress=None, gpu=None) -> None:
+    def __init__(
+        self,
+        camera: Camera,
+        body: BodyModel | None = None,
+        *,
+        backend: str = "wgpu",
+        refine: bool = True,
+        track: bool = True,
+        poses: PoseSet | None = None,
+        working_width: int | None = 640,
+        config: MatchConfig | None = None,
+        segmentation: SegmentationConfig | None = None,
+        prefilter: bool = True,
+        cache_dir: str | Path | None = None,
+        limits: JointLimits | None = None,
+        progress=None,
+        gpu=None,
+    ) -> None:
         if not isinstance(camera, Camera):
             raise ValueError(f"camera must be an armpose_gpu.Camera, got {type(camera).__name__}")
         if body is not None and not isinstance(body, BodyModel):
@@ -91,8 +105,11 @@ class Matcher:
 
     # -- set-up ----------------------------------------------------------------------------------
     def _setup(self, frame_size: tuple[int, int]) -> None:
-        full = self.camera if self.camera.image_size == tuple(frame_size) else Camera(
-            self.camera.C, image_size=frame_size, distortion=self.camera.distortion)
+        full = (
+            self.camera
+            if self.camera.image_size == tuple(frame_size)
+            else Camera(self.camera.C, image_size=frame_size, distortion=self.camera.distortion)
+        )
         width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
         self.frame_size = tuple(frame_size)
         self._frame_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
@@ -105,9 +122,17 @@ class Matcher:
         # one backend for every stage: on the GPU one device, one silhouette kernel and one chain
         backend = make_backend(self.backend, self._gpu)
         self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
-            self.work_camera, self.body, self.poses, params=params, cache_dir=self.cache_dir,
-            backend=backend, progress=self._progress)
-        self.segmenter = Segmenter(self.work_camera, self.body, config=self.segmentation_config, params=params, backend=backend)
+            self.work_camera,
+            self.body,
+            self.poses,
+            params=params,
+            cache_dir=self.cache_dir,
+            backend=backend,
+            progress=self._progress,
+        )
+        self.segmenter = Segmenter(
+            self.work_camera, self.body, config=self.segmentation_config, params=params, backend=backend
+        )
         # the inputs at the working resolution, shared by the template search, tracking and refinement
         self.scoring = backend.scoring(self.library)
         self.scorer = PoseScorer(ModelImageRenderer(self.work_camera, self.body, params, backend=backend), self.scoring)
@@ -118,8 +143,12 @@ class Matcher:
             self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, scoring=self.scoring)
         # the coarse refinement stage: half the working resolution, inputs of its own
         self.coarse_scorer = None
-        if (self.refine and self.config.refine_model == "silhouette" and self.config.coarse_iterations > 0
-                and self.work_camera.image_size[0] >= 256):
+        if (
+            self.refine
+            and self.config.refine_model == "silhouette"
+            and self.config.coarse_iterations > 0
+            and self.work_camera.image_size[0] >= 256
+        ):
             self.coarse_camera = self.work_camera.scaled(0.5)
             self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
             coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=backend)
@@ -219,8 +248,10 @@ class Matcher:
             self._previous = np.where(arm_mask(*found), est.pose, prev)
         t5 = time.perf_counter()
         result.timings = {
-            "segment_ms": (t1 - t0) * 1e3 - (first.total_ms if first is not None else 0.0), **{k: v for k, v in seg.timings.items()},
-            **est.timings, "total_ms": (t5 - t0) * 1e3,
+            "segment_ms": (t1 - t0) * 1e3 - (first.total_ms if first is not None else 0.0),
+            **{k: v for k, v in seg.timings.items()},
+            **est.timings,
+            "total_ms": (t5 - t0) * 1e3,
         }
         result.frame_index = self._frame_index
         self._frame_index += 1
@@ -230,7 +261,7 @@ class Matcher:
         """(2, 4, 2) joints of ``pose`` in working pixels."""
         return self.work_camera.project(forward_kinematics(self.body, pose)[0])
 
-    def _estimate(self, inputs, previous: np.ndarray | None) -> "_Estimate":
+    def _estimate(self, inputs, previous: np.ndarray | None) -> _Estimate:
         """Tracking, the template search (eq.3-7, eq.2) and the refinement of the usable arms of ``inputs``.
 
         ``previous``: a pose to track from (the previous frame's), or None to search only.
@@ -239,8 +270,11 @@ class Matcher:
         self.scoring.set_inputs(inputs)  # the template search, tracking and refinement score through it
         track_scorer = self.refine_scorer  # the tracked pose is scored as the refinement will score it
         found = [a.usable for a in inputs]  # found, or merged and separable
-        pose = previous.copy() if previous is not None else (
-            self._previous.copy() if self._previous is not None else self.poses.poses[0].copy())
+        pose = (
+            previous.copy()
+            if previous is not None
+            else (self._previous.copy() if self._previous is not None else self.poses.poses[0].copy())
+        )
         scores = np.ones(2)
         template_scores: list = [None, None]
         source: list = [None, None]
@@ -254,8 +288,9 @@ class Matcher:
                     source[s] = "tracking"
                     template_scores[s] = float(sc)
         t2 = time.perf_counter()
-        best, counts = search_templates(self.library, self.scoring, search, inputs, self.config,
-                                        use_prefilter=self.use_prefilter)
+        best, counts = search_templates(
+            self.library, self.scoring, search, inputs, self.config, use_prefilter=self.use_prefilter
+        )
         t3 = time.perf_counter()
         tracked = [s for s in search if best[s] is not None and source[s] is None and previous is not None]
         compare = {}
@@ -305,14 +340,18 @@ class Matcher:
                 g = graded[s]
                 coarse_inputs.append(_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0))
             self.coarse_scorer.set_inputs(coarse_inputs)
-            pose, _, done, _, steps, _ = refine(self.coarse_scorer, pose, None, found, cfg, self.limits, iterations=n_coarse)
+            pose, _, done, _, steps, _ = refine(
+                self.coarse_scorer, pose, None, found, cfg, self.limits, iterations=n_coarse
+            )
             iterations += done
             scores = None  # the fine stage scores the coarse result first
             floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
             steps = np.maximum(steps, floor)
         n_fine = cfg.refine_iterations - n_coarse
         if n_fine > 0:
-            pose, scores, done, _, _, _ = refine(self.scorer, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps)
+            pose, scores, done, _, _, _ = refine(
+                self.scorer, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps
+            )
             iterations += done
         elif scores is None:
             arms = [s for s in (0, 1) if found[s]]
@@ -321,9 +360,15 @@ class Matcher:
             scores[arms] = fine
         return pose, scores, iterations
 
-    def _result(self, est: "_Estimate", inputs) -> FrameResult:
+    def _result(self, est: _Estimate, inputs) -> FrameResult:
         pose, scores, template_scores, source, counts, iterations = (
-            est.pose, est.scores, est.template_scores, est.source, est.counts, est.iterations)
+            est.pose,
+            est.scores,
+            est.template_scores,
+            est.source,
+            est.counts,
+            est.iterations,
+        )
         joints = forward_kinematics(self.body, pose)[0]
         px = self._frame_camera.project(joints, distort=True)  # pixels of the frame as given
         arms = []
@@ -332,14 +377,22 @@ class Matcher:
             if not a.usable:
                 arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
                 continue
-            arms.append(ArmResult(
-                side=name, found=True, status=a.status.value,
-                shoulder_quat=pose[SHOULDER[s]].copy(), elbow_angle=float(pose[ELBOW[s]]),
-                joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
-                joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
-                score=float(scores[s]), template_score=template_scores[s], source=source[s],
-                candidates=counts[s], iterations=int(iterations[s]),
-            ))
+            arms.append(
+                ArmResult(
+                    side=name,
+                    found=True,
+                    status=a.status.value,
+                    shoulder_quat=pose[SHOULDER[s]].copy(),
+                    elbow_angle=float(pose[ELBOW[s]]),
+                    joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
+                    joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
+                    score=float(scores[s]),
+                    template_score=template_scores[s],
+                    source=source[s],
+                    candidates=counts[s],
+                    iterations=int(iterations[s]),
+                )
+            )
         return FrameResult(arms[0], arms[1], {})
 
 
@@ -403,5 +456,7 @@ def set_background(background, *, camera: Camera | None = None, body: BodyModel 
 def match_frame(frame) -> FrameResult:
     """``Matcher.match_frame`` on the default matcher (see :func:`set_background`)."""
     if _DEFAULT is None:
-        raise ValueError("no default matcher: call armpose_gpu.set_background(frame_without_subject[, camera=...]) first")
+        raise ValueError(
+            "no default matcher: call armpose_gpu.set_background(frame_without_subject[, camera=...]) first"
+        )
     return _DEFAULT.match_frame(frame)

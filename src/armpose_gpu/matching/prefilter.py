@@ -32,7 +32,9 @@ def bbox_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return np.divide(inter, union, out=np.zeros(len(boxes)), where=union > 0)
 
 
-def prefilter(library: TemplateLibrary, side: int, bbox, config: MatchConfig, *, enabled: bool = True) -> tuple[np.ndarray, int]:
+def prefilter(
+    library: TemplateLibrary, side: int, bbox, config: MatchConfig, *, enabled: bool = True
+) -> tuple[np.ndarray, int]:
     """Template indices of arm ``side`` whose boxes pass eq.(3)-(7) for the input ``bbox``.
 
     Returns (indices, relaxation steps used). With ``enabled=False`` every

@@ -16,8 +16,8 @@ import itertools
 import numpy as np
 
 from ..model import quaternion as quat
-from .config import MatchConfig
 from ..model.pose import ARM, ELBOW, SHOULDER, JointLimits
+from .config import MatchConfig
 
 __all__ = ["perturbations", "refine", "SHOULDER_SIGNS", "ELBOW_STEPS"]
 
@@ -25,7 +25,9 @@ SHOULDER_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8,
 ELBOW_STEPS = np.array([-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0])
 
 
-def perturbations(pose: np.ndarray, side: int, shoulder_step: float, elbow_step: float, limits: JointLimits) -> np.ndarray:
+def perturbations(
+    pose: np.ndarray, side: int, shoulder_step: float, elbow_step: float, limits: JointLimits
+) -> np.ndarray:
     """16 poses (16, 10): 8 shoulder then 8 elbow perturbations of arm ``side`` of ``pose``."""
     sh = SHOULDER[side]
     out = np.tile(pose, (16, 1))
@@ -35,8 +37,17 @@ def perturbations(pose: np.ndarray, side: int, shoulder_step: float, elbow_step:
     return out
 
 
-def refine(scorer, start: np.ndarray, scores, active, config: MatchConfig, limits: JointLimits | None = None,
-           *, iterations: int | None = None, steps: np.ndarray | None = None):
+def refine(
+    scorer,
+    start: np.ndarray,
+    scores,
+    active,
+    config: MatchConfig,
+    limits: JointLimits | None = None,
+    *,
+    iterations: int | None = None,
+    steps: np.ndarray | None = None,
+):
     """Refine both arms of ``start`` (10,) from their current ``scores`` (2,).
 
     ``active[s]`` says which arms to refine. ``scores`` None: the current pose
@@ -48,7 +59,11 @@ def refine(scorer, start: np.ndarray, scores, active, config: MatchConfig, limit
     pose = np.array(start, dtype=np.float64)
     best = np.full(2, np.inf) if scores is None else np.array(scores, dtype=np.float64)
     active = np.array(active, dtype=bool)
-    steps = np.array([[config.shoulder_step, config.elbow_step]] * 2) if steps is None else np.array(steps, dtype=np.float64)
+    steps = (
+        np.array([[config.shoulder_step, config.elbow_step]] * 2)
+        if steps is None
+        else np.array(steps, dtype=np.float64)
+    )
     done = np.zeros(2, dtype=int)
     evaluations = 0
     rescore = scores is None

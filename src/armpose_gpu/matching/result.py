@@ -70,5 +70,9 @@ class FrameResult:
         return row
 
     def to_dict(self) -> dict:
-        return {"frame": self.frame_index, "left": self.left.to_dict(), "right": self.right.to_dict(),
-                "timings": {k: float(v) for k, v in self.timings.items()}}
+        return {
+            "frame": self.frame_index,
+            "left": self.left.to_dict(),
+            "right": self.right.to_dict(),
+            "timings": {k: float(v) for k, v in self.timings.items()},
+        }

@@ -58,8 +58,18 @@ class BoneScorer:
     wrapping it.
     """
 
-    def __init__(self, camera: Camera, body: BodyModel, radius: int, *, backend: str | Backend = "wgpu", kernel=None,
-                 scoring: Scoring | None = None, occlusion: bool = True, gpu=None) -> None:
+    def __init__(
+        self,
+        camera: Camera,
+        body: BodyModel,
+        radius: int,
+        *,
+        backend: str | Backend = "wgpu",
+        kernel=None,
+        scoring: Scoring | None = None,
+        occlusion: bool = True,
+        gpu=None,
+    ) -> None:
         check_working_camera(camera)
         if scoring is None and kernel is None:
             scoring = make_backend(backend, gpu).scoring()

@@ -12,8 +12,9 @@ from .prefilter import prefilter
 __all__ = ["search_templates"]
 
 
-def search_templates(library: TemplateLibrary, scoring: Scoring, arms: list, inputs, config: MatchConfig, *,
-                     use_prefilter: bool = True) -> tuple[list, list]:
+def search_templates(
+    library: TemplateLibrary, scoring: Scoring, arms: list, inputs, config: MatchConfig, *, use_prefilter: bool = True
+) -> tuple[list, list]:
     """Best (template index, score) per arm of ``arms`` (None for an arm not searched or without
     candidates) and the candidates scored per arm. ``scoring`` holds ``inputs`` already; the
     candidates of all arms are scored in one call (on the GPU one dispatch)."""

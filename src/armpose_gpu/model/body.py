@@ -31,6 +31,7 @@ __all__ = ["BodyModel", "side_sign"]
 # no link, radius or offset of a person's upper body is longer than this (metres)
 MAX_LENGTH = 1.5
 
+
 @dataclass(frozen=True, kw_only=True)
 class BodyModel:
     """Link sizes of the subject, in metres; every field has an adult default.
@@ -71,8 +72,10 @@ class BodyModel:
             allow_zero = f.name in ("sleeve_length", "torso_top", "torso_bottom")
             v = check_finite_positive(f"BodyModel.{f.name}", getattr(self, f.name), allow_zero=allow_zero)
             if v > MAX_LENGTH:
-                raise ValueError(f"BodyModel.{f.name} is {v:g} m, more than any person's ({MAX_LENGTH:g} m); "
-                                 "body sizes are in metres")
+                raise ValueError(
+                    f"BodyModel.{f.name} is {v:g} m, more than any person's ({MAX_LENGTH:g} m); "
+                    "body sizes are in metres"
+                )
             object.__setattr__(self, f.name, v)
         if self.sleeve_length >= self.upper_arm_length:
             raise ValueError(
@@ -108,18 +111,28 @@ class BodyModel:
     def arm_length(self) -> float:
         return self.upper_arm_length + self.forearm_length + self.hand_length
 
-    def scaled_radii(self, factor: float) -> "BodyModel":
+    def scaled_radii(self, factor: float) -> BodyModel:
         """The same body with every radius and the torso and head sizes scaled."""
         factor = check_finite_positive("factor", factor)
-        names = ("upper_arm_radius", "forearm_radius", "hand_radius", "torso_depth", "neck_radius", "head_width", "head_depth")
-        return dataclasses.replace(self, **{n: getattr(self, n) * factor for n in names}, name=f"{self.name} x{factor:g} radii")
+        names = (
+            "upper_arm_radius",
+            "forearm_radius",
+            "hand_radius",
+            "torso_depth",
+            "neck_radius",
+            "head_width",
+            "head_depth",
+        )
+        return dataclasses.replace(
+            self, **{n: getattr(self, n) * factor for n in names}, name=f"{self.name} x{factor:g} radii"
+        )
 
     # -- serialisation -----------------------------------------------------------
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "BodyModel":
+    def from_dict(cls, data: dict) -> BodyModel:
         if not isinstance(data, dict):
             raise ValueError(f"a body model must be a JSON object of link sizes, got {type(data).__name__}")
         known = {f.name for f in dataclasses.fields(cls)}
@@ -132,7 +145,7 @@ class BodyModel:
         Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
 
     @classmethod
-    def load(cls, path: str | Path) -> "BodyModel":
+    def load(cls, path: str | Path) -> BodyModel:
         data = read_json(path, "body model file")
         try:
             return cls.from_dict(data)

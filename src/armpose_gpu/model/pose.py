@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import quaternion as quat
 from .._checks import as_array
+from . import quaternion as quat
 from .body import BodyModel, side_sign
 
 __all__ = [
@@ -84,7 +84,7 @@ class Pose:
             object.__setattr__(self, name, float(v))
 
     @classmethod
-    def rest(cls) -> "Pose":
+    def rest(cls) -> Pose:
         """Both arms hanging straight down."""
         return cls(np.array([1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0]), 0.0, 0.0)
 
@@ -93,7 +93,7 @@ class Pose:
         return np.concatenate([self.left_shoulder, self.right_shoulder, [self.left_elbow, self.right_elbow]])
 
     @classmethod
-    def from_array(cls, row) -> "Pose":
+    def from_array(cls, row) -> Pose:
         row = as_array(row, "pose row", (POSE_WIDTH,))
         return cls(row[SHOULDER[0]], row[SHOULDER[1]], row[ELBOW[0]], row[ELBOW[1]])
 
@@ -160,8 +160,9 @@ class JointLimits:
         return p
 
 
-def arm_from_directions(upper: np.ndarray, fore: np.ndarray, *, twist_hint: np.ndarray | None = None,
-                        straight_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+def arm_from_directions(
+    upper: np.ndarray, fore: np.ndarray, *, twist_hint: np.ndarray | None = None, straight_tol: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
     """The inverse of forward kinematics for one arm: shoulder quaternions and elbow flexions.
 
     ``upper``, ``fore`` (N, 3): unit directions of the upper arm and the forearm

@@ -44,7 +44,9 @@ class Label(IntEnum):
 
 N_CAPSULES = 7
 NO_SLEEVE = -1.0e6
-CAPSULE_LABELS = np.array([Label.FACE, Label.LEFT, Label.LEFT, Label.LEFT, Label.RIGHT, Label.RIGHT, Label.RIGHT], dtype=np.uint32)
+CAPSULE_LABELS = np.array(
+    [Label.FACE, Label.LEFT, Label.LEFT, Label.LEFT, Label.RIGHT, Label.RIGHT, Label.RIGHT], dtype=np.uint32
+)
 
 
 @dataclass(frozen=True)

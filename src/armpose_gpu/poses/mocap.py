@@ -31,15 +31,60 @@ import numpy as np
 
 from ..model.pose import ELBOW, POSE_WIDTH, SHOULDER, arm_from_directions, mirror_poses
 
-__all__ = ["BvhClip", "read_bvh", "read_bvh_text", "read_joint_map", "bvh_clips", "clip_name", "retarget", "ArmTrack", "arm_track", "JOINT_NAMES"]
+__all__ = [
+    "BvhClip",
+    "read_bvh",
+    "read_bvh_text",
+    "read_joint_map",
+    "bvh_clips",
+    "clip_name",
+    "retarget",
+    "ArmTrack",
+    "arm_track",
+    "JOINT_NAMES",
+]
 
 # candidate names per role, first match wins (case-insensitive); extend with joint_map=
 JOINT_NAMES = {
-    ("left", "shoulder"): ["lShldr", "CC_Base_L_Upperarm", "LeftArm", "LeftUpArm", "L_UpperArm", "upperarm_l", "mixamorig:LeftArm", "LeftShoulder"],
-    ("left", "elbow"): ["lForeArm", "CC_Base_L_Forearm", "LeftForeArm", "LeftLowArm", "L_Forearm", "lowerarm_l", "mixamorig:LeftForeArm"],
+    ("left", "shoulder"): [
+        "lShldr",
+        "CC_Base_L_Upperarm",
+        "LeftArm",
+        "LeftUpArm",
+        "L_UpperArm",
+        "upperarm_l",
+        "mixamorig:LeftArm",
+        "LeftShoulder",
+    ],
+    ("left", "elbow"): [
+        "lForeArm",
+        "CC_Base_L_Forearm",
+        "LeftForeArm",
+        "LeftLowArm",
+        "L_Forearm",
+        "lowerarm_l",
+        "mixamorig:LeftForeArm",
+    ],
     ("left", "wrist"): ["lHand", "CC_Base_L_Hand", "LeftHand", "L_Hand", "hand_l", "mixamorig:LeftHand"],
-    ("right", "shoulder"): ["rShldr", "CC_Base_R_Upperarm", "RightArm", "RightUpArm", "R_UpperArm", "upperarm_r", "mixamorig:RightArm", "RightShoulder"],
-    ("right", "elbow"): ["rForeArm", "CC_Base_R_Forearm", "RightForeArm", "RightLowArm", "R_Forearm", "lowerarm_r", "mixamorig:RightForeArm"],
+    ("right", "shoulder"): [
+        "rShldr",
+        "CC_Base_R_Upperarm",
+        "RightArm",
+        "RightUpArm",
+        "R_UpperArm",
+        "upperarm_r",
+        "mixamorig:RightArm",
+        "RightShoulder",
+    ],
+    ("right", "elbow"): [
+        "rForeArm",
+        "CC_Base_R_Forearm",
+        "RightForeArm",
+        "RightLowArm",
+        "R_Forearm",
+        "lowerarm_r",
+        "mixamorig:RightForeArm",
+    ],
     ("right", "wrist"): ["rHand", "CC_Base_R_Hand", "RightHand", "R_Hand", "hand_r", "mixamorig:RightHand"],
 }
 
@@ -147,7 +192,9 @@ def read_joint_map(path: str | Path) -> dict:
     data = read_json(path, "joint map")
     roles = [f"{s} {r}" for s, r in JOINT_NAMES]
     if not isinstance(data, dict) or not data:
-        raise ValueError(f"joint map {path} must be a JSON object such as {{\"left shoulder\": \"LeftArm\"}}; keys: {', '.join(roles)}")
+        raise ValueError(
+            f'joint map {path} must be a JSON object such as {{"left shoulder": "LeftArm"}}; keys: {", ".join(roles)}'
+        )
     out = {}
     for key, name in data.items():
         if key not in roles:
@@ -230,11 +277,13 @@ def read_bvh(path: str | Path) -> BvhClip:
     n_frames, frame_time = int(m.group(1)), float(m.group(2))
     n_channels = sum(len(c) for c in channels)
     try:
-        values = np.array(motion_text[m.end():].split(), dtype=np.float64)
+        values = np.array(motion_text[m.end() :].split(), dtype=np.float64)
     except ValueError:
         raise BvhError(f"{path}: MOTION holds something that is not a number") from None
     if n_frames == 0 or values.size < n_frames * n_channels:
-        raise BvhError(f"{path}: MOTION has {values.size} values, {n_frames} frames x {n_channels} channels were announced")
+        raise BvhError(
+            f"{path}: MOTION has {values.size} values, {n_frames} frames x {n_channels} channels were announced"
+        )
     motion = values[: n_frames * n_channels].reshape(n_frames, n_channels)
     if not np.all(np.isfinite(motion)):
         raise BvhError(f"{path}: MOTION contains NaN or infinite values")
@@ -256,8 +305,10 @@ def _find(clip: BvhClip, side: str, role: str, joint_map: dict | None) -> int:
         try:
             return clip.index(joint_map[(side, role)])
         except KeyError:
-            raise BvhError(f"{clip.path}: the joint map names {joint_map[(side, role)]!r} as the {side} {role}, but the file has "
-                           f"no such joint; its joints are {', '.join(clip.names)}") from None
+            raise BvhError(
+                f"{clip.path}: the joint map names {joint_map[(side, role)]!r} as the {side} {role}, but the file has "
+                f"no such joint; its joints are {', '.join(clip.names)}"
+            ) from None
     names = JOINT_NAMES[(side, role)]
     for n in names:
         try:

@@ -96,7 +96,7 @@ class PoseSet:
         min_distance: float = 1e-3,
         seed: int = 0,
         joint_map: dict | None = None,
-    ) -> "PoseSet":
+    ) -> PoseSet:
         """Retarget BVH clips and farthest-point sample ``n`` poses from all their frames."""
         from .mocap import clip_name, read_bvh, read_bvh_text, retarget
 
@@ -113,15 +113,17 @@ class PoseSet:
             keep = limits.contains(poses)
             rows.append(poses[keep])
             sources.append(np.stack([np.full(keep.sum(), ci), frames[keep], mirrored[keep]], axis=1))
-            clips.append({
-                "file": clip_name(p),
-                # of the clip's text, so a compressed copy (.bvh.gz) records the same clip
-                "sha256": hashlib.sha256(read_bvh_text(p).encode()).hexdigest(),
-                "frames": clip.n_frames,
-                "frame_time": clip.frame_time,
-                "kept": int(keep.sum()),
-                "dropped_outside_limits": int((~keep).sum()),
-            })
+            clips.append(
+                {
+                    "file": clip_name(p),
+                    # of the clip's text, so a compressed copy (.bvh.gz) records the same clip
+                    "sha256": hashlib.sha256(read_bvh_text(p).encode()).hexdigest(),
+                    "frames": clip.n_frames,
+                    "frame_time": clip.frame_time,
+                    "kept": int(keep.sum()),
+                    "dropped_outside_limits": int((~keep).sum()),
+                }
+            )
         allp = np.concatenate(rows)
         src = np.concatenate(sources)
         idx = farthest_point_sampling(pose_features(allp), n, min_distance=min_distance, seed=seed)
@@ -142,19 +144,25 @@ class PoseSet:
     def save(self, path: str | Path) -> None:
         path = Path(path)
         with open(path, "wb") as f:
-            np.savez_compressed(f, poses=self.poses.astype(np.float32), provenance=np.array(json.dumps(self.provenance)))
+            np.savez_compressed(
+                f, poses=self.poses.astype(np.float32), provenance=np.array(json.dumps(self.provenance))
+            )
 
     @classmethod
-    def load(cls, path: str | Path) -> "PoseSet":
+    def load(cls, path: str | Path) -> PoseSet:
         path = Path(path)
         if path.is_file() and path.open("rb").read(4) != b"PK\x03\x04":  # .npz files are zip archives
-            raise ValueError(f"{path} is not a pose set: a pose set is an .npz file made by `armpose-gpu poses CLIP... -o poses.npz`")
+            raise ValueError(
+                f"{path} is not a pose set: a pose set is an .npz file made by `armpose-gpu poses CLIP... -o poses.npz`"
+            )
         try:
             with np.load(path, allow_pickle=False) as z:
                 poses = z["poses"].astype(np.float64)
                 provenance = json.loads(str(z["provenance"])) if "provenance" in z else {}
         except FileNotFoundError:
-            raise ValueError(f"pose set {path} does not exist; make one with `armpose-gpu poses CLIP... -o {path}`") from None
+            raise ValueError(
+                f"pose set {path} does not exist; make one with `armpose-gpu poses CLIP... -o {path}`"
+            ) from None
         except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
             raise ValueError(f"{path} is not a pose set (.npz with 'poses' of shape (N, 10)): {exc}") from None
         try:
@@ -171,13 +179,15 @@ class PoseSet:
         if len(bad):
             i = int(bad[0])
             elbows = np.degrees(self.poses[i, 8:10])
-            raise ValueError(f"{len(bad)} of {len(self)} poses are outside the joint limits, the first is pose {i} "
-                             f"(elbows {elbows[0]:.0f} and {elbows[1]:.0f} degrees; allowed "
-                             f"{np.degrees(limits.elbow_min):.0f} to {np.degrees(limits.elbow_max):.0f}, and a shoulder "
-                             f"twist within +-{np.degrees(limits.twist_max):.0f}); rebuild it with `armpose-gpu poses`")
+            raise ValueError(
+                f"{len(bad)} of {len(self)} poses are outside the joint limits, the first is pose {i} "
+                f"(elbows {elbows[0]:.0f} and {elbows[1]:.0f} degrees; allowed "
+                f"{np.degrees(limits.elbow_min):.0f} to {np.degrees(limits.elbow_max):.0f}, and a shoulder "
+                f"twist within +-{np.degrees(limits.twist_max):.0f}); rebuild it with `armpose-gpu poses`"
+            )
 
     @classmethod
-    def default(cls) -> "PoseSet":
+    def default(cls) -> PoseSet:
         """The pose set shipped with the package (CMU motion capture; see its provenance)."""
         ref = resources.files("armpose_gpu").joinpath("data/poses_default.npz")
         with resources.as_file(ref) as p:

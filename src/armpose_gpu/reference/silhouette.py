@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
 from ..model.solids import CAPSULE_LABELS, N_CAPSULES, Label, StaticSolids, capsules, static_solids
 
 __all__ = ["render_labels", "cast_rays", "PRIM_BOX", "PRIM_HEAD"]

@@ -65,7 +65,12 @@ def take_face_away(assignment: Assignment, view: ProjectedBody) -> tuple[list[Re
     face, status = assignment.face, assignment.status
     arm_regions, best_effort = list(assignment.regions), [False, False]
     for side in range(2):
-        if status[side] == Status.MERGED and face is not None and arm_regions[side] is face and status[1 - side] != Status.MERGED:
+        if (
+            status[side] == Status.MERGED
+            and face is not None
+            and arm_regions[side] is face
+            and status[1 - side] != Status.MERGED
+        ):
             part = view.without_face(face)
             if part is not None:
                 arm_regions[side] = part
@@ -118,7 +123,9 @@ def _sides_in_face(face: Region, arms: _Candidates, view: ProjectedBody) -> list
     return merged
 
 
-def _others_for_one_side(k: int, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig) -> list[int | None]:
+def _others_for_one_side(
+    k: int, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig
+) -> list[int | None]:
     """Per shoulder, the best region other than ``k`` that could be an arm (not a speck of noise), or None."""
     alt: list[int | None] = [None, None]
     big = np.array([r.area >= config.split_area_fraction * view.arm_area_px for r in arms.regions], dtype=bool)
@@ -130,8 +137,9 @@ def _others_for_one_side(k: int, arms: _Candidates, view: ProjectedBody, config:
     return alt
 
 
-def _share_out(k: int, arm_face: Region | None, arms: _Candidates, view: ProjectedBody,
-               config: SegmentationConfig) -> list | None:
+def _share_out(
+    k: int, arm_face: Region | None, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig
+) -> list | None:
     """Region ``k`` is the best for both shoulders: the cheapest way to give one side to another region.
 
     Either another region takes one side, or the face region (``arm_face``,
@@ -158,8 +166,9 @@ def _share_out(k: int, arm_face: Region | None, arms: _Candidates, view: Project
     return list(min(costs, key=lambda c: c[0])[1])
 
 
-def _by_side(face: Region | None, face_merged: list[bool], best: list[int], arms: _Candidates,
-             view: ProjectedBody) -> Assignment:
+def _by_side(
+    face: Region | None, face_merged: list[bool], best: list[int], arms: _Candidates, view: ProjectedBody
+) -> Assignment:
     """Each arm its best region, or the face region if that holds it and is nearer to its shoulder."""
     status = [Status.MISSING, Status.MISSING]
     arm_regions: list[Region | None] = [None, None]

@@ -31,14 +31,18 @@ class BackgroundModel:
 
     def __init__(self, frames, *, adapt_rate: float = 0.0) -> None:
         if frames is None:
-            raise ValueError("the background is None: give an image of the scene without the subject, "
-                             "(H, W, 3) uint8 BGR as cv2.imread reads it (was the file read?)")
+            raise ValueError(
+                "the background is None: give an image of the scene without the subject, "
+                "(H, W, 3) uint8 BGR as cv2.imread reads it (was the file read?)"
+            )
         if isinstance(frames, np.ndarray) and frames.ndim == 3:
             frames = [frames]
         try:
             frames = list(frames)
         except TypeError:
-            raise ValueError(f"the background must be an (H, W, 3) uint8 BGR image or a list of them, got {type(frames).__name__}") from None
+            raise ValueError(
+                f"the background must be an (H, W, 3) uint8 BGR image or a list of them, got {type(frames).__name__}"
+            ) from None
         if not frames:
             raise ValueError("the background needs at least one frame without the subject")
         first = check_image(frames[0], "background")
@@ -59,7 +63,7 @@ class BackgroundModel:
     def size(self) -> tuple[int, int]:
         return (self.image.shape[1], self.image.shape[0])
 
-    def resized(self, size: tuple[int, int]) -> "BackgroundModel":
+    def resized(self, size: tuple[int, int]) -> BackgroundModel:
         if size == self.size:
             return self
         out = BackgroundModel.__new__(BackgroundModel)

@@ -11,8 +11,9 @@ from .regions import Region
 __all__ = ["crop_windows", "pack_windows"]
 
 
-def pack_windows(regions: list[Region], margin: int, image_size: tuple[int, int],
-                 *, dilated: bool) -> tuple[np.ndarray, np.ndarray]:
+def pack_windows(
+    regions: list[Region], margin: int, image_size: tuple[int, int], *, dilated: bool
+) -> tuple[np.ndarray, np.ndarray]:
     """Each region's bbox grown by ``margin`` (clipped to ``image_size``), and its mask in a batch.
 
     Returns ``windows`` (n, 4) int (x0, y0, x1, y1) and ``masks`` (n, h, w)

@@ -52,8 +52,11 @@ class ProjectedBody:
         self.min_area = config.min_area_at_640 * (cam.image_size[0] / 640.0) ** 2
         # the skin of a whole arm as seen (below the sleeve: upper arm, forearm, hand side on)
         depth = float(np.mean([cam.depth(b.shoulder_position(s)) for s in ("left", "right")]))
-        skin = (2 * b.upper_arm_radius * (b.upper_arm_length - b.sleeve_length) + 2 * b.forearm_radius * b.forearm_length
-                + 2 * b.hand_radius * b.hand_length)
+        skin = (
+            2 * b.upper_arm_radius * (b.upper_arm_length - b.sleeve_length)
+            + 2 * b.forearm_radius * b.forearm_length
+            + 2 * b.hand_radius * b.hand_length
+        )
         self.arm_area_px = (self.focal_px / depth) ** 2 * skin
         self.face_mask = self._expected_face_mask()
         self.roi = self._reach_roi()

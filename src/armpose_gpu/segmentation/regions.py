@@ -113,7 +113,12 @@ def crop_region(mask: np.ndarray, bbox: tuple) -> Region:
     x0, y0 = int(xs.min()), int(ys.min())
     sub = mask[y0 : ys.max() + 1, x0 : xs.max() + 1]
     bx, by = bbox[0] + x0, bbox[1] + y0
-    return Region(sub, (bx, by, bx + sub.shape[1], by + sub.shape[0]), np.array([xs.mean() + bbox[0], ys.mean() + bbox[1]]), int(len(ys)))
+    return Region(
+        sub,
+        (bx, by, bx + sub.shape[1], by + sub.shape[0]),
+        np.array([xs.mean() + bbox[0], ys.mean() + bbox[1]]),
+        int(len(ys)),
+    )
 
 
 def half_resolution(region: Region) -> Region:

@@ -40,8 +40,8 @@ import numpy as np
 
 from .._checks import check_backend, check_image, check_working_camera
 from ..backend import make_backend
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
 from ..templates.chain import ChainParams
 from . import split
 from .assignment import Assignment, assign_regions, take_face_away
@@ -70,8 +70,9 @@ def _projected(name: str) -> property:
     return property(lambda self: getattr(self.projected, name), doc=f"``ProjectedBody.{name}`` of the working camera.")
 
 
-def _arm_input(side: int, status: Status, region: Region | None, best_effort: bool,
-               graded: tuple[np.ndarray, tuple] | None) -> ArmInput:
+def _arm_input(
+    side: int, status: Status, region: Region | None, best_effort: bool, graded: tuple[np.ndarray, tuple] | None
+) -> ArmInput:
     """One arm of a segmented frame; a FOUND arm whose region grades to nothing is MISSING."""
     a = ArmInput(side=side, status=status, region=region, best_effort=best_effort)
     if graded is not None:
@@ -90,8 +91,16 @@ class Segmenter:
     of the background's size are resized to it.
     """
 
-    def __init__(self, camera: Camera, body: BodyModel, *, config: SegmentationConfig | None = None,
-                 params: ChainParams | None = None, backend: str = "wgpu", gpu=None) -> None:
+    def __init__(
+        self,
+        camera: Camera,
+        body: BodyModel,
+        *,
+        config: SegmentationConfig | None = None,
+        params: ChainParams | None = None,
+        backend: str = "wgpu",
+        gpu=None,
+    ) -> None:
         check_working_camera(camera)
         check_backend(backend)
         self.camera = camera
@@ -127,7 +136,9 @@ class Segmenter:
     def _adapt_background(self, work: np.ndarray, skin: np.ndarray, diff_threshold: float) -> None:
         """Let an adaptive background follow the lighting, away from the skin and the foreground."""
         if self._bg_work is not None and self._bg_work.adapt_rate > 0:
-            self._bg_work.update(work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > diff_threshold))
+            self._bg_work.update(
+                work, (skin > 0) | (cv2.absdiff(work, self._bg_work.image).max(axis=2) > diff_threshold)
+            )
 
     def _working_frame(self, frame: np.ndarray) -> np.ndarray:
         if self.background is None:
@@ -153,8 +164,13 @@ class Segmenter:
         """Face region, and per arm (left, right) its status and region (:func:`~.assignment.assign_regions`)."""
         return assign_regions(regions, self.projected, self.config)
 
-    def grade(self, regions: list[Region | None], *, params: ChainParams | None = None,
-              image_size: tuple[int, int] | None = None) -> list[tuple[np.ndarray, tuple] | None]:
+    def grade(
+        self,
+        regions: list[Region | None],
+        *,
+        params: ChainParams | None = None,
+        image_size: tuple[int, int] | None = None,
+    ) -> list[tuple[np.ndarray, tuple] | None]:
         """Graded crops of regions (one GPU submit for all), same chain as the templates.
 
         ``params`` and ``image_size`` override the working ones (the coarse refinement stage).
@@ -175,7 +191,9 @@ class Segmenter:
             out[i] = crop
         return out
 
-    def _graded_chain(self, masks: np.ndarray, params: ChainParams | None = None, *, dilated: bool = False) -> np.ndarray:
+    def _graded_chain(
+        self, masks: np.ndarray, params: ChainParams | None = None, *, dilated: bool = False
+    ) -> np.ndarray:
         pr = params or self.params
         dr = 0 if dilated else pr.dilate_radius
         return self.backend.graded_chain(masks, dilate_radius=dr, grade_radius=pr.grade_radius)

@@ -45,8 +45,9 @@ def otsu_threshold(gray: np.ndarray, mask: np.ndarray) -> float:
     return float(np.clip(np.argmax(between), 40, 200))
 
 
-def skin_mask(frame: np.ndarray, background: BackgroundModel, config: SegmentationConfig,
-              roi: tuple[int, int, int, int]) -> tuple[np.ndarray, dict]:
+def skin_mask(
+    frame: np.ndarray, background: BackgroundModel, config: SegmentationConfig, roi: tuple[int, int, int, int]
+) -> tuple[np.ndarray, dict]:
     """Skin mask (uint8 0/1) of a frame and the thresholds used (``{"diff": ..., "brightness": ...}``).
 
     ``frame`` (H, W, 3) uint8 BGR of ``background``'s size. Only ``roi``

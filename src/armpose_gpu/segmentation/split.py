@@ -20,8 +20,15 @@ from .config import Status
 from .projection import ProjectedBody
 from .regions import Region, Segmentation, crop_region
 
-__all__ = ["Grader", "grow_from_shoulders", "labels_by_links", "merged_region", "split_merged",
-           "split_merged_at_shoulders", "use_split"]
+__all__ = [
+    "Grader",
+    "grow_from_shoulders",
+    "labels_by_links",
+    "merged_region",
+    "split_merged",
+    "split_merged_at_shoulders",
+    "use_split",
+]
 
 # regions -> their graded crops (image, bbox), None where a region is None or grades to nothing
 Grader = Callable[[list[Region | None]], list[tuple[np.ndarray, tuple] | None]]
@@ -90,7 +97,9 @@ def split_merged_at_shoulders(seg: Segmentation, view: ProjectedBody, grade: Gra
     return use_split(seg, region, labels, view.min_area, grade)
 
 
-def grow_from_shoulders(whole: Region, region: Region, shoulder_px: np.ndarray, seed_radius: float) -> np.ndarray | None:
+def grow_from_shoulders(
+    whole: Region, region: Region, shoulder_px: np.ndarray, seed_radius: float
+) -> np.ndarray | None:
     """Labels 1 (left) and 2 (right) over ``region``'s bbox, grown through ``whole`` (which holds ``region``).
 
     The seeds are ``region``'s pixels within ``seed_radius`` of its pixel

@@ -28,7 +28,7 @@ class ChainParams:
     grade_radius: int
 
     @classmethod
-    def for_width(cls, width: int, *, dilate_px_at_640: float = 5.0, grade_px_at_640: float = 10.0) -> "ChainParams":
+    def for_width(cls, width: int, *, dilate_px_at_640: float = 5.0, grade_px_at_640: float = 10.0) -> ChainParams:
         s = width / REFERENCE_WIDTH
         return cls(max(1, int(round(dilate_px_at_640 * s))), max(1, int(round(grade_px_at_640 * s))))
 

@@ -18,23 +18,31 @@ import hashlib
 import json
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..model.body import BodyModel
 from ..camera.camera import Camera
+from ..model.body import BodyModel
+from ..poses.poseset import PoseSet
 from ..reference.score import sum_sq
 from .chain import ChainParams
 from .renderer import ModelImageRenderer
-from ..poses.poseset import PoseSet
 
 if TYPE_CHECKING:
     from ..backend import Backend
 
-__all__ = ["TemplateLibrary", "LibraryError", "library_key", "default_cache_dir", "check_subject_in_view", "FORMAT_VERSION"]
+__all__ = [
+    "TemplateLibrary",
+    "LibraryError",
+    "library_key",
+    "default_cache_dir",
+    "check_subject_in_view",
+    "FORMAT_VERSION",
+]
 
 FORMAT_VERSION = 1
 
@@ -48,14 +56,19 @@ def library_key(camera: Camera, body: BodyModel, poses: PoseSet, params: ChainPa
     h = hashlib.sha256()
     C = camera.C / np.linalg.norm(camera.C)
     h.update(np.round(C, 12).astype("<f8").tobytes())
-    h.update(json.dumps({
-        "format": FORMAT_VERSION,
-        "image_size": list(camera.image_size),
-        "body": body.to_dict(),
-        "poses": poses.digest,
-        "dilate_radius": params.dilate_radius,
-        "grade_radius": params.grade_radius,
-    }, sort_keys=True).encode())
+    h.update(
+        json.dumps(
+            {
+                "format": FORMAT_VERSION,
+                "image_size": list(camera.image_size),
+                "body": body.to_dict(),
+                "poses": poses.digest,
+                "dilate_radius": params.dilate_radius,
+                "grade_radius": params.grade_radius,
+            },
+            sort_keys=True,
+        ).encode()
+    )
     return h.hexdigest()[:32]
 
 
@@ -77,19 +90,25 @@ def check_subject_in_view(camera: Camera, body: BodyModel) -> None:
     depth = camera.depth(pts)
     behind = [n for n, d in zip(names, depth) if d <= 0]
     if behind:
-        raise ValueError(f"the camera does not see the subject: the {' and the '.join(behind)} {'is' if len(behind) == 1 else 'are'} "
-                         "behind it (the subject stands at the world origin, facing +Z); check the camera file's C "
-                         "(calibrate with the box where the subject will stand)")
+        raise ValueError(
+            f"the camera does not see the subject: the {' and the '.join(behind)} {'is' if len(behind) == 1 else 'are'} "
+            "behind it (the subject stands at the world origin, facing +Z); check the camera file's C "
+            "(calibrate with the box where the subject will stand)"
+        )
     px = camera.project(pts)
     outside = [f"{n} at ({x:.0f}, {y:.0f})" for n, (x, y) in zip(names, px) if not (0 <= x < w and 0 <= y < h)]
     if outside:
-        raise ValueError(f"the camera does not see the subject: in its {w}x{h} frame it sees the {', the '.join(outside)} "
-                         "pixels, outside the frame; the subject stands at the world origin (see docs/calibration.md)")
+        raise ValueError(
+            f"the camera does not see the subject: in its {w}x{h} frame it sees the {', the '.join(outside)} "
+            "pixels, outside the frame; the subject stands at the world origin (see docs/calibration.md)"
+        )
     arm_px = float(np.min(camera.sphere_radius_px(pts[1:], np.full(2, body.upper_arm_length))))
     if arm_px < MIN_UPPER_ARM_PX:
         need = int(np.ceil(w * MIN_UPPER_ARM_PX / max(arm_px, 1e-6) / 16) * 16)
-        raise ValueError(f"at a working width of {w} px an upper arm is {arm_px:.1f} px long in the image, too small for "
-                         f"templates (at least {MIN_UPPER_ARM_PX:.0f}); use a working width of {need} px or more (--width)")
+        raise ValueError(
+            f"at a working width of {w} px an upper arm is {arm_px:.1f} px long in the image, too small for "
+            f"templates (at least {MIN_UPPER_ARM_PX:.0f}); use a working width of {need} px or more (--width)"
+        )
 
 
 def _check_cache_dir(folder: Path) -> None:
@@ -158,8 +177,12 @@ class TemplateLibrary:
         indices (K,), their boxes (K, 4) float64, log aspect ratios (K,) and centres (K, 2)."""
         if side not in self._prefilter_tables:
             sel = np.flatnonzero((self.arm == side) & self.valid)
-            self._prefilter_tables[side] = (sel, self.bbox[sel].astype(np.float64),
-                                            np.log(np.maximum(self.aspect[sel], 1e-6)), self.centre[sel])
+            self._prefilter_tables[side] = (
+                sel,
+                self.bbox[sel].astype(np.float64),
+                np.log(np.maximum(self.aspect[sel], 1e-6)),
+                self.centre[sel],
+            )
         return self._prefilter_tables[side]
 
     def __len__(self) -> int:
@@ -173,7 +196,9 @@ class TemplateLibrary:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.arm, self.pose_index, self.bbox, self.sum_m2, self.offset, self.data, self.poses))
+        return sum(
+            a.nbytes for a in (self.arm, self.pose_index, self.bbox, self.sum_m2, self.offset, self.data, self.poses)
+        )
 
     # -- building ----------------------------------------------------------------------
     @classmethod
@@ -188,7 +213,7 @@ class TemplateLibrary:
         batch: int = 128,
         progress: Callable[[int, int], None] | None = None,
         gpu=None,
-    ) -> "TemplateLibrary":
+    ) -> TemplateLibrary:
         """Render and grade both arms of every pose. ``camera`` is at the working resolution;
         ``backend`` a :class:`~armpose_gpu.backend.Backend` or its name ("wgpu" on ``gpu``, "numpy")."""
         if camera.image_size is None:
@@ -256,13 +281,20 @@ class TemplateLibrary:
 
         with OutputFile(path) as temp, open(temp, "wb") as f:  # a failed write leaves no temporary file behind
             np.savez_compressed(
-                f, meta=np.array(json.dumps(meta)), arm=self.arm, pose_index=self.pose_index, bbox=self.bbox,
-                sum_m2=self.sum_m2, offset=self.offset, data=self.data, poses=self.poses,
+                f,
+                meta=np.array(json.dumps(meta)),
+                arm=self.arm,
+                pose_index=self.pose_index,
+                bbox=self.bbox,
+                sum_m2=self.sum_m2,
+                offset=self.offset,
+                data=self.data,
+                poses=self.poses,
             )
         return path
 
     @classmethod
-    def load(cls, path: str | Path, *, expect_key: str | None = None) -> "TemplateLibrary":
+    def load(cls, path: str | Path, *, expect_key: str | None = None) -> TemplateLibrary:
         """Read a library; raises :class:`LibraryError` if it is missing, stale (other key) or corrupt."""
         path = Path(path)
         try:
@@ -272,9 +304,13 @@ class TemplateLibrary:
         except FileNotFoundError:
             raise LibraryError(f"template library {path} does not exist") from None
         except Exception as exc:  # zip, npy and JSON errors all mean: not a usable file
-            raise LibraryError(f"template library {path} is corrupt or not a library ({type(exc).__name__}: {exc})") from None
+            raise LibraryError(
+                f"template library {path} is corrupt or not a library ({type(exc).__name__}: {exc})"
+            ) from None
         if meta.get("format") != FORMAT_VERSION:
-            raise LibraryError(f"template library {path} has format {meta.get('format')}, this version reads {FORMAT_VERSION}")
+            raise LibraryError(
+                f"template library {path} has format {meta.get('format')}, this version reads {FORMAT_VERSION}"
+            )
         if expect_key is not None and meta.get("key") != expect_key:
             raise LibraryError(f"template library {path} was built for another camera, body, pose set or radii")
         lib = cls(
@@ -300,7 +336,7 @@ class TemplateLibrary:
         backend: str | Backend = "wgpu",
         progress: Callable[[int, int], None] | None = None,
         gpu=None,
-    ) -> tuple["TemplateLibrary", Path, bool]:
+    ) -> tuple[TemplateLibrary, Path, bool]:
         """The cached library for these inputs, built (and cached) if missing, stale or corrupt.
 
         Returns (library, path, built).
@@ -320,7 +356,9 @@ class TemplateLibrary:
         visible = float(lib.valid.mean()) if len(lib) else 0.0
         if visible < 0.5:  # not cached: a library of empty templates matches nothing
             w, h = camera.image_size
-            raise LibraryError(f"only {visible:.0%} of the {len(lib)} templates show their arm in the {w}x{h} working image; "
-                               "the camera sees too little of the subject's arms (check the camera file, or use a larger --width)")
+            raise LibraryError(
+                f"only {visible:.0%} of the {len(lib)} templates show their arm in the {w}x{h} working image; "
+                "the camera sees too little of the subject's arms (check the camera file, or use a larger --width)"
+            )
         lib.save(path)
         return lib, path, True

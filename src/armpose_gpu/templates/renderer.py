@@ -30,8 +30,15 @@ class ModelImageRenderer:
     a :class:`~armpose_gpu.backend.Backend` or its name ("wgpu" on ``gpu``, "numpy").
     """
 
-    def __init__(self, camera: Camera, body: BodyModel, params: ChainParams | None = None, *,
-                 backend: str | Backend = "wgpu", gpu=None):
+    def __init__(
+        self,
+        camera: Camera,
+        body: BodyModel,
+        params: ChainParams | None = None,
+        *,
+        backend: str | Backend = "wgpu",
+        gpu=None,
+    ):
         check_working_camera(camera)
         self.camera = camera
         self.body = body
@@ -64,4 +71,3 @@ class ModelImageRenderer:
             g = graded[i, : max(y1 - y0, 0), : max(x1 - x0, 0)]
             out.append(crop_nonzero(g, int(x0), int(y0)))
         return out
-

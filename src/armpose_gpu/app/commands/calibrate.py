@@ -33,11 +33,15 @@ def cmd_calibration_target(args) -> int:
         side = cell * box.marker_fraction * px_per_m
         w, h = box.face_size(face)
         if w * h * px_per_m**2 > 200e6:
-            raise CliError(f"at --dpi {args.dpi:g} the {face} page would be {w * px_per_m:.0f} x {h * px_per_m:.0f} px, "
-                           "over 200 megapixels; lower --dpi (150-300 is plenty) or the box --size")
+            raise CliError(
+                f"at --dpi {args.dpi:g} the {face} page would be {w * px_per_m:.0f} x {h * px_per_m:.0f} px, "
+                "over 200 megapixels; lower --dpi (150-300 is plenty) or the box --size"
+            )
         if side < 28:
-            raise CliError(f"at --dpi {args.dpi:g} the markers would be {side:.0f} px wide, too few to print sharply "
-                           "(at least 28, 4 per marker bit): raise --dpi or the box --size")
+            raise CliError(
+                f"at --dpi {args.dpi:g} the markers would be {side:.0f} px wide, too few to print sharply "
+                "(at least 28, 4 per marker bit): raise --dpi or the box --size"
+            )
         pages[face] = box.page_image(face, px_per_m)
     from ..outputs import staged_folder
 
@@ -47,35 +51,71 @@ def cmd_calibration_target(args) -> int:
         for face in box.faces:
             if not cv2.imwrite(str(work / f"face_{face}.png"), pages[face]):
                 raise CliError(f"OpenCV could not write the page {out / f'face_{face}.png'}")
-    print(f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face")
+    print(
+        f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face"
+    )
     for face in box.faces:
         w, h = box.face_size(face)
         path = out / f"face_{face}.png"
-        print(f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) and glue on the {face} face")
+        print(
+            f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) and glue on the {face} face"
+        )
     print(f"  {out / 'box.json'}: the box description (edit centre / yaw_deg / placements to where the box stands)")
     return 0
 
 
 def add_calibration_target(sub) -> None:
-    c = add_command(sub, "calibration-target", "write the printable pages and the description of a calibration box",
-                    "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
-                    "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
-                    "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
-                    "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
-                    "  armpose-gpu calibration-target -o calibration-box\n"
-                    "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300")
+    c = add_command(
+        sub,
+        "calibration-target",
+        "write the printable pages and the description of a calibration box",
+        "Writes one printable page of ArUco markers per face of the calibration box (face_front.png,\n"
+        "face_top.png, face_left.png, face_right.png) and box.json, the box's description that\n"
+        "`armpose-gpu calibrate` reads (every field written; edit centre, yaw_deg and placements to where\n"
+        "the box stands, docs/calibration.md). Nothing is written when an option is out of range.",
+        "  armpose-gpu calibration-target -o calibration-box\n"
+        "  armpose-gpu calibration-target -o box40 --size 0.4 0.4 0.4 --grid 2 2 --dpi 300",
+    )
     c.add_argument("-o", "--out", default="calibration-box", help="output folder")
-    c.add_argument("--size", type=number(float, low=0.05, high=5.0, what=" metres"), nargs=3, default=(0.5, 0.5, 0.5),
-                   metavar=("W", "H", "D"), help="box width (X), height (Y), depth (Z) in metres")
-    c.add_argument("--grid", type=number(int, low=1, high=20), nargs=2, default=(3, 3), metavar=("COLS", "ROWS"),
-                   help="markers per face")
-    c.add_argument("--centre", type=number(float, low=-10.0, high=10.0, what=" metres"), nargs=3, default=(0.0, 0.25, 0.0),
-                   metavar=("X", "Y", "Z"), help="box centre in world metres (origin: the subject's waist centre)")
-    c.add_argument("--yaw", type=number(float, low=-360.0, high=360.0, what=" degrees"), default=40.0,
-                   help="box rotation about +Y in degrees (40: two side faces seen)")
-    c.add_argument("--dpi", type=number(float, low=0, low_open=True, high=2400.0, what=" dpi"), default=150.0,
-                   help="resolution of the printable pages")
-    c.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing its box files)")
+    c.add_argument(
+        "--size",
+        type=number(float, low=0.05, high=5.0, what=" metres"),
+        nargs=3,
+        default=(0.5, 0.5, 0.5),
+        metavar=("W", "H", "D"),
+        help="box width (X), height (Y), depth (Z) in metres",
+    )
+    c.add_argument(
+        "--grid",
+        type=number(int, low=1, high=20),
+        nargs=2,
+        default=(3, 3),
+        metavar=("COLS", "ROWS"),
+        help="markers per face",
+    )
+    c.add_argument(
+        "--centre",
+        type=number(float, low=-10.0, high=10.0, what=" metres"),
+        nargs=3,
+        default=(0.0, 0.25, 0.0),
+        metavar=("X", "Y", "Z"),
+        help="box centre in world metres (origin: the subject's waist centre)",
+    )
+    c.add_argument(
+        "--yaw",
+        type=number(float, low=-360.0, high=360.0, what=" degrees"),
+        default=40.0,
+        help="box rotation about +Y in degrees (40: two side faces seen)",
+    )
+    c.add_argument(
+        "--dpi",
+        type=number(float, low=0, low_open=True, high=2400.0, what=" dpi"),
+        default=150.0,
+        help="resolution of the printable pages",
+    )
+    c.add_argument(
+        "--force", action="store_true", help="write into a non-empty output folder (replacing its box files)"
+    )
     c.set_defaults(func=cmd_calibration_target)
 
 
@@ -105,7 +145,9 @@ def _draw_check(img, result, k, box) -> np.ndarray:
         for a, b in box.edges():
             s = np.linspace(0, 1, 24)[:, None]
             line = cam.project(a + s * (b - a), distort=True)  # curved through the lens
-            cv2.polylines(img, [np.round(line).astype(np.int32).reshape(-1, 1, 2)], False, (0, 255, 255), 1, cv2.LINE_AA)
+            cv2.polylines(
+                img, [np.round(line).astype(np.int32).reshape(-1, 1, 2)], False, (0, 255, 255), 1, cv2.LINE_AA
+            )
     return img
 
 
@@ -124,17 +166,21 @@ def cmd_calibrate(args) -> int:
     problems = result.problems(boxes[:1] if len(set(map(id, boxes))) == 1 else boxes, max_rms=args.max_rms)
     why = None
     if problems:
-        why = ("the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
-               "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
-               "to, and its size (docs/calibration.md)")
+        why = (
+            "the fit is implausible: " + "; ".join(problems) + ". Check that the photos are given in the order of "
+            "box.json's placements (one photo per placement), that box.json lists every placement the box was moved "
+            "to, and its size (docs/calibration.md)"
+        )
         if not args.accept_implausible:  # refused on one line: the report of a fit that is not a camera means nothing
             raise CalibrationError(why + "; nothing was written (--accept-implausible writes it anyway)")
     _print_fit(result, why)
     _write_camera_and_checks(out, shows, result, images, boxes)
     print(f"camera: {out}")
     if shows:
-        print(f"check image{'s' if len(shows) > 1 else ''}: {', '.join(map(str, shows))} "
-              "(blue: detected, green: reprojected, red: over 1 px off, yellow: box edges)")
+        print(
+            f"check image{'s' if len(shows) > 1 else ''}: {', '.join(map(str, shows))} "
+            "(blue: detected, green: reprojected, red: over 1 px off, yellow: box edges)"
+        )
     return 0
 
 
@@ -148,8 +194,10 @@ def _fit(args):
         if args.images or args.box:
             raise CliError("give either photos with --box or --csv points, not both")
         if not args.image_size:
-            raise CliError("--csv needs --image-size W H, the frame size the pixels were measured in "
-                           "(camera.json records it, and the fit is checked against it)")
+            raise CliError(
+                "--csv needs --image-size W H, the frame size the pixels were measured in "
+                "(camera.json records it, and the fit is checked against it)"
+            )
         X, x = read_correspondences(args.csv)
         size = tuple(args.image_size)
         images, boxes = [], []
@@ -171,14 +219,18 @@ def _print_fit(result, why: str | None) -> None:
     print(result.summary())
     if result.n_outliers:
         bad = np.flatnonzero(result.outliers)
-        print(f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
-              f"{np.round(result.errors[bad][:20], 2).tolist()} px")
+        print(
+            f"outliers (left out): points {bad.tolist()[:20]}{' ...' if len(bad) > 20 else ''} with errors "
+            f"{np.round(result.errors[bad][:20], 2).tolist()} px"
+        )
     if why:
         print(f"warning: {why}; written anyway (--accept-implausible)")
     for w in result.warnings:
         print(f"warning: {w}")
     if result.rms > 1.0 and not why:
-        print("warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)")
+        print(
+            "warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)"
+        )
 
 
 def _write_camera_and_checks(out, shows, result, images, boxes) -> None:
@@ -194,12 +246,17 @@ def _write_camera_and_checks(out, shows, result, images, boxes) -> None:
         result.camera.save(camera_file.open_temp())
         if shows:
             if not images:
-                w, h = result.camera.image_size or (int(np.ceil(result.points2d[:, 0].max())) + 1, int(np.ceil(result.points2d[:, 1].max())) + 1)
+                w, h = result.camera.image_size or (
+                    int(np.ceil(result.points2d[:, 0].max())) + 1,
+                    int(np.ceil(result.points2d[:, 1].max())) + 1,
+                )
                 images = [np.zeros((h, w, 3), np.uint8)]
             for k, (path, img) in enumerate(zip(shows, images)):
                 check = OutputFile(path, "--show")
                 files.append(check)
-                if not cv2.imwrite(str(check.open_temp()), _draw_check(img.copy(), result, k, boxes[k] if boxes else None)):
+                if not cv2.imwrite(
+                    str(check.open_temp()), _draw_check(img.copy(), result, k, boxes[k] if boxes else None)
+                ):
                     raise CliError(f"--show {path}: OpenCV could not write the check image")
         for f in files:
             f.commit()
@@ -209,26 +266,42 @@ def _write_camera_and_checks(out, shows, result, images, boxes) -> None:
 
 
 def add_calibrate(sub) -> None:
-    c = add_command(sub, "calibrate", "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
-                    "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
-                    "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
-                    "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
-                    "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
-                    "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
-                    "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
-                    "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
-                    "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
-                    "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json")
-    c.add_argument("images", nargs="*", help="photo(s) of the box from the fixed camera, one per placement in box.json, in order")
+    c = add_command(
+        sub,
+        "calibrate",
+        "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
+        "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
+        "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
+        "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"
+        "Refused, with nothing written: a photo that does not decode completely, a box.json that does not\n"
+        "match its schema, a fit that cannot be a real camera (RMS over --max-rms, a non-positive focal\n"
+        "length, the camera inside the box, ...; --accept-implausible writes it anyway). docs/calibration.md.",
+        "  armpose-gpu calibrate p0.jpg p1.jpg p2.jpg p3.jpg --box calibration-box/box.json -o camera.json\n"
+        "  armpose-gpu calibrate photo.png --box box.json -o camera.json --show check.png --no-distortion\n"
+        "  armpose-gpu calibrate --csv points.csv --image-size 1280 720 -o camera.json",
+    )
+    c.add_argument(
+        "images", nargs="*", help="photo(s) of the box from the fixed camera, one per placement in box.json, in order"
+    )
     c.add_argument("--box", help="box.json from calibration-target")
     c.add_argument("--csv", help="instead of images: X,Y,Z,x,y correspondences measured by hand")
-    c.add_argument("--image-size", type=number(int, low=16, high=16384), nargs=2, metavar=("W", "H"), help="frame size for --csv")
+    c.add_argument(
+        "--image-size", type=number(int, low=16, high=16384), nargs=2, metavar=("W", "H"), help="frame size for --csv"
+    )
     c.add_argument("-o", "--out", required=True, help="camera.json to write")
-    c.add_argument("--show", help="write check images with each photo's detected and reprojected points: this name for "
-                   "one photo, NAME_0.png, NAME_1.png, ... (one per photo, in order) for several")
+    c.add_argument(
+        "--show",
+        help="write check images with each photo's detected and reprojected points: this name for "
+        "one photo, NAME_0.png, NAME_1.png, ... (one per photo, in order) for several",
+    )
     c.add_argument("--no-distortion", action="store_true", help="fit the paper's 3x4 C only (no lens distortion)")
-    c.add_argument("--max-rms", type=positive_float, default=2.0, help="refuse a fit whose reprojection RMS is above this (pixels)")
+    c.add_argument(
+        "--max-rms", type=positive_float, default=2.0, help="refuse a fit whose reprojection RMS is above this (pixels)"
+    )
     c.add_argument("--force", action="store_true", help=FORCE_HELP)
-    c.add_argument("--accept-implausible", action="store_true",
-                   help="write a fit that fails the plausibility checks (RMS over --max-rms, a non-positive focal length, ...)")
+    c.add_argument(
+        "--accept-implausible",
+        action="store_true",
+        help="write a fit that fails the plausibility checks (RMS over --max-rms, a non-positive focal length, ...)",
+    )
     c.set_defaults(func=cmd_calibrate)

@@ -33,9 +33,12 @@ class Parser(argparse.ArgumentParser):
 
 def add_command(sub, name: str, help: str, description: str, examples: str) -> argparse.ArgumentParser:
     """A subcommand with its description, examples and --debug."""
-    c = sub.add_parser(name, help=help, description=description, epilog="examples:\n" + examples,
-                       formatter_class=HelpFormatter)
-    c.add_argument("--debug", action="store_true", help="show the Python traceback of an error (also ARMPOSE_GPU_DEBUG=1)")
+    c = sub.add_parser(
+        name, help=help, description=description, epilog="examples:\n" + examples, formatter_class=HelpFormatter
+    )
+    c.add_argument(
+        "--debug", action="store_true", help="show the Python traceback of an error (also ARMPOSE_GPU_DEBUG=1)"
+    )
     return c
 
 
@@ -47,7 +50,9 @@ def number(kind, *, low=None, high=None, low_open=False, what=""):
         try:
             v = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'an integer' if kind is int else 'a number'}{what}, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if kind is int else 'a number'}{what}, got {text!r}"
+            ) from None
         if kind is float and not np.isfinite(v):
             raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
         if low is not None and (v <= low if low_open else v < low):
@@ -84,23 +89,31 @@ def frame_size(text: str) -> tuple[int, int]:
 
 # -- options several commands take ----------------------------------------------------------------------------------
 FORCE_HELP = "replace existing output files (only when the command succeeds; never one of its inputs)"
-WIDTH_HELP = ("working width in pixels: frames, templates and the template library are processed at this width, "
-              "or at the frame's own width if it is smaller (default: 640)")
+WIDTH_HELP = (
+    "working width in pixels: frames, templates and the template library are processed at this width, "
+    "or at the frame's own width if it is smaller (default: 640)"
+)
 
 
 def matching_options(p) -> None:
     """The options of the commands that match frames (run, demo, serve)."""
     p.add_argument("--no-refine", action="store_true", help="best template only (no section-2.6 refinement)")
     p.add_argument("--no-track", action="store_true", help="full search on every frame")
-    p.add_argument("--refine-model", choices=("bone", "silhouette"), default="bone",
-                   help="refinement's model images: drawn bones (fast) or rendered silhouettes (6x slower)")
+    p.add_argument(
+        "--refine-model",
+        choices=("bone", "silhouette"),
+        default="bone",
+        help="refinement's model images: drawn bones (fast) or rendered silhouettes (6x slower)",
+    )
     library_options(p)
 
 
 def library_options(p) -> None:
     """Where the template library is built and kept (build-library and every command that matches)."""
     p.add_argument("--width", type=width_px, default=640, help=WIDTH_HELP)
-    p.add_argument("--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)")
+    p.add_argument(
+        "--cache-dir", help="where template libraries are kept (default: ~/.cache/armpose-gpu or $ARMPOSE_GPU_CACHE)"
+    )
 
 
 def match_config(args):
@@ -116,7 +129,9 @@ def prepare_output_dir(path: Path, force: bool, command: str = "the command") ->
     if path.exists() and not path.is_dir():
         raise CliError(f"{path} exists and is not a folder; choose another --out")
     if path.exists() and any(path.iterdir()) and not force:
-        raise CliError(f"{path} is not empty; choose another --out, or pass --force to overwrite the files {command} writes there")
+        raise CliError(
+            f"{path} is not empty; choose another --out, or pass --force to overwrite the files {command} writes there"
+        )
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -27,8 +27,19 @@ from .common import (
 )
 
 
-def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, truth=None, label: str = "matching",
-                  csv_path: Path | None = None, bvh: Path | None = None, smooth=None, allow_partial: bool = False):
+def process_video(
+    matcher,
+    source,
+    *,
+    jsonl: Path | None,
+    overlay: Path | None,
+    truth=None,
+    label: str = "matching",
+    csv_path: Path | None = None,
+    bvh: Path | None = None,
+    smooth=None,
+    allow_partial: bool = False,
+):
     """Run ``matcher`` over every frame of ``source``; returns (results, seconds per frame).
 
     The outputs replace their targets only when every frame was processed: an
@@ -54,8 +65,14 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
             drawn = None
             if overlay:
                 fps = 1.0 / np.median(times[-30:]) if times else None
-                drawn = draw_result(frame, r, fps=fps, truth2d=None if truth is None else truth[i],
-                                    segmentation=matcher.last_segmentation, camera=matcher.frame_camera)
+                drawn = draw_result(
+                    frame,
+                    r,
+                    fps=fps,
+                    truth2d=None if truth is None else truth[i],
+                    segmentation=matcher.last_segmentation,
+                    camera=matcher.frame_camera,
+                )
             rec.write(r, time=i / source.fps, overlay=drawn)
             bar(i + 1, source.count or i + 1)
         expected = source.count
@@ -65,11 +82,16 @@ def process_video(matcher, source, *, jsonl: Path | None, overlay: Path | None, 
 
             end_line()
             if not allow_partial:
-                raise CliError(f"{source.path} decoded to {len(results)} of the {expected} frames its container lists "
-                               "(a truncated or damaged file); nothing was written. Pass --allow-partial to keep the "
-                               "frames that decode")
-            print(f"warning: {source.path} decoded to {len(results)} of the {expected} frames its container lists; "
-                  "kept them (--allow-partial)", file=sys.stderr)
+                raise CliError(
+                    f"{source.path} decoded to {len(results)} of the {expected} frames its container lists "
+                    "(a truncated or damaged file); nothing was written. Pass --allow-partial to keep the "
+                    "frames that decode"
+                )
+            print(
+                f"warning: {source.path} decoded to {len(results)} of the {expected} frames its container lists; "
+                "kept them (--allow-partial)",
+                file=sys.stderr,
+            )
         rec.close()
         committed = True
     finally:
@@ -84,8 +106,17 @@ def _make_matcher(args, camera, body, poses=None):
     from ...matching.matcher import Matcher
     from ..progress import ProgressBar
 
-    return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses, config=match_config(args),
-                   working_width=args.width, cache_dir=args.cache_dir, progress=ProgressBar("building templates", "templates"))
+    return Matcher(
+        camera,
+        body,
+        refine=not args.no_refine,
+        track=not args.no_track,
+        poses=poses,
+        config=match_config(args),
+        working_width=args.width,
+        cache_dir=args.cache_dir,
+        progress=ProgressBar("building templates", "templates"),
+    )
 
 
 def cmd_run(args) -> int:
@@ -94,8 +125,12 @@ def cmd_run(args) -> int:
     from ...poses.poseset import PoseSet
     from ..video import FrameSource, read_image
 
-    out = output_paths(args, {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
-                        inputs=[args.video, args.camera, args.body, args.background, args.poses], videos=("--overlay",))
+    out = output_paths(
+        args,
+        {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
+        inputs=[args.video, args.camera, args.body, args.background, args.poses],
+        videos=("--overlay",),
+    )
     jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
     camera = Camera.load(args.camera)
     body = BodyModel.load(args.body) if args.body else BodyModel()
@@ -110,27 +145,44 @@ def cmd_run(args) -> int:
 
         smooth = PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta)
     try:
-        results, times = process_video(matcher, source, jsonl=jsonl, overlay=overlay, csv_path=csv_path, bvh=bvh, smooth=smooth,
-                                       allow_partial=args.allow_partial)
+        results, times = process_video(
+            matcher,
+            source,
+            jsonl=jsonl,
+            overlay=overlay,
+            csv_path=csv_path,
+            bvh=bvh,
+            smooth=smooth,
+            allow_partial=args.allow_partial,
+        )
     finally:
         source.close()
     if not results:
         raise CliError(f"{args.video} gave no frames")
     found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
-    print(f"{len(results)} frames: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
-          f"{1.0 / np.median(times):.1f} frames/s (median)")
-    print(f"poses: {jsonl}" + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v))
+    print(
+        f"{len(results)} frames: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
+        f"{1.0 / np.median(times):.1f} frames/s (median)"
+    )
+    print(
+        f"poses: {jsonl}"
+        + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v)
+    )
     return 0
 
 
 def add_run(sub) -> None:
-    c = add_command(sub, "run", "estimate arm poses in a video file (or a folder of images)",
-                    "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
-                    "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
-                    "written to temporary files and replace their targets only when every frame was processed.",
-                    "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
-                    "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
-                    "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth")
+    c = add_command(
+        sub,
+        "run",
+        "estimate arm poses in a video file (or a folder of images)",
+        "Estimates both arms' joint angles in every frame of a video (or of a folder of images, sorted by\n"
+        "name) and writes one JSON line per frame; optionally CSV, BVH and an overlay video. Outputs are\n"
+        "written to temporary files and replace their targets only when every frame was processed.",
+        "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
+        "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
+        "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth",
+    )
     c.add_argument("video", help="video file or folder of images")
     c.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
     c.add_argument("--body", help="body.json (default: adult defaults)")
@@ -143,8 +195,11 @@ def add_run(sub) -> None:
     c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
     c.add_argument("--smooth-cutoff", type=cutoff_hz, default=1.0, help="One Euro min cut-off in Hz")
     c.add_argument("--smooth-beta", type=beta, default=0.05, help="One Euro speed coefficient")
-    c.add_argument("--allow-partial", action="store_true",
-                   help="keep the results of a video that decodes to fewer frames than its container lists")
+    c.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="keep the results of a video that decodes to fewer frames than its container lists",
+    )
     c.add_argument("--force", action="store_true", help=FORCE_HELP)
     matching_options(c)
     c.set_defaults(func=cmd_run)
@@ -179,14 +234,27 @@ def _demo_in(args, out: Path, work: Path) -> int:
     matcher = _make_matcher(args, camera, body)
     matcher.set_background(cv2.imread(str(work / "background.png")))
     source = FrameSource(video)
-    results, times = process_video(matcher, source, jsonl=work / "poses.jsonl", overlay=work / "overlay.mp4", truth=truth2d)
+    results, times = process_video(
+        matcher, source, jsonl=work / "poses.jsonl", overlay=work / "overlay.mp4", truth=truth2d
+    )
     source.close()
 
     _print_accuracy(args, truth, results, visible, body, camera)
     steady = times[1:] if len(times) > 1 else times
-    print(f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}")
+    print(
+        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}"
+    )
     print("wrote:")
-    for name in ("demo.mkv", "background.png", "camera.json", "body.json", "truth.jsonl", "poses.jsonl", "overlay.mp4", "body.glb"):
+    for name in (
+        "demo.mkv",
+        "background.png",
+        "camera.json",
+        "body.json",
+        "truth.jsonl",
+        "poses.jsonl",
+        "overlay.mp4",
+        "body.glb",
+    ):
         print(f"  {out / name}")
     return 0
 
@@ -221,11 +289,22 @@ def _render_heldout(args, camera, body, work: Path, out: Path):
             writer.write(fr.frame)
             truth2d.append(fr.joints2d)
             visible.append(tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT)))
-            f.write(json.dumps({"frame": fr.index, "pose": fr.pose.tolist(), "joints2d": fr.joints2d.tolist(),
-                                "joints3d": fr.joints3d.tolist()}) + "\n")
+            f.write(
+                json.dumps(
+                    {
+                        "frame": fr.index,
+                        "pose": fr.pose.tolist(),
+                        "joints2d": fr.joints2d.tolist(),
+                        "joints3d": fr.joints3d.tolist(),
+                    }
+                )
+                + "\n"
+            )
     writer.release()
     body_mesh(body, truth[0]).export(work / "body.glb")
-    print(f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {out / video.name}")
+    print(
+        f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {out / video.name}"
+    )
     return truth, truth2d, visible, video
 
 
@@ -239,25 +318,34 @@ def _print_accuracy(args, truth, results, visible, body, camera) -> None:
     print(f"accuracy on {len(results)} frames (refine={not args.no_refine}, track={not args.no_track}):")
     for s, side in enumerate(("left", "right")):
         m = summarise(errors[s])
+
         def f(v):  # None: the arm was found in no frame
             return "n/a" if v is None else f"{v:.1f}"
 
-        print(f"  {side:5s} arm: found {m['found_rate']:.0%}, wrist error {f(m['wrist_2d_px']['median'])} px median "
-              f"({f(m['wrist_2d_px']['p90'])} p90), elbow error {f(m['elbow_2d_px']['median'])} px, "
-              f"elbow angle error {f(m['elbow_angle_deg']['median'])} deg median")
+        print(
+            f"  {side:5s} arm: found {m['found_rate']:.0%}, wrist error {f(m['wrist_2d_px']['median'])} px median "
+            f"({f(m['wrist_2d_px']['p90'])} p90), elbow error {f(m['elbow_2d_px']['median'])} px, "
+            f"elbow angle error {f(m['elbow_angle_deg']['median'])} deg median"
+        )
 
 
 def add_demo(sub) -> None:
-    c = add_command(sub, "demo", "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
-                    "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
-                    "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
-                    "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720")
+    c = add_command(
+        sub,
+        "demo",
+        "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
+        "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
+        "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
+        "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720",
+    )
     c.add_argument("-o", "--out", default="armpose-demo", help="output folder")
     c.add_argument("--frames", type=positive_int, default=60, help="number of frames")
     c.add_argument("--step", type=positive_int, default=2, help="take every step-th frame of the 30 fps clip")
     c.add_argument("--size", type=frame_size, default="640x480", help="frame size WIDTHxHEIGHT")
     c.add_argument("--noise", type=nonnegative_float, default=2.0, help="sensor noise sigma in grey levels")
     c.add_argument("--seed", type=count, default=0, help="seed of the sensor noise")
-    c.add_argument("--force", action="store_true", help="write into a non-empty output folder (replacing the demo's own files)")
+    c.add_argument(
+        "--force", action="store_true", help="write into a non-empty output folder (replacing the demo's own files)"
+    )
     matching_options(c)
     c.set_defaults(func=cmd_demo)

@@ -39,20 +39,32 @@ def cmd_serve(args) -> int:
     if source != "synthetic" and not source.isdigit() and "://" not in source and not source.startswith("/dev/"):
         source_path = Path(source)  # a video file: it must be there now (a camera or stream may come back later)
         if source_path.is_dir():
-            raise CliError(f"--source {source} is a folder; serve plays a camera, a stream or a video file "
-                           "(`armpose-gpu run` takes a folder of images)")
+            raise CliError(
+                f"--source {source} is a folder; serve plays a camera, a stream or a video file "
+                "(`armpose-gpu run` takes a folder of images)"
+            )
         if not source_path.is_file():
-            raise CliError(f"--source {source}: no such video file (give a camera index such as 0, a stream URL, "
-                           "a video file or 'synthetic')")
+            raise CliError(
+                f"--source {source}: no such video file (give a camera index such as 0, a stream URL, "
+                "a video file or 'synthetic')"
+            )
         from ..video import FrameSource
 
         FrameSource(source_path).close()  # refuses a file OpenCV cannot open as a video
     if source.isdigit():  # a camera must be there at the start (the capture thread reconnects it later)
         _check_camera_opens(int(source))
-    records = {"--record-jsonl": args.record_jsonl, "--record-csv": args.record_csv, "--record-bvh": args.record_bvh,
-               "--record-video": args.record_video}
-    output_paths(args, records, inputs=[source_path, args.camera, args.body, args.background, args.poses],
-                  videos=("--record-video",))
+    records = {
+        "--record-jsonl": args.record_jsonl,
+        "--record-csv": args.record_csv,
+        "--record-bvh": args.record_bvh,
+        "--record-video": args.record_video,
+    }
+    output_paths(
+        args,
+        records,
+        inputs=[source_path, args.camera, args.body, args.background, args.poses],
+        videos=("--record-video",),
+    )
     body = BodyModel.load(args.body) if args.body else BodyModel()
     # the port first: a taken port fails before the matcher is built or any recording is opened
     listener = _bind_serve_port(args.host, args.port)
@@ -74,8 +86,10 @@ def _check_camera_opens(index: int) -> None:
     finally:
         cv2.utils.logging.setLogLevel(level)
     if not ok:
-        raise CliError(f"--source {index}: camera {index} cannot be opened (not connected, or in use by another "
-                       "program?); on Linux `ls /dev/video*` lists the cameras")
+        raise CliError(
+            f"--source {index}: camera {index} cannot be opened (not connected, or in use by another "
+            "program?); on Linux `ls /dev/video*` lists the cameras"
+        )
 
 
 def _bind_serve_port(host: str, port: int):
@@ -88,13 +102,17 @@ def _bind_serve_port(host: str, port: int):
     try:
         return bind_socket(host, port)
     except socket.gaierror:
-        raise CliError(f"--host {host!r} is not an address of this machine or a name that resolves; "
-                       "use 127.0.0.1 (this machine only) or 0.0.0.0 (all interfaces)") from None
+        raise CliError(
+            f"--host {host!r} is not an address of this machine or a name that resolves; "
+            "use 127.0.0.1 (this machine only) or 0.0.0.0 (all interfaces)"
+        ) from None
     except OSError as exc:
         if exc.errno == errno.EADDRINUSE:
             raise CliError(f"{where} is in use; choose another --port (0 picks a free one)") from None
         if exc.errno == errno.EACCES:
-            raise CliError(f"{where} needs more privileges (ports below 1024); choose --port 1024 or above (0 picks a free one)") from None
+            raise CliError(
+                f"{where} needs more privileges (ports below 1024); choose --port 1024 or above (0 picks a free one)"
+            ) from None
         if exc.errno == errno.EADDRNOTAVAIL:
             raise CliError(f"--host {host} is not an address of this machine; use 127.0.0.1 or 0.0.0.0") from None
         if exc.errno == errno.EINVAL:
@@ -115,8 +133,11 @@ def _serve_on(args, listener, source: str, body) -> int:
 
     background = None
     if source == "synthetic":
-        synth = SyntheticSource(fps=args.synthetic_fps, cache_dir=args.cache_dir,
-                                progress=ProgressBar("rendering the synthetic loop (once, cached)", "frames"))
+        synth = SyntheticSource(
+            fps=args.synthetic_fps,
+            cache_dir=args.cache_dir,
+            progress=ProgressBar("rendering the synthetic loop (once, cached)", "frames"),
+        )
         camera = Camera.load(args.camera) if args.camera else synth.camera
         background = synth.background
         capture = CaptureThread(source, opener=lambda spec, loop: synth)
@@ -128,24 +149,45 @@ def _serve_on(args, listener, source: str, body) -> int:
     poses = PoseSet.load(args.poses) if args.poses else None
 
     def factory():
-        return Matcher(camera, body, refine=not args.no_refine, track=not args.no_track, poses=poses, config=match_config(args),
-                       working_width=args.width, cache_dir=args.cache_dir)
+        return Matcher(
+            camera,
+            body,
+            refine=not args.no_refine,
+            track=not args.no_track,
+            poses=poses,
+            config=match_config(args),
+            working_width=args.width,
+            cache_dir=args.cache_dir,
+        )
 
-    state = ServerState(matcher_factory=factory, capture=capture,
-                        pose_filter=PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta) if args.smooth else None,
-                        token=args.token, max_frames=args.max_frames)
+    state = ServerState(
+        matcher_factory=factory,
+        capture=capture,
+        pose_filter=PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta) if args.smooth else None,
+        token=args.token,
+        max_frames=args.max_frames,
+    )
     print("preparing the matcher (the first run builds the template library)...", file=sys.stderr)
     state.matcher = factory()
     if background is not None:
         state.set_background(background)
     recorder = None  # last: the recordings are opened (and, with --force, replaced) only once all else is ready
     if any(getattr(args, o) for o in ("record_jsonl", "record_csv", "record_bvh", "record_video")):
-        recorder = Recorder(body=body, fps=args.fps, jsonl=args.record_jsonl, csv_path=args.record_csv,
-                            bvh=args.record_bvh, video=args.record_video)
+        recorder = Recorder(
+            body=body,
+            fps=args.fps,
+            jsonl=args.record_jsonl,
+            csv_path=args.record_csv,
+            bvh=args.record_bvh,
+            video=args.record_video,
+        )
     state.recorder = recorder
     if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: serving on {args.host}: anyone who can reach this machine can watch the camera"
-              + ("" if args.token else "; consider --token"), file=sys.stderr)
+        print(
+            f"warning: serving on {args.host}: anyone who can reach this machine can watch the camera"
+            + ("" if args.token else "; consider --token"),
+            file=sys.stderr,
+        )
 
     def ready(port):
         print(f"serving http://{args.host}:{port}/ (source {source}; Ctrl-C stops)", flush=True)
@@ -157,14 +199,21 @@ def _serve_on(args, listener, source: str, body) -> int:
 
 
 def add_serve(sub) -> None:
-    c = add_command(sub, "serve", "live camera to arm poses: a web page, a WebSocket stream of results, exports",
-                    "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
-                    "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
-                    "anything is built or written.",
-                    "  armpose-gpu serve --source synthetic\n"
-                    "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
-                    "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json")
-    c.add_argument("--source", help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)")
+    c = add_command(
+        sub,
+        "serve",
+        "live camera to arm poses: a web page, a WebSocket stream of results, exports",
+        "Serves a live page with the overlay, a WebSocket stream of results, /health and /metrics, and\n"
+        "records JSONL, CSV, BVH and video while it runs (docs/serving.md). The port is bound before\n"
+        "anything is built or written.",
+        "  armpose-gpu serve --source synthetic\n"
+        "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
+        "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json",
+    )
+    c.add_argument(
+        "--source",
+        help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)",
+    )
     c.add_argument("--camera", help="camera.json (needed for a real source)")
     c.add_argument("--body", help="body.json (default: adult defaults)")
     c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
@@ -173,8 +222,12 @@ def add_serve(sub) -> None:
     c.add_argument("--port", type=port_number, default=8080, help="port (default: 8080; 0 picks a free one)")
     c.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
     c.add_argument("--no-loop", action="store_true", help="do not loop a video file source")
-    c.add_argument("--synthetic-fps", type=frame_rate, default=30.0,
-                   help="frames/s --source synthetic plays, a camera's rate; more shows the matcher's top rate")
+    c.add_argument(
+        "--synthetic-fps",
+        type=frame_rate,
+        default=30.0,
+        help="frames/s --source synthetic plays, a camera's rate; more shows the matcher's top rate",
+    )
     c.add_argument("--record-jsonl", help="record the results as JSON lines")
     c.add_argument("--record-csv", help="record the joint angles as CSV")
     c.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
@@ -184,6 +237,8 @@ def add_serve(sub) -> None:
     c.add_argument("--smooth-cutoff", type=cutoff_hz, default=1.0, help="One Euro min cut-off in Hz")
     c.add_argument("--smooth-beta", type=beta, default=0.05, help="One Euro speed coefficient")
     c.add_argument("--max-frames", type=positive_int, help="stop after this many results (tests, benchmarks)")
-    c.add_argument("--force", action="store_true", help="replace existing recording files (when the server stops; never an input)")
+    c.add_argument(
+        "--force", action="store_true", help="replace existing recording files (when the server stops; never an input)"
+    )
     matching_options(c)
     c.set_defaults(func=cmd_serve)
