@@ -45,7 +45,36 @@ def pytest_configure(config):
 
     cache = tempfile.mkdtemp(prefix="armpose-gpu-test-cache-")
     os.environ["ARMPOSE_GPU_CACHE"] = cache
+    # Mesa keeps compiled shaders in ~/.cache/mesa_shader_cache: this session's go beside the libraries
+    os.environ["MESA_SHADER_CACHE_DIR"] = os.path.join(cache, "mesa_shader_cache")
     atexit.register(shutil.rmtree, cache, ignore_errors=True)
+    config._armpose_repo_files = _repository_files()
+
+
+REPO = Path(__file__).resolve().parents[1]
+_NOT_OURS = {".git", ".venv", "__pycache__", ".pytest_cache", ".ruff_cache", "build"}
+
+
+def _repository_files() -> set[str]:
+    """The repository's files, without the virtual environment, caches and build output."""
+    out = set()
+    for dirpath, dirnames, filenames in os.walk(REPO):
+        dirnames[:] = [d for d in dirnames if d not in _NOT_OURS and not d.endswith(".egg-info")]
+        out.update(os.path.relpath(os.path.join(dirpath, f), REPO) for f in filenames)
+    return out
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Fail the run if a test left a file in the repository: outputs belong in tmp_path."""
+    before = getattr(session.config, "_armpose_repo_files", None)
+    if before is None:
+        return
+    new = sorted(_repository_files() - before)
+    if new:
+        session.config.get_terminal_writer().line(
+            f"tests wrote into the repository (write under tmp_path): {', '.join(new[:10])}", red=True
+        )
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def pytest_report_header(config):

@@ -2,7 +2,8 @@
 # Set up armpose-gpu on a fresh Debian/Ubuntu machine, then run a job.
 #
 #   bash tools/dev.sh demo [ARGS...]   the main job (armpose-gpu demo ARGS)
-#   bash tools/dev.sh test [ARGS...]   the whole test suite (pytest ARGS)
+#   bash tools/dev.sh test [ARGS...]   lint and format check, then the whole test suite (pytest ARGS)
+#   bash tools/dev.sh lint             only the lint and format check (ruff, configured in pyproject.toml)
 #   bash tools/dev.sh setup            only the set-up
 #
 # Installs what is missing, from nothing: Mesa's software Vulkan driver
@@ -54,9 +55,18 @@ if [ "$job" = test ] && ! command -v chromium >/dev/null 2>&1; then
     apt_install chromium || echo "armpose-gpu setup: chromium not installed; its test will be skipped" >&2
 fi
 
+lint() {
+    # the code CI accepts: ruff's lint rules and its formatting (pyproject.toml [tool.ruff])
+    if ! "$venv/bin/ruff" check --quiet . || ! "$venv/bin/ruff" format --check --quiet .; then
+        echo "armpose-gpu lint: fix with $venv/bin/ruff format . && $venv/bin/ruff check --fix ." >&2
+        exit 1
+    fi
+}
+
 case "$job" in
     setup) echo "armpose-gpu is installed in $venv (run $venv/bin/armpose-gpu --help)" ;;
+    lint) lint ;;
     demo) exec "$venv/bin/armpose-gpu" demo "$@" ;;
-    test) exec "$venv/bin/python" -m pytest "$@" ;;
-    *) echo "usage: bash tools/dev.sh {demo|test|setup} [ARGS...]" >&2; exit 2 ;;
+    test) lint; exec "$venv/bin/python" -m pytest "$@" ;;
+    *) echo "usage: bash tools/dev.sh {demo|test|lint|setup} [ARGS...]" >&2; exit 2 ;;
 esac
