@@ -91,9 +91,9 @@ def check_subject_in_view(camera: Camera, body: BodyModel) -> None:
     behind = [n for n, d in zip(names, depth) if d <= 0]
     if behind:
         raise ValueError(
-            f"the camera does not see the subject: the {' and the '.join(behind)} {'is' if len(behind) == 1 else 'are'} "
-            "behind it (the subject stands at the world origin, facing +Z); check the camera file's C "
-            "(calibrate with the box where the subject will stand)"
+            f"the camera does not see the subject: the {' and the '.join(behind)} "
+            f"{'is' if len(behind) == 1 else 'are'} behind it (the subject stands at the world origin, facing +Z); "
+            "check the camera file's C (calibrate with the box where the subject will stand)"
         )
     px = camera.project(pts)
     outside = [f"{n} at ({x:.0f}, {y:.0f})" for n, (x, y) in zip(names, px) if not (0 <= x < w and 0 <= y < h)]
@@ -277,7 +277,7 @@ class TemplateLibrary:
             "checksum": self._checksum(),
             "build_seconds": self.build_seconds,
         }
-        from ..app.outputs import OutputFile
+        from .._files import OutputFile
 
         with OutputFile(path) as temp, open(temp, "wb") as f:  # a failed write leaves no temporary file behind
             np.savez_compressed(
