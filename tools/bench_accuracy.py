@@ -173,15 +173,18 @@ def main() -> int:
     print(f"{res['frames']} held-out frames in {res['stretches']} stretches of the held-out clips, 640x480")
     for sc, rows in res["scenarios"].items():
         print(
-            f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  elbow3d cm  wrist3d cm  elbow-angle deg   fps"
+            f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  "
+            "elbow3d cm  wrist3d cm  elbow-angle deg   fps"
         )
         for mode, r in rows.items():
             for side in ("left", "right"):
                 a = r[side]
                 print(
-                    f"      {mode:15s} {side:5s}  {a['found_rate']:5.2f}  {fmt(a['elbow_2d_px']['median'])}/{fmt(a['elbow_2d_px']['p90'])}"
-                    f"    {fmt(a['wrist_2d_px']['median'])}/{fmt(a['wrist_2d_px']['p90'])}    {fmt(a['elbow_3d_cm']['median'])}"
-                    f"      {fmt(a['wrist_3d_cm']['median'])}      {fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
+                    f"      {mode:15s} {side:5s}  {a['found_rate']:5.2f}  "
+                    f"{fmt(a['elbow_2d_px']['median'])}/{fmt(a['elbow_2d_px']['p90'])}    "
+                    f"{fmt(a['wrist_2d_px']['median'])}/{fmt(a['wrist_2d_px']['p90'])}    "
+                    f"{fmt(a['elbow_3d_cm']['median'])}      {fmt(a['wrist_3d_cm']['median'])}      "
+                    f"{fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
                     + (f"   {r['fps']:5.1f}" if "fps" in r else "")
                 )
     if args.json:

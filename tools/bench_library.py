@@ -80,7 +80,8 @@ def main() -> int:
     print(f"adapter: {result['meta']['adapter']} ({result['meta']['driver']})")
     print(f"library {w}x{h}: {len(poses)} poses, {len(lib)} templates")
     print(
-        f"  GPU build   {med:7.2f} s median of {args.repeat} (spread {min(times):.2f}-{max(times):.2f})  {gpu_rate:8.1f} templates/s"
+        f"  GPU build   {med:7.2f} s median of {args.repeat} (spread {min(times):.2f}-{max(times):.2f})  "
+        f"{gpu_rate:8.1f} templates/s"
     )
     print(f"  NumPy ref   {np_time:7.2f} s for {len(ref)} templates                 {np_rate:8.1f} templates/s")
     print(f"  speed-up    {gpu_rate / np_rate:7.1f}x")

@@ -74,7 +74,8 @@ def main() -> int:
     out["speedup_vs_numpy"] = out["numpy"]["total_ms"] / out["wgpu"]["total_ms"]
     out["grade_speedup_vs_numpy"] = out["numpy"]["grade_ms"] / out["wgpu"]["grade_ms"]
     print(
-        f"  whole extraction {out['speedup_vs_numpy']:.2f}x faster on the GPU; grading {out['grade_speedup_vs_numpy']:.2f}x"
+        f"  whole extraction {out['speedup_vs_numpy']:.2f}x faster on the GPU; "
+        f"grading {out['grade_speedup_vs_numpy']:.2f}x"
     )
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")

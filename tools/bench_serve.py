@@ -170,12 +170,13 @@ def main() -> int:
             **{k: v for k, v in load.items() if k != "fps"},
         }
         print(
-            f"matcher frame rate: {base:.2f} fps alone, {load['fps']:.2f} fps with {args.viewers} viewers and a slow one "
-            f"({res['change']:+.1%}), {after:.2f} fps after"
+            f"matcher frame rate: {base:.2f} fps alone, {load['fps']:.2f} fps with {args.viewers} viewers "
+            f"and a slow one ({res['change']:+.1%}), {after:.2f} fps after"
         )
         print(f"served with no viewers: {base / base_mf:.0%} of the match_frame baseline ({base_mf:.2f} frames/s)")
         print(
-            f"viewers received {load['received_min']}-{load['received_max']} results each; clients dropped: {load['clients_dropped']}"
+            f"viewers received {load['received_min']}-{load['received_max']} results each; "
+            f"clients dropped: {load['clients_dropped']}"
         )
         if args.soak > 0:
             samples = []

@@ -16,8 +16,9 @@ template search) never asks which backend it has; it calls these methods:
     by the template search, tracking and refinement) and one for the coarse stage.
 
 :class:`WgpuBackend` runs the WGSL kernels on one device and holds the kernel
-wrappers the stages share (the silhouette kernel and the graded chain); :class:`NumpyBackend` runs their NumPy references (the oracle; no
-GPU needed). :func:`make_backend` makes one from its name, the public
+wrappers the stages share (the silhouette kernel and the graded chain);
+:class:`NumpyBackend` runs their NumPy references (the oracle; no GPU needed).
+:func:`make_backend` makes one from its name, the public
 ``backend="wgpu" | "numpy"``.
 
 This module sits beside ``gpu/`` and ``reference/`` rather than in either: it is
@@ -74,11 +75,15 @@ class Scoring:
         raise NotImplementedError
 
     def rendered(self, renderer, poses: np.ndarray, sides: np.ndarray) -> np.ndarray:
-        """eq.(2) of arm ``sides[i]`` rendered by ``renderer`` (a ModelImageRenderer of the same backend) in ``poses[i]``."""
+        """eq.(2) of arm ``sides[i]`` rendered by ``renderer`` (a ModelImageRenderer of the same backend) in
+        ``poses[i]``.
+        """
         raise NotImplementedError
 
     def bones(self, segments: np.ndarray, boxes: np.ndarray, sides: np.ndarray, radius: int) -> np.ndarray:
-        """eq.(2) of drawn bones (``segments`` (N, 3, 2, 2) pixels, graded in ``boxes`` (N, 4)) against arm ``sides[i]``'s input."""
+        """eq.(2) of drawn bones (``segments`` (N, 3, 2, 2) pixels, graded in ``boxes`` (N, 4)) against arm
+        ``sides[i]``'s input.
+        """
         raise NotImplementedError
 
 

@@ -340,7 +340,7 @@ def test_an_error_after_a_progress_bar_starts_on_its_own_line(capsys):
     assert err.splitlines()[-1] == "armpose-gpu: error: something"
 
 
-# -- 6. help ------------------------------------------------------------------------------------------------------------
+# -- 6. help -----------------------------------------------------------------------------------------------------------
 def test_every_subcommand_has_help_with_a_description_an_example_and_its_defaults(capsys):
     commands = build_parser()._subparsers._group_actions[0].choices
     assert sorted(commands) == sorted(SUBCOMMANDS)
@@ -365,7 +365,7 @@ def test_every_subcommand_has_help_with_a_description_an_example_and_its_default
 def test_one_name_and_meaning_per_option():
     commands = build_parser()._subparsers._group_actions[0].choices
     helps: dict[str, set] = {}
-    for name, parser in commands.items():
+    for _name, parser in commands.items():
         for action in parser._actions:
             for opt in action.option_strings:
                 helps.setdefault(opt, set()).add(action.type.__name__ if action.type else "str")
@@ -373,7 +373,7 @@ def test_one_name_and_meaning_per_option():
     assert len(helps["--width"]) == 1
 
 
-# -- the matrix: every subcommand with bad arguments ---------------------------------------------------------------------
+# -- the matrix: every subcommand with bad arguments -------------------------------------------------------------------
 BAD = [
     ["demo", "--frames", "0"],
     ["demo", "--step", "-1"],

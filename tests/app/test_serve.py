@@ -428,7 +428,9 @@ def test_matching_thread_survives_errors_and_recreates_a_lost_device(monkeypatch
 
 @pytest.mark.slow
 def test_server_survives_a_source_that_fails_every_few_seconds(gpu, tmp_path):
-    """The whole server in-process with a source that dies every 20 frames and stays away ~1 s: it reconnects and goes on."""
+    """The whole server in-process with a source that dies every 20 frames and stays away ~1 s: it reconnects and
+    goes on.
+    """
     import armpose_gpu as ap
     from armpose_gpu.app.capture import SyntheticSource
     from armpose_gpu.app.serve import ServerState, run_server

@@ -138,7 +138,7 @@ def test_distortion_is_kept_saved_and_compared(tmp_path):
     np.testing.assert_array_equal(ap.Camera.from_dict(c.to_dict()).distortion, LENS)
     assert "distortion" not in cam().to_dict()  # a pinhole camera's file is as before
     # a file written before distortion existed
-    (tmp_path / "old.json").write_text('{"C": %s, "image_size": [640, 480]}' % cam().C.tolist())
+    (tmp_path / "old.json").write_text(f'{{"C": {cam().C.tolist()}, "image_size": [640, 480]}}')
     assert ap.Camera.load(tmp_path / "old.json") == cam()
     for bad in ((1, 2, 3), (0, 0, 0, 0, np.nan), "abc"):
         with pytest.raises(ValueError, match="distortion must be 5"):
@@ -177,7 +177,7 @@ def test_matcher_through_a_lens_matches_as_well_as_without(gpu, tmp_path):
             r = matcher.match_frame(view(im))
             arm_errors(e, t, r.pose_array(), matcher.body, ideal)
             if name == "lens":
-                for s, arm in enumerate(r.arms):
+                for _, arm in enumerate(r.arms):
                     if arm.found:  # reported in the distorted frame's pixels
                         est = ideal.project(arm.joints3d["wrist"])
                         np.testing.assert_allclose(arm.joints2d["wrist"], lens.distort_points(est), atol=1e-6)

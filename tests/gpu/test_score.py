@@ -122,7 +122,7 @@ def test_atlas_packing_keeps_rectangles_apart():
     sizes = rng.integers(1, 60, (300, 2))
     pos, layers = pack_atlas(sizes, 256)
     canvas = np.zeros((layers, 256, 256), int)
-    for (x, y, l), (w, h) in zip(pos, sizes):
+    for (x, y, layer), (w, h) in zip(pos, sizes):
         assert x + w <= 256 and y + h <= 256
-        canvas[l, y : y + h, x : x + w] += 1
+        canvas[layer, y : y + h, x : x + w] += 1
     assert canvas.max() == 1

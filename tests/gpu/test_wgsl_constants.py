@@ -82,7 +82,10 @@ def workgroup_sizes(source: str) -> dict:
 
 
 def test_the_parser_reads_the_forms_used():
-    src = "const A: u32 = 2000u; // note\nconst B = 3.0e38;\n// const C: u32 = 1u;\n@compute @workgroup_size(8, 4)\nfn main() {}"
+    src = (
+        "const A: u32 = 2000u; // note\nconst B = 3.0e38;\n// const C: u32 = 1u;\n"
+        "@compute @workgroup_size(8, 4)\nfn main() {}"
+    )
     assert wgsl_constants(src) == {"A": 2000, "B": 3.0e38}
     assert workgroup_sizes(src) == {"main": (8, 4, 1)}
 

@@ -457,9 +457,11 @@ function connect() {
     const r = JSON.parse(ev.data);
     const now = performance.now(); fps = 0.9 * fps + 0.1 * (1000 / Math.max(now - last, 1)); last = now;
     const arm = (a) => a.found
-      ? `${a.side.padEnd(5)} elbow ${(a.elbow_angle * 180 / Math.PI).toFixed(1).padStart(6)} deg  q [${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}`
+      ? `${a.side.padEnd(5)} elbow ${(a.elbow_angle * 180 / Math.PI).toFixed(1).padStart(6)} deg  q [\
+${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}`
       : `${a.side.padEnd(5)} ${a.status}`;
-    angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps\\n<span class="left">${arm(r.left)}</span>\\n<span class="right">${arm(r.right)}</span>`;
+    angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps\\n<span class="left">${arm(r.left)}</span>\\n\
+<span class="right">${arm(r.right)}</span>`;
   };
   ws.onclose = () => { angles.textContent = "disconnected, retrying..."; setTimeout(connect, 1000); };
 }

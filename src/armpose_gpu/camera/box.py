@@ -198,7 +198,10 @@ class CalibrationBox:
             "faces": list(self.faces),
             "page_margin": self.page_margin,
             "placements": [{"centre": list(p["centre"]), "yaw_deg": p["yaw_deg"]} for p in self.placements],
-            "_comment": "metres; world frame: origin at the subject's waist centre, +Y up, +Z toward the camera, +X to the subject's left",
+            "_comment": (
+                "metres; world frame: origin at the subject's waist centre, +Y up, +Z toward the camera, "
+                "+X to the subject's left"
+            ),
         }
 
     def save(self, path: str | Path) -> None:

@@ -104,10 +104,10 @@ class CalibrationResult:
             text += "; no lens distortion (3x4 model)"
         if np.isfinite(self.volume_error_max):
             text += (
-                f"\nexpected error in the working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, "
-                f"from the fit's covariance; it leaves out what the lens model cannot represent, so with one "
-                f"placement the true error can be twice it): {self.volume_error_rms:.2f} px RMS, "
-                f"{self.volume_error_max:.2f} px largest"
+                f"\nexpected error in the working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, "
+                f"z {WORKING_VOLUME[2]} m, from the fit's covariance; it leaves out what the lens model cannot "
+                f"represent, so with one placement the true error can be twice it): "
+                f"{self.volume_error_rms:.2f} px RMS, {self.volume_error_max:.2f} px largest"
             )
         if self.holdout_rms:
             views = self.holdout_views or list(range(len(self.holdout_rms)))
@@ -202,9 +202,9 @@ def calibrate(
     except ValueError:
         raise CalibrationError(
             f"the fit is implausible: its C is singular (fx {params[0]:.1f}, fy {params[1]:.1f} px, reprojection RMS "
-            f"{float(np.sqrt(np.mean(used**2))):.1f} px), no real camera. Check that the photos are given in the order of "
-            "box.json's placements (one photo per placement), that box.json lists every placement the box was moved to, "
-            "and its size (docs/calibration.md)"
+            f"{float(np.sqrt(np.mean(used**2))):.1f} px), no real camera. Check that the photos are given in the "
+            "order of box.json's placements (one photo per placement), that box.json lists every placement the box "
+            "was moved to, and its size (docs/calibration.md)"
         ) from None
     result = CalibrationResult(
         cam,
@@ -241,7 +241,8 @@ def calibrate_images(
     boxes = box.placed()
     if len(boxes) > 1 and len(boxes) != len(images):
         raise CalibrationError(
-            f"the box file lists {len(boxes)} placements but {len(images)} image(s) were given; give one image per placement, in order"
+            f"the box file lists {len(boxes)} placements but {len(images)} image(s) were given; "
+            "give one image per placement, in order"
         )
     if len(boxes) == 1:
         boxes = boxes * len(images)

@@ -228,7 +228,8 @@ class Camera:
             return frame
         if self.image_size is not None and (frame.shape[1], frame.shape[0]) != self.image_size:
             raise ValueError(
-                f"frame is {frame.shape[1]}x{frame.shape[0]} but the camera is {self.image_size[0]}x{self.image_size[1]}"
+                f"frame is {frame.shape[1]}x{frame.shape[0]} "
+                f"but the camera is {self.image_size[0]}x{self.image_size[1]}"
             )
         m1, m2 = self.undistort_maps()
         return cv2.remap(frame, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)

@@ -405,15 +405,17 @@ def print_report(res: dict) -> None:
     )
     print(f"ceiling: {c['gflops']:.1f} GFLOP/s (f32 FMA), {c['bandwidth_gbs']:.1f} GB/s (storage copy)")
     print(
-        f"{'kernel':28s} {'GPU median':>11s} {'p10-p90':>15s} {'rate':>14s} {'NumPy rate':>12s} {'speed-up':>8s} {'of FLOP/s':>9s} {'of GB/s':>8s}"
+        f"{'kernel':28s} {'GPU median':>11s} {'p10-p90':>15s} {'rate':>14s} {'NumPy rate':>12s} {'speed-up':>8s} "
+        f"{'of FLOP/s':>9s} {'of GB/s':>8s}"
     )
     for name, k in res["kernels"].items():
         g = k["gpu"]
         frac = k.get("fraction_of_flops_ceiling")
         bw = k.get("fraction_of_bandwidth")
         print(
-            f"{name:28s} {g['median_ms']:9.2f} ms {g['p10_ms']:6.2f}-{g['p90_ms']:6.2f} ms {k['gpu_rate']:10.4g} {k['unit'][:3]}/s "
-            f"{k['numpy_rate']:10.4g}/s {k['speedup']:7.1f}x {'' if frac is None else f'{frac:8.1%}':>9s} {'' if bw is None else f'{bw:7.1%}':>8s}"
+            f"{name:28s} {g['median_ms']:9.2f} ms {g['p10_ms']:6.2f}-{g['p90_ms']:6.2f} ms "
+            f"{k['gpu_rate']:10.4g} {k['unit'][:3]}/s {k['numpy_rate']:10.4g}/s {k['speedup']:7.1f}x "
+            f"{'' if frac is None else f'{frac:8.1%}':>9s} {'' if bw is None else f'{bw:7.1%}':>8s}"
         )
     stamps = {name: k["timestamps_ms"] for name, k in res["kernels"].items() if k.get("timestamps_ms")}
     if stamps:
@@ -433,8 +435,8 @@ def print_report(res: dict) -> None:
         if "gpu_ms_per_shader" in f:
             gpu = ", ".join(f"{k} {v:.1f}" for k, v in sorted(f["gpu_ms_per_shader"].items(), key=lambda kv: -kv[1]))
             print(
-                f"  GPU by timestamps ({f['dispatches']} dispatches): {gpu}; host, uploads, submits, readbacks and Python: "
-                f"{f['host_and_overhead_ms']:.1f}"
+                f"  GPU by timestamps ({f['dispatches']} dispatches): {gpu}; "
+                f"host, uploads, submits, readbacks and Python: {f['host_and_overhead_ms']:.1f}"
             )
 
 

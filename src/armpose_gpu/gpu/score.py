@@ -129,7 +129,8 @@ class ScoreKernel(Kernel):
         pos, layers = pack_atlas(padded, layer_size)
         if layers > d.limits["max-texture-array-layers"]:
             raise ValueError(
-                f"the template library needs {layers} atlas layers, the adapter allows {d.limits['max-texture-array-layers']}"
+                f"the template library needs {layers} atlas layers, "
+                f"the adapter allows {d.limits['max-texture-array-layers']}"
             )
         used_h = layer_size if layers > 1 else int(max(1, (pos[:, 1] + sizes[:, 1]).max()))
         self.atlas = d.create_texture(
@@ -140,13 +141,13 @@ class ScoreKernel(Kernel):
         )
         host = np.zeros((layers, used_h, layer_size), np.uint8)
         for i in np.flatnonzero(library.valid):
-            x, y, l = pos[i]
+            x, y, layer = pos[i]
             w, h = sizes[i]
-            host[l, y : y + h, x : x + w] = library.template(i)
-        for l in range(layers):
+            host[layer, y : y + h, x : x + w] = library.template(i)
+        for layer in range(layers):
             d.queue.write_texture(
-                {"texture": self.atlas, "origin": (0, 0, l)},
-                host[l],
+                {"texture": self.atlas, "origin": (0, 0, layer)},
+                host[layer],
                 {"bytes_per_row": layer_size, "rows_per_image": used_h},
                 (layer_size // 4, used_h, 1),
             )

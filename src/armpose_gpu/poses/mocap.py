@@ -318,7 +318,8 @@ def _find(clip: BvhClip, side: str, role: str, joint_map: dict | None) -> int:
     raise BvhError(
         f"{clip.path}: no {side} {role} joint; looked for {names}. "
         f"For another skeleton name its joints: `armpose-gpu poses --joint-map MAP.json` with "
-        f"{{\"{side} {role}\": \"YourJointName\"}} in MAP.json, or joint_map={{('{side}', '{role}'): 'YourJointName'}} in Python."
+        f'{{"{side} {role}": "YourJointName"}} in MAP.json, '
+        f"or joint_map={{('{side}', '{role}'): 'YourJointName'}} in Python."
     )
 
 

@@ -128,7 +128,10 @@ class PoseSet:
         src = np.concatenate(sources)
         idx = farthest_point_sampling(pose_features(allp), n, min_distance=min_distance, seed=seed)
         provenance = {
-            "method": "retargeted BVH frames, joint limits applied, farthest-point sampling of upper-arm and forearm directions",
+            "method": (
+                "retargeted BVH frames, joint limits applied, "
+                "farthest-point sampling of upper-arm and forearm directions"
+            ),
             "clips": clips,
             "candidates": int(len(allp)),
             "requested": int(n),

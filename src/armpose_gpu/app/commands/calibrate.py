@@ -1,4 +1,6 @@
-"""`armpose-gpu calibration-target` and `armpose-gpu calibrate`: the printed box, and the camera fitted to photos of it."""
+"""`armpose-gpu calibration-target` and `armpose-gpu calibrate`: the printed box, and the camera fitted to
+photos of it.
+"""
 
 from __future__ import annotations
 
@@ -52,13 +54,15 @@ def cmd_calibration_target(args) -> int:
             if not cv2.imwrite(str(work / f"face_{face}.png"), pages[face]):
                 raise CliError(f"OpenCV could not write the page {out / f'face_{face}.png'}")
     print(
-        f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, {box.grid[0]}x{box.grid[1]} markers per face"
+        f"box {box.size[0]} x {box.size[1]} x {box.size[2]} m, {box.dictionary}, "
+        f"{box.grid[0]}x{box.grid[1]} markers per face"
     )
     for face in box.faces:
         w, h = box.face_size(face)
         path = out / f"face_{face}.png"
         print(
-            f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) and glue on the {face} face"
+            f"  {path}: print at exactly {w * 1000:.0f} x {h * 1000:.0f} mm ({args.dpi:g} dpi) "
+            f"and glue on the {face} face"
         )
     print(f"  {out / 'box.json'}: the box description (edit centre / yaw_deg / placements to where the box stands)")
     return 0
@@ -229,12 +233,15 @@ def _print_fit(result, why: str | None) -> None:
         print(f"warning: {w}")
     if result.rms > 1.0 and not why:
         print(
-            "warning: the reprojection error is large; see docs/calibration.md (focus, flat pages, the box file's placement)"
+            "warning: the reprojection error is large; see docs/calibration.md "
+            "(focus, flat pages, the box file's placement)"
         )
 
 
 def _write_camera_and_checks(out, shows, result, images, boxes) -> None:
-    """camera.json and the check images: every file drawn and written to its temporary first, then all moved into place."""
+    """camera.json and the check images: every file drawn and written to its temporary first, then all moved
+    into place.
+    """
     import cv2
 
     from ..outputs import OutputFile
@@ -269,7 +276,8 @@ def add_calibrate(sub) -> None:
     c = add_command(
         sub,
         "calibrate",
-        "find the camera matrix C and the lens distortion from images of the calibration box (or a CSV of 3D-2D points)",
+        "find the camera matrix C and the lens distortion from images of the calibration box "
+        "(or a CSV of 3D-2D points)",
         "Detects the box's markers in each photo, fits C (3x4, world metres -> pixels) and the lens\n"
         "distortion k1 k2 p1 p2 k3, and prints the reprojection RMS, the expected error in the working\n"
         "volume and what the photos leave under-determined. Photo i shows the box at box.json's placement i.\n"

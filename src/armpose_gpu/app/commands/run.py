@@ -242,7 +242,8 @@ def _demo_in(args, out: Path, work: Path) -> int:
     _print_accuracy(args, truth, results, visible, body, camera)
     steady = times[1:] if len(times) > 1 else times
     print(
-        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) on {gpu.info.get('device')}"
+        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) "
+        f"on {gpu.info.get('device')}"
     )
     print("wrote:")
     for name in (
@@ -303,7 +304,8 @@ def _render_heldout(args, camera, body, work: Path, out: Path):
     writer.release()
     body_mesh(body, truth[0]).export(work / "body.glb")
     print(
-        f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} -> {out / video.name}"
+        f"rendered {len(truth)} frames of held-out motion capture at {camera.image_size[0]}x{camera.image_size[1]} "
+        f"-> {out / video.name}"
     )
     return truth, truth2d, visible, video
 

@@ -212,7 +212,10 @@ def add_serve(sub) -> None:
     )
     c.add_argument(
         "--source",
-        help="camera index, device path, video file, stream URL, or 'synthetic' (default: camera 0 if attached, else synthetic)",
+        help=(
+            "camera index, device path, video file, stream URL, or 'synthetic' "
+            "(default: camera 0 if attached, else synthetic)"
+        ),
     )
     c.add_argument("--camera", help="camera.json (needed for a real source)")
     c.add_argument("--body", help="body.json (default: adult defaults)")
