@@ -24,7 +24,7 @@ from ..model.pose import ARM, ELBOW, JOINTS, SHOULDER, JointLimits, arm_mask, fo
 from ..poses.poseset import PoseSet
 from ..reference.score import sum_sq
 from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
-from ..templates.chain import ChainParams
+from ..templates.chain import ChainParams, fit_working_scale
 from ..templates.library import TemplateLibrary
 from ..templates.renderer import ModelImageRenderer
 from .config import MatchConfig
@@ -118,7 +118,9 @@ class Matcher:
         self._lens = full if full.has_distortion else None
         if self._lens is not None:
             self._lens.undistort_maps()  # made once, here
-        self.scale, self.work_camera, params = self._fit_working_resolution(full.undistorted(), width / frame_size[0])
+        self.scale, self.work_camera, params = fit_working_scale(
+            full.undistorted(), self.body, self.poses, width / frame_size[0]
+        )
         # one backend for every stage: on the GPU one device, one silhouette kernel and one chain
         backend = make_backend(self.backend, self._gpu)
         self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
@@ -154,32 +156,6 @@ class Matcher:
             coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=backend)
             self.coarse_scorer = PoseScorer(coarse, backend.scoring())
         self._ready = True
-
-    def _fit_working_resolution(self, full: Camera, scale: float):
-        """The working scale, lowered if the arms would look too large for the GPU thinning kernel.
-
-        A camera close to the subject makes an arm's window (its image plus the
-        chain's reach) larger than one workgroup's memory holds; the arms' shape
-        needs no more than about 200 pixels, so the working resolution is
-        reduced until every pose set window fits.
-        """
-        from ..gpu.bitmask import words_for
-        from ..gpu.morphology import MAX_WINDOW_WORDS
-        from ..templates.chain import arm_windows
-
-        for _ in range(8):
-            cam = full if scale == 1.0 else full.scaled(scale)
-            params = ChainParams.for_width(cam.image_size[0])
-            sample = self.poses.poses[:: max(1, len(self.poses) // 400)]
-            worst = 0
-            for side in (0, 1):
-                w = arm_windows(cam, self.body, sample, side, params.margin)
-                wh = w[:, 2:] - w[:, :2]
-                worst = max(worst, int(np.max([words_for(a) * b for a, b in wh])))
-            if worst <= 0.9 * MAX_WINDOW_WORDS:
-                return scale, cam, params
-            scale *= np.sqrt(0.8 * MAX_WINDOW_WORDS / worst)
-        return scale, cam, params
 
     @property
     def frame_camera(self) -> Camera:

@@ -15,7 +15,7 @@ from ..model.body import BodyModel
 from ..model.pose import as_pose_array
 from ..model.solids import capsules
 
-__all__ = ["ChainParams", "GradedCrop", "arm_windows", "crop_nonzero", "REFERENCE_WIDTH"]
+__all__ = ["ChainParams", "GradedCrop", "arm_windows", "crop_nonzero", "fit_working_scale", "REFERENCE_WIDTH"]
 
 REFERENCE_WIDTH = 640
 
@@ -71,6 +71,33 @@ def arm_windows(camera: Camera, body: BodyModel, poses, side: int, margin: int) 
     w, h = camera.image_size
     win = np.stack([np.clip(x0, 0, w), np.clip(y0, 0, h), np.clip(x1, 0, w), np.clip(y1, 0, h)], axis=1)
     return win.astype(np.int64)
+
+
+def fit_working_scale(camera: Camera, body: BodyModel, poses, scale: float) -> tuple[float, Camera, ChainParams]:
+    """The working scale of ``camera``, lowered from ``scale`` if the arms would look too large
+    for the GPU thinning kernel: (scale, the working camera, its chain's parameters).
+
+    A camera close to the subject makes an arm's window (its image plus the
+    chain's reach) larger than one workgroup's memory holds; the arms' shape
+    needs no more than about 200 pixels, so the working resolution is
+    reduced until every window of a sample of ``poses`` (a PoseSet) fits.
+    """
+    from ..gpu.bitmask import words_for
+    from ..gpu.morphology import MAX_WINDOW_WORDS
+
+    for _ in range(8):
+        cam = camera if scale == 1.0 else camera.scaled(scale)
+        params = ChainParams.for_width(cam.image_size[0])
+        sample = poses.poses[:: max(1, len(poses) // 400)]
+        worst = 0
+        for side in (0, 1):
+            w = arm_windows(cam, body, sample, side, params.margin)
+            wh = w[:, 2:] - w[:, :2]
+            worst = max(worst, int(np.max([words_for(a) * b for a, b in wh])))
+        if worst <= 0.9 * MAX_WINDOW_WORDS:
+            return scale, cam, params
+        scale *= np.sqrt(0.8 * MAX_WINDOW_WORDS / worst)
+    return scale, cam, params
 
 
 def crop_nonzero(graded: np.ndarray, x0: int, y0: int) -> GradedCrop:
