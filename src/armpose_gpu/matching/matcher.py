@@ -20,7 +20,7 @@ from .._checks import check_backend, check_image
 from ..backend import make_backend
 from ..camera.camera import Camera
 from ..model.body import BodyModel
-from ..model.pose import ARM, ELBOW, JOINTS, SHOULDER, JointLimits, arm_mask, forward_kinematics
+from ..model.pose import ARM, JointLimits, arm_mask, forward_kinematics
 from ..poses.poseset import PoseSet
 from ..reference.score import sum_sq
 from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
@@ -29,7 +29,7 @@ from ..templates.library import TemplateLibrary
 from ..templates.renderer import ModelImageRenderer
 from .config import MatchConfig
 from .refinement import refine
-from .result import SIDE_NAMES, ArmResult, FrameResult
+from .result import ArmResult, Estimate, FrameResult, frame_result
 from .scorers import BoneScorer, PoseScorer
 from .search import search_templates
 from .tracking import rescore_templates, score_previous
@@ -217,7 +217,7 @@ class Matcher:
         if first is not None:
             est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
             est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
-        result = self._result(est, seg.arms)
+        result = frame_result(est, seg.arms, self.body, self._frame_camera)
         found = [a.usable for a in seg.arms]
         if any(found):
             prev = self._previous if self._previous is not None else est.pose
@@ -237,7 +237,7 @@ class Matcher:
         """(2, 4, 2) joints of ``pose`` in working pixels."""
         return self.work_camera.project(forward_kinematics(self.body, pose)[0])
 
-    def _estimate(self, inputs, previous: np.ndarray | None) -> _Estimate:
+    def _estimate(self, inputs, previous: np.ndarray | None) -> Estimate:
         """Tracking, the template search (eq.3-7, eq.2) and the refinement of the usable arms of ``inputs``.
 
         ``previous``: a pose to track from (the previous frame's), or None to search only.
@@ -290,7 +290,7 @@ class Matcher:
             pose, scores, iterations = self._refine(pose, scores, found, inputs)
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
-        return _Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
+        return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
 
     def _refine(self, pose, scores, found, inputs):
         """Section 2.6: with drawn bones at the working resolution; with silhouettes coarse to
@@ -336,41 +336,6 @@ class Matcher:
             scores[arms] = fine
         return pose, scores, iterations
 
-    def _result(self, est: _Estimate, inputs) -> FrameResult:
-        pose, scores, template_scores, source, counts, iterations = (
-            est.pose,
-            est.scores,
-            est.template_scores,
-            est.source,
-            est.counts,
-            est.iterations,
-        )
-        joints = forward_kinematics(self.body, pose)[0]
-        px = self._frame_camera.project(joints, distort=True)  # pixels of the frame as given
-        arms = []
-        for s, name in enumerate(SIDE_NAMES):
-            a = inputs[s]
-            if not a.usable:
-                arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
-                continue
-            arms.append(
-                ArmResult(
-                    side=name,
-                    found=True,
-                    status=a.status.value,
-                    shoulder_quat=pose[SHOULDER[s]].copy(),
-                    elbow_angle=float(pose[ELBOW[s]]),
-                    joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
-                    joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
-                    score=float(scores[s]),
-                    template_score=template_scores[s],
-                    source=source[s],
-                    candidates=counts[s],
-                    iterations=int(iterations[s]),
-                )
-            )
-        return FrameResult(arms[0], arms[1], {})
-
 
 def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundModel:
     """The background model of the ideal camera: its image undistorted by the lens's remap table."""
@@ -379,20 +344,6 @@ def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundMode
     out.image = lens.undistort_image(bg.image)
     out._float = out.image.astype(np.float32)
     return out
-
-
-@dataclass
-class _Estimate:
-    """What :meth:`Matcher._estimate` found for both arms."""
-
-    pose: np.ndarray  # (10,)
-    scores: np.ndarray  # (2,) the final pose's score per arm
-    template_scores: list
-    source: list  # per arm "template", "tracking" or None
-    counts: list  # candidates searched per arm
-    iterations: np.ndarray  # refinement iterations per arm
-    timings: dict  # tracking_ms, match_ms, refine_ms
-    total_ms: float
 
 
 @dataclass

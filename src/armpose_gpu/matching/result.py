@@ -1,4 +1,5 @@
-"""What a frame's matching returns (DESIGN.md): an :class:`ArmResult` per arm in a :class:`FrameResult`."""
+"""What a frame's matching returns (DESIGN.md): an :class:`ArmResult` per arm in a :class:`FrameResult`,
+made by :func:`frame_result` from the matcher's :class:`Estimate`."""
 
 from __future__ import annotations
 
@@ -6,9 +7,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..model.pose import ELBOW, SHOULDER
+from ..camera.camera import Camera
+from ..model.body import BodyModel
+from ..model.pose import ELBOW, JOINTS, SHOULDER, forward_kinematics
 
-__all__ = ["ArmResult", "FrameResult", "SIDE_NAMES"]
+__all__ = ["ArmResult", "FrameResult", "Estimate", "frame_result", "SIDE_NAMES"]
 
 SIDE_NAMES = ("left", "right")
 
@@ -76,3 +79,55 @@ class FrameResult:
             "right": self.right.to_dict(),
             "timings": {k: float(v) for k, v in self.timings.items()},
         }
+
+
+@dataclass
+class Estimate:
+    """What the matcher found for both arms of a frame (tracking, template search, refinement)."""
+
+    pose: np.ndarray  # (10,)
+    scores: np.ndarray  # (2,) the final pose's score per arm
+    template_scores: list
+    source: list  # per arm "template", "tracking" or None
+    counts: list  # candidates searched per arm
+    iterations: np.ndarray  # refinement iterations per arm
+    timings: dict  # tracking_ms, match_ms, refine_ms
+    total_ms: float
+
+
+def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera) -> FrameResult:
+    """The :class:`FrameResult` of ``est`` for the arm inputs ``inputs`` (their status): the joints
+    in world metres and in pixels of the frame as given (``camera``, with its lens); no timings."""
+    pose, scores, template_scores, source, counts, iterations = (
+        est.pose,
+        est.scores,
+        est.template_scores,
+        est.source,
+        est.counts,
+        est.iterations,
+    )
+    joints = forward_kinematics(body, pose)[0]
+    px = camera.project(joints, distort=True)  # pixels of the frame as given
+    arms = []
+    for s, name in enumerate(SIDE_NAMES):
+        a = inputs[s]
+        if not a.usable:
+            arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
+            continue
+        arms.append(
+            ArmResult(
+                side=name,
+                found=True,
+                status=a.status.value,
+                shoulder_quat=pose[SHOULDER[s]].copy(),
+                elbow_angle=float(pose[ELBOW[s]]),
+                joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
+                joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
+                score=float(scores[s]),
+                template_score=template_scores[s],
+                source=source[s],
+                candidates=counts[s],
+                iterations=int(iterations[s]),
+            )
+        )
+    return FrameResult(arms[0], arms[1], {})
