@@ -3,11 +3,14 @@
 import numpy as np
 import pytest
 
-from armpose_gpu.matching import MatchConfig
-from armpose_gpu.matching.refinement import ELBOW_STEPS, SHOULDER_SIGNS, perturbations, refine
-from armpose_gpu.model import JointLimits
+from armpose_gpu.backend import make_backend
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.matching import BoneScorer, MatchConfig, PoseScorer
+from armpose_gpu.matching.refinement import ELBOW_STEPS, SHOULDER_SIGNS, Refiner, perturbations, refine
+from armpose_gpu.model import BodyModel, JointLimits
 from armpose_gpu.model import quaternion as quat
 from armpose_gpu.model.pose import ARM, ELBOW, SHOULDER
+from armpose_gpu.templates import ChainParams, ModelImageRenderer
 
 from conftest import random_poses
 
@@ -85,3 +88,56 @@ def test_refine_obeys_the_iteration_budget(iterations):
     _, _, done, evaluations, _, _ = refine(scorer, start, None, [True, True], MatchConfig(), iterations=iterations)
     assert done.max() <= iterations
     assert evaluations == 2 * 17 + (iterations - 1) * 32  # scores None: the start is scored in the first batch
+
+
+def _refiner(config: MatchConfig, width: int = 320) -> Refiner:
+    backend = make_backend("numpy")
+    cam = default_camera((width, width * 3 // 4))
+    params = ChainParams.for_width(width)
+    scorer = PoseScorer(ModelImageRenderer(cam, BodyModel(), params, backend=backend))
+    return Refiner(backend, cam, BodyModel(), params, config, JointLimits(), scorer=scorer, segmenter=None)
+
+
+def test_the_refiner_scores_bones_or_silhouettes_coarse_to_fine():
+    bones = _refiner(MatchConfig())
+    assert bones.with_bones and isinstance(bones.scorer, BoneScorer) and bones.coarse is None
+    assert bones.scorer.scoring is bones.fine.scoring  # the bones score the inputs the search scored
+    sil = _refiner(MatchConfig(refine_model="silhouette"))
+    assert sil.scorer is sil.fine and isinstance(sil.coarse, PoseScorer)
+    assert sil.coarse_camera.image_size == (160, 120) and sil.coarse_params == ChainParams.for_width(160)
+    assert sil.coarse.scoring is not sil.fine.scoring  # the coarse stage has inputs of its own
+    assert _refiner(MatchConfig(refine_model="silhouette"), width=240).coarse is None  # too small to halve
+    assert _refiner(MatchConfig(refine_model="silhouette", coarse_iterations=0)).coarse is None
+
+
+class _Grader:
+    """Stands in for the segmenter: every region grades to nothing."""
+
+    def grade(self, regions, *, params, image_size):
+        return [None] * len(regions)
+
+
+class _Arm:
+    region = None
+
+
+class _CoarseScorer(DistanceScorer):
+    def set_inputs(self, arms) -> None:
+        self.inputs = arms
+
+
+def test_the_silhouette_schedule_runs_the_coarse_iterations_then_rescores_at_full_resolution(monkeypatch):
+    import armpose_gpu.matching.refinement as refinement
+
+    monkeypatch.setattr(refinement, "half_resolution", lambda region: region)
+    target = random_poses(1, seed=9)[0]
+    start = target.copy()
+    start[ELBOW[0]] += 0.3
+    r = _refiner(MatchConfig(refine_model="silhouette", coarse_iterations=2, refine_iterations=3))
+    r.segmenter, r.coarse, r.fine = _Grader(), _CoarseScorer(target), DistanceScorer(target)
+    pose, scores, iterations = r.refine(start, np.ones(2), [True, False], [_Arm(), _Arm()])
+    assert [a.sum_p2 for a in r.coarse.inputs] == [0.0, 0.0]  # the coarse stage's own inputs
+    assert r.coarse.calls == [17, 16]  # 2 coarse iterations of the found arm, the start scored first
+    assert r.fine.calls == [17]  # the fine stage scores the coarse result first, then 1 iteration
+    assert iterations.tolist() == [3, 0]
+    assert scores[0] == pytest.approx(r.fine.score(pose[None], [0])[0])

@@ -11,7 +11,6 @@ the NumPy reference kernels.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,15 +21,14 @@ from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.pose import ARM, JointLimits, arm_mask, forward_kinematics
 from ..poses.poseset import PoseSet
-from ..reference.score import sum_sq
 from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
-from ..templates.chain import ChainParams, fit_working_scale
+from ..templates.chain import fit_working_scale
 from ..templates.library import TemplateLibrary
 from ..templates.renderer import ModelImageRenderer
 from .config import MatchConfig
-from .refinement import refine
+from .refinement import Refiner
 from .result import ArmResult, Estimate, FrameResult, frame_result
-from .scorers import BoneScorer, PoseScorer
+from .scorers import PoseScorer
 from .search import search_templates
 from .tracking import rescore_templates, score_previous
 
@@ -138,23 +136,21 @@ class Matcher:
         # the inputs at the working resolution, shared by the template search, tracking and refinement
         self.scoring = backend.scoring(self.library)
         self.scorer = PoseScorer(ModelImageRenderer(self.work_camera, self.body, params, backend=backend), self.scoring)
-        # refinement's scorer: drawn bones in one dispatch, or the rendered chain (PoseScorer)
-        self.refine_with_bones = self.refine and self.config.refine_model == "bone"
-        self.refine_scorer = self.scorer
-        if self.refine_with_bones:
-            self.refine_scorer = BoneScorer(self.work_camera, self.body, params.grade_radius, scoring=self.scoring)
-        # the coarse refinement stage: half the working resolution, inputs of its own
-        self.coarse_scorer = None
-        if (
-            self.refine
-            and self.config.refine_model == "silhouette"
-            and self.config.coarse_iterations > 0
-            and self.work_camera.image_size[0] >= 256
-        ):
-            self.coarse_camera = self.work_camera.scaled(0.5)
-            self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
-            coarse = ModelImageRenderer(self.coarse_camera, self.body, self.coarse_params, backend=backend)
-            self.coarse_scorer = PoseScorer(coarse, backend.scoring())
+        # section 2.6: the refinement's scorers and schedule (bones, or silhouettes coarse to fine)
+        self.refiner = None
+        if self.refine:
+            self.refiner = Refiner(
+                backend,
+                self.work_camera,
+                self.body,
+                params,
+                self.config,
+                self.limits,
+                scorer=self.scorer,
+                segmenter=self.segmenter,
+            )
+        # the tracked pose is scored as the refinement will score it
+        self.track_scorer = self.refiner.scorer if self.refiner is not None else self.scorer
         self._ready = True
 
     @property
@@ -244,7 +240,6 @@ class Matcher:
         """
         t1 = time.perf_counter()
         self.scoring.set_inputs(inputs)  # the template search, tracking and refinement score through it
-        track_scorer = self.refine_scorer  # the tracked pose is scored as the refinement will score it
         found = [a.usable for a in inputs]  # found, or merged and separable
         pose = (
             previous.copy()
@@ -257,7 +252,7 @@ class Matcher:
         search = [s for s in (0, 1) if found[s]]
         # tracking: the previous refined pose, scored against this frame
         if previous is not None and search:
-            for s, sc in score_previous(track_scorer, previous, search).items():
+            for s, sc in score_previous(self.track_scorer, previous, search).items():
                 scores[s] = sc
                 if sc <= self.config.track_score:
                     search.remove(s)
@@ -270,10 +265,10 @@ class Matcher:
         t3 = time.perf_counter()
         tracked = [s for s in search if best[s] is not None and source[s] is None and previous is not None]
         compare = {}
-        if self.refine_with_bones and tracked:
+        if self.refiner is not None and self.refiner.with_bones and tracked:
             # the tracked pose was scored with bones: so is the best template before they compete
             rows = [self.library.poses[self.library.pose_index[best[s][0]]] for s in tracked]
-            compare = rescore_templates(track_scorer, previous, tracked, rows)
+            compare = rescore_templates(self.track_scorer, previous, tracked, rows)
         for s in search:
             if best[s] is None:
                 continue
@@ -286,55 +281,11 @@ class Matcher:
             elif source[s] is None:
                 source[s] = "tracking"
         iterations = np.zeros(2, dtype=int)
-        if self.refine and any(found):
-            pose, scores, iterations = self._refine(pose, scores, found, inputs)
+        if self.refiner is not None and any(found):
+            pose, scores, iterations = self.refiner.refine(pose, scores, found, inputs)
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
-
-    def _refine(self, pose, scores, found, inputs):
-        """Section 2.6: with drawn bones at the working resolution; with silhouettes coarse to
-        fine, the first iterations at half resolution, the rest at full."""
-        cfg = self.config
-        if self.refine_with_bones:
-            # bones: every iteration at the working resolution; the start is rescored with bones,
-            # and what hides each arm is found once, for the start
-            self.refine_scorer.hold_visibility(pose)
-            try:
-                pose, scores, iterations, _, _, _ = refine(self.refine_scorer, pose, None, found, cfg, self.limits)
-            finally:
-                self.refine_scorer.hold_visibility(None)
-            return pose, scores, iterations
-        n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if self.coarse_scorer is not None else 0
-        iterations = np.zeros(2, dtype=int)
-        steps = None
-        if n_coarse:
-            coarse_inputs = []
-            regions = [self.segmenter.half_resolution(a.region) if found[s] else None for s, a in enumerate(inputs)]
-            graded = self.segmenter.grade(regions, params=self.coarse_params, image_size=self.coarse_camera.image_size)
-            for s in range(2):
-                g = graded[s]
-                coarse_inputs.append(_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0))
-            self.coarse_scorer.set_inputs(coarse_inputs)
-            pose, _, done, _, steps, _ = refine(
-                self.coarse_scorer, pose, None, found, cfg, self.limits, iterations=n_coarse
-            )
-            iterations += done
-            scores = None  # the fine stage scores the coarse result first
-            floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
-            steps = np.maximum(steps, floor)
-        n_fine = cfg.refine_iterations - n_coarse
-        if n_fine > 0:
-            pose, scores, done, _, _, _ = refine(
-                self.scorer, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps
-            )
-            iterations += done
-        elif scores is None:
-            arms = [s for s in (0, 1) if found[s]]
-            fine = self.scorer.score(np.tile(pose, (len(arms), 1)), arms)
-            scores = np.ones(2)
-            scores[arms] = fine
-        return pose, scores, iterations
 
 
 def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundModel:
@@ -344,15 +295,6 @@ def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundMode
     out.image = lens.undistort_image(bg.image)
     out._float = out.image.astype(np.float32)
     return out
-
-
-@dataclass
-class _Input:
-    """A graded arm input for a PoseScorer (the coarse stage's inputs)."""
-
-    graded: np.ndarray | None
-    bbox: tuple | None
-    sum_p2: float
 
 
 # -- the module-level call on a default matcher -------------------------------------------------------

@@ -7,19 +7,32 @@ all rendered, graded and scored in one batched GPU submit. An arm takes its
 best perturbation when it beats the current score; when none does, its steps
 shrink; it stops after ``refine_iterations`` iterations or when its step
 falls below ``min_step_fraction`` of the first.
+
+:class:`Refiner` is the matcher's schedule: with drawn bones every iteration at
+the working resolution; with silhouettes the first ``coarse_iterations`` at half
+the working resolution (the inputs graded again at that size), the rest at full.
 """
 
 from __future__ import annotations
 
 import itertools
+from dataclasses import dataclass
 
 import numpy as np
 
+from ..backend import Backend
+from ..camera.camera import Camera
 from ..model import quaternion as quat
+from ..model.body import BodyModel
 from ..model.pose import ARM, ELBOW, SHOULDER, JointLimits
+from ..reference.score import sum_sq
+from ..segmentation.regions import half_resolution
+from ..templates.chain import ChainParams
+from ..templates.renderer import ModelImageRenderer
 from .config import MatchConfig
+from .scorers import BoneScorer, PoseScorer
 
-__all__ = ["perturbations", "refine", "SHOULDER_SIGNS", "ELBOW_STEPS"]
+__all__ = ["perturbations", "refine", "Refiner", "SHOULDER_SIGNS", "ELBOW_STEPS"]
 
 SHOULDER_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8, 3)
 ELBOW_STEPS = np.array([-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0])
@@ -97,3 +110,94 @@ def refine(
                     active[s] = False
         rescore = False
     return pose, best, done, evaluations, steps, active
+
+
+class Refiner:
+    """Section 2.6 for a matcher: the refinement's scorers and its schedule.
+
+    ``camera``, ``params``: the working resolution's ideal camera and chain;
+    ``scorer``: the :class:`PoseScorer` of the working resolution, whose
+    :class:`~armpose_gpu.backend.Scoring` holds the inputs the template search and
+    tracking scored (bones score through it too); ``segmenter``: grades the coarse
+    stage's inputs.
+    """
+
+    def __init__(
+        self,
+        backend: Backend,
+        camera: Camera,
+        body: BodyModel,
+        params: ChainParams,
+        config: MatchConfig,
+        limits: JointLimits,
+        *,
+        scorer: PoseScorer,
+        segmenter,
+    ) -> None:
+        self.config = config
+        self.limits = limits
+        self.segmenter = segmenter
+        self.fine = scorer
+        # the model image: drawn bones in one dispatch, or the rendered chain (PoseScorer)
+        self.with_bones = config.refine_model == "bone"
+        self.scorer = scorer  # what scores at the working resolution (the tracked pose is scored with it too)
+        if self.with_bones:
+            self.scorer = BoneScorer(camera, body, params.grade_radius, scoring=scorer.scoring)
+        # the coarse stage: half the working resolution, inputs of its own
+        self.coarse = None
+        if not self.with_bones and config.coarse_iterations > 0 and camera.image_size[0] >= 256:
+            self.coarse_camera = camera.scaled(0.5)
+            self.coarse_params = ChainParams.for_width(self.coarse_camera.image_size[0])
+            renderer = ModelImageRenderer(self.coarse_camera, body, self.coarse_params, backend=backend)
+            self.coarse = PoseScorer(renderer, backend.scoring())
+
+    def refine(self, pose: np.ndarray, scores: np.ndarray, found, inputs):
+        """Refine the ``found`` arms of ``pose`` (10,) from their ``scores`` (2,) against ``inputs``
+        (the working resolution's, already set in the scorer): (pose, scores, iterations per arm)."""
+        cfg = self.config
+        if self.with_bones:
+            # bones: every iteration at the working resolution; the start is rescored with bones,
+            # and what hides each arm is found once, for the start
+            self.scorer.hold_visibility(pose)
+            try:
+                pose, scores, iterations, _, _, _ = refine(self.scorer, pose, None, found, cfg, self.limits)
+            finally:
+                self.scorer.hold_visibility(None)
+            return pose, scores, iterations
+        n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if self.coarse is not None else 0
+        iterations = np.zeros(2, dtype=int)
+        steps = None
+        if n_coarse:
+            self.coarse.set_inputs(self._coarse_inputs(found, inputs))
+            pose, _, done, _, steps, _ = refine(self.coarse, pose, None, found, cfg, self.limits, iterations=n_coarse)
+            iterations += done
+            scores = None  # the fine stage scores the coarse result first
+            floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
+            steps = np.maximum(steps, floor)
+        n_fine = cfg.refine_iterations - n_coarse
+        if n_fine > 0:
+            pose, scores, done, _, _, _ = refine(
+                self.fine, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps
+            )
+            iterations += done
+        elif scores is None:
+            arms = [s for s in (0, 1) if found[s]]
+            fine = self.fine.score(np.tile(pose, (len(arms), 1)), arms)
+            scores = np.ones(2)
+            scores[arms] = fine
+        return pose, scores, iterations
+
+    def _coarse_inputs(self, found, inputs) -> list:
+        """The ``found`` arms of ``inputs`` graded again at the coarse stage's resolution."""
+        regions = [half_resolution(a.region) if found[s] else None for s, a in enumerate(inputs)]
+        graded = self.segmenter.grade(regions, params=self.coarse_params, image_size=self.coarse_camera.image_size)
+        return [_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0) for g in graded]
+
+
+@dataclass
+class _Input:
+    """A graded arm input for a PoseScorer (the coarse stage's inputs)."""
+
+    graded: np.ndarray | None
+    bbox: tuple | None
+    sum_p2: float
