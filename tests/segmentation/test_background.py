@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from armpose_gpu.camera import Camera, default_camera
 from armpose_gpu.segmentation import BackgroundModel, estimate_noise_sigma
 
 
@@ -34,6 +35,19 @@ def test_resized_has_less_noise_per_pixel():
     assert bg.resized(bg.size) is bg
     half = bg.resized((40, 30))
     assert half.size == (40, 30) and half.noise_sigma == pytest.approx(bg.noise_sigma / 2)
+
+
+def test_undistorted_is_the_ideal_cameras_background_with_the_same_noise():
+    cam = default_camera((80, 60))
+    lens = Camera(cam.C, image_size=cam.image_size, distortion=(-0.3, 0.1, 0.0, 0.0, 0.0))
+    bg = BackgroundModel(noisy(4.0, 3), adapt_rate=0.2)
+    ideal = bg.undistorted(lens)
+    np.testing.assert_array_equal(ideal.image, lens.undistort_image(bg.image))
+    assert not np.array_equal(ideal.image, bg.image)
+    assert (ideal.noise_sigma, ideal.adapt_rate) == (bg.noise_sigma, bg.adapt_rate)
+    ideal.update(np.zeros((60, 80, 3), np.uint8), np.zeros((60, 80), bool))  # adapts its own image only
+    assert not np.array_equal(ideal.image, lens.undistort_image(bg.image))
+    np.testing.assert_array_equal(bg.image, np.median(np.stack(noisy(4.0, 3)), axis=0).astype(np.uint8))
 
 
 def test_adaptation_follows_the_light_but_not_the_subject():

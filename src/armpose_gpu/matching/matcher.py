@@ -177,7 +177,7 @@ class Matcher:
                 f"{self.frame_size[0]}x{self.frame_size[1]}; use frames of the calibrated size"
             )
         if self._lens is not None:
-            bg = _undistorted_background(bg, self._lens)
+            bg = bg.undistorted(self._lens)
         self.segmenter.set_background(bg)
         self._previous = None
 
@@ -286,15 +286,6 @@ class Matcher:
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
-
-
-def _undistorted_background(bg: BackgroundModel, lens: Camera) -> BackgroundModel:
-    """The background model of the ideal camera: its image undistorted by the lens's remap table."""
-    out = BackgroundModel.__new__(BackgroundModel)
-    out.__dict__.update(bg.__dict__)
-    out.image = lens.undistort_image(bg.image)
-    out._float = out.image.astype(np.float32)
-    return out
 
 
 # -- the module-level call on a default matcher -------------------------------------------------------

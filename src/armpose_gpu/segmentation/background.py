@@ -74,6 +74,15 @@ class BackgroundModel:
         out._float = out.image.astype(np.float32)
         return out
 
+    def undistorted(self, lens) -> BackgroundModel:
+        """The model of the ideal camera: its image undistorted by the remap table of ``lens``
+        (a :class:`~armpose_gpu.camera.camera.Camera` with distortion); the noise and rate kept."""
+        out = BackgroundModel.__new__(BackgroundModel)
+        out.__dict__.update(self.__dict__)
+        out.image = lens.undistort_image(self.image)
+        out._float = out.image.astype(np.float32)
+        return out
+
     def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
         """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
         if self.adapt_rate <= 0:
