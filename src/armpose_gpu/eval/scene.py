@@ -18,8 +18,8 @@ from ..camera.camera import Camera
 from ..model import quaternion as quat
 from ..model.body import BodyModel
 from ..model.pose import ELBOW, SHOULDER, as_pose_array, forward_kinematics
+from ..model.raycast import PRIM_BOX, PRIM_HEAD, cast_rays
 from ..model.solids import N_CAPSULES, Label, capsules, static_solids
-from ..reference.silhouette import PRIM_BOX, PRIM_HEAD, cast_rays
 
 __all__ = ["SceneRenderer", "SceneFrame", "procedural_motion"]
 

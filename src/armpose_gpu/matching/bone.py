@@ -29,9 +29,9 @@ import numpy as np
 from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.pose import as_pose_array, forward_kinematics
+from ..model.raycast import box_t, capsule_t, ellipsoid_t
 from ..model.solids import static_solids
 from ..reference.bone import EMPTY
-from ..reference.silhouette import _box_t, _capsule_t, _ellipsoid_t
 
 __all__ = ["bone_segments", "link_visibility", "bone_boxes", "START_RADII", "END_RADII", "SAMPLES_PER_LINK"]
 
@@ -93,9 +93,9 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     front = dist - np.broadcast_to(radii[None, :, None], pts.shape[:3]).reshape(-1)
     solids = static_solids(body)
     nearest = np.minimum(
-        _box_t(o, rd, solids.box_min, solids.box_max), _ellipsoid_t(o, rd, solids.head_centre, solids.head_radii)
+        box_t(o, rd, solids.box_min, solids.box_max), ellipsoid_t(o, rd, solids.head_centre, solids.head_radii)
     )
-    nearest = np.minimum(nearest, _capsule_t(o, rd, solids.neck_a, solids.neck_b, solids.neck_radius))
+    nearest = np.minimum(nearest, capsule_t(o, rd, solids.neck_a, solids.neck_b, solids.neck_radius))
     per_ray = 3 * len(ts)
     fore = (ob[:, 3] - ob[:, 2]) / body.hand_length
     hand_end = ob[:, 3] - body.hand_radius * fore
@@ -106,7 +106,7 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     ):
         nearest = np.minimum(
             nearest,
-            _capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0), np.full(len(rd), r)),
+            capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0), np.full(len(rd), r)),
         )
     seen = (nearest >= front).reshape(n, 3, len(ts))
     if seen.all():

@@ -13,12 +13,11 @@ import trimesh
 
 from .body import BodyModel
 from .pose import as_pose_array
+from .raycast import PRIM_BOX, PRIM_HEAD
 from .solids import N_CAPSULES, capsules, static_solids
 
 __all__ = ["body_mesh", "PRIM_BOX", "PRIM_HEAD"]
 
-PRIM_BOX = N_CAPSULES
-PRIM_HEAD = N_CAPSULES + 1
 
 _SKIN = np.array([150, 180, 230, 255], dtype=np.uint8)  # RGBA
 _SHIRT = np.array([25, 25, 28, 255], dtype=np.uint8)
