@@ -22,6 +22,16 @@ rate; the pose-set floor (the nearest library pose to the truth); and, with
 refinement, the depth-branch oracle: the refined estimate's depth branch
 nearest to the truth (armpose_gpu.eval.depth_branches), the error left if the
 depth a silhouette cannot see were known.
+
+``--rig NAME`` (armpose_gpu.eval.rigs: front, front+45, three, stereo) renders
+every frame in each camera of the rig (armpose_gpu.eval.multiview: each view its
+own background and noise) and matches them with ``ap.Matcher(cameras, body)``;
+the 2D figures above are then view 0's, and each mode adds "views": per view
+and arm the elbow and wrist 2D errors of ``joints2d_views`` (px, where that
+view sees the arm). An arm counts where any view sees it. The default, front,
+runs exactly what one camera always did (the depth-branch oracle is one view's,
+so it is left out for more views). ``--touching`` also runs each scenario on
+the held-out frames where the forearms or hands touch ("<scenario>_touching").
 """
 
 from __future__ import annotations
@@ -35,11 +45,12 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
-from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.eval.depth_branches import depth_branches
 from armpose_gpu.eval.metrics import ArmErrors, arm_errors, pose_set_floor, summarise
+from armpose_gpu.eval.multiview import MultiViewScene
+from armpose_gpu.eval.rigs import RIG_NAMES, rig
 from armpose_gpu.eval.scene import SceneRenderer
-from armpose_gpu.model.pose import ELBOW, SHOULDER, forward_kinematics
+from armpose_gpu.model.pose import ELBOW, JOINTS, SHOULDER, forward_kinematics
 from armpose_gpu.model.solids import Label
 from armpose_gpu.poses.mocap import read_bvh, retarget
 
@@ -75,9 +86,67 @@ def held_out_sequences(frames_per_clip: int, step: int, windows: int = 1) -> lis
     return seqs
 
 
+def touching_frames(body, clip: np.ndarray, gap: float = 0.01) -> np.ndarray:
+    """Indices of the frames of ``clip`` (N, 10) where the forearms or hands of the two arms touch:
+    their axes (elbow to wrist to hand tip) closer than the two radii plus ``gap`` metres."""
+    j = forward_kinematics(body, clip)  # (N, 2, 4, 3)
+    t = np.linspace(0.0, 1.0, 9)[None, :, None]
+    segs = []
+    for s in (0, 1):
+        fore = j[:, s, 1, None] + t * (j[:, s, 2] - j[:, s, 1])[:, None]
+        hand = j[:, s, 2, None] + t * (j[:, s, 3] - j[:, s, 2])[:, None]
+        segs.append(np.concatenate([fore, hand], axis=1))
+    d = np.linalg.norm(segs[0][:, :, None] - segs[1][:, None, :], axis=-1).min(axis=(1, 2))
+    return np.flatnonzero(d < body.forearm_radius + body.hand_radius + gap)
+
+
+def touching_sequences(body, frames_per_clip: int, step: int, windows: int = 1) -> list[np.ndarray]:
+    """The held-out frames where the arms touch (few: every one of them), at most ``windows *
+    frames_per_clip`` per clip spread over it, in stretches of frames at most ``step`` apart."""
+    seqs = []
+    for n in ap.PoseSet.default().provenance.get("held_out", []):
+        clip = retarget(read_bvh(CLIPS / (n + ".gz")))
+        idx = touching_frames(body, clip)
+        cap = max(int(windows), 1) * frames_per_clip
+        if len(idx) > cap:
+            idx = idx[np.unique(np.linspace(0, len(idx) - 1, cap).astype(int))]
+        if len(idx):
+            seqs += [clip[part] for part in np.split(idx, np.flatnonzero(np.diff(idx) > step) + 1)]
+    return seqs
+
+
+def visible(labels) -> tuple[bool, bool]:
+    return tuple(bool((labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
+
+
+def view_errors(errs, r, fr) -> None:
+    """Append to ``errs[v][s]`` the elbow and wrist 2D errors of ``r.<arm>.joints2d_views[v]`` against
+    view v's truth, for every view that sees the arm (NaN where the arm was not found)."""
+    for v, per_arm in enumerate(errs):
+        vis = fr.visible(v)
+        for s, a in enumerate(r.arms):
+            if not vis[s]:
+                continue
+            e = per_arm[s]
+            e.found.append(bool(a.found))
+            for lst, joint in ((e.elbow2d, "elbow"), (e.wrist2d, "wrist")):
+                if not a.found:
+                    lst.append(np.nan)
+                    continue
+                truth = fr.joints2d[v][s, JOINTS.index(joint)]
+                lst.append(float(np.linalg.norm(np.asarray(a.joints2d_views[v][joint]) - truth)))
+
+
+def view_summary(e: ArmErrors) -> dict:
+    full = summarise(e)
+    return {k: full[k] for k in ("frames", "found_rate", "elbow_2d_px", "wrist_2d_px")}
+
+
 def run(args) -> dict:
     size = (640, 480)
-    cam = default_camera(size)
+    cameras = list(rig(args.rig, size).cameras)
+    cam = cameras[0]  # rig("front") is default_camera(size)
+    multi = len(cameras) > 1
     model = ap.BodyModel()
     scenarios = {
         "clean": dict(body=model, noise_sigma=2.0),
@@ -87,56 +156,80 @@ def run(args) -> dict:
         "mesh": dict(renderer="mesh", noise_sigma=3.0),
         "mesh_slim": dict(renderer="mesh", noise_sigma=3.0, shape=0.8),  # its radii and head x0.8
     }
-    seqs = held_out_sequences(args.frames_per_clip, args.step, args.windows)
-    out = {"frames": int(sum(len(s) for s in seqs)), "stretches": len(seqs), "scenarios": {}}
-    matchers = {m: ap.Matcher(cam, model, **MODES[m]) for m in args.modes}
-    lib_poses = next(iter(matchers.values())).library.poses
-    for sc_name in args.scenarios:
-        sc = scenarios[sc_name]
+
+    def renderer(sc, camera, seed):
         if sc.get("renderer") == "mesh":
-            scene = MeshScene(
-                cam, model, MeshShape().scaled(sc.get("shape", 1.0)), noise_sigma=sc["noise_sigma"], seed=11
+            return MeshScene(
+                camera, model, MeshShape().scaled(sc.get("shape", 1.0)), noise_sigma=sc["noise_sigma"], seed=seed
             )
+        return SceneRenderer(
+            camera,
+            sc["body"],
+            noise_sigma=sc["noise_sigma"],
+            seed=seed,
+            blobs=sc.get("blobs", 0),
+            holes=sc.get("holes", 0),
+        )
+
+    seqs = held_out_sequences(args.frames_per_clip, args.step, args.windows)
+    jobs = [(name, name, seqs) for name in args.scenarios]
+    if args.touching:
+        touching = touching_sequences(model, args.frames_per_clip, args.step, args.windows)
+        jobs += [(name + "_touching", name, touching) for name in args.scenarios]
+    out = {"frames": int(sum(len(s) for s in seqs)), "stretches": len(seqs), "scenarios": {}}
+    out["rig"] = args.rig
+    if multi:
+        out["cameras"] = [[float(x) for x in c.center] for c in cameras]
+    if args.touching:
+        out["touching_frames"] = int(sum(len(s) for s in touching))
+        out["touching_stretches"] = len(touching)
+    matchers = {m: ap.Matcher(cameras if multi else cam, model, **MODES[m]) for m in args.modes}
+    first = next(iter(matchers.values()))
+    lib_poses = first.poses.poses if multi else first.library.poses
+    for job_name, sc_name, job_seqs in jobs:
+        sc = scenarios[sc_name]
+        if multi:
+            scene = MultiViewScene.of(lambda c, seed, sc=sc: renderer(sc, c, seed), cameras, seed=11, body=model)
         else:
-            scene = SceneRenderer(
-                cam,
-                sc["body"],
-                noise_sigma=sc["noise_sigma"],
-                seed=11,
-                blobs=sc.get("blobs", 0),
-                holes=sc.get("holes", 0),
-            )
-        rendered = [[scene.render(p) for p in seq] for seq in seqs]
+            scene = renderer(sc, cam, 11)
+        rendered = [[scene.render(p) for p in seq] for seq in job_seqs]
         res = {}
         floor_err = [ArmErrors(), ArmErrors()]
-        for seq, frames in zip(seqs, rendered):
+        for seq, frames in zip(job_seqs, rendered):
             floor = pose_set_floor(lib_poses, seq)
             for truth, est, fr in zip(seq, floor, frames):
-                vis = tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
+                vis = fr.visible_any() if multi else visible(fr.labels)
                 arm_errors(floor_err, truth, est, model, cam, vis)
         res["pose_set_floor"] = {side: summarise(floor_err[s]) for s, side in enumerate(("left", "right"))}
         for mode, m in matchers.items():
-            m.set_background(scene.background)
+            m.set_background(scene.backgrounds if multi else scene.background)
             errs = [ArmErrors(), ArmErrors()]
             oracle = [ArmErrors(), ArmErrors()]
+            per_view = [[ArmErrors(), ArmErrors()] for _ in cameras]
             times = []
-            for seq, frames in zip(seqs, rendered):
+            for seq, frames in zip(job_seqs, rendered):
                 m.reset_tracking()
                 for truth, fr in zip(seq, frames):
                     t = time.perf_counter()
-                    r = m.match_frame(fr.frame)
+                    r = m.match_frame(fr.frames if multi else fr.frame)
                     times.append(time.perf_counter() - t)
-                    vis = tuple(bool((fr.labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
+                    vis = fr.visible_any() if multi else visible(fr.labels)
                     est = r.pose_array()
                     arm_errors(errs, truth, est, model, cam, vis)
-                    if mode == "refine":
+                    if multi:
+                        view_errors(per_view, r, fr)
+                    elif mode == "refine":
                         arm_errors(oracle, truth, nearest_branch(model, cam, est, truth), model, cam, vis)
             res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
             res[mode]["fps"] = float(1.0 / np.median(times))
             res[mode]["ms_median"] = float(np.median(times) * 1e3)
-            if mode == "refine":
+            if multi:
+                res[mode]["views"] = [
+                    {side: view_summary(pv[s]) for s, side in enumerate(("left", "right"))} for pv in per_view
+                ]
+            elif mode == "refine":
                 res["branch_oracle"] = {side: summarise(oracle[s]) for s, side in enumerate(("left", "right"))}
-        out["scenarios"][sc_name] = res
+        out["scenarios"][job_name] = res
     return out
 
 
@@ -165,12 +258,19 @@ def main() -> int:
     p.add_argument("--step", type=int, default=2, help="take every step-th frame (30 fps clips)")
     p.add_argument("--scenarios", default="clean,noisy,radii,mesh,mesh_slim")
     p.add_argument("--modes", default="template,refine,track,silhouette")
+    p.add_argument("--rig", default="front", choices=RIG_NAMES, help="cameras (armpose_gpu.eval.rigs)")
+    p.add_argument("--touching", action="store_true", help="also the held-out frames where the arms touch")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     args.scenarios = args.scenarios.split(",")
     args.modes = args.modes.split(",")
     res = run(args)
     print(f"{res['frames']} held-out frames in {res['stretches']} stretches of the held-out clips, 640x480")
+    if "cameras" in res:
+        eyes = ", ".join("(" + ", ".join(f"{x:.2f}" for x in c) + ")" for c in res["cameras"])
+        print(f"rig {res['rig']}: {len(res['cameras'])} views, cameras at {eyes} m; 2D columns: view 0")
+    if "touching_frames" in res:
+        print(f"*_touching: {res['touching_frames']} held-out frames where the arms touch")
     for sc, rows in res["scenarios"].items():
         print(
             f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  "
@@ -187,6 +287,12 @@ def main() -> int:
                     f"{fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
                     + (f"   {r['fps']:5.1f}" if "fps" in r else "")
                 )
+                if "views" in r:
+                    per_view = "  ".join(
+                        f"v{v} {fmt(pv[side]['wrist_2d_px']['median'])}/{fmt(pv[side]['wrist_2d_px']['p90'])}"
+                        for v, pv in enumerate(r["views"])
+                    )
+                    print(f"      {'':15s} {side:5s}  wrist2d per view med/p90: {per_view}")
     if args.json:
         args.json.write_text(json.dumps(res, indent=2) + "\n")
     return 0
