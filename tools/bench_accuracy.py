@@ -179,7 +179,7 @@ def run(args) -> dict:
     out = {"frames": int(sum(len(s) for s in seqs)), "stretches": len(seqs), "scenarios": {}}
     out["rig"] = args.rig
     if multi:
-        out["cameras"] = [[float(x) for x in c.center] for c in cameras]
+        out["cameras"] = [[float(x) + 0.0 for x in c.center.round(4)] for c in cameras]
     if args.touching:
         out["touching_frames"] = int(sum(len(s) for s in touching))
         out["touching_stretches"] = len(touching)
