@@ -15,7 +15,18 @@ from armpose_gpu.app.cli import build_parser, main
 from armpose_gpu.camera.camera import default_camera
 
 DATA = Path(__file__).parents[1] / "data"
-SUBCOMMANDS = ["demo", "run", "poses", "build-library", "calibration-target", "calibrate", "bench", "serve", "info"]
+SUBCOMMANDS = [
+    "demo",
+    "run",
+    "poses",
+    "build-library",
+    "calibration-target",
+    "calibrate",
+    "cameras",
+    "bench",
+    "serve",
+    "info",
+]
 
 
 def call(args) -> int:

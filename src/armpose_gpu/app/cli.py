@@ -23,6 +23,7 @@ COMMANDS = (
     library.add_build_library,
     calibrate.add_calibration_target,
     calibrate.add_calibrate,
+    calibrate.add_cameras,
     adapter.add_bench,
     serve.add_serve,
     adapter.add_info,

@@ -1,5 +1,5 @@
-"""`armpose-gpu calibration-target` and `armpose-gpu calibrate`: the printed box, and the camera fitted to
-photos of it.
+"""`armpose-gpu calibration-target`, `armpose-gpu calibrate` and `armpose-gpu cameras`: the printed box, the
+camera fitted to photos of it, and several such cameras checked for one world frame.
 """
 
 from __future__ import annotations
@@ -313,3 +313,172 @@ def add_calibrate(sub) -> None:
         help="write a fit that fails the plausibility checks (RMS over --max-rms, a non-positive focal length, ...)",
     )
     c.set_defaults(func=cmd_calibrate)
+
+
+# -- cameras: several cameras calibrated in one world frame -----------------------------------------------------------
+def _vec(v, digits: int = 3) -> str:
+    return "[" + ", ".join(f"{round(float(x), digits) + 0.0:.{digits}f}" for x in v) + "]"  # no -0.000
+
+
+def _deg(a: float) -> str:
+    return f"{round(a, 1) + 0.0:.1f} deg"
+
+
+def cmd_cameras(args) -> int:
+    from ...camera.box import CalibrationBox
+    from ...camera.camera import Camera
+    from ...camera.fit import WORKING_VOLUME
+    from ...camera.rig import FRAME_MM, VIEWS_PX, box_agreement, camera_place, relative_pose, volume_coverage
+    from ..video import read_image
+
+    if len(args.cameras) < 2:
+        raise CliError(
+            "give two or more camera files (one per camera, view 0 first); for one camera, `armpose-gpu calibrate` "
+            "already reports its fit"
+        )
+    no_repeats("cameras", args.cameras)
+    if args.image and not args.box:
+        raise CliError("--image needs --box BOX_FILE, the box.json the photos' placement is described in")
+    if args.box and not args.image:
+        raise CliError(
+            f"--box needs the photos: --image PHOTO once per camera ({len(args.cameras)}), in the cameras' order"
+        )
+    if args.image and len(args.image) != len(args.cameras):
+        raise CliError(
+            f"{len(args.image)} --image photo(s) for {len(args.cameras)} cameras: give one photo per camera, "
+            "in the cameras' order, all of the same placement of the box"
+        )
+    if args.image:
+        no_repeats("--image", args.image)
+    cameras = [Camera.load(p) for p in args.cameras]
+    box = None
+    if args.box:
+        placed = CalibrationBox.load(args.box).placed()
+        if args.placement >= len(placed):
+            raise CliError(
+                f"--placement {args.placement}: {args.box} lists {len(placed)} placement(s) (0 to {len(placed) - 1})"
+            )
+        box = placed[args.placement]
+    images = [read_image(p, strict=True) for p in args.image or ()]
+    names = [Path(p).name for p in args.cameras]
+    # the photos are checked (sizes, markers) before anything is reported
+    a = box_agreement(cameras, images, box, names=[Path(p).name for p in args.image]) if box is not None else None
+
+    print(
+        f"{len(cameras)} cameras, view 0 first (the order the multi-view Matcher takes them: "
+        "ap.Matcher([camera_a, camera_b, ...], body))"
+    )
+    seen, shared = volume_coverage(cameras)
+    for k, (cam, name) in enumerate(zip(cameras, names)):
+        p = camera_place(cam)
+        print(
+            f"camera {k} {name}: centre {_vec(p.centre)} m ({np.linalg.norm(p.centre):.2f} m from the origin, "
+            f"azimuth {_deg(p.azimuth_deg)}, elevation {_deg(p.elevation_deg)}), looks along {_vec(p.direction)} "
+            f"(tilted {_deg(p.down_deg)} down); sees {100 * seen[k]:.0f} % of the working volume"
+        )
+    print("relative to camera 0 (its axes: x right, y down, z forward):")
+    warnings = []
+    for k in range(1, len(cameras)):
+        r = relative_pose(cameras[0], cameras[k])
+        print(
+            f"  camera {k} {names[k]}: baseline {r.baseline_m:.3f} m, rotation {r.rotation_deg:.1f} deg, optical axes "
+            f"{r.axes_deg:.1f} deg apart; centre at {_vec(r.position)} m"
+        )
+        if r.baseline_m < 0.05:
+            warnings.append(
+                f"camera {k} ({names[k]}) stands within 5 cm of camera 0 ({r.baseline_m * 100:.1f} cm): the same "
+                "camera twice? A second view gives depth only from another place"
+            )
+    print(
+        f"working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, the arms' reach): "
+        f"{100 * shared:.0f} % seen by two or more cameras"
+    )
+    for k, f in enumerate(seen):
+        if f < 0.9:
+            warnings.append(
+                f"camera {k} ({names[k]}) sees only {100 * f:.0f} % of the working volume: parts of the arms' reach "
+                "fall outside its frame; move it back or turn it toward the subject's waist"
+            )
+
+    if a is not None:
+        print(
+            f"box at placement {args.placement} of {Path(args.box).name} (centre {_vec(box.centre, 2)} m, yaw "
+            f"{box.yaw_deg:g} deg): {len(a.keys)} corners seen by two or more views ("
+            + ", ".join(f"camera {k}: {n} found" for k, n in enumerate(a.detected))
+            + ")"
+        )
+        print(f"  triangulated corners from their known positions: median {a.median_mm:.1f} mm, max {a.max_mm:.1f} mm")
+        known = []
+        for k, photo in enumerate(args.image):
+            rm, rx = a.view_px(k)
+            km, kx = a.view_px(k, "known")
+            known.append(km)
+            print(
+                f"  camera {k} {Path(photo).name}: triangulated corners reprojected {rm:.2f} px median, {rx:.2f} px "
+                f"max; box.json's corners projected {km:.2f} px median, {kx:.2f} px max"
+            )
+        if a.one_world_frame:
+            print(
+                f"the views agree: one world frame (corners within {FRAME_MM:g} mm, views within {VIEWS_PX:g} px; "
+                "photos that calibrate used agree by construction, a placement it did not use tests the frame)"
+            )
+        else:
+            worst = a.worst_view()
+            others = [v for k, v in enumerate(known) if k != worst and np.isfinite(v)]
+            culprit = ""
+            if others and known[worst] > VIEWS_PX and known[worst] > 3 * max(others):
+                culprit = (
+                    f"; camera {worst} ({names[worst]}) projects the box's corners {known[worst]:.1f} px from where "
+                    f"its photo {Path(args.image[worst]).name} shows them, the others within {max(others):.1f} px: "
+                    "its photo, or the photos it was calibrated from, show the box moved"
+                )
+            worst_px = max(a.view_px(k)[0] for k in range(len(cameras)))
+            warnings.append(
+                f"the cameras do not share one world frame: the triangulated corners lie {a.median_mm:.1f} mm "
+                f"(median; max {a.max_mm:.1f} mm) from where box.json puts them and the views disagree by up to "
+                f"{worst_px:.2f} px (median; one frame: within {FRAME_MM:g} mm and {VIEWS_PX:g} px){culprit}. "
+                "Photograph the same placement of the box with every camera without moving it, calibrate every "
+                "camera with the same box.json (`armpose-gpu calibrate` once per camera), and check again; if "
+                "every camera is off alike, check this placement's centre and yaw_deg in box.json "
+                '(docs/calibration.md, "Several cameras")'
+            )
+    for w in warnings:
+        print(f"warning: {w}")
+    return 0
+
+
+def add_cameras(sub) -> None:
+    c = add_command(
+        sub,
+        "cameras",
+        "report where several calibrated cameras stand and whether they share one world frame",
+        "For two or more camera files calibrated in one world frame (every camera photographed the same\n"
+        "placements of the box and was calibrated with the same box.json): each camera's centre and viewing\n"
+        "direction, each one's pose relative to camera 0 (baseline, rotation, angle between the optical axes)\n"
+        "and how much of the arms' working volume each sees. With --box and one --image per camera (photos of\n"
+        "one placement of the box, taken without moving it): the corners seen by two or more views,\n"
+        "triangulated, their distance from where box.json puts them, and each view's reprojection error; a\n"
+        "warning when the cameras do not share one world frame. Photos that calibrate used agree by\n"
+        "construction: photograph one more placement with every camera to test the frame. Give the cameras in\n"
+        "the order the multi-view Matcher takes them (view 0 first). docs/calibration.md, 'Several cameras'.",
+        "  armpose-gpu cameras front.json side.json\n"
+        "  armpose-gpu cameras front.json side.json --box check-box.json --image front_check.png "
+        "--image side_check.png\n"
+        "  armpose-gpu cameras a.json b.json c.json --box box.json --placement 3 --image a3.png --image b3.png "
+        "--image c3.png",
+    )
+    c.add_argument("cameras", nargs="*", metavar="CAMERA.json", help="camera files from calibrate, view 0 first")
+    c.add_argument("--box", help="box.json describing where the box stood in the photos")
+    c.add_argument(
+        "--image",
+        action="append",
+        metavar="PHOTO",
+        help="a photo of the box by one camera: once per camera, in the cameras' order, all of one placement",
+    )
+    c.add_argument(
+        "--placement",
+        type=number(int, low=0),
+        default=0,
+        help="which of box.json's placements the photos show (when it lists several)",
+    )
+    c.set_defaults(func=cmd_cameras)
