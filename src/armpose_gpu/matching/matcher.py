@@ -11,36 +11,36 @@ the NumPy reference kernels.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .._checks import check_backend, check_image
+from .._checks import check_backend
 from ..backend import make_backend
 from ..camera.camera import Camera
 from ..model.body import BodyModel
-from ..model.pose import ARM, JointLimits, arm_mask, forward_kinematics
+from ..model.pose import ARM, JointLimits, arm_mask
 from ..poses.poseset import PoseSet
-from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
-from ..templates.chain import fit_working_scale
-from ..templates.library import TemplateLibrary
-from ..templates.renderer import ModelImageRenderer
+from ..segmentation import BackgroundModel, SegmentationConfig
 from .config import MatchConfig
-from .refinement import Refiner
-from .result import ArmResult, Estimate, FrameResult, frame_result
-from .scorers import PoseScorer
+from .multiview import CombinedScorer, search_views
+from .refinement import refine_views
+from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
 from .search import search_templates
 from .tracking import rescore_templates, score_previous
+from .view import View
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
 
 
 class Matcher:
-    """Estimates both arms' joint angles from frames of one calibrated camera.
+    """Estimates both arms' joint angles from frames of one or several calibrated cameras.
 
     Parameters
     ----------
-    camera : Camera, world metres -> pixels of the full frame
+    camera : Camera (world metres -> pixels of the full frame), or a sequence of Cameras
+        calibrated in one world frame: synchronised frames, one per camera, view 0 first
     body : BodyModel of the subject
     backend : "wgpu" (default) or "numpy" (the same algorithm on the reference kernels)
     refine : run the section-2.6 refinement
@@ -49,12 +49,12 @@ class Matcher:
     working_width : processing width in pixels (default 640, or the frame's width if smaller)
     config, segmentation : thresholds (MatchConfig, SegmentationConfig)
     prefilter : False scores every template (exhaustive search)
-    cache_dir : where template libraries are cached
+    cache_dir : where template libraries are cached (one per camera)
     """
 
     def __init__(
         self,
-        camera: Camera,
+        camera: Camera | Sequence[Camera],
         body: BodyModel | None = None,
         *,
         backend: str = "wgpu",
@@ -70,14 +70,15 @@ class Matcher:
         progress=None,
         gpu=None,
     ) -> None:
-        if not isinstance(camera, Camera):
-            raise ValueError(f"camera must be an armpose_gpu.Camera, got {type(camera).__name__}")
+        cameras = _check_cameras(camera)
         if body is not None and not isinstance(body, BodyModel):
             raise ValueError(f"body must be an armpose_gpu.BodyModel, got {type(body).__name__}")
         check_backend(backend)
         if working_width is not None and (int(working_width) != working_width or working_width < 64):
             raise ValueError(f"working_width must be an integer >= 64, got {working_width}")
-        self.camera = camera
+        self.cameras = cameras
+        self.camera = cameras[0]
+        self.multiview = not isinstance(camera, Camera)  # frames and backgrounds come as one per camera
         self.body = body or BodyModel()
         self.backend = backend
         self.refine = bool(refine)
@@ -94,91 +95,81 @@ class Matcher:
         self._ready = False
         self._previous: np.ndarray | None = None
         self._frame_index = 0
-        self.library: TemplateLibrary | None = None
-        self._last_segmentation = None
-        self.library_path: Path | None = None
-        self.library_built = False  # whether the library was rendered (not found in the cache)
-        if camera.image_size is not None:
-            self._setup(camera.image_size)
+        self.views: list[View] = []
+        if all(c.image_size is not None for c in cameras):
+            self._setup([c.image_size for c in cameras])
 
     # -- set-up ----------------------------------------------------------------------------------
-    def _setup(self, frame_size: tuple[int, int]) -> None:
-        full = (
-            self.camera
-            if self.camera.image_size == tuple(frame_size)
-            else Camera(self.camera.C, image_size=frame_size, distortion=self.camera.distortion)
-        )
-        width = frame_size[0] if self.working_width is None else min(self.working_width, frame_size[0])
-        self.frame_size = tuple(frame_size)
-        self._frame_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
-        # a lens: each frame (and the background) is undistorted once by the camera's remap table, and
-        # the templates, segmentation and refinement see the ideal pinhole C (the library's key is C alone)
-        self._lens = full if full.has_distortion else None
-        if self._lens is not None:
-            self._lens.undistort_maps()  # made once, here
-        self.scale, self.work_camera, params = fit_working_scale(
-            full.undistorted(), self.body, self.poses, width / frame_size[0]
-        )
-        # one backend for every stage: on the GPU one device, one silhouette kernel and one chain
+    def _setup(self, frame_sizes: list) -> None:
+        # one backend for every stage and view: on the GPU one device, one silhouette kernel and one chain
         backend = make_backend(self.backend, self._gpu)
-        self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
-            self.work_camera,
-            self.body,
-            self.poses,
-            params=params,
-            cache_dir=self.cache_dir,
-            backend=backend,
-            progress=self._progress,
-        )
-        self.segmenter = Segmenter(
-            self.work_camera, self.body, config=self.segmentation_config, params=params, backend=backend
-        )
-        # the inputs at the working resolution, shared by the template search, tracking and refinement
-        self.scoring = backend.scoring(self.library)
-        self.scorer = PoseScorer(ModelImageRenderer(self.work_camera, self.body, params, backend=backend), self.scoring)
-        # section 2.6: the refinement's scorers and schedule (bones, or silhouettes coarse to fine)
-        self.refiner = None
-        if self.refine:
-            self.refiner = Refiner(
-                backend,
-                self.work_camera,
+        self.views = [
+            View(
+                camera,
+                size,
                 self.body,
-                params,
-                self.config,
-                self.limits,
-                scorer=self.scorer,
-                segmenter=self.segmenter,
+                self.poses,
+                backend,
+                working_width=self.working_width,
+                config=self.config,
+                segmentation=self.segmentation_config,
+                refine=self.refine,
+                limits=self.limits,
+                cache_dir=self.cache_dir,
+                progress=self._progress,
             )
-        # the tracked pose is scored as the refinement will score it
-        self.track_scorer = self.refiner.scorer if self.refiner is not None else self.scorer
+            for camera, size in zip(self.cameras, frame_sizes)
+        ]
         self._ready = True
+
+    # view 0's stages, as a one-camera matcher has always shown them
+    library = property(lambda self: self.views[0].library if self.views else None)
+    library_path = property(lambda self: self.views[0].library_path if self.views else None)
+    library_built = property(lambda self: any(v.library_built for v in self.views))
+    segmenter = property(lambda self: self.views[0].segmenter)
+    scoring = property(lambda self: self.views[0].scoring)
+    scorer = property(lambda self: self.views[0].scorer)
+    refiner = property(lambda self: self.views[0].refiner)
+    track_scorer = property(lambda self: self.views[0].track_scorer)
+    work_camera = property(lambda self: self.views[0].work_camera)
+    scale = property(lambda self: self.views[0].scale)
+    frame_size = property(lambda self: self.views[0].frame_size)
 
     @property
     def frame_camera(self) -> Camera:
-        """The camera of the frames as given (their size, with the lens); None before the first background.
+        """The camera of view 0's frames as given (their size, with the lens); None before the first background.
 
         The pipeline itself works in the ideal (undistorted) camera at the working resolution."""
-        return self._frame_camera if self._ready else None
+        return self.views[0].frame_camera if self._ready else None
+
+    @property
+    def frame_cameras(self) -> list:
+        """:attr:`frame_camera` of every view (empty before the first background)."""
+        return [v.frame_camera for v in self.views]
 
     @property
     def last_segmentation(self):
-        """The :class:`~armpose_gpu.segmentation.segmenter.Segmentation` of the last frame (None before one):
+        """The :class:`~armpose_gpu.segmentation.Segmentation` of view 0's last frame (None before one):
         the regions the arms were found in, in the ideal camera's working pixels (the overlay maps them)."""
-        return self._last_segmentation
+        return self.views[0].last_segmentation if self.views else None
 
     def set_background(self, background) -> None:
-        """The scene without the subject: (H, W, 3) uint8 BGR, a list of such frames (median), or a BackgroundModel."""
-        bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+        """The scene without the subject: (H, W, 3) uint8 BGR, a list of such frames (median), or a
+        BackgroundModel; with several cameras a list of those, one per camera in the cameras' order."""
+        if self.multiview:
+            if not isinstance(background, (list, tuple)) or len(background) != len(self.cameras):
+                n = len(background) if isinstance(background, (list, tuple)) else 1
+                raise ValueError(
+                    f"{len(self.cameras)} cameras need {len(self.cameras)} backgrounds, one per camera "
+                    f"in the cameras' order; got {n}"
+                )
+            bgs = [b if isinstance(b, BackgroundModel) else BackgroundModel(b) for b in background]
+        else:
+            bgs = [background if isinstance(background, BackgroundModel) else BackgroundModel(background)]
         if not self._ready:
-            self._setup(bg.size)
-        elif bg.size != self.frame_size:
-            raise ValueError(
-                f"background is {bg.size[0]}x{bg.size[1]} but the camera is calibrated for "
-                f"{self.frame_size[0]}x{self.frame_size[1]}; use frames of the calibrated size"
-            )
-        if self._lens is not None:
-            bg = bg.undistorted(self._lens)
-        self.segmenter.set_background(bg)
+            self._setup([b.size for b in bgs])
+        for view, bg in zip(self.views, bgs):
+            view.set_background(bg)
         self._previous = None
 
     def reset_tracking(self) -> None:
@@ -187,41 +178,53 @@ class Matcher:
 
     # -- per frame -----------------------------------------------------------------------------------
     def match_frame(self, frame) -> FrameResult:
-        """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size)."""
+        """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size); with
+        several cameras a list of synchronised frames, one per camera in the cameras' order."""
         t0 = time.perf_counter()
-        if not self._ready or self.segmenter.background is None:
+        if not self._ready or any(v.segmenter.background is None for v in self.views):
             raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
-        check_image(frame, "frame", size=self.frame_size)
-        if self._lens is not None:
-            frame = self._lens.undistort_image(frame)  # the segmentation is in the ideal camera's pixels
-        seg = self.segmenter.segment(frame)
-        self._last_segmentation = seg  # for overlays: the extracted regions
+        frames = self._frames(frame)
+        segs = [view.segment(f, name) for view, (f, name) in zip(self.views, frames)]
         previous = self._previous if self.track else None
-        split = False
-        if previous is not None:
-            # both arms in one region (hands together, arms crossed): split it by the previous pose
-            split = self.segmenter.split_merged(seg, self._project(previous))
+        # both arms in one region (hands together, arms crossed): split it by the previous pose, or, with
+        # no pose to split by, first at the shoulders, then again by a first estimate's links
+        split = [
+            previous is not None and view.segmenter.split_merged(seg, view.project(previous))
+            for view, seg in zip(self.views, segs)
+        ]
+        at_shoulders = [
+            not done and view.segmenter.split_merged_at_shoulders(seg)
+            for view, seg, done in zip(self.views, segs, split)
+        ]
         first = None
-        if not split and self.segmenter.split_merged_at_shoulders(seg):
-            # no pose to split by: a first split at the shoulders, a first estimate from it, and
-            # the split drawn again by that estimate's links for the estimate that is kept
-            first = self._estimate(seg.arms, None)
-            self.segmenter.split_merged(seg, self._project(first.pose))
+        if any(at_shoulders):
+            first = self._estimate([seg.arms for seg in segs], None)
+            for view, seg, again in zip(self.views, segs, at_shoulders):
+                if again:
+                    view.segmenter.split_merged(seg, view.project(first.pose))
             previous = first.pose
         t1 = time.perf_counter()
-        est = self._estimate(seg.arms, previous)
+        inputs = [seg.arms for seg in segs]
+        est = self._estimate(inputs, previous)
         if first is not None:
             est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
             est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
-        result = frame_result(est, seg.arms, self.body, self._frame_camera)
-        found = [a.usable for a in seg.arms]
+        if len(self.views) == 1:
+            result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera)
+        else:
+            result = views_result(est, inputs, self.body, self.frame_cameras, self._view_scores(est.pose, inputs))
+        found = [any(inp[s].usable for inp in inputs) for s in (0, 1)]
         if any(found):
             prev = self._previous if self._previous is not None else est.pose
             self._previous = np.where(arm_mask(*found), est.pose, prev)
         t5 = time.perf_counter()
+        seg_timings = {}
+        for seg in segs:  # with several views, the sum over the views
+            for k, v in seg.timings.items():
+                seg_timings[k] = seg_timings.get(k, 0.0) + v
         result.timings = {
             "segment_ms": (t1 - t0) * 1e3 - (first.total_ms if first is not None else 0.0),
-            **{k: v for k, v in seg.timings.items()},
+            **seg_timings,
             **est.timings,
             "total_ms": (t5 - t0) * 1e3,
         }
@@ -229,18 +232,36 @@ class Matcher:
         self._frame_index += 1
         return result
 
-    def _project(self, pose: np.ndarray) -> np.ndarray:
-        """(2, 4, 2) joints of ``pose`` in working pixels."""
-        return self.work_camera.project(forward_kinematics(self.body, pose)[0])
+    def _frames(self, frame) -> list:
+        """(frame, name for errors) per view, the count checked against the cameras."""
+        if not self.multiview:
+            return [(frame, "frame")]
+        if not isinstance(frame, (list, tuple)) or len(frame) != len(self.views):
+            n = len(frame) if isinstance(frame, (list, tuple)) else 1
+            raise ValueError(
+                f"{len(self.views)} cameras need {len(self.views)} synchronised frames, one per camera in the "
+                f"cameras' order; got {n}"
+            )
+        return [(f, f"frame of camera {v}") for v, f in enumerate(frame)]
 
-    def _estimate(self, inputs, previous: np.ndarray | None) -> Estimate:
-        """Tracking, the template search (eq.3-7, eq.2) and the refinement of the usable arms of ``inputs``.
+    def _project(self, pose: np.ndarray) -> np.ndarray:
+        """(2, 4, 2) joints of ``pose`` in view 0's working pixels."""
+        return self.views[0].project(pose)
+
+    def _estimate(self, inputs: list, previous: np.ndarray | None) -> Estimate:
+        """Tracking, the template search (eq.3-7, eq.2) and the refinement of the usable arms of
+        ``inputs`` (one list of arm inputs per view).
 
         ``previous``: a pose to track from (the previous frame's), or None to search only.
         """
         t1 = time.perf_counter()
-        self.scoring.set_inputs(inputs)  # the template search, tracking and refinement score through it
-        found = [a.usable for a in inputs]  # found, or merged and separable
+        for view, inp in zip(self.views, inputs):
+            view.scoring.set_inputs(inp)  # the template search, tracking and refinement score through it
+        sees = np.array([[a.usable for a in inp] for inp in inputs])  # (V, 2): found, or merged and separable
+        found = list(sees.any(axis=0))
+        one = len(self.views) == 1
+        view = self.views[0]
+        track_scorer = view.track_scorer if one else CombinedScorer([v.track_scorer for v in self.views], sees)
         pose = (
             previous.copy()
             if previous is not None
@@ -252,40 +273,74 @@ class Matcher:
         search = [s for s in (0, 1) if found[s]]
         # tracking: the previous refined pose, scored against this frame
         if previous is not None and search:
-            for s, sc in score_previous(self.track_scorer, previous, search).items():
+            for s, sc in score_previous(track_scorer, previous, search).items():
                 scores[s] = sc
                 if sc <= self.config.track_score:
                     search.remove(s)
                     source[s] = "tracking"
                     template_scores[s] = float(sc)
         t2 = time.perf_counter()
-        best, counts = search_templates(
-            self.library, self.scoring, search, inputs, self.config, use_prefilter=self.use_prefilter
-        )
+        if one:
+            best, counts = search_templates(
+                view.library, view.scoring, search, inputs[0], self.config, use_prefilter=self.use_prefilter
+            )
+            best_pose = [None if b is None else (int(view.library.pose_index[b[0]]), b[1]) for b in best]
+        else:
+            best_pose, counts = search_views(
+                self.views, sees, search, inputs, self.config, use_prefilter=self.use_prefilter
+            )
         t3 = time.perf_counter()
-        tracked = [s for s in search if best[s] is not None and source[s] is None and previous is not None]
+        tracked = [s for s in search if best_pose[s] is not None and source[s] is None and previous is not None]
         compare = {}
-        if self.refiner is not None and self.refiner.with_bones and tracked:
+        if self.refine and self.config.refine_model == "bone" and tracked:
             # the tracked pose was scored with bones: so is the best template before they compete
-            rows = [self.library.poses[self.library.pose_index[best[s][0]]] for s in tracked]
-            compare = rescore_templates(self.track_scorer, previous, tracked, rows)
+            rows = [view.library.poses[best_pose[s][0]] for s in tracked]
+            compare = rescore_templates(track_scorer, previous, tracked, rows)
         for s in search:
-            if best[s] is None:
+            if best_pose[s] is None:
                 continue
-            t, sc = best[s]
+            k, sc = best_pose[s]
             template_scores[s] = sc
             if source[s] is None and (previous is None or compare.get(s, sc) <= scores[s]):
-                pose[ARM[s]] = self.library.poses[self.library.pose_index[t], ARM[s]]
+                pose[ARM[s]] = view.library.poses[k, ARM[s]]
                 scores[s] = sc
                 source[s] = "template"
             elif source[s] is None:
                 source[s] = "tracking"
         iterations = np.zeros(2, dtype=int)
-        if self.refiner is not None and any(found):
-            pose, scores, iterations = self.refiner.refine(pose, scores, found, inputs)
+        if self.refine and any(found):
+            if one:
+                pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
+            else:
+                pose, scores, iterations = refine_views(self.views, sees, pose, scores, inputs, self.config)
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
+
+    def _view_scores(self, pose: np.ndarray, inputs: list) -> list:
+        """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm)."""
+        out = []
+        for view, inp in zip(self.views, inputs):
+            arms = [s for s in (0, 1) if inp[s].usable]
+            row: list = [None, None]
+            if arms:
+                for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), arms)):
+                    row[s] = float(sc)
+            out.append(row)
+        return out
+
+
+def _check_cameras(camera) -> list:
+    """The cameras of a matcher as a list: one Camera, or a non-empty sequence of them."""
+    if isinstance(camera, Camera):
+        return [camera]
+    if isinstance(camera, (list, tuple)) and camera and all(isinstance(c, Camera) for c in camera):
+        return list(camera)
+    if isinstance(camera, (list, tuple)):
+        bad = [type(c).__name__ for c in camera if not isinstance(c, Camera)]
+        what = "an empty list" if not camera else f"a list holding {', '.join(sorted(set(bad)))}"
+        raise ValueError(f"camera must be an armpose_gpu.Camera or a list of Cameras (one per view), got {what}")
+    raise ValueError(f"camera must be an armpose_gpu.Camera or a list of Cameras, got {type(camera).__name__}")
 
 
 # -- the module-level call on a default matcher -------------------------------------------------------

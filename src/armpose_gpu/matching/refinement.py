@@ -32,7 +32,7 @@ from ..templates.renderer import ModelImageRenderer
 from .config import MatchConfig
 from .scorers import BoneScorer, PoseScorer
 
-__all__ = ["perturbations", "refine", "Refiner", "SHOULDER_SIGNS", "ELBOW_STEPS"]
+__all__ = ["perturbations", "refine", "run_schedule", "refine_views", "Refiner", "SHOULDER_SIGNS", "ELBOW_STEPS"]
 
 SHOULDER_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8, 3)
 ELBOW_STEPS = np.array([-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0])
@@ -154,44 +154,90 @@ class Refiner:
     def refine(self, pose: np.ndarray, scores: np.ndarray, found, inputs):
         """Refine the ``found`` arms of ``pose`` (10,) from their ``scores`` (2,) against ``inputs``
         (the working resolution's, already set in the scorer): (pose, scores, iterations per arm)."""
-        cfg = self.config
-        if self.with_bones:
-            # bones: every iteration at the working resolution; the start is rescored with bones,
-            # and what hides each arm is found once, for the start
-            self.scorer.hold_visibility(pose)
-            try:
-                pose, scores, iterations, _, _, _ = refine(self.scorer, pose, None, found, cfg, self.limits)
-            finally:
-                self.scorer.hold_visibility(None)
-            return pose, scores, iterations
-        n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if self.coarse is not None else 0
-        iterations = np.zeros(2, dtype=int)
-        steps = None
-        if n_coarse:
+
+        def coarse_inputs():
             self.coarse.set_inputs(self._coarse_inputs(found, inputs))
-            pose, _, done, _, steps, _ = refine(self.coarse, pose, None, found, cfg, self.limits, iterations=n_coarse)
-            iterations += done
-            scores = None  # the fine stage scores the coarse result first
-            floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
-            steps = np.maximum(steps, floor)
-        n_fine = cfg.refine_iterations - n_coarse
-        if n_fine > 0:
-            pose, scores, done, _, _, _ = refine(
-                self.fine, pose, scores, found, cfg, self.limits, iterations=n_fine, steps=steps
-            )
-            iterations += done
-        elif scores is None:
-            arms = [s for s in (0, 1) if found[s]]
-            fine = self.fine.score(np.tile(pose, (len(arms), 1)), arms)
-            scores = np.ones(2)
-            scores[arms] = fine
-        return pose, scores, iterations
+
+        return run_schedule(
+            self.config,
+            self.limits,
+            pose,
+            scores,
+            found,
+            bones=self.scorer if self.with_bones else None,
+            coarse=self.coarse,
+            set_coarse_inputs=coarse_inputs,
+            fine=self.fine,
+        )
 
     def _coarse_inputs(self, found, inputs) -> list:
         """The ``found`` arms of ``inputs`` graded again at the coarse stage's resolution."""
         regions = [half_resolution(a.region) if found[s] else None for s, a in enumerate(inputs)]
         graded = self.segmenter.grade(regions, params=self.coarse_params, image_size=self.coarse_camera.image_size)
         return [_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0) for g in graded]
+
+
+def run_schedule(config, limits, pose, scores, found, *, bones, coarse, set_coarse_inputs, fine):
+    """Section 2.6's schedule: with ``bones`` (a scorer of drawn bones) every iteration at the working
+    resolution; otherwise the first iterations on ``coarse`` (after ``set_coarse_inputs()``), the rest
+    on ``fine``. Returns (pose, scores, iterations per arm)."""
+    cfg = config
+    if bones is not None:
+        # bones: every iteration at the working resolution; the start is rescored with bones,
+        # and what hides each arm is found once, for the start
+        bones.hold_visibility(pose)
+        try:
+            pose, scores, iterations, _, _, _ = refine(bones, pose, None, found, cfg, limits)
+        finally:
+            bones.hold_visibility(None)
+        return pose, scores, iterations
+    n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if coarse is not None else 0
+    iterations = np.zeros(2, dtype=int)
+    steps = None
+    if n_coarse:
+        set_coarse_inputs()
+        pose, _, done, _, steps, _ = refine(coarse, pose, None, found, cfg, limits, iterations=n_coarse)
+        iterations += done
+        scores = None  # the fine stage scores the coarse result first
+        floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
+        steps = np.maximum(steps, floor)
+    n_fine = cfg.refine_iterations - n_coarse
+    if n_fine > 0:
+        pose, scores, done, _, _, _ = refine(fine, pose, scores, found, cfg, limits, iterations=n_fine, steps=steps)
+        iterations += done
+    elif scores is None:
+        arms = [s for s in (0, 1) if found[s]]
+        sc = fine.score(np.tile(pose, (len(arms), 1)), arms)
+        scores = np.ones(2)
+        scores[arms] = sc
+    return pose, scores, iterations
+
+
+def refine_views(views: list, sees: np.ndarray, pose: np.ndarray, scores: np.ndarray, inputs: list, config):
+    """The schedule over several views (each view's :class:`Refiner`): every step's poses are scored
+    in each view that sees the arm, and the mean decides (matching.multiview). ``sees[v][s]``: view
+    ``v`` found arm ``s``; ``inputs[v]``: its arm inputs, already set in its scoring."""
+    from .multiview import CombinedScorer
+
+    refiners = [v.refiner for v in views]
+    found = list(np.asarray(sees).any(axis=0))
+    with_coarse = all(r.coarse is not None for r in refiners)
+
+    def coarse_inputs():
+        for r, seen, inp in zip(refiners, sees, inputs):
+            r.coarse.set_inputs(r._coarse_inputs(list(seen), inp))
+
+    return run_schedule(
+        config,
+        refiners[0].limits,
+        pose,
+        scores,
+        found,
+        bones=CombinedScorer([r.scorer for r in refiners], sees) if refiners[0].with_bones else None,
+        coarse=CombinedScorer([r.coarse for r in refiners], sees) if with_coarse else None,
+        set_coarse_inputs=coarse_inputs,
+        fine=CombinedScorer([r.fine for r in refiners], sees),
+    )
 
 
 @dataclass

@@ -11,7 +11,7 @@ from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.pose import ELBOW, JOINTS, SHOULDER, forward_kinematics
 
-__all__ = ["ArmResult", "FrameResult", "Estimate", "frame_result", "SIDE_NAMES"]
+__all__ = ["ArmResult", "FrameResult", "Estimate", "frame_result", "views_result", "SIDE_NAMES"]
 
 SIDE_NAMES = ("left", "right")
 
@@ -32,9 +32,14 @@ class ArmResult:
     source: str | None = None  # "template" or "tracking"
     candidates: int = 0
     iterations: int = 0
+    # several views: the joints in pixels of each view's frame (one camera: [joints2d]), and the
+    # eq.(2) of the final pose in each view (None where the view did not find the arm): how well
+    # every view agrees with the one estimate
+    joints2d_views: list = field(default_factory=list)
+    view_scores: list | None = None
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "side": self.side,
             "found": self.found,
             "status": self.status,
@@ -48,6 +53,10 @@ class ArmResult:
             "candidates": int(self.candidates),
             "iterations": int(self.iterations),
         }
+        if len(self.joints2d_views) > 1:  # one camera: the same keys as ever
+            out["joints2d_views"] = [{k: [float(x) for x in v] for k, v in d.items()} for d in self.joints2d_views]
+            out["view_scores"] = [None if v is None else float(v) for v in self.view_scores or []]
+        return out
 
 
 @dataclass
@@ -128,6 +137,48 @@ def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera) -> Fram
                 source=source[s],
                 candidates=counts[s],
                 iterations=int(iterations[s]),
+            )
+        )
+    for a in arms:
+        a.joints2d_views = [a.joints2d]
+    return FrameResult(arms[0], arms[1], {})
+
+
+_STATUS_RANK = {"found": 0, "merged": 1, "missing": 2}
+
+
+def views_result(est: Estimate, inputs: list, body: BodyModel, cameras: list, view_scores: list) -> FrameResult:
+    """:func:`frame_result` for several views: ``inputs[v]`` and ``cameras[v]`` per view (the frames as
+    given), ``view_scores[v][s]`` the final pose's eq.(2) in view ``v`` (None where it does not see
+    arm ``s``). An arm is found when any view found it; its status is the best of the views'."""
+    joints = forward_kinematics(body, est.pose)[0]
+    px = [cam.project(joints, distort=True) for cam in cameras]
+    arms = []
+    for s, name in enumerate(SIDE_NAMES):
+        usable = [inp[s].usable for inp in inputs]
+        status = min((inp[s].status.value for inp in inputs), key=_STATUS_RANK.get)
+        if not any(usable):
+            arms.append(ArmResult(side=name, found=False, status=status, candidates=est.counts[s]))
+            arms[-1].joints2d_views = [{} for _ in cameras]
+            arms[-1].view_scores = [None for _ in cameras]
+            continue
+        views2d = [{j: p[s, k].copy() for k, j in enumerate(JOINTS)} for p in px]
+        arms.append(
+            ArmResult(
+                side=name,
+                found=True,
+                status=status,
+                shoulder_quat=est.pose[SHOULDER[s]].copy(),
+                elbow_angle=float(est.pose[ELBOW[s]]),
+                joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
+                joints2d=views2d[0],
+                score=float(est.scores[s]),
+                template_score=est.template_scores[s],
+                source=est.source[s],
+                candidates=est.counts[s],
+                iterations=int(est.iterations[s]),
+                joints2d_views=views2d,
+                view_scores=[vs[s] for vs in view_scores],
             )
         )
     return FrameResult(arms[0], arms[1], {})

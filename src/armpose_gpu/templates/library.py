@@ -148,7 +148,7 @@ class TemplateLibrary:
     data: np.ndarray  # (S,) uint8
     poses: np.ndarray  # (N, 10) the pose set
     build_seconds: float = 0.0
-    _prefilter_tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _tables: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # -- derived per-template quantities for the prefilter ------------------------------
     @property
@@ -175,15 +175,26 @@ class TemplateLibrary:
     def prefilter_table(self, side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """What the prefilter (eq.3-7) compares for arm ``side``, made once: the visible templates'
         indices (K,), their boxes (K, 4) float64, log aspect ratios (K,) and centres (K, 2)."""
-        if side not in self._prefilter_tables:
+        if side not in self._tables:
             sel = np.flatnonzero((self.arm == side) & self.valid)
-            self._prefilter_tables[side] = (
+            self._tables[side] = (
                 sel,
                 self.bbox[sel].astype(np.float64),
                 np.log(np.maximum(self.aspect[sel], 1e-6)),
                 self.centre[sel],
             )
-        return self._prefilter_tables[side]
+        return self._tables[side]
+
+    def template_index(self, side: int) -> np.ndarray:
+        """(N,) int64: the template of arm ``side`` for each pose of the pose set, -1 where the arm is
+        not visible (several views join their candidates by pose index), made once."""
+        key = ("templates", side)
+        if key not in self._tables:
+            out = np.full(len(self.poses), -1, dtype=np.int64)
+            sel = np.flatnonzero((self.arm == side) & self.valid)
+            out[self.pose_index[sel]] = sel
+            self._tables[key] = out
+        return self._tables[key]
 
     def __len__(self) -> int:
         return len(self.arm)

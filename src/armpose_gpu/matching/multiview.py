@@ -1,0 +1,114 @@
+"""Several calibrated views of one subject: eq.(2) over the views that see an arm.
+
+A pose's score for an arm is the mean of its eq.(2) in the views whose
+segmentation found that arm; a view where the arm is missing, merged beyond
+use or out of frame adds nothing for it. The mean ranks poses exactly as the
+sum does (the views that see an arm are the same for every pose of one
+frame), and it keeps the score in eq.(2)'s range [0, 1], so the tracking
+threshold (``MatchConfig.track_score``) and the reported scores mean the same
+with one view or several.
+
+The template search joins the views by pose index (the pose set is shared):
+each view's prefilter proposes poses and scores them, and the best of every
+view are scored in the other views that see the arm, so the chosen pose fits
+all of them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import MatchConfig
+from .prefilter import prefilter
+
+__all__ = ["CombinedScorer", "search_views"]
+
+
+class CombinedScorer:
+    """The scorer interface (``score(poses, sides)``) over several views' scorers.
+
+    ``sees[v][s]``: view ``v`` found arm ``s`` (its input is usable). Each view
+    scores, in one call, the rows of the arms it sees; a row no view sees scores 1.
+    """
+
+    def __init__(self, scorers: list, sees: list) -> None:
+        self.scorers = scorers
+        self.sees = np.asarray(sees, dtype=bool)  # (V, 2)
+
+    def score(self, poses, sides) -> np.ndarray:
+        poses = np.asarray(poses, dtype=np.float64)
+        sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(poses),))
+        total = np.zeros(len(poses))
+        count = np.zeros(len(poses))
+        for scorer, sees in zip(self.scorers, self.sees):
+            rows = np.flatnonzero(sees[sides])
+            if len(rows):
+                total[rows] += scorer.score(poses[rows], sides[rows])
+                count[rows] += 1
+        return np.where(count > 0, total / np.maximum(count, 1), 1.0)
+
+    def hold_visibility(self, pose) -> None:
+        """Bones: what hides each arm, found once per view (see BoneScorer.hold_visibility)."""
+        for scorer in self.scorers:
+            scorer.hold_visibility(pose)
+
+
+def search_views(
+    views: list, sees: np.ndarray, arms: list, inputs: list, config: MatchConfig, *, use_prefilter=True, shortlist=32
+):
+    """Best (pose index, score) per arm of ``arms`` over all views, and the poses scored per arm.
+
+    ``inputs[v]`` are view ``v``'s arm inputs, already set in its scoring. Each
+    view first scores its own prefilter's candidates (one call per view for
+    both arms); the ``shortlist`` best poses of every view are then scored in
+    the other views that see the arm (one more call per view), and the mean
+    over the views decides among them. Scoring every view's candidates in
+    every view costs about 10 us per template and view on lavapipe, most of it
+    on poses no view ranks near the top.
+    """
+    best: list = [None, None]
+    counts = [0, 0]
+    if not arms:
+        return best, counts
+    scored = [dict() for _ in views]  # per view: {arm: {pose index: eq.(2)}}
+    for v, view in enumerate(views):
+        seen = [s for s in arms if sees[v, s]]
+        cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
+        if not seen:
+            continue
+        scores = view.scoring.templates(cands, seen)
+        start = 0
+        for s, c in zip(seen, cands):
+            scored[v][s] = dict(zip(view.library.pose_index[c].tolist(), scores[start : start + len(c)].tolist()))
+            start += len(c)
+    short = {}
+    for s in arms:
+        keep = set()
+        for v in range(len(views)):
+            own = scored[v].get(s, {})
+            keep.update(sorted(own, key=own.get)[:shortlist])
+        short[s] = np.array(sorted(keep), dtype=np.int64)
+        counts[s] = sum(len(scored[v].get(s, {})) for v in range(len(views)))
+    for v, view in enumerate(views):
+        missing = {s: [k for k in short[s].tolist() if k not in scored[v].get(s, {})] for s in arms if sees[v, s]}
+        missing = {s: k for s, k in missing.items() if k}
+        if not missing:
+            continue
+        seen = list(missing)
+        templates = [view.library.template_index(s)[np.array(missing[s])] for s in seen]
+        has = [t >= 0 for t in templates]
+        scores = view.scoring.templates([t[h] for t, h in zip(templates, has)], seen)
+        start = 0
+        for s, t, h in zip(seen, templates, has):
+            sc = np.ones(len(t))  # a pose without a template in this view: the arm is not in its image
+            sc[h] = scores[start : start + int(h.sum())]
+            start += int(h.sum())
+            scored[v].setdefault(s, {}).update(zip(missing[s], sc.tolist()))
+    for s in arms:
+        if not len(short[s]):
+            continue
+        views_seeing = [v for v in range(len(views)) if sees[v, s]]
+        mean = np.mean([[scored[v][s][k] for k in short[s].tolist()] for v in views_seeing], axis=0)
+        k = int(np.argmin(mean))
+        best[s] = (int(short[s][k]), float(mean[k]))
+    return best, counts

@@ -1,0 +1,114 @@
+"""One calibrated camera of a matcher: what a view owns between the frame and the scores.
+
+A :class:`View` holds its camera (with the lens) sized to the frames, the
+ideal camera at the working resolution, its template library (cached per
+camera), its segmenter with the background, and the scorers whose
+:class:`~armpose_gpu.backend.Scoring` holds this view's graded inputs. A matcher
+has one view per camera; with one camera the view is the whole of today's
+pipeline.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .._checks import check_image
+from ..backend import Backend
+from ..camera.camera import Camera
+from ..model.body import BodyModel
+from ..model.pose import JointLimits, forward_kinematics
+from ..poses.poseset import PoseSet
+from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
+from ..templates.chain import fit_working_scale
+from ..templates.library import TemplateLibrary
+from ..templates.renderer import ModelImageRenderer
+from .config import MatchConfig
+from .refinement import Refiner
+from .scorers import PoseScorer
+
+__all__ = ["View"]
+
+
+class View:
+    """The per-camera stages of a matcher, set up for frames of ``frame_size`` (w, h)."""
+
+    def __init__(
+        self,
+        camera: Camera,
+        frame_size: tuple[int, int],
+        body: BodyModel,
+        poses: PoseSet,
+        backend: Backend,
+        *,
+        working_width: int | None,
+        config: MatchConfig,
+        segmentation: SegmentationConfig | None,
+        refine: bool,
+        limits: JointLimits,
+        cache_dir: str | Path | None,
+        progress=None,
+    ) -> None:
+        full = (
+            camera
+            if camera.image_size == tuple(frame_size)
+            else Camera(camera.C, image_size=frame_size, distortion=camera.distortion)
+        )
+        width = frame_size[0] if working_width is None else min(working_width, frame_size[0])
+        self.body = body
+        self.frame_size = tuple(frame_size)
+        self.frame_camera = full  # the frame as given (with the lens); the pipeline works in the ideal camera
+        # a lens: each frame (and the background) is undistorted once by the camera's remap table, and
+        # the templates, segmentation and refinement see the ideal pinhole C (the library's key is C alone)
+        self.lens = full if full.has_distortion else None
+        if self.lens is not None:
+            self.lens.undistort_maps()  # made once, here
+        self.scale, self.work_camera, params = fit_working_scale(full.undistorted(), body, poses, width / frame_size[0])
+        self.library, self.library_path, self.library_built = TemplateLibrary.load_or_build(
+            self.work_camera,
+            body,
+            poses,
+            params=params,
+            cache_dir=cache_dir,
+            backend=backend,
+            progress=progress,
+        )
+        self.segmenter = Segmenter(self.work_camera, body, config=segmentation, params=params, backend=backend)
+        # the inputs at the working resolution, shared by the template search, tracking and refinement
+        self.scoring = backend.scoring(self.library)
+        self.scorer = PoseScorer(ModelImageRenderer(self.work_camera, body, params, backend=backend), self.scoring)
+        # section 2.6: the refinement's scorers and schedule (bones, or silhouettes coarse to fine)
+        self.refiner = None
+        if refine:
+            self.refiner = Refiner(
+                backend, self.work_camera, body, params, config, limits, scorer=self.scorer, segmenter=self.segmenter
+            )
+        # the tracked pose is scored as the refinement will score it
+        self.track_scorer = self.refiner.scorer if self.refiner is not None else self.scorer
+        self.last_segmentation = None
+
+    def set_background(self, background) -> None:
+        """This camera's scene without the subject (a frame, frames to take the median of, or a BackgroundModel)."""
+        bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
+        if bg.size != self.frame_size:
+            raise ValueError(
+                f"background is {bg.size[0]}x{bg.size[1]} but the camera is calibrated for "
+                f"{self.frame_size[0]}x{self.frame_size[1]}; use frames of the calibrated size"
+            )
+        if self.lens is not None:
+            bg = bg.undistorted(self.lens)
+        self.segmenter.set_background(bg)
+
+    def segment(self, frame: np.ndarray, name: str = "frame"):
+        """The segmentation of this camera's ``frame`` (checked, and undistorted through the lens)."""
+        check_image(frame, name, size=self.frame_size)
+        if self.lens is not None:
+            frame = self.lens.undistort_image(frame)  # the segmentation is in the ideal camera's pixels
+        seg = self.segmenter.segment(frame)
+        self.last_segmentation = seg  # for overlays: the extracted regions
+        return seg
+
+    def project(self, pose: np.ndarray) -> np.ndarray:
+        """(2, 4, 2) joints of ``pose`` in this view's working pixels."""
+        return self.work_camera.project(forward_kinematics(self.body, pose)[0])
