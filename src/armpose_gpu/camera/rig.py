@@ -39,8 +39,8 @@ __all__ = [
 ]
 
 # the triangulated corners' median distance from their known positions above which the cameras are taken not to
-# share one world frame (synthetic rigs calibrated from four placements: 0.4-1.0 mm; one camera calibrated on a
-# box moved by 1-3 cm: 14-16 mm)
+# share one world frame (synthetic rigs calibrated from four placements: 0.5-1.0 mm; one camera calibrated on a
+# box moved by 1-3.6 cm: 14-27 mm)
 FRAME_MM = 5.0
 # the median reprojection error of the triangulated corners in a view above which the views disagree, pixels
 # (the same rigs: 0.01-0.04 px; the moved box: 1.0-2.6 px)

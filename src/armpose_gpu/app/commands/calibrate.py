@@ -359,6 +359,7 @@ def cmd_cameras(args) -> int:
                 f"--placement {args.placement}: {args.box} lists {len(placed)} placement(s) (0 to {len(placed) - 1})"
             )
         box = placed[args.placement]
+        where = f"at placement {args.placement} of {Path(args.box).name}" if len(placed) > 1 else f"of {args.box}"
     images = [read_image(p, strict=True) for p in args.image or ()]
     names = [Path(p).name for p in args.cameras]
     # the photos are checked (sizes, markers) before anything is reported
@@ -402,7 +403,7 @@ def cmd_cameras(args) -> int:
 
     if a is not None:
         print(
-            f"box at placement {args.placement} of {Path(args.box).name} (centre {_vec(box.centre, 2)} m, yaw "
+            f"box {where} (centre {_vec(box.centre, 2)} m, yaw "
             f"{box.yaw_deg:g} deg): {len(a.keys)} corners seen by two or more views ("
             + ", ".join(f"camera {k}: {n} found" for k, n in enumerate(a.detected))
             + ")"
