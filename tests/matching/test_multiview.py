@@ -1,0 +1,84 @@
+"""Several cameras: ap.Matcher([camera_a, camera_b], body) on poses rendered in every view of a rig."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import armpose_gpu as ap
+from armpose_gpu.eval.multiview import MultiViewScene
+from armpose_gpu.eval.rigs import rig
+from armpose_gpu.model.pose import ELBOW
+from armpose_gpu.poses.mocap import read_bvh, retarget
+
+# -- poses rendered in the front+45 rig (eval/rigs.py, eval/multiview.py), recovered through the public API
+
+HELD_OUT = Path(ap.__file__).parent / "data" / "demo_heldout.bvh"
+# at a working width of 320 one working pixel is two pixels of the 640x480 frames
+WRIST_2D_PX = 8.0
+
+
+def _reduced_matcher(cameras, cache_dir, **options) -> ap.Matcher:
+    """A quick matcher: every 8th pose of the shipped set, at a working width of 320."""
+    poses = ap.PoseSet(ap.PoseSet.default().poses[::8])
+    return ap.Matcher(cameras, ap.BodyModel(), poses=poses, working_width=320, cache_dir=cache_dir, **options)
+
+
+@pytest.fixture(scope="module")
+def front45(gpu, tmp_path_factory):
+    """The front+45 rig's matcher (no tracking) and its capsule scene, the backgrounds set."""
+    cameras = list(rig("front+45").cameras)
+    m = _reduced_matcher(cameras, tmp_path_factory.mktemp("rig-cache"), track=False)
+    scene = MultiViewScene.capsules(cameras, ap.BodyModel(), noise_sigma=2.0, seed=4)
+    m.set_background(scene.backgrounds)
+    return m, scene
+
+
+def _errors(r, mv, truth):
+    """Per arm: (wrist 2D px per view, wrist 3D cm, elbow-angle degrees), None where not found."""
+    out = []
+    for s, arm in enumerate(r.arms):
+        if not arm.found:
+            out.append(None)
+            continue
+        w2 = [
+            float(np.linalg.norm(np.asarray(d["wrist"]) - mv.joints2d[v][s, 2]))
+            for v, d in enumerate(arm.joints2d_views)
+        ]
+        w3 = float(np.linalg.norm(np.asarray(arm.joints3d["wrist"]) - mv.joints3d[s, 2]) * 100)
+        out.append((w2, w3, float(np.degrees(abs(arm.elbow_angle - truth[ELBOW[s]])))))
+    return out
+
+
+@pytest.mark.slow
+def test_a_pose_rendered_in_the_front_and_45_degree_views_is_recovered(front45):
+    m, scene = front45
+    held_out = retarget(read_bvh(HELD_OUT))
+    # a pose of the library, and one the pose set has never seen
+    for truth in (m.poses.poses[40], held_out[15]):
+        mv = scene.render(truth)
+        assert all(all(mv.visible(v)) for v in range(2))
+        r = m.match_frame(mv.frames)
+        for arm, err in zip(r.arms, _errors(r, mv, truth)):
+            assert err is not None, f"{arm.side} arm not found"
+            assert len(arm.joints2d_views) == 2
+            np.testing.assert_allclose(arm.joints2d_views[0]["wrist"], arm.joints2d["wrist"])
+            wrist2d, wrist3d, elbow = err
+            assert max(wrist2d) < WRIST_2D_PX, (arm.side, wrist2d)
+            assert wrist3d < 5.0, (arm.side, wrist3d)
+            assert elbow < 10.0, (arm.side, elbow)
+
+
+@pytest.mark.slow
+def test_the_45_degree_view_resolves_the_depth_the_front_view_cannot_see(front45, tmp_path):
+    """held_out[30]: the right forearm bent in depth; the front view alone picks the wrong branch."""
+    m, scene = front45
+    truth = retarget(read_bvh(HELD_OUT))[30]
+    mv = scene.render(truth)
+    two = _errors(m.match_frame(mv.frames), mv, truth)[1]
+    front = _reduced_matcher(scene.cameras[0], tmp_path, track=False)
+    front.set_background(scene.backgrounds[0])
+    one = _errors(front.match_frame(mv.frames[0]), mv, truth)[1]
+    assert one is not None and two is not None
+    assert one[2] > 25.0, one  # one view: the elbow far off (the depth branch)
+    assert two[2] < 10.0 and two[1] < 5.0 and max(two[0]) < WRIST_2D_PX, two
