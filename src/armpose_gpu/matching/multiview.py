@@ -4,9 +4,13 @@ A pose's score for an arm is the mean of its eq.(2) in the views whose
 segmentation found that arm; a view where the arm is missing, merged beyond
 use or out of frame adds nothing for it. The mean ranks poses exactly as the
 sum does (the views that see an arm are the same for every pose of one
-frame), and it keeps the score in eq.(2)'s range [0, 1], so the tracking
-threshold (``MatchConfig.track_score``) and the reported scores mean the same
-with one view or several.
+frame), and it keeps the score in eq.(2)'s range [0, 1], so the reported
+scores mean the same with one view or several. Tracking keeps the previous
+pose only when the sum over the views passes ``MatchConfig.track_score``
+(the mean passes ``track_score / views``): measured on 75 frames of a front
+and a 45-degree view, the mean against the one-view threshold tracked 76 of
+150 arms at an elbow error of 3.9 degrees median (wrist 2.3 cm), the sum 47
+of 150 at 3.4 degrees (1.8 cm).
 
 The template search joins the views by pose index (the pose set is shared):
 each view's prefilter proposes poses and scores them, and the best of every
