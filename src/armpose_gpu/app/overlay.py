@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 
-__all__ = ["draw_result"]
+__all__ = ["draw_result", "draw_views", "view_result", "MAX_OVERLAY_WIDTH"]
 
 _COLOURS = {"left": (60, 60, 255), "right": (60, 220, 60)}  # BGR: left arm red, right arm green
 _LINKS = (("shoulder", "elbow"), ("elbow", "wrist"), ("wrist", "hand_tip"))
@@ -82,3 +84,72 @@ def draw_result(
             cv2.LINE_AA,
         )
     return img
+
+
+#: the widest side-by-side overlay of several views: wider, the views are scaled down together (a 4K frame's width)
+MAX_OVERLAY_WIDTH = 3840
+
+
+def view_result(result, view: int):
+    """``result`` as view ``view`` sees it: each arm's ``joints2d`` in that view's pixels
+    (``joints2d_views[view]``) and its score there (``view_scores[view]``, the overall score where the view
+    did not find the arm). View 0 of a one-camera result is ``result`` itself."""
+    arms = []
+    for arm in result.arms:
+        if len(arm.joints2d_views) <= 1:
+            return result
+        score = (arm.view_scores or [None] * len(arm.joints2d_views))[view]
+        arms.append(
+            dataclasses.replace(arm, joints2d=arm.joints2d_views[view], score=arm.score if score is None else score)
+        )
+    return dataclasses.replace(result, left=arms[0], right=arms[1])
+
+
+def draw_views(
+    frames,
+    result,
+    *,
+    fps: float | None = None,
+    truth2d=None,
+    segmentations=None,
+    cameras=None,
+    labels=None,
+) -> np.ndarray:
+    """The views of a multi-view ``result`` side by side in one image: view ``v`` is :func:`draw_result` of
+    ``frames[v]`` with the arms in that view's pixels, ``segmentations[v]`` and ``cameras[v]`` (the matcher's
+    ``views[v].last_segmentation`` and ``frame_cameras[v]``), ``truth2d[v]`` if given, and ``labels[v]``
+    written in its bottom-left corner; the frame rate on view 0. Views of other heights are scaled to view
+    0's height, and the whole scaled down to at most :data:`MAX_OVERLAY_WIDTH` pixels wide; the sizes are
+    even (video encoders ask for it)."""
+    n = len(frames)
+    drawn = []
+    for v in range(n):
+        img = draw_result(
+            frames[v],
+            view_result(result, v),
+            fps=fps if v == 0 else None,
+            truth2d=None if truth2d is None else truth2d[v],
+            segmentation=None if segmentations is None else segmentations[v],
+            camera=None if cameras is None else cameras[v],
+        )
+        if labels is not None:
+            scale = max(1, round(img.shape[1] / 640))
+            cv2.putText(
+                img,
+                str(labels[v]),
+                (8 * scale, img.shape[0] - 10 * scale),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.5 * scale,
+                (255, 255, 255),
+                scale,
+                cv2.LINE_AA,
+            )
+        drawn.append(img)
+    h = drawn[0].shape[0]
+    drawn = [d if d.shape[0] == h else cv2.resize(d, (max(1, round(d.shape[1] * h / d.shape[0])), h)) for d in drawn]
+    out = np.hstack(drawn)
+    k = min(1.0, MAX_OVERLAY_WIDTH / out.shape[1])
+    w2, h2 = int(out.shape[1] * k) // 2 * 2, int(out.shape[0] * k) // 2 * 2
+    if (w2, h2) != (out.shape[1], out.shape[0]):
+        out = cv2.resize(out, (w2, h2), interpolation=cv2.INTER_AREA)
+    return out

@@ -52,7 +52,11 @@ class OneEuroFilter:
 
 
 class PoseFilter:
-    """One Euro filters for both arms of a :class:`~armpose_gpu.matching.matcher.FrameResult` (in place)."""
+    """One Euro filters for both arms of a :class:`~armpose_gpu.matching.matcher.FrameResult` (in place).
+
+    Called with the result, its time in seconds, the body and the camera of the frame as given; with several
+    views a list of cameras (the matcher's ``frame_cameras``), and ``joints2d_views`` follow the smoothed pose.
+    """
 
     def __init__(self, **options) -> None:
         self.options = options
@@ -78,9 +82,15 @@ class PoseFilter:
             pose[ELBOW[s]] = arm.elbow_angle
         filled = np.where(np.isnan(pose), [1, 0, 0, 0, 1, 0, 0, 0, 0, 0], pose)
         joints = forward_kinematics(body, filled)[0]
-        px = camera.project(joints, distort=True)  # pixels of the frame as given (the lens, if any)
+        several = isinstance(camera, (list, tuple))  # several views: the joints in each view's pixels
+        cameras = list(camera) if several else [camera]
+        px = [c.project(joints, distort=True) for c in cameras]  # pixels of the frames as given (the lens, if any)
         for s, arm in enumerate(result.arms):
             if arm.found:
                 arm.joints3d = {j: joints[s, k].copy() for k, j in enumerate(JOINTS)}
-                arm.joints2d = {j: px[s, k].copy() for k, j in enumerate(JOINTS)}
+                arm.joints2d = {j: px[0][s, k].copy() for k, j in enumerate(JOINTS)}
+                if several:
+                    arm.joints2d_views = [arm.joints2d] + [
+                        {j: p[s, k].copy() for k, j in enumerate(JOINTS)} for p in px[1:]
+                    ]
         return result

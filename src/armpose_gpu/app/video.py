@@ -15,7 +15,7 @@ import numpy as np
 # when OpenCV opens its first video
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
-__all__ = ["FrameSource", "read_image", "image_incomplete"]
+__all__ = ["FrameSource", "PairedFrames", "read_image", "image_incomplete"]
 
 _IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
 
@@ -150,6 +150,15 @@ class FrameSource:
         else:
             raise ValueError(f"video {self.path} does not exist")
 
+    def frame_size(self) -> tuple[int, int] | None:
+        """(width, height) of the frames: the folder's first image, or what the video's container says (None
+        where it says nothing)."""
+        if self.files is not None:
+            img = read_image(self.files[0])
+            return img.shape[1], img.shape[0]
+        w, h = int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        return (w, h) if w > 0 and h > 0 else None
+
     def __iter__(self):
         if self.files is not None:
             first = None
@@ -173,3 +182,66 @@ class FrameSource:
     def close(self) -> None:
         if self._cap is not None:
             self._cap.release()
+
+
+class PairedFrames:
+    """Synchronised frames of several sources, paired by frame index: each step yields a list, one frame per
+    source in the given order. ``skips[v]`` frames are dropped at the start of source ``v`` (to synchronise
+    them); the pairing stops at the first source to end. ``sizes[v]`` (w, h), if given, is what every frame of
+    source ``v`` must be (its camera's size); ``names[v]`` names that camera in the error.
+
+    Quacks like a :class:`FrameSource` for :func:`~armpose_gpu.app.commands.run.process_video`: ``path``
+    (the first source's), ``fps`` (the first source's), ``count`` (the frames that pair, where every
+    container lists its count), ``close()``; ``ended`` names the source that ended the pairing.
+    """
+
+    def __init__(self, sources: list, skips=None, sizes=None, names=None) -> None:
+        self.sources = list(sources)
+        n = len(self.sources)
+        self.skips = [0] * n if skips is None else [int(k) for k in skips]
+        self.sizes = [None] * n if sizes is None else list(sizes)
+        self.names = [None] * n if names is None else list(names)
+        self.path = self.sources[0].path
+        self.fps = self.sources[0].fps
+        counts = [s.count for s in self.sources]
+        self.counts = [None if c is None else max(c - k, 0) for c, k in zip(counts, self.skips)]
+        self.count = None if None in self.counts else min(self.counts)
+        self.ended = None
+
+    def shortest(self):
+        """(the source that pairs the fewest frames, its count, the longest count) where every count is known and
+        they differ; else None."""
+        if self.count is None or len(set(self.counts)) == 1:
+            return None
+        v = self.counts.index(self.count)
+        return self.sources[v], self.count, max(self.counts)
+
+    def _frames(self, v: int):
+        src, size = self.sources[v], self.sizes[v]
+        for i, frame in enumerate(src):
+            if i < self.skips[v]:
+                continue
+            if size is not None and (frame.shape[1], frame.shape[0]) != tuple(size):
+                cam = f" ({self.names[v]})" if self.names[v] else ""
+                raise ValueError(
+                    f"{src.path} frame {i} is {frame.shape[1]}x{frame.shape[0]} but its camera{cam} is calibrated "
+                    f"for {size[0]}x{size[1]}; give the videos in the order of the --camera files, each at its "
+                    "camera's size"
+                )
+            yield frame
+
+    def __iter__(self):
+        its = [self._frames(v) for v in range(len(self.sources))]
+        while True:
+            frames = []
+            for v, it in enumerate(its):
+                frame = next(it, None)
+                if frame is None:
+                    self.ended = self.sources[v]
+                    return
+                frames.append(frame)
+            yield frames
+
+    def close(self) -> None:
+        for s in self.sources:
+            s.close()

@@ -21,10 +21,13 @@ from .common import (
     match_config,
     matching_options,
     nonnegative_float,
+    number,
     output_paths,
     positive_int,
     prepare_output_dir,
 )
+
+frame_offset = number(int)  # frames; negative: the first video starts earlier
 
 
 def process_video(
@@ -39,16 +42,23 @@ def process_video(
     bvh: Path | None = None,
     smooth=None,
     allow_partial: bool = False,
+    labels=None,
 ):
     """Run ``matcher`` over every frame of ``source``; returns (results, seconds per frame).
 
     The outputs replace their targets only when every frame was processed: an
     error, or a video that decodes to fewer frames than its container says
     (unless ``allow_partial``), leaves the targets as they were.
+
+    A matcher of several cameras takes a :class:`~armpose_gpu.app.video.PairedFrames` (a list of frames per
+    step); its overlay shows the views side by side, each named by ``labels[v]``, and ``truth[i]`` is then
+    a list of each view's 2D truth.
     """
     from ..exports import Recorder
-    from ..overlay import draw_result
+    from ..overlay import draw_result, draw_views
     from ..progress import ProgressBar
+
+    several = getattr(matcher, "multiview", False)
 
     bar = ProgressBar(label, "frames")
     results, times = [], []
@@ -60,10 +70,21 @@ def process_video(
             r = matcher.match_frame(frame)
             times.append(time.perf_counter() - t)
             if smooth is not None:
-                r = smooth(r, i / source.fps, matcher.body, matcher.frame_camera)
+                cameras = matcher.frame_cameras if several else matcher.frame_camera
+                r = smooth(r, i / source.fps, matcher.body, cameras)
             results.append(r)
             drawn = None
-            if overlay:
+            if overlay and several:
+                drawn = draw_views(
+                    frame,
+                    r,
+                    fps=1.0 / np.median(times[-30:]),
+                    truth2d=None if truth is None else truth[i],
+                    segmentations=[v.last_segmentation for v in matcher.views],
+                    cameras=matcher.frame_cameras,
+                    labels=labels,
+                )
+            elif overlay:
                 fps = 1.0 / np.median(times[-30:]) if times else None
                 drawn = draw_result(
                     frame,
@@ -81,14 +102,17 @@ def process_video(
             from ..progress import end_line
 
             end_line()
+            # several videos: the one that ended first, and the frames the containers' counts pair
+            short = getattr(source, "ended", None) or source
+            lists = "its container lists" if short is source else "the containers' counts pair"
             if not allow_partial:
                 raise CliError(
-                    f"{source.path} decoded to {len(results)} of the {expected} frames its container lists "
+                    f"{short.path} decoded to {len(results)} of the {expected} frames {lists} "
                     "(a truncated or damaged file); nothing was written. Pass --allow-partial to keep the "
                     "frames that decode"
                 )
             print(
-                f"warning: {source.path} decoded to {len(results)} of the {expected} frames its container lists; "
+                f"warning: {short.path} decoded to {len(results)} of the {expected} frames {lists}; "
                 "kept them (--allow-partial)",
                 file=sys.stderr,
             )
@@ -120,6 +144,27 @@ def _make_matcher(args, camera, body, poses=None):
 
 
 def cmd_run(args) -> int:
+    videos, cameras, backgrounds = args.video, args.camera, args.background
+    if not len(videos) == len(cameras) == len(backgrounds):
+        raise CliError(
+            "the videos, --camera and --background pair up in order, one of each per camera (video v is seen by "
+            f"camera v against background v): got {len(videos)} video{'s' * (len(videos) != 1)}, "
+            f"{len(cameras)} --camera and {len(backgrounds)} --background; pass as many of each"
+        )
+    offsets = args.frame_offset or []
+    if offsets and len(offsets) != len(videos) - 1:
+        raise CliError(
+            f"--frame-offset takes one integer per video after the first (frames of that video to skip so that "
+            f"its frame K+i pairs with the first video's frame i): {len(videos)} video"
+            f"{'s take' if len(videos) != 1 else ' takes'} {len(videos) - 1}, got {len(offsets)}"
+        )
+    if len(videos) > 1:
+        return _run_views(args)
+    return _run_one(args, videos[0], cameras[0], backgrounds[0])
+
+
+def _run_one(args, video, camera_path, background_path) -> int:
+    """One camera: the run as it has always been."""
     from ...camera.camera import Camera
     from ...model.body import BodyModel
     from ...poses.poseset import PoseSet
@@ -128,15 +173,15 @@ def cmd_run(args) -> int:
     out = output_paths(
         args,
         {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
-        inputs=[args.video, args.camera, args.body, args.background, args.poses],
+        inputs=[video, camera_path, args.body, background_path, args.poses],
         videos=("--overlay",),
     )
     jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
-    camera = Camera.load(args.camera)
+    camera = Camera.load(camera_path)
     body = BodyModel.load(args.body) if args.body else BodyModel()
     poses = PoseSet.load(args.poses) if args.poses else None
-    background = read_image(args.background)
-    source = FrameSource(args.video)
+    background = read_image(background_path)
+    source = FrameSource(video)
     matcher = _make_matcher(args, camera, body, poses)
     matcher.set_background(background)
     smooth = None
@@ -158,12 +203,116 @@ def cmd_run(args) -> int:
     finally:
         source.close()
     if not results:
-        raise CliError(f"{args.video} gave no frames")
+        raise CliError(f"{video} gave no frames")
     found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
     print(
         f"{len(results)} frames: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
         f"{1.0 / np.median(times):.1f} frames/s (median)"
     )
+    print(
+        f"poses: {jsonl}"
+        + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v)
+    )
+    return 0
+
+
+def _run_views(args) -> int:
+    """Several cameras: the videos paired by frame index (after --frame-offset), matched together."""
+    from ...camera.camera import Camera
+    from ...model.body import BodyModel
+    from ...poses.poseset import PoseSet
+    from ..video import FrameSource, PairedFrames, read_image
+    from .common import no_repeats
+
+    videos, camera_paths, background_paths = args.video, args.camera, args.background
+    no_repeats("video", videos)
+    no_repeats("--camera", camera_paths)
+    out = output_paths(
+        args,
+        {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
+        inputs=[*videos, *camera_paths, args.body, *background_paths, args.poses],
+        videos=("--overlay",),
+    )
+    jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
+    cameras = [Camera.load(p) for p in camera_paths]
+    body = BodyModel.load(args.body) if args.body else BodyModel()
+    poses = PoseSet.load(args.poses) if args.poses else None
+    backgrounds = [read_image(p) for p in background_paths]
+    sizes = []
+    for cam, cam_path, bg, bg_path in zip(cameras, camera_paths, backgrounds, background_paths):
+        size = (bg.shape[1], bg.shape[0])
+        if cam.image_size is not None and tuple(cam.image_size) != size:
+            raise CliError(
+                f"--background {bg_path} is {size[0]}x{size[1]} but its camera {cam_path} is calibrated for "
+                f"{cam.image_size[0]}x{cam.image_size[1]}; give the backgrounds in the order of the --camera files"
+            )
+        sizes.append(tuple(cam.image_size) if cam.image_size is not None else size)
+    offsets = [0, *(args.frame_offset or [0] * (len(videos) - 1))]
+    skips = [k - min(offsets) for k in offsets]  # a negative offset: the first video starts earlier
+    sources = []
+    try:
+        for v in videos:
+            sources.append(FrameSource(v))
+    except BaseException:
+        for src in sources:
+            src.close()
+        raise
+    source = PairedFrames(sources, skips, sizes=sizes, names=camera_paths)
+    try:
+        for src, size, cam_path in zip(sources, sizes, camera_paths):
+            got = src.frame_size()
+            if got is not None and got != size:
+                raise CliError(
+                    f"{src.path} is {got[0]}x{got[1]} but its camera {cam_path} is calibrated for {size[0]}x{size[1]}; "
+                    "give the videos in the order of the --camera files, each at its camera's size"
+                )
+        for src in sources[1:]:
+            if abs(src.fps - source.fps) > 0.01 * source.fps:
+                print(
+                    f"warning: {src.path} is {src.fps:g} frames/s and {source.path} {source.fps:g}; the frames are "
+                    f"paired by index and timed at {source.fps:g} frames/s",
+                    file=sys.stderr,
+                )
+        matcher = _make_matcher(args, cameras, body, poses)
+        matcher.set_background(backgrounds)
+        short = source.shortest()
+        if short is not None:
+            print(
+                f"note: {short[0].path} ends first: {short[1]} frames pair"
+                f"{' after --frame-offset' if any(skips) else ''} (the longest video has {short[2]}); "
+                "the run stops there",
+                file=sys.stderr,
+            )
+        smooth = None
+        if args.smooth:
+            from ..smoothing import PoseFilter
+
+            smooth = PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta)
+        results, times = process_video(
+            matcher,
+            source,
+            jsonl=jsonl,
+            overlay=overlay,
+            csv_path=csv_path,
+            bvh=bvh,
+            smooth=smooth,
+            allow_partial=args.allow_partial,
+            labels=[f"view {v}: {Path(p).name}" for v, p in enumerate(camera_paths)],
+        )
+    finally:
+        source.close()
+    if not results:
+        raise CliError(f"{', '.join(str(v) for v in videos)} gave no frames that pair")
+    found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
+    print(
+        f"{len(results)} frames of {len(videos)} views: left arm found in {found[0]:.0%}, right arm in "
+        f"{found[1]:.0%}; {1.0 / np.median(times):.1f} frames/s (median)"
+    )
+    for v, path in enumerate(camera_paths):
+        seen = np.mean(
+            [[a.view_scores is not None and a.view_scores[v] is not None for a in r.arms] for r in results], 0
+        )
+        print(f"  view {v} ({path}): sees the left arm in {seen[0]:.0%}, the right arm in {seen[1]:.0%}")
     print(
         f"poses: {jsonl}"
         + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v)
@@ -181,15 +330,46 @@ def add_run(sub) -> None:
         "written to temporary files and replace their targets only when every frame was processed.",
         "  armpose-gpu run clip.mp4 --camera camera.json --background bg.png -o poses.jsonl\n"
         "  armpose-gpu run frames/ --camera camera.json --background bg.png -o poses.jsonl \\\n"
-        "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth",
+        "      --overlay overlay.mp4 --csv angles.csv --bvh arms.bvh --smooth\n"
+        "  armpose-gpu run A.mp4 B.mp4 --camera a.json --camera b.json \\\n"
+        "      --background bg_a.png --background bg_b.png -o poses.jsonl --overlay both.mp4 --frame-offset 3",
     )
-    c.add_argument("video", help="video file or folder of images")
-    c.add_argument("--camera", required=True, help="camera.json (from armpose-gpu calibrate)")
+    c.add_argument(
+        "video",
+        nargs="+",
+        help="video file or folder of images; several cameras: one per --camera, in the same order, paired by "
+        "frame index (the run stops at the shortest)",
+    )
+    c.add_argument(
+        "--camera",
+        required=True,
+        action="append",
+        help="camera.json (from armpose-gpu calibrate); repeat it for several cameras calibrated on one placement "
+        "of the box, one per video",
+    )
     c.add_argument("--body", help="body.json (default: adult defaults)")
-    c.add_argument("--background", required=True, help="an image of the scene without the subject")
+    c.add_argument(
+        "--background",
+        required=True,
+        action="append",
+        help="an image of the scene without the subject; several cameras: one per --camera, in the same order",
+    )
+    c.add_argument(
+        "--frame-offset",
+        type=frame_offset,
+        action="append",
+        metavar="K",
+        help="several videos: frames to skip at the start of the second (third, ...) video so that its frame K+i "
+        "pairs with the first video's frame i (negative: the first video's first -K frames are skipped); give it "
+        "once per video after the first (default: 0)",
+    )
     c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
     c.add_argument("-o", "--out", required=True, help="JSON lines output, one result per frame")
-    c.add_argument("--overlay", help=f"write a video with the fitted arms drawn on it ({', '.join(VIDEO_SUFFIXES)})")
+    c.add_argument(
+        "--overlay",
+        help=f"write a video with the fitted arms drawn on it ({', '.join(VIDEO_SUFFIXES)}); several cameras: the "
+        "views side by side",
+    )
     c.add_argument("--csv", help="also write the joint angles as CSV")
     c.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
     c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
