@@ -394,7 +394,13 @@ def cmd_demo(args) -> int:
         return _demo_in(args, out, work)
 
 
+#: the rig of ``demo --views N`` and ``bench --views N`` (armpose_gpu.eval.rigs)
+VIEW_RIGS = {1: "front", 2: "front+45", 3: "three"}
+
+
 def _demo_in(args, out: Path, work: Path) -> int:
+    if args.views > 1:
+        return _demo_views(args, out, work)
     import cv2
 
     from ...camera import default_camera
@@ -511,6 +517,151 @@ def _print_accuracy(args, truth, results, visible, body, camera) -> None:
         )
 
 
+def _demo_views(args, out: Path, work: Path) -> int:
+    """``demo --views N``: the held-out clip rendered by a rig of N cameras, matched through all of them."""
+    import cv2
+
+    from ...eval.rigs import rig
+    from ...gpu.device import get_gpu
+    from ...model.body import BodyModel
+    from ..video import FrameSource, PairedFrames
+
+    the_rig = rig(VIEW_RIGS[args.views], args.size)
+    cameras = list(the_rig.cameras)
+    body = BodyModel()
+    gpu = get_gpu()
+    print(f"adapter: {gpu.info.get('device')} ({gpu.info.get('backend_type')})")
+    eyes = ", ".join(f"({', '.join(f'{x:.2f}' for x in c.center)})" for c in cameras)
+    print(f"rig {the_rig.name}: {the_rig.description}; cameras at {eyes} m")
+
+    truth, truth2d, visible, videos = _render_heldout_views(args, cameras, body, work, out)
+
+    # exactly as `armpose-gpu run A.mkv B.mkv --camera ... --background ...` does
+    matcher = _make_matcher(args, cameras, body)
+    matcher.set_background([cv2.imread(str(work / f"background_{v}.png")) for v in range(len(cameras))])
+    source = PairedFrames([FrameSource(v) for v in videos], sizes=[c.image_size for c in cameras])
+    try:
+        results, times = process_video(
+            matcher,
+            source,
+            jsonl=work / "poses.jsonl",
+            overlay=work / "overlay.mp4",
+            truth=truth2d,
+            labels=[f"view {v}" for v in range(len(cameras))],
+        )
+    finally:
+        source.close()
+
+    _print_accuracy_views(args, truth, results, visible, body, cameras)
+    steady = times[1:] if len(times) > 1 else times
+    print(
+        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame of "
+        f"{len(cameras)} views) on {gpu.info.get('device')}"
+    )
+    print("wrote:")
+    names = [
+        f"{kind}_{v}.{ext}"
+        for kind, ext in (("demo", "mkv"), ("background", "png"), ("camera", "json"))
+        for v in range(len(cameras))
+    ]
+    for name in [*names, "body.json", "truth.jsonl", "poses.jsonl", "overlay.mp4", "body.glb"]:
+        print(f"  {out / name}")
+    return 0
+
+
+def _render_heldout_views(args, cameras, body, work: Path, out: Path):
+    """The held-out clip rendered by every camera into ``work``: per view ``demo_V.mkv``, ``background_V.png``,
+    ``camera_V.json``; ``truth.jsonl`` (``joints2d`` of view 0 and ``joints2d_views``), body and mesh.
+
+    Returns (the true poses, per frame each view's 2D joints, per frame each view's visible arms, the videos)."""
+    from importlib import resources
+
+    import cv2
+
+    from ...eval.multiview import MultiViewScene
+    from ...model.mesh import body_mesh
+    from ...poses.mocap import read_bvh, retarget
+
+    with resources.as_file(resources.files("armpose_gpu").joinpath("data/demo_heldout.bvh")) as clip:
+        truth = retarget(read_bvh(clip))[:: args.step][: args.frames]
+    scene = MultiViewScene.capsules(cameras, body, noise_sigma=args.noise, seed=args.seed)
+    body.save(work / "body.json")
+    videos, writers = [], []
+    for v, cam in enumerate(cameras):
+        cam.save(work / f"camera_{v}.json")
+        cv2.imwrite(str(work / f"background_{v}.png"), scene.backgrounds[v])
+        videos.append(work / f"demo_{v}.mkv")
+        writers.append(
+            cv2.VideoWriter(str(videos[-1]), cv2.VideoWriter_fourcc(*"FFV1"), 30.0 / args.step, cam.image_size)
+        )
+        if not writers[-1].isOpened():
+            raise CliError(f"OpenCV cannot write {videos[-1]} (no FFV1 encoder in this OpenCV build)")
+    truth2d, visible = [], []
+    with open(work / "truth.jsonl", "w") as f:
+        for i, mv in enumerate(scene.render_sequence(truth)):
+            for writer, frame in zip(writers, mv.frames):
+                writer.write(frame)
+            truth2d.append(mv.joints2d)
+            visible.append([mv.visible(v) for v in range(len(cameras))])
+            f.write(
+                json.dumps(
+                    {
+                        "frame": i,
+                        "pose": mv.pose.tolist(),
+                        "joints2d": mv.joints2d[0].tolist(),
+                        "joints2d_views": [j.tolist() for j in mv.joints2d],
+                        "joints3d": mv.joints3d.tolist(),
+                    }
+                )
+                + "\n"
+            )
+    for writer in writers:
+        writer.release()
+    body_mesh(body, truth[0]).export(work / "body.glb")
+    w, h = cameras[0].image_size
+    print(
+        f"rendered {len(truth)} frames of held-out motion capture at {w}x{h} in {len(cameras)} views -> "
+        + ", ".join(str(out / p.name) for p in videos)
+    )
+    return truth, truth2d, visible, videos
+
+
+def _print_accuracy_views(args, truth, results, visible, body, cameras) -> None:
+    """Per view each arm's 2D errors in that view's pixels (frames where the view sees the arm); then, over the
+    frames any view sees, the found rate and the view-independent elbow-angle and wrist 3D errors."""
+    from ...eval.metrics import ArmErrors, arm_errors, summarise
+
+    def f(v):  # None: the arm was found in no frame
+        return "n/a" if v is None else f"{v:.1f}"
+
+    print(
+        f"accuracy on {len(results)} frames of {len(cameras)} views "
+        f"(refine={not args.no_refine}, track={not args.no_track}):"
+    )
+    for v, cam in enumerate(cameras):
+        errors = [ArmErrors(), ArmErrors()]
+        for t, r, vis in zip(truth, results, visible):
+            arm_errors(errors, t, r.pose_array(), body, cam, vis[v])
+        parts = []
+        for s, side in enumerate(("left", "right")):
+            m = summarise(errors[s])
+            parts.append(
+                f"{side} wrist {f(m['wrist_2d_px']['median'])} px median ({f(m['wrist_2d_px']['p90'])} p90), "
+                f"elbow {f(m['elbow_2d_px']['median'])} px"
+            )
+        print(f"  view {v}: " + "; ".join(parts))
+    errors = [ArmErrors(), ArmErrors()]
+    for t, r, vis in zip(truth, results, visible):
+        seen = tuple(any(vv[s] for vv in vis) for s in range(2))
+        arm_errors(errors, t, r.pose_array(), body, cameras[0], seen)
+    for s, side in enumerate(("left", "right")):
+        m = summarise(errors[s])
+        print(
+            f"  {side:5s} arm: found {m['found_rate']:.0%}, elbow angle error {f(m['elbow_angle_deg']['median'])} deg "
+            f"median ({f(m['elbow_angle_deg']['p90'])} p90), wrist 3D error {f(m['wrist_3d_cm']['median'])} cm median"
+        )
+
+
 def add_demo(sub) -> None:
     c = add_command(
         sub,
@@ -518,7 +669,15 @@ def add_demo(sub) -> None:
         "render held-out motion capture as a synthetic video, run the matcher on it, print accuracy and speed",
         "Renders a held-out CMU clip (motion the template library has never seen) as a video, runs\n"
         "`armpose-gpu run`'s code path on it and prints the accuracy against the truth and the frame rate.",
-        "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720",
+        "  armpose-gpu demo\n  armpose-gpu demo -o demo2 --frames 120 --size 1280x720\n"
+        "  armpose-gpu demo --views 2 -o demo-two",
+    )
+    c.add_argument(
+        "--views",
+        type=number(int, low=1, high=3),
+        default=1,
+        help="cameras: 1 frontal; 2 adds one 45 degrees to the subject's left and 0.35 m higher; 3 one more on "
+        "the right (armpose_gpu.eval.rigs front+45, three); each view is written, matched together and scored",
     )
     c.add_argument("-o", "--out", default="armpose-demo", help="output folder")
     c.add_argument("--frames", type=positive_int, default=60, help="number of frames")
