@@ -81,3 +81,21 @@ def assert_bench_layout(res: dict) -> None:
         assert list(res["frame"][name]) == frame, name
     for name in ("numpy, refine+track", "numpy, no refinement"):
         assert list(res["frame"][name]) == ["fps"], name
+
+
+@pytest.mark.slow
+def test_quick_bench_with_two_views_adds_them_beside_one_view(gpu, tmp_path, capsys):
+    assert main(["bench", "--quick", "--views", "2", "--json", str(tmp_path / "v.json")]) == 0
+    text = capsys.readouterr().out
+    assert "match_frame, 2 views (rig front+45), beside one view of this run:" in text
+    res = json.loads((tmp_path / "v.json").read_text())
+    views = res.pop("views")
+    assert_bench_layout(res)  # every key of one view as it was
+    assert list(views) == ["rig", "views", "cameras", "refine+track", "no refinement"]
+    assert views["rig"] == "front+45" and views["views"] == 2 and len(views["cameras"]) == 2
+    for name in ("refine+track", "no refinement"):
+        f = views[name]
+        assert list(f) == ["fps", "median_ms", "p10_ms", "p90_ms", "stages_ms", "one_view_fps", "ratio_to_one_view"]
+        assert f["one_view_fps"] == res["frame"][name]["fps"] and f["fps"] > 0
+    assert main(["bench", "--compare", str(tmp_path / "v.json"), str(tmp_path / "v.json")]) == 0
+    assert "2 views refine+track" in capsys.readouterr().out

@@ -103,9 +103,14 @@ def run(
     frames: int = 20,
     repeat: int = 5,
     quick: bool = False,
+    views: int = 1,
     progress=print,
 ) -> dict:
-    """Run every benchmark; returns the JSON-serialisable result."""
+    """Run every benchmark; returns the JSON-serialisable result.
+
+    ``views`` > 1 also times ``match_frame`` on that many cameras (the rig ``RIG_OF_VIEWS[views]``, view 0 the
+    one-view benchmark's camera and frames), under the result's ``views`` key, beside the one-view figures
+    of the same run."""
     if quick:
         size, poses, candidates, frames, repeat = (160, 120), 8, 64, 3, 2
     gpu = get_gpu()
@@ -136,6 +141,9 @@ def run(
     _refinement_step(table, cam, body, params, renderer, kern, inp, pose_rows[0], repeat=repeat)
     progress("match_frame...")
     out["frame"] = _match_frame(cam, body, frames, table.timer, quick=quick, progress=progress)
+    if views > 1:
+        progress(f"match_frame, {views} views...")
+        out["views"] = _match_frame_views(size, body, views, frames, out["frame"], progress=progress)
     return out
 
 
@@ -359,6 +367,31 @@ def _match_frame(cam, body, frames: int, timer: GpuTimer | None, *, quick: bool,
     return out
 
 
+def _match_frame_views(size, body, views: int, frames: int, one_view: dict, *, progress) -> dict:
+    """``match_frame`` on ``views`` cameras of a rig, per mode as :func:`_match_frame` times one camera: the same
+    motion and seeds, so that view 0 sees the one-view benchmark's frames; each mode beside the one-view frame
+    rate of the same run (``one_view_fps``) and their ratio."""
+    from .multiview import MultiViewScene
+    from .rigs import RIG_OF_VIEWS, rig
+
+    the_rig = rig(RIG_OF_VIEWS[views], size)
+    scene = MultiViewScene.capsules(the_rig.cameras, body, noise_sigma=2.0, seed=1)
+    imgs = [scene.render(q).frames for q in procedural_motion(frames, seed=3)]
+    out = {"rig": the_rig.name, "views": views, "cameras": np.round(the_rig.eyes, 3).tolist()}
+    for name, kw in {
+        "refine+track": dict(refine=True, track=True),
+        "no refinement": dict(refine=False, track=False),
+    }.items():
+        m = ap.Matcher(list(the_rig.cameras), body, **kw)
+        m.set_background(scene.backgrounds)
+        m.match_frame(imgs[0])
+        out[name] = _frame_times(m, imgs)
+        one = one_view[name]["fps"]
+        out[name].update(one_view_fps=one, ratio_to_one_view=out[name]["fps"] / one)
+        progress(f"  match_frame {name}, {views} views: {out[name]['fps']:.1f} fps (one view {one:.1f})")
+    return out
+
+
 def _frame_times(m, imgs) -> dict:
     """Wall-clock milliseconds per frame over ``imgs``, and the median of each stage the result times."""
     times, stages = [], {}
@@ -428,6 +461,16 @@ def print_report(res: dict) -> None:
         if "median_ms" in f:
             line += f"  ({f['median_ms']:.1f} ms median, p10-p90 {f['p10_ms']:.1f}-{f['p90_ms']:.1f})"
         print(line)
+    mv = res.get("views")
+    if mv:
+        print(f"match_frame, {mv['views']} views (rig {mv['rig']}), beside one view of this run:")
+        for name in ("refine+track", "no refinement"):
+            f = mv[name]
+            print(
+                f"  {name:24s} {f['fps']:6.1f} fps  ({f['median_ms']:.1f} ms median, p10-p90 "
+                f"{f['p10_ms']:.1f}-{f['p90_ms']:.1f}); one view {f['one_view_fps']:.1f} fps: "
+                f"{f['ratio_to_one_view']:.2f}x"
+            )
     for name, f in res["frame"].items():
         if "stages_ms" not in f:
             continue
@@ -471,4 +514,10 @@ def _print_comparison(a: dict, b: dict) -> None:
         if name in b["frame"]:
             fa, fb = float(a["frame"][name]["fps"]), float(b["frame"][name]["fps"])
             lines.append(f"match_frame {name:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")
+    va, vb = a.get("views"), b.get("views")
+    if va and vb and va.get("views") == vb.get("views"):
+        for name in ("refine+track", "no refinement"):
+            fa, fb = float(va[name]["fps"]), float(vb[name]["fps"])
+            label = f"{va['views']} views {name}"
+            lines.append(f"match_frame {label:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")
     print("\n".join(lines))  # printed once every number has been read

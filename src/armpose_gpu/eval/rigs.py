@@ -26,7 +26,7 @@ import numpy as np
 
 from ..camera.camera import Camera, default_camera
 
-__all__ = ["Rig", "RIG_NAMES", "rig", "side_camera", "stereo_pair"]
+__all__ = ["Rig", "RIG_NAMES", "RIG_OF_VIEWS", "rig", "side_camera", "stereo_pair"]
 
 #: what every camera of a rig looks at: the chest, as default_camera
 TARGET = (0.0, 0.5, 0.0)
@@ -98,6 +98,8 @@ _RIGS = {
     "stereo": (lambda size: stereo_pair(size), "two frontal cameras 12 cm apart, parallel axes (the paper's)"),
 }
 RIG_NAMES = tuple(_RIGS)
+#: the rig of ``armpose-gpu demo --views N`` and ``bench --views N``
+RIG_OF_VIEWS = {1: "front", 2: "front+45", 3: "three"}
 
 
 def rig(name: str, image_size: tuple[int, int] = (640, 480)) -> Rig:

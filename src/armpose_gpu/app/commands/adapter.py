@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .common import FORCE_HELP, add_command, frame_size, output_paths, positive_int
+from .common import FORCE_HELP, add_command, frame_size, number, output_paths, positive_int
 
 
 def cmd_bench(args) -> int:
@@ -23,6 +23,7 @@ def cmd_bench(args) -> int:
         frames=args.frames,
         repeat=args.repeat,
         quick=args.quick,
+        views=args.views,
         progress=lambda m: print(m, file=sys.stderr),
     )
     print_report(res)
@@ -39,7 +40,7 @@ def add_bench(sub) -> None:
         "time every kernel and match_frame against NumPy and the adapter's ceilings",
         "Times each WGSL kernel against its NumPy reference and match_frame per mode, with the adapter's\n"
         "copy and arithmetic ceilings; medians of --repeat runs after a warm-up (docs/benchmarks.md).",
-        "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n"
+        "  armpose-gpu bench --quick\n  armpose-gpu bench --json today.json\n  armpose-gpu bench --views 2\n"
         "  armpose-gpu bench --compare before.json today.json",
     )
     c.add_argument("--size", type=frame_size, default="640x480", help="working resolution WIDTHxHEIGHT")
@@ -48,6 +49,12 @@ def add_bench(sub) -> None:
     c.add_argument("--frames", type=positive_int, default=20, help="frames for match_frame")
     c.add_argument("--repeat", type=positive_int, default=5, help="timed repetitions per kernel (after one warm-up)")
     c.add_argument("--quick", action="store_true", help="tiny sizes: a smoke test (seconds)")
+    c.add_argument(
+        "--views",
+        type=number(int, low=1, high=3),
+        default=1,
+        help="also time match_frame on 2 or 3 cameras (rigs front+45, three), beside one view of the same run",
+    )
     c.add_argument("--json", help="also write the results as JSON")
     c.add_argument(
         "--compare", nargs=2, metavar=("A.json", "B.json"), help="print the ratios between two runs (runs nothing)"

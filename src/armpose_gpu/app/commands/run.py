@@ -394,10 +394,6 @@ def cmd_demo(args) -> int:
         return _demo_in(args, out, work)
 
 
-#: the rig of ``demo --views N`` and ``bench --views N`` (armpose_gpu.eval.rigs)
-VIEW_RIGS = {1: "front", 2: "front+45", 3: "three"}
-
-
 def _demo_in(args, out: Path, work: Path) -> int:
     if args.views > 1:
         return _demo_views(args, out, work)
@@ -521,12 +517,12 @@ def _demo_views(args, out: Path, work: Path) -> int:
     """``demo --views N``: the held-out clip rendered by a rig of N cameras, matched through all of them."""
     import cv2
 
-    from ...eval.rigs import rig
+    from ...eval.rigs import RIG_OF_VIEWS, rig
     from ...gpu.device import get_gpu
     from ...model.body import BodyModel
     from ..video import FrameSource, PairedFrames
 
-    the_rig = rig(VIEW_RIGS[args.views], args.size)
+    the_rig = rig(RIG_OF_VIEWS[args.views], args.size)
     cameras = list(the_rig.cameras)
     body = BodyModel()
     gpu = get_gpu()
