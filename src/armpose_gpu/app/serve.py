@@ -3,6 +3,8 @@
 Threads and tasks:
 
 * the capture thread (:mod:`armpose_gpu.app.capture`) holds the newest frame;
+  with several cameras, one thread per source and a ``CaptureSet`` that pairs
+  their frames by capture time (the skew is in ``/metrics`` and ``/health``);
 * the matching thread takes it, runs ``match_frame``, records the exports,
   and hands the result (its JSON text, encoded once) to the event loop;
 * the aiohttp event loop serves the page, the WebSocket stream, ``/health``
@@ -31,7 +33,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ServerState", "run_server", "bind_socket", "make_app", "PAGE"]
+__all__ = ["ServerState", "run_server", "bind_socket", "make_app", "PAGE", "views_page"]
 
 # Per WebSocket client; the environment variables override them (tests make them tiny, so that a
 # client that stops reading is dropped after a few results, however slowly the matcher runs).
@@ -88,6 +90,11 @@ class ServerState:
     max_pending: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_MAX_PENDING", MAX_PENDING))
 
     @property
+    def views(self) -> int:
+        """How many cameras: a ``CaptureSet`` has several, a ``CaptureThread`` one."""
+        return getattr(self.capture, "views", 1)
+
+    @property
     def fps(self) -> float:
         t = self.fps_times
         return (len(t) - 1) / (t[-1] - t[0]) if len(t) >= 2 and t[-1] > t[0] else 0.0
@@ -139,18 +146,41 @@ class ServerState:
                     self.status = f"error: {self.last_error}"
                     self.stop.wait(0.5)  # not a hot loop on a persistent fault
                 continue
+            several = self.views > 1
+            cameras = self.matcher.frame_cameras if several else self.matcher.frame_camera
             if self.pose_filter is not None:
-                result = self.pose_filter(result, slot.time, self.matcher.body, self.matcher.frame_camera)
-            seg = self.matcher.last_segmentation
-            msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
+                result = self.pose_filter(result, slot.time, self.matcher.body, cameras)
+            if several:
+                seg = [v.last_segmentation for v in self.matcher.views]
+                msg = {
+                    "frame": slot.index,
+                    "timestamp": slot.time,
+                    "view_frames": slot.indices,
+                    "view_timestamps": slot.times,
+                    "skew_ms": round(slot.skew_ms, 3),
+                    **result.to_dict(),
+                }
+            else:
+                seg = self.matcher.last_segmentation
+                msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
             text = json.dumps(msg)
             if self.recorder is not None:
-                overlay = (
-                    draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=self.matcher.frame_camera)
-                    if self.recorder.video_path
-                    else None
-                )
-                self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
+                if several:
+                    from .overlay import draw_views
+
+                    overlay = (
+                        draw_views(slot.frame, result, fps=self.fps, segmentations=seg, cameras=cameras)
+                        if self.recorder.video_path
+                        else None
+                    )
+                    self.recorder.write(result, time=slot.time - self.started, overlay=overlay)
+                else:
+                    overlay = (
+                        draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=cameras)
+                        if self.recorder.video_path
+                        else None
+                    )
+                    self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
             self.latest = (slot.frame, result, text, seg)
             self.frames_processed += 1
             self.fps_times.append(time.perf_counter())
@@ -229,25 +259,31 @@ def make_app(state: ServerState):
         return await handler(request)
 
     async def page(request):
-        return web.Response(text=PAGE, content_type="text/html")
+        return web.Response(text=PAGE if state.views == 1 else views_page(state.views), content_type="text/html")
 
     async def health(request):
         src = state.capture.state
         ok = src == "ok" and state.status in ("ok", "starting")
-        return web.json_response(
-            {
-                "status": "ok" if ok else "degraded",
-                "matcher": state.status,
-                "source": src,
-                "source_error": state.capture.error,
-                "frames": state.frames_processed,
-                "fps": round(state.fps, 2),
-                "uptime_s": round(time.time() - state.started, 1),
-            }
-        )
+        out = {
+            "status": "ok" if ok else "degraded",
+            "matcher": state.status,
+            "source": src,
+            "source_error": state.capture.error,
+            "frames": state.frames_processed,
+            "fps": round(state.fps, 2),
+            "uptime_s": round(time.time() - state.started, 1),
+        }
+        if state.views > 1:  # several cameras: each source's state and how far apart their paired frames were
+            skew = state.capture.skew()
+            out["sources"] = [v["state"] for v in state.capture.per_view()]
+            out["skew_ms"] = {"median": skew["median"], "max": skew["max"]}
+        return web.json_response(out)
 
     async def metrics(request):
         cap = state.capture
+        extra = {}
+        if state.views > 1:
+            extra = {"skew_ms": cap.skew(), "views": cap.per_view()}
         return web.json_response(
             {
                 "frames_processed": state.frames_processed,
@@ -261,6 +297,7 @@ def make_app(state: ServerState):
                 "fps": round(state.fps, 2),
                 "stage_ms": {k: round(v, 3) for k, v in state.stage_ms.items()},
                 "last_error": state.last_error,
+                **extra,
             }
         )
 
@@ -269,7 +306,7 @@ def make_app(state: ServerState):
             return web.json_response({"error": "no result yet"}, status=503)
         return web.Response(text=state.latest[2], content_type="application/json")
 
-    def _overlay_jpeg() -> bytes | None:
+    def _overlay_jpeg(view: int | None = None) -> bytes | None:
         import cv2
 
         from .overlay import draw_result
@@ -277,12 +314,37 @@ def make_app(state: ServerState):
         if state.latest is None:
             return None
         frame, result, _, seg = state.latest
-        drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=state.matcher.frame_camera)
+        if state.views == 1:
+            drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=state.matcher.frame_camera)
+        elif view is None:  # every view side by side
+            from .overlay import draw_views
+
+            drawn = draw_views(frame, result, fps=state.fps, segmentations=seg, cameras=state.matcher.frame_cameras)
+        else:  # one view: its frame, its regions, the arms in its pixels
+            from .overlay import view_result
+
+            drawn = draw_result(
+                frame[view],
+                view_result(result, view),
+                fps=state.fps if view == 0 else None,
+                segmentation=seg[view],
+                camera=state.matcher.frame_cameras[view],
+            )
         ok, buf = cv2.imencode(".jpg", drawn, [cv2.IMWRITE_JPEG_QUALITY, 80])
         return buf.tobytes() if ok else None
 
     async def overlay(request):
-        data = await asyncio.get_running_loop().run_in_executor(None, _overlay_jpeg)
+        view = None
+        if "view" in request.query:
+            try:
+                view = int(request.query["view"])
+            except ValueError:
+                return web.json_response({"error": "view must be an integer"}, status=400)
+            if not 0 <= view < state.views:
+                return web.json_response(
+                    {"error": f"view must be in 0..{state.views - 1} ({state.views} camera(s))"}, status=400
+                )
+        data = await asyncio.get_running_loop().run_in_executor(None, _overlay_jpeg, view)
         if data is None:
             return web.json_response({"error": "no frame yet"}, status=503)
         return web.Response(body=data, content_type="image/jpeg", headers={"Cache-Control": "no-store"})
@@ -299,6 +361,10 @@ def make_app(state: ServerState):
             await asyncio.get_running_loop().run_in_executor(None, state.set_background, bg)
         except (OSError, ValueError) as exc:
             return web.json_response({"error": str(exc)}, status=409)
+        if isinstance(bg, list):  # several cameras: one per view
+            return web.json_response(
+                {"background": f"median of {n} frames per view", "sizes": [[b.shape[1], b.shape[0]] for b in bg]}
+            )
         return web.json_response({"background": f"median of {n} frames", "size": [bg.shape[1], bg.shape[0]]})
 
     async def websocket(request):
@@ -462,6 +528,72 @@ ${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}
       : `${a.side.padEnd(5)} ${a.status}`;
     angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps\\n<span class="left">${arm(r.left)}</span>\\n\
 <span class="right">${arm(r.right)}</span>`;
+  };
+  ws.onclose = () => { angles.textContent = "disconnected, retrying..."; setTimeout(connect, 1000); };
+}
+connect();
+</script>
+</body></html>
+"""
+
+
+def views_page(n: int) -> str:
+    """The live page for ``n`` cameras: every view's overlay in a row (wrapping on a narrow window), each
+    refreshed from ``/overlay.jpg?view=v``, and under them the angles, the frame rate and the skew of the
+    paired frames."""
+    return _VIEWS_PAGE.replace("__VIEWS__", str(int(n)))
+
+
+_VIEWS_PAGE = """<!doctype html>
+<html><head><meta charset="utf-8"><title>armpose-gpu</title>
+<style>
+body { background: #111; color: #ddd; font: 14px system-ui, sans-serif; margin: 16px; }
+#views { display: flex; flex-wrap: wrap; gap: 8px; }
+figure { margin: 0; flex: 1 1 320px; max-width: 100%; }
+figure img { border: 1px solid #333; width: 100%; display: block; }
+figcaption { color: #999; font-size: 12px; }
+#angles { font: 13px ui-monospace, monospace; white-space: pre; }
+.left { color: #ff5050; } .right { color: #50dc50; }
+</style></head>
+<body>
+<h1>armpose-gpu</h1>
+<div id="views"></div>
+<div id="angles">connecting...</div>
+<script>
+const VIEWS = __VIEWS__;
+const params = new URLSearchParams(location.search);
+const token = params.get("token");
+const q = token ? "token=" + encodeURIComponent(token) : "";
+const views = document.getElementById("views");
+const angles = document.getElementById("angles");
+for (let v = 0; v < VIEWS; v++) {
+  const fig = document.createElement("figure");
+  const view = document.createElement("img");
+  view.id = "view" + v;
+  view.alt = "camera " + v + " with the fitted arms";
+  const cap = document.createElement("figcaption");
+  cap.textContent = "view " + v;
+  fig.appendChild(view); fig.appendChild(cap); views.appendChild(fig);
+  const refresh = () => {
+    const img = new Image();
+    img.onload = () => { view.src = img.src; setTimeout(refresh, 100); };
+    img.onerror = () => setTimeout(refresh, 500);
+    img.src = "/overlay.jpg?view=" + v + "&" + q + "&t=" + Date.now();
+  };
+  refresh();
+}
+let last = performance.now(), fps = 0;
+function connect() {
+  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws?" + q);
+  ws.onmessage = (ev) => {
+    const r = JSON.parse(ev.data);
+    const now = performance.now(); fps = 0.9 * fps + 0.1 * (1000 / Math.max(now - last, 1)); last = now;
+    const arm = (a) => a.found
+      ? `${a.side.padEnd(5)} elbow ${(a.elbow_angle * 180 / Math.PI).toFixed(1).padStart(6)} deg  q [\\
+${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}`
+      : `${a.side.padEnd(5)} ${a.status}`;
+    angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps   ${VIEWS} views, skew ${r.skew_ms.toFixed(1)} ms\\n\\
+<span class="left">${arm(r.left)}</span>\\n<span class="right">${arm(r.right)}</span>`;
   };
   ws.onclose = () => { angles.textContent = "disconnected, retrying..."; setTimeout(connect, 1000); };
 }
