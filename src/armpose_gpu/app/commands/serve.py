@@ -1,4 +1,7 @@
-"""`armpose-gpu serve`: what is checked before the live server starts (source, recordings, port), then the server."""
+"""`armpose-gpu serve`: what is checked before the live server starts (source, recordings, port), then the server.
+
+Several cameras: ``--camera a.json --source 0 --camera b.json --source 1`` (pairs in order, ``--background``
+per camera too), or ``--source synthetic --views 2`` (the synthetic scene seen by the rig front+45)."""
 
 from __future__ import annotations
 
@@ -13,6 +16,7 @@ from .common import (
     frame_rate,
     match_config,
     matching_options,
+    number,
     output_paths,
     port_number,
     positive_int,
@@ -29,12 +33,52 @@ def _default_source() -> str:
     return "0" if ok else "synthetic"
 
 
-def cmd_serve(args) -> int:
-    from ...model.body import BodyModel
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
-    source = args.source or _default_source()
-    if source != "synthetic" and not args.camera:
-        raise CliError("--camera camera.json is needed for a real source (only --source synthetic has its own)")
+
+def cmd_serve(args) -> int:
+    sources = args.source or [_default_source()]
+    cameras = args.camera or []
+    backgrounds = args.background or []
+    views = args.views
+    several_synthetic = len(sources) == 1 and sources[0] == "synthetic" and views is not None and views > 1
+    if several_synthetic:
+        sources = ["synthetic"] * views
+    elif views is not None and views != len(sources):
+        raise CliError(
+            f"--views {views} but {len(sources)} --source: with real cameras give one --source and one "
+            "--camera per view, in pairs (--views N alone is for --source synthetic)"
+        )
+    n = len(sources)
+    if n > 1 and "synthetic" in sources and not several_synthetic:
+        raise CliError(
+            "--source synthetic cannot be paired with other sources; for several synthetic views use "
+            "--source synthetic --views 2"
+        )
+    synthetic = sources[0] == "synthetic"
+    if not (len(cameras) in (0, n) if synthetic else len(cameras) == n or (n == 1 and not cameras)):
+        given = f"{len(args.source or [])} --source" + (f" and --views {views}" if views else "")
+        raise CliError(
+            f"{len(cameras)} --camera for {_plural(n, 'view')} ({given}): --camera and --source pair "
+            "up in order, one camera.json per source (--camera a.json --source 0 --camera b.json --source 1)"
+            + ("; the synthetic views have their own: give none, or one per view" if synthetic else "")
+        )
+    if len(backgrounds) not in (0, n):
+        raise CliError(
+            f"{len(backgrounds)} --background for {_plural(n, 'view')}: give one per camera, in the "
+            "same order, or none (POST /background later)"
+        )
+    if n > 1:
+        return _cmd_serve_views(args, sources, cameras, backgrounds)
+    # one camera: as it has always been
+    args.camera = cameras[0] if cameras else None
+    args.background = backgrounds[0] if backgrounds else None
+    return _cmd_serve_one(args, sources[0])
+
+
+def _check_source(source: str) -> Path | None:
+    """A real source checked at the start: a video file (returned) must be there, a camera must open."""
     source_path = None
     if source != "synthetic" and not source.isdigit() and "://" not in source and not source.startswith("/dev/"):
         source_path = Path(source)  # a video file: it must be there now (a camera or stream may come back later)
@@ -53,12 +97,25 @@ def cmd_serve(args) -> int:
         FrameSource(source_path).close()  # refuses a file OpenCV cannot open as a video
     if source.isdigit():  # a camera must be there at the start (the capture thread reconnects it later)
         _check_camera_opens(int(source))
-    records = {
+    return source_path
+
+
+def _records(args) -> dict:
+    return {
         "--record-jsonl": args.record_jsonl,
         "--record-csv": args.record_csv,
         "--record-bvh": args.record_bvh,
         "--record-video": args.record_video,
     }
+
+
+def _cmd_serve_one(args, source: str) -> int:
+    from ...model.body import BodyModel
+
+    if source != "synthetic" and not args.camera:
+        raise CliError("--camera camera.json is needed for a real source (only --source synthetic has its own)")
+    source_path = _check_source(source)
+    records = _records(args)
     output_paths(
         args,
         records,
@@ -72,6 +129,35 @@ def cmd_serve(args) -> int:
         return _serve_on(args, listener, source, body)
     finally:
         listener.close()  # closed by the server already when it ran; here when something failed before
+
+
+def _cmd_serve_views(args, sources: list, cameras: list, backgrounds: list) -> int:
+    """Several cameras: every source checked as one camera's is, then the port, then the server."""
+    from ...model.body import BodyModel
+    from .common import no_repeats
+
+    synthetic = sources[0] == "synthetic"
+    if not synthetic:
+        no_repeats("--source", [s for s in sources if not (s.isdigit() or "://" in s or s.startswith("/dev/"))])
+        seen = {}
+        for s in sources:  # one camera or stream cannot be two views
+            if (s.isdigit() or "://" in s or s.startswith("/dev/")) and s in seen:
+                raise CliError(f"--source {s} is given twice; give each camera once, one per --camera")
+            seen[s] = True
+    no_repeats("--camera", cameras)
+    source_paths = [] if synthetic else [_check_source(s) for s in sources]
+    output_paths(
+        args,
+        _records(args),
+        inputs=[*source_paths, *cameras, args.body, *backgrounds, args.poses],
+        videos=("--record-video",),
+    )
+    body = BodyModel.load(args.body) if args.body else BodyModel()
+    listener = _bind_serve_port(args.host, args.port)
+    try:
+        return _serve_views_on(args, listener, sources, cameras, backgrounds, body)
+    finally:
+        listener.close()
 
 
 def _check_camera_opens(index: int) -> None:
@@ -122,13 +208,8 @@ def _bind_serve_port(host: str, port: int):
 
 def _serve_on(args, listener, source: str, body) -> int:
     from ...camera.camera import Camera
-    from ...matching.matcher import Matcher
-    from ...poses.poseset import PoseSet
     from ..capture import CaptureThread, SyntheticSource
-    from ..exports import Recorder
     from ..progress import ProgressBar
-    from ..serve import ServerState, run_server
-    from ..smoothing import PoseFilter
     from ..video import read_image
 
     background = None
@@ -146,6 +227,51 @@ def _serve_on(args, listener, source: str, body) -> int:
         capture = CaptureThread(source, loop=not args.no_loop)
     if args.background:
         background = read_image(args.background)
+    return _serve_with(args, listener, camera, capture, background, body, f"source {source}")
+
+
+def _serve_views_on(args, listener, sources: list, camera_paths: list, background_paths: list, body) -> int:
+    """Several cameras: one capture thread per source, paired by capture time (a CaptureSet); the synthetic
+    views are the rig's, one loop per view rendered from the same poses, on one clock."""
+    from ...camera.camera import Camera
+    from ...eval.rigs import RIG_OF_VIEWS, rig
+    from ..capture import CaptureSet, synthetic_views
+    from ..progress import ProgressBar
+    from ..video import read_image
+
+    n = len(sources)
+    backgrounds = None
+    if sources[0] == "synthetic":
+        name = RIG_OF_VIEWS[n]
+        synths = synthetic_views(
+            rig(name).cameras,
+            fps=args.synthetic_fps,
+            cache_dir=args.cache_dir,
+            progress=ProgressBar(f"rendering the synthetic loop of each of {n} views (once, cached)", "frames"),
+        )
+        cameras = [Camera.load(p) for p in camera_paths] if camera_paths else [s.camera for s in synths]
+        backgrounds = [s.background for s in synths]
+        capture = CaptureSet.of(
+            [f"synthetic view {v}" for v in range(n)], openers=[lambda spec, loop, s=s: s for s in synths]
+        )
+        label = f"synthetic scene, {n} views of the rig {name}"
+    else:
+        cameras = [Camera.load(p) for p in camera_paths]
+        capture = CaptureSet.of(sources, loop=not args.no_loop)
+        label = f"{n} sources {', '.join(sources)}"
+    if background_paths:
+        backgrounds = [read_image(p) for p in background_paths]
+    return _serve_with(args, listener, cameras, capture, backgrounds, body, label)
+
+
+def _serve_with(args, listener, camera, capture, background, body, label: str) -> int:
+    """The matcher, the recordings and the server for ``camera`` (a Camera, or a list with several)."""
+    from ...matching.matcher import Matcher
+    from ...poses.poseset import PoseSet
+    from ..exports import Recorder
+    from ..serve import ServerState, run_server
+    from ..smoothing import PoseFilter
+
     poses = PoseSet.load(args.poses) if args.poses else None
 
     def factory():
@@ -190,7 +316,7 @@ def _serve_on(args, listener, source: str, body) -> int:
         )
 
     def ready(port):
-        print(f"serving http://{args.host}:{port}/ (source {source}; Ctrl-C stops)", flush=True)
+        print(f"serving http://{args.host}:{port}/ ({label}; Ctrl-C stops)", flush=True)
 
     run_server(state, sock=listener, ready=ready)
     if recorder is not None:
@@ -208,19 +334,39 @@ def add_serve(sub) -> None:
         "anything is built or written.",
         "  armpose-gpu serve --source synthetic\n"
         "  armpose-gpu serve --source 0 --camera camera.json --background bg.png --record-jsonl live.jsonl\n"
-        "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json",
+        "  armpose-gpu serve --host 0.0.0.0 --port 8443 --token s3cret --camera camera.json\n"
+        "  armpose-gpu serve --camera a.json --source 0 --camera b.json --source 1\n"
+        "  armpose-gpu serve --source synthetic --views 2",
     )
     c.add_argument(
         "--source",
+        action="append",
         help=(
             "camera index, device path, video file, stream URL, or 'synthetic' "
-            "(default: camera 0 if attached, else synthetic)"
+            "(default: camera 0 if attached, else synthetic); several cameras: one per --camera, in the same order"
         ),
     )
-    c.add_argument("--camera", help="camera.json (needed for a real source)")
+    c.add_argument(
+        "--camera",
+        action="append",
+        help="camera.json (needed for a real source); several cameras: repeat it, one per --source, in pairs "
+        "(--camera a.json --source 0 --camera b.json --source 1)",
+    )
+    c.add_argument(
+        "--views",
+        type=number(int, low=1, high=3),
+        help="--source synthetic: the synthetic scene seen by 1 camera (frontal), 2 (adds one 45 degrees to the "
+        "subject's left and 0.35 m higher) or 3 (one more on the right): the rigs front+45 and three of "
+        "armpose_gpu.eval.rigs, as demo --views; with real sources, if given, the number of --source (default: 1)",
+    )
     c.add_argument("--body", help="body.json (default: adult defaults)")
     c.add_argument("--poses", help="pose set .npz from `armpose-gpu poses` (default: the shipped CMU pose set)")
-    c.add_argument("--background", help="an image of the scene without the subject (or POST /background later)")
+    c.add_argument(
+        "--background",
+        action="append",
+        help="an image of the scene without the subject (or POST /background later); several cameras: one per "
+        "--camera, in the same order",
+    )
     c.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, this machine only)")
     c.add_argument("--port", type=port_number, default=8080, help="port (default: 8080; 0 picks a free one)")
     c.add_argument("--token", help="require this token (?token= or Authorization: Bearer) for everything but /health")
