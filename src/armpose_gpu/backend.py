@@ -53,6 +53,11 @@ class Backend:
     def scoring(self, library=None) -> Scoring:
         raise NotImplementedError
 
+    def bones_of_views(self, jobs: list) -> list:
+        """eq.(2) of drawn bones in several views at once: ``jobs`` a list of (scoring, segments,
+        boxes, sides, radius), one per view; returns one float64 array per job (on the GPU one submit)."""
+        return [scoring.bones(seg, boxes, sides, radius) for scoring, seg, boxes, sides, radius in jobs]
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
 
@@ -207,6 +212,31 @@ class WgpuBackend(Backend):
         from .gpu.score import ScoreKernel
 
         return WgpuScoring(ScoreKernel(library, self.gpu), library)
+
+    def bones_of_views(self, jobs: list) -> list:
+        # every view's dispatch in one encoder, their scores copied side by side into one staging
+        # buffer: one submit and one wait for all views (a refinement step of several views)
+        jobs = [j for j in jobs]
+        if not jobs:
+            return []
+        enc = self.gpu.device.create_command_encoder()
+        sizes = []
+        for scoring, seg, boxes, sides, radius in jobs:
+            sizes.append(scoring.kernel.encode_bones(enc, seg, boxes, sides, radius) if len(seg) else 0)
+        readback = jobs[0][0].kernel.readback
+        readback.prepare(sum(sizes))
+        offset = 0
+        for (scoring, *_), nbytes in zip(jobs, sizes):
+            if nbytes:
+                readback.copy(enc, scoring.kernel.scores.buffer, nbytes, dst_offset=offset)
+            offset += nbytes
+        self.gpu.device.queue.submit([enc.finish()])
+        data = np.frombuffer(readback.read(offset), np.float32) if offset else np.zeros(0, np.float32)
+        out, start = [], 0
+        for nbytes in sizes:
+            out.append(data[start // 4 : (start + nbytes) // 4].astype(np.float64))
+            start += nbytes
+        return out
 
 
 class WgpuScoring(Scoring):

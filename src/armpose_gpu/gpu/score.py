@@ -302,6 +302,14 @@ class ScoreKernel(Kernel):
         n = len(segments)
         if n == 0:
             return np.zeros(0, np.float32)
+        enc = self.device.create_command_encoder()
+        nbytes = self.encode_bones(enc, segments, boxes, arms, radius)
+        return np.frombuffer(self.readback.submit_and_read(enc, self.scores, nbytes), np.float32).copy()
+
+    def encode_bones(self, encoder, segments: np.ndarray, boxes: np.ndarray, arms: np.ndarray, radius: int) -> int:
+        """Record :meth:`score_bones`'s dispatch into ``encoder`` (its scores in :attr:`scores`);
+        returns their byte count. Several kernels (the views of a matcher) share one submit so."""
+        n = len(segments)
         table = np.zeros((n, 5, 4), np.int32)
         table[:, 0] = boxes
         table[:, 1, 0] = arms
@@ -326,4 +334,5 @@ class ScoreKernel(Kernel):
                 self._input4_view,
             ],
         )
-        return self._run(group, n, "bones_main")
+        self._dispatch(encoder, group, *self._groups(n), entry="bones_main")
+        return 4 * n

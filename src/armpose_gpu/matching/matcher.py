@@ -33,6 +33,12 @@ from .view import View
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
 
+# several views: a refined arm whose eq.(2) in some view is above this is refined again from each
+# view's own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured on
+# 90 two-view frames (elbow error median / p90, ms per frame): no second start 5.3 / 14.3, 67 ms;
+# 0.2: 5.0 / 14.4, 81 ms; 0.1: 4.7 / 13.7, 116 ms; always: 4.7 / 13.7, 167 ms
+DISAGREE = 0.1
+
 
 class Matcher:
     """Estimates both arms' joint angles from frames of one or several calibrated cameras.
@@ -103,6 +109,7 @@ class Matcher:
     def _setup(self, frame_sizes: list) -> None:
         # one backend for every stage and view: on the GPU one device, one silhouette kernel and one chain
         backend = make_backend(self.backend, self._gpu)
+        self._backend = backend
         self.views = [
             View(
                 camera,
@@ -257,11 +264,16 @@ class Matcher:
         t1 = time.perf_counter()
         for view, inp in zip(self.views, inputs):
             view.scoring.set_inputs(inp)  # the template search, tracking and refinement score through it
-        sees = np.array([[a.usable for a in inp] for inp in inputs])  # (V, 2): found, or merged and separable
+        # (V, 2): the views whose input of an arm counts, found or merged and separable (leaving out a
+        # merged view when another found the arm measured worse: 4.9 against 4.7 degrees median, p90
+        # 15.6 against 13.7, on 90 two-view frames)
+        sees = np.array([[a.usable for a in inp] for inp in inputs])
         found = list(sees.any(axis=0))
         one = len(self.views) == 1
         view = self.views[0]
-        track_scorer = view.track_scorer if one else CombinedScorer([v.track_scorer for v in self.views], sees)
+        track_scorer = (
+            view.track_scorer if one else CombinedScorer([v.track_scorer for v in self.views], sees, self._backend)
+        )
         pose = (
             previous.copy()
             if previous is not None
@@ -288,7 +300,7 @@ class Matcher:
             )
             best_pose = [None if b is None else (int(view.library.pose_index[b[0]]), b[1]) for b in best]
         else:
-            best_pose, counts = search_views(
+            best_pose, counts, own_best = search_views(
                 self.views, sees, search, inputs, self.config, use_prefilter=self.use_prefilter
             )
         t3 = time.perf_counter()
@@ -314,16 +326,42 @@ class Matcher:
             if one:
                 pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
             else:
-                pose, scores, iterations = refine_views(self.views, sees, pose, scores, inputs, self.config)
+                pose, scores, iterations = self._refine_views(pose, scores, found, sees, inputs, own_best, source)
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
 
-    def _view_scores(self, pose: np.ndarray, inputs: list) -> list:
+    def _refine_views(self, pose, scores, found, sees, inputs, own_best, source):
+        """Refinement over the views, from the search's pose and, for an arm the search chose, also
+        from each view's own best pose: the views' silhouettes can favour different depth branches,
+        and a start that fits one view badly can hold the refinement in the wrong one. The best
+        final score per arm is kept (on 90 two-view frames: elbow error 4.7 against 5.3 degrees
+        median, p90 13.7 against 14.3)."""
+        library_poses = self.views[0].library.poses
+        pose, scores, iterations = refine_views(self.views, sees, pose, scores, inputs, self.config, self._backend)
+        # only where a view disagrees with the refined pose (its eq.(2) there above DISAGREE)
+        per_view = self._view_scores(pose, inputs, sees)
+        disagree = [any(row[s] is not None and row[s] > DISAGREE for row in per_view) for s in (0, 1)]
+        starts = {
+            (s, row[s]) for row in own_best for s in (0, 1) if found[s] and source[s] == "template" and disagree[s]
+        }
+        for s, k in sorted((s, k) for s, k in starts if k is not None):
+            start = pose.copy()
+            start[ARM[s]] = library_poses[k, ARM[s]]
+            alt_pose, alt_scores, alt_iterations = refine_views(
+                self.views, sees, start, np.ones(2), inputs, self.config, self._backend
+            )
+            iterations[s] += alt_iterations[s]
+            if alt_scores[s] < scores[s]:
+                pose[ARM[s]] = alt_pose[ARM[s]]
+                scores[s] = alt_scores[s]
+        return pose, scores, iterations
+
+    def _view_scores(self, pose: np.ndarray, inputs: list, sees=None) -> list:
         """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm)."""
         out = []
-        for view, inp in zip(self.views, inputs):
-            arms = [s for s in (0, 1) if inp[s].usable]
+        for v, (view, inp) in enumerate(zip(self.views, inputs)):
+            arms = [s for s in (0, 1) if (inp[s].usable if sees is None else sees[v, s])]
             row: list = [None, None]
             if arms:
                 for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), arms)):

@@ -35,20 +35,30 @@ class CombinedScorer:
     scores, in one call, the rows of the arms it sees; a row no view sees scores 1.
     """
 
-    def __init__(self, scorers: list, sees: list) -> None:
+    def __init__(self, scorers: list, sees: list, backend=None) -> None:
         self.scorers = scorers
         self.sees = np.asarray(sees, dtype=bool)  # (V, 2)
+        # drawn bones of every view in one submit (the backend's bones_of_views), else one call per view
+        self.backend = backend if backend is not None and all(hasattr(s, "bones") for s in scorers) else None
 
     def score(self, poses, sides) -> np.ndarray:
         poses = np.asarray(poses, dtype=np.float64)
         sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(poses),))
         total = np.zeros(len(poses))
         count = np.zeros(len(poses))
-        for scorer, sees in zip(self.scorers, self.sees):
-            rows = np.flatnonzero(sees[sides])
-            if len(rows):
-                total[rows] += scorer.score(poses[rows], sides[rows])
-                count[rows] += 1
+        rows = [np.flatnonzero(sees[sides]) for sees in self.sees]
+        if self.backend is not None:
+            busy = [v for v, r in enumerate(rows) if len(r)]
+            jobs = [(self.scorers[v].scoring, *self.scorers[v].bones(poses[rows[v]], sides[rows[v]])) for v in busy]
+            scores = [None] * len(rows)
+            for v, sc in zip(busy, self.backend.bones_of_views(jobs)):
+                scores[v] = sc
+        else:
+            scores = [s.score(poses[r], sides[r]) if len(r) else None for s, r in zip(self.scorers, rows)]
+        for r, sc in zip(rows, scores):
+            if len(r):
+                total[r] += sc
+                count[r] += 1
         return np.where(count > 0, total / np.maximum(count, 1), 1.0)
 
     def hold_visibility(self, pose) -> None:
@@ -73,7 +83,7 @@ def search_views(
     best: list = [None, None]
     counts = [0, 0]
     if not arms:
-        return best, counts
+        return best, counts, [[None, None] for _ in views]
     scored = [dict() for _ in views]  # per view: {arm: {pose index: eq.(2)}}
     for v, view in enumerate(views):
         seen = [s for s in arms if sees[v, s]]
@@ -115,4 +125,17 @@ def search_views(
         mean = np.mean([[scored[v][s][k] for k in short[s].tolist()] for v in views_seeing], axis=0)
         k = int(np.argmin(mean))
         best[s] = (int(short[s][k]), float(mean[k]))
-    return best, counts
+    return best, counts, _own_best(scored, arms)
+
+
+def _own_best(scored: list, arms: list) -> list:
+    """Per view and arm the pose index that view alone ranks first among its own candidates."""
+    out = []
+    for view_scores in scored:
+        row: list = [None, None]
+        for s in arms:
+            own = view_scores.get(s)
+            if own:
+                row[s] = min(own, key=own.get)
+        out.append(row)
+    return out

@@ -213,7 +213,9 @@ def run_schedule(config, limits, pose, scores, found, *, bones, coarse, set_coar
     return pose, scores, iterations
 
 
-def refine_views(views: list, sees: np.ndarray, pose: np.ndarray, scores: np.ndarray, inputs: list, config):
+def refine_views(
+    views: list, sees: np.ndarray, pose: np.ndarray, scores: np.ndarray, inputs: list, config, backend=None
+):
     """The schedule over several views (each view's :class:`Refiner`): every step's poses are scored
     in each view that sees the arm, and the mean decides (matching.multiview). ``sees[v][s]``: view
     ``v`` found arm ``s``; ``inputs[v]``: its arm inputs, already set in its scoring."""
@@ -233,7 +235,7 @@ def refine_views(views: list, sees: np.ndarray, pose: np.ndarray, scores: np.nda
         pose,
         scores,
         found,
-        bones=CombinedScorer([r.scorer for r in refiners], sees) if refiners[0].with_bones else None,
+        bones=CombinedScorer([r.scorer for r in refiners], sees, backend) if refiners[0].with_bones else None,
         coarse=CombinedScorer([r.coarse for r in refiners], sees) if with_coarse else None,
         set_coarse_inputs=coarse_inputs,
         fine=CombinedScorer([r.fine for r in refiners], sees),

@@ -95,6 +95,11 @@ class BoneScorer:
 
     def score(self, poses, sides) -> np.ndarray:
         """eq.(2) (N,) of arm ``sides[i]``'s bone in ``poses[i]`` against that arm's input."""
+        return self.scoring.bones(*self.bones(poses, sides))
+
+    def bones(self, poses, sides) -> tuple:
+        """The drawn bones of ``poses`` (host work): (segments, boxes, sides, radius) for
+        ``Scoring.bones``, or for :meth:`~armpose_gpu.backend.Backend.bones_of_views`."""
         p = as_pose_array(poses)
         sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
         visible = None
@@ -102,4 +107,4 @@ class BoneScorer:
             visible = self._held[sides]
         seg = bone_segments(self.camera, self.body, p, sides, occlusion=self.occlusion, visible=visible)
         boxes = bone_boxes(seg, self.radius, self.camera.image_size)
-        return self.scoring.bones(seg, boxes, sides, self.radius)
+        return seg, boxes, sides, self.radius
