@@ -33,10 +33,10 @@ from .view import View
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
 
-# several views: a refined arm whose eq.(2) in some view is above this is refined again from each
-# view's own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured on
-# 90 two-view frames (elbow error median / p90, ms per frame): no second start 5.3 / 14.3, 67 ms;
-# 0.2: 5.0 / 14.4, 81 ms; 0.1: 4.7 / 13.7, 116 ms; always: 4.7 / 13.7, 167 ms
+# several views: a refined arm whose eq.(2) in some view is above this is refined again, alone, from
+# each view's own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured
+# on 90 two-view frames (elbow error median / p90): no second start 5.3 / 14.3 degrees; 0.2: 5.0 /
+# 14.4; 0.1: 4.6 / 13.6, at 1.2x the frame time of no second start; every arm: 4.7 / 13.7, at 2.5x
 DISAGREE = 0.1
 
 
@@ -326,35 +326,40 @@ class Matcher:
             if one:
                 pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
             else:
-                pose, scores, iterations = self._refine_views(pose, scores, found, sees, inputs, own_best, source)
+                chosen = [None if b is None else b[0] for b in best_pose]
+                pose, scores, iterations = self._refine_views(
+                    pose, scores, found, sees, inputs, own_best, source, chosen
+                )
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
 
-    def _refine_views(self, pose, scores, found, sees, inputs, own_best, source):
+    def _refine_views(self, pose, scores, found, sees, inputs, own_best, source, chosen):
         """Refinement over the views, from the search's pose and, for an arm the search chose, also
-        from each view's own best pose: the views' silhouettes can favour different depth branches,
-        and a start that fits one view badly can hold the refinement in the wrong one. The best
-        final score per arm is kept (on 90 two-view frames: elbow error 4.7 against 5.3 degrees
-        median, p90 13.7 against 14.3)."""
+        from each view's own best template: the views' silhouettes can favour different depth
+        branches, and a start that fits one view badly can hold the refinement in the wrong one.
+        The best final score per arm is kept (see DISAGREE)."""
         library_poses = self.views[0].library.poses
         pose, scores, iterations = refine_views(self.views, sees, pose, scores, inputs, self.config, self._backend)
         # only where a view disagrees with the refined pose (its eq.(2) there above DISAGREE)
         per_view = self._view_scores(pose, inputs, sees)
-        disagree = [any(row[s] is not None and row[s] > DISAGREE for row in per_view) for s in (0, 1)]
-        starts = {
-            (s, row[s]) for row in own_best for s in (0, 1) if found[s] and source[s] == "template" and disagree[s]
-        }
-        for s, k in sorted((s, k) for s, k in starts if k is not None):
-            start = pose.copy()
-            start[ARM[s]] = library_poses[k, ARM[s]]
-            alt_pose, alt_scores, alt_iterations = refine_views(
-                self.views, sees, start, np.ones(2), inputs, self.config, self._backend
-            )
-            iterations[s] += alt_iterations[s]
-            if alt_scores[s] < scores[s]:
-                pose[ARM[s]] = alt_pose[ARM[s]]
-                scores[s] = alt_scores[s]
+        for s in (0, 1):
+            if not (found[s] and source[s] == "template"):
+                continue
+            if not any(row[s] is not None and row[s] > DISAGREE for row in per_view):
+                continue
+            starts = sorted({row[s] for row in own_best if row[s] is not None and row[s] != chosen[s]})
+            only = sees & (np.arange(2) == s)  # refine this arm alone
+            for k in starts:
+                start = pose.copy()
+                start[ARM[s]] = library_poses[k, ARM[s]]
+                alt_pose, alt_scores, alt_iterations = refine_views(
+                    self.views, only, start, np.ones(2), inputs, self.config, self._backend
+                )
+                iterations[s] += alt_iterations[s]
+                if alt_scores[s] < scores[s]:
+                    pose[ARM[s]] = alt_pose[ARM[s]]
+                    scores[s] = alt_scores[s]
         return pose, scores, iterations
 
     def _view_scores(self, pose: np.ndarray, inputs: list, sees=None) -> list:
