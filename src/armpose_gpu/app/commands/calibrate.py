@@ -325,12 +325,32 @@ def _deg(a: float) -> str:
 
 
 def cmd_cameras(args) -> int:
-    from ...camera.box import CalibrationBox
     from ...camera.camera import Camera
-    from ...camera.fit import WORKING_VOLUME
-    from ...camera.rig import FRAME_MM, VIEWS_PX, box_agreement, camera_place, relative_pose, volume_coverage
+    from ...camera.rig import box_agreement
     from ..video import read_image
 
+    _check_cameras_args(args)
+    cameras = [Camera.load(p) for p in args.cameras]
+    box, where = _placed_box(args)
+    images = [read_image(p, strict=True) for p in args.image or ()]
+    names = [Path(p).name for p in args.cameras]
+    # the photos are checked (sizes, markers) before anything is reported
+    a = box_agreement(cameras, images, box, names=[Path(p).name for p in args.image]) if box is not None else None
+
+    print(
+        f"{len(cameras)} cameras, view 0 first (the order the multi-view Matcher takes them: "
+        "ap.Matcher([camera_a, camera_b, ...], body))"
+    )
+    warnings = _print_places(cameras, names)
+    if a is not None:
+        warnings += _print_box_agreement(a, box, where, args.image, names)
+    for w in warnings:
+        print(f"warning: {w}")
+    return 0
+
+
+def _check_cameras_args(args) -> None:
+    """The arguments of `cameras` that do not fit together, refused before anything is read."""
     if len(args.cameras) < 2:
         raise CliError(
             "give two or more camera files (one per camera, view 0 first); for one camera, `armpose-gpu calibrate` "
@@ -350,25 +370,29 @@ def cmd_cameras(args) -> int:
         )
     if args.image:
         no_repeats("--image", args.image)
-    cameras = [Camera.load(p) for p in args.cameras]
-    box = None
-    if args.box:
-        placed = CalibrationBox.load(args.box).placed()
-        if args.placement >= len(placed):
-            raise CliError(
-                f"--placement {args.placement}: {args.box} lists {len(placed)} placement(s) (0 to {len(placed) - 1})"
-            )
-        box = placed[args.placement]
-        where = f"at placement {args.placement} of {Path(args.box).name}" if len(placed) > 1 else f"of {args.box}"
-    images = [read_image(p, strict=True) for p in args.image or ()]
-    names = [Path(p).name for p in args.cameras]
-    # the photos are checked (sizes, markers) before anything is reported
-    a = box_agreement(cameras, images, box, names=[Path(p).name for p in args.image]) if box is not None else None
 
-    print(
-        f"{len(cameras)} cameras, view 0 first (the order the multi-view Matcher takes them: "
-        "ap.Matcher([camera_a, camera_b, ...], body))"
-    )
+
+def _placed_box(args):
+    """(the box at ``--placement`` of ``--box``, the words that say where it stood), or (None, None) without --box."""
+    from ...camera.box import CalibrationBox
+
+    if not args.box:
+        return None, None
+    placed = CalibrationBox.load(args.box).placed()
+    if args.placement >= len(placed):
+        raise CliError(
+            f"--placement {args.placement}: {args.box} lists {len(placed)} placement(s) (0 to {len(placed) - 1})"
+        )
+    where = f"at placement {args.placement} of {Path(args.box).name}" if len(placed) > 1 else f"of {args.box}"
+    return placed[args.placement], where
+
+
+def _print_places(cameras, names) -> list[str]:
+    """Where each camera stands, its pose relative to camera 0 and what of the working volume the cameras see;
+    returns the warnings (a camera twice, one that sees too little)."""
+    from ...camera.fit import WORKING_VOLUME
+    from ...camera.rig import camera_place, volume_coverage
+
     seen, shared = volume_coverage(cameras)
     for k, (cam, name) in enumerate(zip(cameras, names)):
         p = camera_place(cam)
@@ -377,6 +401,24 @@ def cmd_cameras(args) -> int:
             f"azimuth {_deg(p.azimuth_deg)}, elevation {_deg(p.elevation_deg)}), looks along {_vec(p.direction)} "
             f"(tilted {_deg(p.down_deg)} down); sees {100 * seen[k]:.0f} % of the working volume"
         )
+    warnings = _print_relative_poses(cameras, names)
+    print(
+        f"working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, the arms' reach): "
+        f"{100 * shared:.0f} % seen by two or more cameras"
+    )
+    for k, f in enumerate(seen):
+        if f < 0.9:
+            warnings.append(
+                f"camera {k} ({names[k]}) sees only {100 * f:.0f} % of the working volume: parts of the arms' reach "
+                "fall outside its frame; move it back or turn it toward the subject's waist"
+            )
+    return warnings
+
+
+def _print_relative_poses(cameras, names) -> list[str]:
+    """Each camera's pose relative to camera 0; returns a warning for each that stands within 5 cm of it."""
+    from ...camera.rig import relative_pose
+
     print("relative to camera 0 (its axes: x right, y down, z forward):")
     warnings = []
     for k in range(1, len(cameras)):
@@ -390,62 +432,63 @@ def cmd_cameras(args) -> int:
                 f"camera {k} ({names[k]}) stands within 5 cm of camera 0 ({r.baseline_m * 100:.1f} cm): the same "
                 "camera twice? A second view gives depth only from another place"
             )
-    print(
-        f"working volume (x {WORKING_VOLUME[0]}, y {WORKING_VOLUME[1]}, z {WORKING_VOLUME[2]} m, the arms' reach): "
-        f"{100 * shared:.0f} % seen by two or more cameras"
-    )
-    for k, f in enumerate(seen):
-        if f < 0.9:
-            warnings.append(
-                f"camera {k} ({names[k]}) sees only {100 * f:.0f} % of the working volume: parts of the arms' reach "
-                "fall outside its frame; move it back or turn it toward the subject's waist"
-            )
+    return warnings
 
-    if a is not None:
+
+def _print_box_agreement(a, box, where: str, photos, names) -> list[str]:
+    """The views of the box: its corners triangulated against box.json, each view's reprojection errors and
+    whether the views share one world frame; returns the warning where they do not."""
+    from ...camera.rig import FRAME_MM, VIEWS_PX
+
+    print(
+        f"box {where} (centre {_vec(box.centre, 2)} m, yaw "
+        f"{box.yaw_deg:g} deg): {len(a.keys)} corners seen by two or more views ("
+        + ", ".join(f"camera {k}: {n} found" for k, n in enumerate(a.detected))
+        + ")"
+    )
+    print(f"  triangulated corners from their known positions: median {a.median_mm:.1f} mm, max {a.max_mm:.1f} mm")
+    known = []
+    for k, photo in enumerate(photos):
+        rm, rx = a.view_px(k)
+        km, kx = a.view_px(k, "known")
+        known.append(km)
         print(
-            f"box {where} (centre {_vec(box.centre, 2)} m, yaw "
-            f"{box.yaw_deg:g} deg): {len(a.keys)} corners seen by two or more views ("
-            + ", ".join(f"camera {k}: {n} found" for k, n in enumerate(a.detected))
-            + ")"
+            f"  camera {k} {Path(photo).name}: triangulated corners reprojected {rm:.2f} px median, {rx:.2f} px "
+            f"max; box.json's corners projected {km:.2f} px median, {kx:.2f} px max"
         )
-        print(f"  triangulated corners from their known positions: median {a.median_mm:.1f} mm, max {a.max_mm:.1f} mm")
-        known = []
-        for k, photo in enumerate(args.image):
-            rm, rx = a.view_px(k)
-            km, kx = a.view_px(k, "known")
-            known.append(km)
-            print(
-                f"  camera {k} {Path(photo).name}: triangulated corners reprojected {rm:.2f} px median, {rx:.2f} px "
-                f"max; box.json's corners projected {km:.2f} px median, {kx:.2f} px max"
-            )
-        if a.one_world_frame:
-            print(
-                f"the views agree: one world frame (corners within {FRAME_MM:g} mm, views within {VIEWS_PX:g} px; "
-                "photos that calibrate used agree by construction, a placement it did not use tests the frame)"
-            )
-        else:
-            worst = a.worst_view()
-            others = [v for k, v in enumerate(known) if k != worst and np.isfinite(v)]
-            culprit = ""
-            if others and known[worst] > VIEWS_PX and known[worst] > 3 * max(others):
-                culprit = (
-                    f"; camera {worst} ({names[worst]}) projects the box's corners {known[worst]:.1f} px from where "
-                    f"its photo {Path(args.image[worst]).name} shows them, the others within {max(others):.1f} px: "
-                    "its photo, or the photos it was calibrated from, show the box moved"
-                )
-            worst_px = max(a.view_px(k)[0] for k in range(len(cameras)))
-            warnings.append(
-                f"the cameras do not share one world frame: the triangulated corners lie {a.median_mm:.1f} mm "
-                f"(median; max {a.max_mm:.1f} mm) from where box.json puts them and the views disagree by up to "
-                f"{worst_px:.2f} px (median; one frame: within {FRAME_MM:g} mm and {VIEWS_PX:g} px){culprit}. "
-                "Photograph the same placement of the box with every camera without moving it, calibrate every "
-                "camera with the same box.json (`armpose-gpu calibrate` once per camera), and check again; if "
-                "every camera is off alike, check this placement's centre and yaw_deg in box.json "
-                '(docs/calibration.md, "Several cameras")'
-            )
-    for w in warnings:
-        print(f"warning: {w}")
-    return 0
+    if a.one_world_frame:
+        print(
+            f"the views agree: one world frame (corners within {FRAME_MM:g} mm, views within {VIEWS_PX:g} px; "
+            "photos that calibrate used agree by construction, a placement it did not use tests the frame)"
+        )
+        return []
+    return [_not_one_frame(a, known, photos, names)]
+
+
+def _not_one_frame(a, known, photos, names) -> str:
+    """The warning that the cameras do not share one world frame, naming the camera to blame where one stands
+    out (``known``: each view's median error of box.json's corners, in px)."""
+    from ...camera.rig import FRAME_MM, VIEWS_PX
+
+    worst = a.worst_view()
+    others = [v for k, v in enumerate(known) if k != worst and np.isfinite(v)]
+    culprit = ""
+    if others and known[worst] > VIEWS_PX and known[worst] > 3 * max(others):
+        culprit = (
+            f"; camera {worst} ({names[worst]}) projects the box's corners {known[worst]:.1f} px from where "
+            f"its photo {Path(photos[worst]).name} shows them, the others within {max(others):.1f} px: "
+            "its photo, or the photos it was calibrated from, show the box moved"
+        )
+    worst_px = max(a.view_px(k)[0] for k in range(len(known)))
+    return (
+        f"the cameras do not share one world frame: the triangulated corners lie {a.median_mm:.1f} mm "
+        f"(median; max {a.max_mm:.1f} mm) from where box.json puts them and the views disagree by up to "
+        f"{worst_px:.2f} px (median; one frame: within {FRAME_MM:g} mm and {VIEWS_PX:g} px){culprit}. "
+        "Photograph the same placement of the box with every camera without moving it, calibrate every "
+        "camera with the same box.json (`armpose-gpu calibrate` once per camera), and check again; if "
+        "every camera is off alike, check this placement's centre and yaw_deg in box.json "
+        '(docs/calibration.md, "Several cameras")'
+    )
 
 
 def add_cameras(sub) -> None:

@@ -55,67 +55,16 @@ def process_video(
     a list of each view's 2D truth.
     """
     from ..exports import Recorder
-    from ..overlay import draw_result, draw_views
     from ..progress import ProgressBar
 
-    several = getattr(matcher, "multiview", False)
-
     bar = ProgressBar(label, "frames")
-    results, times = [], []
     rec = Recorder(body=matcher.body, fps=source.fps, jsonl=jsonl, csv_path=csv_path, bvh=bvh, video=overlay)
     committed = False
     try:
-        for i, frame in enumerate(source):
-            t = time.perf_counter()
-            r = matcher.match_frame(frame)
-            times.append(time.perf_counter() - t)
-            if smooth is not None:
-                cameras = matcher.frame_cameras if several else matcher.frame_camera
-                r = smooth(r, i / source.fps, matcher.body, cameras)
-            results.append(r)
-            drawn = None
-            if overlay and several:
-                drawn = draw_views(
-                    frame,
-                    r,
-                    fps=1.0 / np.median(times[-30:]),
-                    truth2d=None if truth is None else truth[i],
-                    segmentations=[v.last_segmentation for v in matcher.views],
-                    cameras=matcher.frame_cameras,
-                    labels=labels,
-                )
-            elif overlay:
-                fps = 1.0 / np.median(times[-30:]) if times else None
-                drawn = draw_result(
-                    frame,
-                    r,
-                    fps=fps,
-                    truth2d=None if truth is None else truth[i],
-                    segmentation=matcher.last_segmentation,
-                    camera=matcher.frame_camera,
-                )
-            rec.write(r, time=i / source.fps, overlay=drawn)
-            bar(i + 1, source.count or i + 1)
-        expected = source.count
-        # containers estimate their frame count; one frame short is within that estimate
-        if expected is not None and len(results) < expected - 1:
-            from ..progress import end_line
-
-            end_line()
-            # several videos: the one that ended first, and the frames the containers' counts pair
-            short = getattr(source, "ended", None) or source
-            lists = "its container lists" if short is source else "the containers' counts pair"
-            if not allow_partial:
-                raise CliError(
-                    f"{short.path} decoded to {len(results)} of the {expected} frames {lists} "
-                    "(a truncated or damaged file); nothing was written. Pass --allow-partial to keep the "
-                    "frames that decode"
-                )
-            print(
-                f"warning: {short.path} decoded to {len(results)} of the {expected} frames {lists}; "
-                "kept them (--allow-partial)",
-                file=sys.stderr,
-            )
+        results, times = _match_frames(
+            matcher, source, rec, bar, smooth=smooth, draw=bool(overlay), truth=truth, labels=labels
+        )
+        _check_frame_count(source, len(results), allow_partial)
         rec.close()
         committed = True
     finally:
@@ -124,6 +73,73 @@ def process_video(
     if results and (source.count is None or len(results) < source.count):
         bar(len(results), len(results))
     return results, times
+
+
+def _match_frames(matcher, source, rec, bar, *, smooth, draw: bool, truth, labels):
+    """The per-frame loop: each frame matched, smoothed, drawn (``draw``) and recorded; returns (results, seconds
+    per frame)."""
+    results, times = [], []
+    for i, frame in enumerate(source):
+        t = time.perf_counter()
+        r = matcher.match_frame(frame)
+        times.append(time.perf_counter() - t)
+        if smooth is not None:
+            r = smooth(r, i / source.fps, matcher.body, _frame_cameras(matcher))
+        results.append(r)
+        drawn = _draw_frame(matcher, frame, r, times, None if truth is None else truth[i], labels) if draw else None
+        rec.write(r, time=i / source.fps, overlay=drawn)
+        bar(i + 1, source.count or i + 1)
+    return results, times
+
+
+def _frame_cameras(matcher):
+    """The camera (one view) or the cameras (several) that ``matcher``'s last frame was matched through."""
+    return matcher.frame_cameras if getattr(matcher, "multiview", False) else matcher.frame_camera
+
+
+def _draw_frame(matcher, frame, result, times, truth2d, labels):
+    """The overlay of one step: the fitted arms drawn on the frame, or on each view side by side."""
+    from ..overlay import draw_result, draw_views
+
+    fps = 1.0 / np.median(times[-30:])  # over the last 30 frames
+    if getattr(matcher, "multiview", False):
+        segmentations = [v.last_segmentation for v in matcher.views]
+        return draw_views(
+            frame,
+            result,
+            fps=fps,
+            truth2d=truth2d,
+            segmentations=segmentations,
+            cameras=matcher.frame_cameras,
+            labels=labels,
+        )
+    return draw_result(
+        frame, result, fps=fps, truth2d=truth2d, segmentation=matcher.last_segmentation, camera=matcher.frame_camera
+    )
+
+
+def _check_frame_count(source, decoded: int, allow_partial: bool) -> None:
+    """Refuse (or, with ``allow_partial``, warn of) a source that decoded to fewer frames than it lists."""
+    expected = source.count
+    # containers estimate their frame count; one frame short is within that estimate
+    if expected is None or decoded >= expected - 1:
+        return
+    from ..progress import end_line
+
+    end_line()
+    # several videos: the one that ended first, and the frames the containers' counts pair
+    short = getattr(source, "ended", None) or source
+    lists = "its container lists" if short is source else "the containers' counts pair"
+    if not allow_partial:
+        raise CliError(
+            f"{short.path} decoded to {decoded} of the {expected} frames {lists} "
+            "(a truncated or damaged file); nothing was written. Pass --allow-partial to keep the "
+            "frames that decode"
+        )
+    print(
+        f"warning: {short.path} decoded to {decoded} of the {expected} frames {lists}; kept them (--allow-partial)",
+        file=sys.stderr,
+    )
 
 
 def _make_matcher(args, camera, body, poses=None):
@@ -163,81 +179,121 @@ def cmd_run(args) -> int:
     return _run_one(args, videos[0], cameras[0], backgrounds[0])
 
 
-def _run_one(args, video, camera_path, background_path) -> int:
-    """One camera: the run as it has always been."""
-    from ...camera.camera import Camera
-    from ...model.body import BodyModel
-    from ...poses.poseset import PoseSet
-    from ..video import FrameSource, read_image
-
-    out = output_paths(
+# -- the steps `run` takes with one camera and with several ---------------------------------------------------------
+def _plan_outputs(args, inputs: list) -> dict:
+    """The output files (``-o``, ``--overlay``, ``--csv``, ``--bvh``), each checked against ``inputs``."""
+    return output_paths(
         args,
         {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
-        inputs=[video, camera_path, args.body, background_path, args.poses],
+        inputs=inputs,
         videos=("--overlay",),
     )
-    jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
-    camera = Camera.load(camera_path)
+
+
+def _load_body_and_poses(args):
+    """``--body`` (default: adult defaults) and ``--poses`` (default: None, the shipped pose set)."""
+    from ...model.body import BodyModel
+    from ...poses.poseset import PoseSet
+
     body = BodyModel.load(args.body) if args.body else BodyModel()
     poses = PoseSet.load(args.poses) if args.poses else None
-    background = read_image(background_path)
-    source = FrameSource(video)
-    matcher = _make_matcher(args, camera, body, poses)
-    matcher.set_background(background)
+    return body, poses
+
+
+def _match_video(args, matcher, source, out: dict, labels=None):
+    """:func:`process_video` with the run's outputs, ``--smooth`` and ``--allow-partial``."""
     smooth = None
     if args.smooth:
         from ..smoothing import PoseFilter
 
         smooth = PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta)
-    try:
-        results, times = process_video(
-            matcher,
-            source,
-            jsonl=jsonl,
-            overlay=overlay,
-            csv_path=csv_path,
-            bvh=bvh,
-            smooth=smooth,
-            allow_partial=args.allow_partial,
-        )
-    finally:
-        source.close()
-    if not results:
-        raise CliError(f"{video} gave no frames")
+    return process_video(
+        matcher,
+        source,
+        jsonl=out["-o"],
+        overlay=out["--overlay"],
+        csv_path=out["--csv"],
+        bvh=out["--bvh"],
+        smooth=smooth,
+        allow_partial=args.allow_partial,
+        labels=labels,
+    )
+
+
+def _print_found(results, times, of_views: str = "") -> None:
+    """How often each arm was found, and the median frame rate."""
     found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
     print(
-        f"{len(results)} frames: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
+        f"{len(results)} frames{of_views}: left arm found in {found[0]:.0%}, right arm in {found[1]:.0%}; "
         f"{1.0 / np.median(times):.1f} frames/s (median)"
     )
+
+
+def _print_written(out: dict) -> None:
+    jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
     print(
         f"poses: {jsonl}"
         + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v)
     )
+
+
+def _run_one(args, video, camera_path, background_path) -> int:
+    """One camera: the run as it has always been."""
+    from ...camera.camera import Camera
+    from ..video import FrameSource, read_image
+
+    out = _plan_outputs(args, [video, camera_path, args.body, background_path, args.poses])
+    camera = Camera.load(camera_path)
+    body, poses = _load_body_and_poses(args)
+    background = read_image(background_path)
+    source = FrameSource(video)
+    matcher = _make_matcher(args, camera, body, poses)
+    matcher.set_background(background)
+    try:
+        results, times = _match_video(args, matcher, source, out)
+    finally:
+        source.close()
+    if not results:
+        raise CliError(f"{video} gave no frames")
+    _print_found(results, times)
+    _print_written(out)
     return 0
 
 
 def _run_views(args) -> int:
     """Several cameras: the videos paired by frame index (after --frame-offset), matched together."""
     from ...camera.camera import Camera
-    from ...model.body import BodyModel
-    from ...poses.poseset import PoseSet
-    from ..video import FrameSource, PairedFrames, read_image
+    from ..video import read_image
     from .common import no_repeats
 
     videos, camera_paths, background_paths = args.video, args.camera, args.background
     no_repeats("video", videos)
     no_repeats("--camera", camera_paths)
-    out = output_paths(
-        args,
-        {"-o": args.out, "--overlay": args.overlay, "--csv": args.csv, "--bvh": args.bvh},
-        inputs=[*videos, *camera_paths, args.body, *background_paths, args.poses],
-        videos=("--overlay",),
-    )
-    jsonl, overlay, csv_path, bvh = out["-o"], out["--overlay"], out["--csv"], out["--bvh"]
+    out = _plan_outputs(args, [*videos, *camera_paths, args.body, *background_paths, args.poses])
     cameras = [Camera.load(p) for p in camera_paths]
-    body = BodyModel.load(args.body) if args.body else BodyModel()
-    poses = PoseSet.load(args.poses) if args.poses else None
+    body, poses = _load_body_and_poses(args)
     backgrounds = [read_image(p) for p in background_paths]
+    sizes = _view_sizes(cameras, camera_paths, backgrounds, background_paths)
+    source = _open_paired(videos, args.frame_offset, sizes, camera_paths)
+    try:
+        _check_paired(source, sizes, camera_paths)
+        matcher = _make_matcher(args, cameras, body, poses)
+        matcher.set_background(backgrounds)
+        _note_shortest(source)
+        labels = [f"view {v}: {Path(p).name}" for v, p in enumerate(camera_paths)]
+        results, times = _match_video(args, matcher, source, out, labels=labels)
+    finally:
+        source.close()
+    if not results:
+        raise CliError(f"{', '.join(str(v) for v in videos)} gave no frames that pair")
+    _print_found(results, times, f" of {len(videos)} views")
+    _print_views_seen(results, camera_paths)
+    _print_written(out)
+    return 0
+
+
+def _view_sizes(cameras, camera_paths, backgrounds, background_paths) -> list:
+    """Each view's frame size (its camera's, else its background's); a background of another size is refused."""
     sizes = []
     for cam, cam_path, bg, bg_path in zip(cameras, camera_paths, backgrounds, background_paths):
         size = (bg.shape[1], bg.shape[0])
@@ -247,7 +303,14 @@ def _run_views(args) -> int:
                 f"{cam.image_size[0]}x{cam.image_size[1]}; give the backgrounds in the order of the --camera files"
             )
         sizes.append(tuple(cam.image_size) if cam.image_size is not None else size)
-    offsets = [0, *(args.frame_offset or [0] * (len(videos) - 1))]
+    return sizes
+
+
+def _open_paired(videos, frame_offset, sizes, camera_paths):
+    """The videos opened and paired by frame index after ``--frame-offset`` (every one closed if one fails)."""
+    from ..video import FrameSource, PairedFrames
+
+    offsets = [0, *(frame_offset or [0] * (len(videos) - 1))]
     skips = [k - min(offsets) for k in offsets]  # a negative offset: the first video starts earlier
     sources = []
     try:
@@ -257,67 +320,46 @@ def _run_views(args) -> int:
         for src in sources:
             src.close()
         raise
-    source = PairedFrames(sources, skips, sizes=sizes, names=camera_paths)
-    try:
-        for src, size, cam_path in zip(sources, sizes, camera_paths):
-            got = src.frame_size()
-            if got is not None and got != size:
-                raise CliError(
-                    f"{src.path} is {got[0]}x{got[1]} but its camera {cam_path} is calibrated for {size[0]}x{size[1]}; "
-                    "give the videos in the order of the --camera files, each at its camera's size"
-                )
-        for src in sources[1:]:
-            if abs(src.fps - source.fps) > 0.01 * source.fps:
-                print(
-                    f"warning: {src.path} is {src.fps:g} frames/s and {source.path} {source.fps:g}; the frames are "
-                    f"paired by index and timed at {source.fps:g} frames/s",
-                    file=sys.stderr,
-                )
-        matcher = _make_matcher(args, cameras, body, poses)
-        matcher.set_background(backgrounds)
-        short = source.shortest()
-        if short is not None:
+    return PairedFrames(sources, skips, sizes=sizes, names=camera_paths)
+
+
+def _check_paired(source, sizes, camera_paths) -> None:
+    """A video of another size than its camera is refused; frame rates that differ are a warning."""
+    for src, size, cam_path in zip(source.sources, sizes, camera_paths):
+        got = src.frame_size()
+        if got is not None and got != size:
+            raise CliError(
+                f"{src.path} is {got[0]}x{got[1]} but its camera {cam_path} is calibrated for {size[0]}x{size[1]}; "
+                "give the videos in the order of the --camera files, each at its camera's size"
+            )
+    for src in source.sources[1:]:
+        if abs(src.fps - source.fps) > 0.01 * source.fps:
             print(
-                f"note: {short[0].path} ends first: {short[1]} frames pair"
-                f"{' after --frame-offset' if any(skips) else ''} (the longest video has {short[2]}); "
-                "the run stops there",
+                f"warning: {src.path} is {src.fps:g} frames/s and {source.path} {source.fps:g}; the frames are "
+                f"paired by index and timed at {source.fps:g} frames/s",
                 file=sys.stderr,
             )
-        smooth = None
-        if args.smooth:
-            from ..smoothing import PoseFilter
 
-            smooth = PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta)
-        results, times = process_video(
-            matcher,
-            source,
-            jsonl=jsonl,
-            overlay=overlay,
-            csv_path=csv_path,
-            bvh=bvh,
-            smooth=smooth,
-            allow_partial=args.allow_partial,
-            labels=[f"view {v}: {Path(p).name}" for v, p in enumerate(camera_paths)],
+
+def _note_shortest(source) -> None:
+    """A note where the videos pair fewer frames than the longest has: the run stops at the shortest."""
+    short = source.shortest()
+    if short is not None:
+        print(
+            f"note: {short[0].path} ends first: {short[1]} frames pair"
+            f"{' after --frame-offset' if any(source.skips) else ''} (the longest video has {short[2]}); "
+            "the run stops there",
+            file=sys.stderr,
         )
-    finally:
-        source.close()
-    if not results:
-        raise CliError(f"{', '.join(str(v) for v in videos)} gave no frames that pair")
-    found = np.mean([[a.found for a in r.arms] for r in results], axis=0)
-    print(
-        f"{len(results)} frames of {len(videos)} views: left arm found in {found[0]:.0%}, right arm in "
-        f"{found[1]:.0%}; {1.0 / np.median(times):.1f} frames/s (median)"
-    )
+
+
+def _print_views_seen(results, camera_paths) -> None:
+    """How often each view sees each arm (has a score for it)."""
     for v, path in enumerate(camera_paths):
         seen = np.mean(
             [[a.view_scores is not None and a.view_scores[v] is not None for a in r.arms] for r in results], 0
         )
         print(f"  view {v} ({path}): sees the left arm in {seen[0]:.0%}, the right arm in {seen[1]:.0%}")
-    print(
-        f"poses: {jsonl}"
-        + "".join(f"\n{k}: {v}" for k, v in (("overlay", overlay), ("csv", csv_path), ("bvh", bvh)) if v)
-    )
-    return 0
 
 
 def add_run(sub) -> None:
