@@ -123,6 +123,24 @@ def match_config(args):
     return MatchConfig(refine_model=args.refine_model)
 
 
+def matcher_of(args, camera, body, poses=None, progress=None):
+    """The Matcher that :func:`matching_options`' options describe, for ``camera`` (a Camera, or a
+    list with one per view): what ``run``, ``demo`` and ``serve`` match with."""
+    from ...matching.matcher import Matcher
+
+    return Matcher(
+        camera,
+        body,
+        refine=not args.no_refine,
+        track=not args.no_track,
+        poses=poses,
+        config=match_config(args),
+        working_width=args.width,
+        cache_dir=args.cache_dir,
+        progress=progress,
+    )
+
+
 # -- outputs, checked before any work --------------------------------------------------------------------------------
 def prepare_output_dir(path: Path, force: bool, command: str = "the command") -> None:
     """An output folder: created if missing; refused if it is a file, not writable, or not empty without ``force``."""

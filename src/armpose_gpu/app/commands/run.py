@@ -18,7 +18,7 @@ from .common import (
     count,
     cutoff_hz,
     frame_size,
-    match_config,
+    matcher_of,
     matching_options,
     nonnegative_float,
     number,
@@ -143,20 +143,9 @@ def _check_frame_count(source, decoded: int, allow_partial: bool) -> None:
 
 
 def _make_matcher(args, camera, body, poses=None):
-    from ...matching.matcher import Matcher
     from ..progress import ProgressBar
 
-    return Matcher(
-        camera,
-        body,
-        refine=not args.no_refine,
-        track=not args.no_track,
-        poses=poses,
-        config=match_config(args),
-        working_width=args.width,
-        cache_dir=args.cache_dir,
-        progress=ProgressBar("building templates", "templates"),
-    )
+    return matcher_of(args, camera, body, poses, progress=ProgressBar("building templates", "templates"))
 
 
 def cmd_run(args) -> int:

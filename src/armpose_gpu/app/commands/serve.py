@@ -14,7 +14,7 @@ from .common import (
     beta,
     cutoff_hz,
     frame_rate,
-    match_config,
+    matcher_of,
     matching_options,
     number,
     output_paths,
@@ -266,7 +266,6 @@ def _serve_views_on(args, listener, sources: list, camera_paths: list, backgroun
 
 def _serve_with(args, listener, camera, capture, background, body, label: str) -> int:
     """The matcher, the recordings and the server for ``camera`` (a Camera, or a list with several)."""
-    from ...matching.matcher import Matcher
     from ...poses.poseset import PoseSet
     from ..exports import Recorder
     from ..serve import ServerState, run_server
@@ -275,16 +274,7 @@ def _serve_with(args, listener, camera, capture, background, body, label: str) -
     poses = PoseSet.load(args.poses) if args.poses else None
 
     def factory():
-        return Matcher(
-            camera,
-            body,
-            refine=not args.no_refine,
-            track=not args.no_track,
-            poses=poses,
-            config=match_config(args),
-            working_width=args.width,
-            cache_dir=args.cache_dir,
-        )
+        return matcher_of(args, camera, body, poses)
 
     state = ServerState(
         matcher_factory=factory,
