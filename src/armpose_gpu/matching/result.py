@@ -106,42 +106,12 @@ class Estimate:
 
 def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera) -> FrameResult:
     """The :class:`FrameResult` of ``est`` for the arm inputs ``inputs`` (their status): the joints
-    in world metres and in pixels of the frame as given (``camera``, with its lens); no timings."""
-    pose, scores, template_scores, source, counts, iterations = (
-        est.pose,
-        est.scores,
-        est.template_scores,
-        est.source,
-        est.counts,
-        est.iterations,
-    )
-    joints = forward_kinematics(body, pose)[0]
-    px = camera.project(joints, distort=True)  # pixels of the frame as given
-    arms = []
-    for s, name in enumerate(SIDE_NAMES):
-        a = inputs[s]
-        if not a.usable:
-            arms.append(ArmResult(side=name, found=False, status=a.status.value, candidates=counts[s]))
-            continue
-        arms.append(
-            ArmResult(
-                side=name,
-                found=True,
-                status=a.status.value,
-                shoulder_quat=pose[SHOULDER[s]].copy(),
-                elbow_angle=float(pose[ELBOW[s]]),
-                joints3d={j: joints[s, k].copy() for k, j in enumerate(JOINTS)},
-                joints2d={j: px[s, k].copy() for k, j in enumerate(JOINTS)},
-                score=float(scores[s]),
-                template_score=template_scores[s],
-                source=source[s],
-                candidates=counts[s],
-                iterations=int(iterations[s]),
-            )
-        )
-    for a in arms:
-        a.joints2d_views = [a.joints2d]
-    return FrameResult(arms[0], arms[1], {})
+    in world metres and in pixels of the frame as given (``camera``, with its lens); no timings.
+    One camera's :func:`views_result` (``joints2d_views == [joints2d]``, no view scores)."""
+    result = views_result(est, [inputs], body, [camera], [[None, None]])
+    for arm in result.arms:
+        arm.view_scores = None
+    return result
 
 
 _STATUS_RANK = {"found": 0, "merged": 1, "missing": 2}
