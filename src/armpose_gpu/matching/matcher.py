@@ -24,20 +24,13 @@ from ..model.pose import ARM, JointLimits, arm_mask
 from ..poses.poseset import PoseSet
 from ..segmentation import BackgroundModel, SegmentationConfig
 from .config import MatchConfig
-from .multiview import CombinedScorer, search_views
-from .refinement import refine_views
+from .multiview import CombinedScorer, refine_from_starts, search_views, view_scores
 from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
 from .search import search_templates
 from .tracking import rescore_templates, score_previous
 from .view import View
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
-
-# several views: a refined arm whose eq.(2) in some view is above this is refined again, alone, from
-# each view's own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured
-# on 90 two-view frames (elbow error median / p90): no second start 5.3 / 14.3 degrees; 0.2: 5.0 /
-# 14.4; 0.1: 4.6 / 13.6, at 1.2x the frame time of no second start; every arm: 4.7 / 13.7, at 2.5x
-DISAGREE = 0.1
 
 
 class Matcher:
@@ -219,7 +212,7 @@ class Matcher:
         if len(self.views) == 1:
             result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera)
         else:
-            result = views_result(est, inputs, self.body, self.frame_cameras, self._view_scores(est.pose, inputs))
+            result = views_result(est, inputs, self.body, self.frame_cameras, view_scores(self.views, est.pose, inputs))
         found = [any(inp[s].usable for inp in inputs) for s in (0, 1)]
         if any(found):
             prev = self._previous if self._previous is not None else est.pose
@@ -327,52 +320,12 @@ class Matcher:
                 pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
             else:
                 chosen = [None if b is None else b[0] for b in best_pose]
-                pose, scores, iterations = self._refine_views(
-                    pose, scores, found, sees, inputs, own_best, source, chosen
+                pose, scores, iterations = refine_from_starts(
+                    self.views, sees, pose, scores, inputs, self.config, self._backend, own_best, source, chosen
                 )
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)
-
-    def _refine_views(self, pose, scores, found, sees, inputs, own_best, source, chosen):
-        """Refinement over the views, from the search's pose and, for an arm the search chose, also
-        from each view's own best template: the views' silhouettes can favour different depth
-        branches, and a start that fits one view badly can hold the refinement in the wrong one.
-        The best final score per arm is kept (see DISAGREE)."""
-        library_poses = self.views[0].library.poses
-        pose, scores, iterations = refine_views(self.views, sees, pose, scores, inputs, self.config, self._backend)
-        # only where a view disagrees with the refined pose (its eq.(2) there above DISAGREE)
-        per_view = self._view_scores(pose, inputs, sees)
-        for s in (0, 1):
-            if not (found[s] and source[s] == "template"):
-                continue
-            if not any(row[s] is not None and row[s] > DISAGREE for row in per_view):
-                continue
-            starts = sorted({row[s] for row in own_best if row[s] is not None and row[s] != chosen[s]})
-            only = sees & (np.arange(2) == s)  # refine this arm alone
-            for k in starts:
-                start = pose.copy()
-                start[ARM[s]] = library_poses[k, ARM[s]]
-                alt_pose, alt_scores, alt_iterations = refine_views(
-                    self.views, only, start, np.ones(2), inputs, self.config, self._backend
-                )
-                iterations[s] += alt_iterations[s]
-                if alt_scores[s] < scores[s]:
-                    pose[ARM[s]] = alt_pose[ARM[s]]
-                    scores[s] = alt_scores[s]
-        return pose, scores, iterations
-
-    def _view_scores(self, pose: np.ndarray, inputs: list, sees=None) -> list:
-        """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm)."""
-        out = []
-        for v, (view, inp) in enumerate(zip(self.views, inputs)):
-            arms = [s for s in (0, 1) if (inp[s].usable if sees is None else sees[v, s])]
-            row: list = [None, None]
-            if arms:
-                for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), arms)):
-                    row[s] = float(sc)
-            out.append(row)
-        return out
 
 
 def _check_cameras(camera) -> list:

@@ -22,10 +22,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.pose import ARM
 from .config import MatchConfig
 from .prefilter import prefilter
 
-__all__ = ["CombinedScorer", "search_views"]
+__all__ = ["CombinedScorer", "search_views", "refine_from_starts", "view_scores", "DISAGREE"]
+
+# a refined arm whose eq.(2) in some view is above this is refined again, alone, from each view's
+# own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured on 90
+# two-view frames (elbow error median / p90): no second start 5.3 / 14.3 degrees; 0.2: 5.0 / 14.4;
+# 0.1: 4.6 / 13.6, at 1.2x the frame time of no second start; every arm: 4.7 / 13.7, at 2.5x
+DISAGREE = 0.1
 
 
 class CombinedScorer:
@@ -139,3 +146,47 @@ def _own_best(scored: list, arms: list) -> list:
                 row[s] = min(own, key=own.get)
         out.append(row)
     return out
+
+
+def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None) -> list:
+    """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm), on the
+    scorer each view tracks with (drawn bones when it refines with them)."""
+    out = []
+    for v, (view, inp) in enumerate(zip(views, inputs)):
+        arms = [s for s in (0, 1) if (inp[s].usable if sees is None else sees[v, s])]
+        row: list = [None, None]
+        if arms:
+            for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), arms)):
+                row[s] = float(sc)
+        out.append(row)
+    return out
+
+
+def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_best, source, chosen):
+    """Refinement over the views, from the search's pose and, for an arm the search chose
+    (``source[s] == "template"``, pose index ``chosen[s]``) that some view disagrees with, also
+    from each view's own best template (``own_best[v][s]``): the views' silhouettes can favour
+    different depth branches, and a start that fits one view badly can hold the refinement in the
+    wrong one. The best final score per arm is kept (see DISAGREE). Returns (pose, scores, iterations)."""
+    from .refinement import refine_views
+
+    found = np.asarray(sees).any(axis=0)
+    library_poses = views[0].library.poses
+    pose, scores, iterations = refine_views(views, sees, pose, scores, inputs, config, backend)
+    per_view = view_scores(views, pose, inputs, sees)
+    for s in (0, 1):
+        if not (found[s] and source[s] == "template"):
+            continue
+        if not any(row[s] is not None and row[s] > DISAGREE for row in per_view):
+            continue
+        starts = sorted({row[s] for row in own_best if row[s] is not None and row[s] != chosen[s]})
+        only = sees & (np.arange(2) == s)  # refine this arm alone
+        for k in starts:
+            start = pose.copy()
+            start[ARM[s]] = library_poses[k, ARM[s]]
+            alt_pose, alt_scores, alt_iterations = refine_views(views, only, start, np.ones(2), inputs, config, backend)
+            iterations[s] += alt_iterations[s]
+            if alt_scores[s] < scores[s]:
+                pose[ARM[s]] = alt_pose[ARM[s]]
+                scores[s] = alt_scores[s]
+    return pose, scores, iterations
