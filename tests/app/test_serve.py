@@ -44,6 +44,34 @@ def wait_for(condition, what: str, timeout: float = DEADLINE, every: float = 0.2
         time.sleep(every)
 
 
+def spawned_server(cmd: list, d, *, startup_s: float):
+    """Run ``armpose-gpu serve`` (``cmd``) in its own process, wait up to ``startup_s`` for its
+    "serving http://..." line and yield (base url, folder ``d``, process); stop it afterwards."""
+    # a file, not a pipe nobody reads: progress bars cannot fill it and block the server
+    err = open(d / "stderr.txt", "w")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, env={**os.environ, **SERVER_ENV})
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
+    url = None
+    end = time.monotonic() + startup_s
+    while url is None and time.monotonic() < end and proc.poll() is None:
+        try:
+            m = re.search(r"serving (http://127\.0\.0\.1:\d+)/", lines.get(timeout=1.0))
+        except queue.Empty:
+            continue
+        url = m.group(1) if m else None
+    if url is None:
+        proc.kill()
+        proc.wait(timeout=30)
+        err.close()
+        pytest.fail(f"the server did not start: {(d / 'stderr.txt').read_text()[-2000:]}")
+    yield url, d, proc
+    if proc.poll() is None:
+        proc.terminate()
+        proc.wait(timeout=60)
+    err.close()
+
+
 @pytest.fixture(scope="module")
 def server(tmp_path_factory, gpu):
     """`armpose-gpu serve --source synthetic` in its own process; yields (base url, folder, process).
@@ -74,30 +102,8 @@ def server(tmp_path_factory, gpu):
         "--record-csv",
         str(d / "r.csv"),
     ]
-    err = open(
-        d / "stderr.txt", "w"
-    )  # a file, not a pipe nobody reads: progress bars cannot fill it and block the server
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, env={**os.environ, **SERVER_ENV})
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
-    url = None
-    end = time.monotonic() + 600  # the first start renders the synthetic loop and builds the library
-    while url is None and time.monotonic() < end and proc.poll() is None:
-        try:
-            m = re.search(r"serving (http://127\.0\.0\.1:\d+)/", lines.get(timeout=1.0))
-        except queue.Empty:
-            continue
-        url = m.group(1) if m else None
-    if url is None:
-        proc.kill()
-        proc.wait(timeout=30)
-        err.close()
-        pytest.fail(f"the server did not start: {(d / 'stderr.txt').read_text()[-2000:]}")
-    yield url, d, proc
-    if proc.poll() is None:
-        proc.terminate()
-        proc.wait(timeout=60)
-    err.close()
+    # the first start renders the synthetic loop and builds the library
+    yield from spawned_server(cmd, d, startup_s=600)
 
 
 def _get(url, headers=None):

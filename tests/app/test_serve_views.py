@@ -4,18 +4,16 @@
 import asyncio
 import json
 import os
-import queue
 import re
 import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 import pytest
-from test_serve import DEADLINE, SERVER_ENV, TOKEN, _get, chromium_home, wait_for
+from test_serve import DEADLINE, TOKEN, _get, chromium_home, spawned_server, wait_for
 
 from armpose_gpu.app.capture import CaptureSet, CaptureThread, FrameSlot
 
@@ -203,28 +201,8 @@ def server(tmp_path_factory, gpu):
         "--record-video",
         str(d / "r.mp4"),
     ]
-    err = open(d / "stderr.txt", "w")
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True, env={**os.environ, **SERVER_ENV})
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
-    url = None
-    end = time.monotonic() + 900  # the first start renders two synthetic loops and builds two libraries
-    while url is None and time.monotonic() < end and proc.poll() is None:
-        try:
-            m = re.search(r"serving (http://127\.0\.0\.1:\d+)/", lines.get(timeout=1.0))
-        except queue.Empty:
-            continue
-        url = m.group(1) if m else None
-    if url is None:
-        proc.kill()
-        proc.wait(timeout=30)
-        err.close()
-        pytest.fail(f"the server did not start: {(d / 'stderr.txt').read_text()[-2000:]}")
-    yield url, d, proc
-    if proc.poll() is None:
-        proc.terminate()
-        proc.wait(timeout=60)
-    err.close()
+    # the first start renders two synthetic loops and builds two libraries
+    yield from spawned_server(cmd, d, startup_s=900)
 
 
 def _json(url, path):

@@ -453,11 +453,7 @@ def _demo_in(args, out: Path, work: Path) -> int:
     source.close()
 
     _print_accuracy(args, truth, results, visible, body, camera)
-    steady = times[1:] if len(times) > 1 else times
-    print(
-        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame) "
-        f"on {gpu.info.get('device')}"
-    )
+    _print_speed(times, gpu)
     print("wrote:")
     for name in (
         "demo.mkv",
@@ -523,6 +519,16 @@ def _render_heldout(args, camera, body, work: Path, out: Path):
     return truth, truth2d, visible, video
 
 
+def _print_speed(times, gpu, views: int = 1) -> None:
+    """The demo's frame rate: the median over the frames after the first (which warms up)."""
+    steady = times[1:] if len(times) > 1 else times
+    per = "per frame" if views == 1 else f"per frame of {views} views"
+    print(
+        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms {per}) "
+        f"on {gpu.info.get('device')}"
+    )
+
+
 def _print_accuracy(args, truth, results, visible, body, camera) -> None:
     """Each arm's found rate and its wrist, elbow and elbow-angle errors against the truth."""
     from ...eval.metrics import ArmErrors, arm_errors, summarise
@@ -580,11 +586,7 @@ def _demo_views(args, out: Path, work: Path) -> int:
         source.close()
 
     _print_accuracy_views(args, truth, results, visible, body, cameras)
-    steady = times[1:] if len(times) > 1 else times
-    print(
-        f"speed: {1.0 / np.median(steady):.1f} frames/s median ({np.median(steady) * 1e3:.0f} ms per frame of "
-        f"{len(cameras)} views) on {gpu.info.get('device')}"
-    )
+    _print_speed(times, gpu, views=len(cameras))
     print("wrote:")
     names = [
         f"{kind}_{v}.{ext}"
