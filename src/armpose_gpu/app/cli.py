@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .commands import adapter, calibrate, library, run, serve
+from .commands import adapter, batch, calibrate, library, run, serve
 from .commands.common import CliError, HelpFormatter, Parser
 
 __all__ = ["main"]
@@ -19,6 +19,7 @@ __all__ = ["main"]
 COMMANDS = (
     run.add_demo,
     run.add_run,
+    batch.add_batch,
     library.add_poses,
     library.add_build_library,
     calibrate.add_calibration_target,

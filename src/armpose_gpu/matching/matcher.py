@@ -176,6 +176,18 @@ class Matcher:
         """Forget the previous frame (call between unrelated videos)."""
         self._previous = None
 
+    def _tracking_state(self):
+        """What this matcher carries from one frame to the next: the previous pose (10,), or None.
+
+        With it and the frame index, :meth:`_resume` puts a matcher where another one was, so that
+        ``armpose-gpu batch`` can match a video in chunks with exactly the results of one run."""
+        return None if self._previous is None else self._previous.copy()
+
+    def _resume(self, state, frame_index: int) -> None:
+        """Continue as a matcher whose :meth:`_tracking_state` was ``state``, at frame ``frame_index``."""
+        self._previous = None if state is None else np.array(state, dtype=np.float64)
+        self._frame_index = int(frame_index)
+
     # -- per frame -----------------------------------------------------------------------------------
     def match_frame(self, frame) -> FrameResult:
         """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size); with

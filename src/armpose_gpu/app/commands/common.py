@@ -123,22 +123,23 @@ def match_config(args):
     return MatchConfig(refine_model=args.refine_model)
 
 
+def matcher_options(args) -> dict:
+    """The Matcher's keyword arguments that :func:`matching_options`' options describe."""
+    return {
+        "refine": not args.no_refine,
+        "track": not args.no_track,
+        "config": match_config(args),
+        "working_width": args.width,
+        "cache_dir": args.cache_dir,
+    }
+
+
 def matcher_of(args, camera, body, poses=None, progress=None):
     """The Matcher that :func:`matching_options`' options describe, for ``camera`` (a Camera, or a
-    list with one per view): what ``run``, ``demo`` and ``serve`` match with."""
+    list with one per view): what ``run``, ``demo``, ``serve`` and ``batch``'s workers match with."""
     from ...matching.matcher import Matcher
 
-    return Matcher(
-        camera,
-        body,
-        refine=not args.no_refine,
-        track=not args.no_track,
-        poses=poses,
-        config=match_config(args),
-        working_width=args.width,
-        cache_dir=args.cache_dir,
-        progress=progress,
-    )
+    return Matcher(camera, body, poses=poses, progress=progress, **matcher_options(args))
 
 
 # -- outputs, checked before any work --------------------------------------------------------------------------------

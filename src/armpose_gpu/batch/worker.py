@@ -1,0 +1,126 @@
+"""What one worker of ``armpose-gpu batch`` does: hold a Matcher, and match chunks of sessions with it.
+
+:class:`ChunkWorker` is a plain class (the tests call it directly); the job
+runs it as a Ray actor, one per worker, each with its own GPU device. A worker
+keeps the matcher of the session it last worked on, so consecutive chunks of a
+session build nothing.
+
+Template libraries travel through Ray's object store: the first worker to
+need a library builds it (or finds it in its cache) and returns the file, the
+job puts it in the store once, and every other worker writes it into its own
+cache folder if it is missing there, before its matcher loads it. A cluster's
+nodes need not share a folder; a 5 MB library costs a copy, not a 15-20 s build
+per node. On one machine the cache folder is shared, and the copy is skipped.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .chunks import Chunk, ChunkRecord, same_state
+from .frames import read_frames
+from .manifest import Session
+
+__all__ = ["ChunkWorker", "session_spec"]
+
+
+def session_spec(session: Session, options: dict) -> dict:
+    """What a worker needs to match a session's frames: the session and the Matcher's options."""
+    return {"session": session, "options": dict(options)}
+
+
+class ChunkWorker:
+    """Matches chunks of sessions; ``cache_dir`` as the Matcher's (None: the default cache)."""
+
+    def __init__(self) -> None:
+        self._key = None
+        self._matcher = None
+        self._sizes = None
+
+    def pid(self) -> int:
+        return os.getpid()
+
+    def prepare(self, spec: dict) -> dict:
+        """Load or build the session's template libraries; returns {file name: bytes} of each."""
+        m = self._matcher_of(spec, None)
+        return {Path(v.library_path).name: Path(v.library_path).read_bytes() for v in m.views}
+
+    def run_chunk(self, spec: dict, libraries, chunk: Chunk) -> ChunkRecord:
+        """Match ``chunk``: its warm-up from a fresh state, then its frames, recording the state after each."""
+        m = self._matcher_of(spec, libraries)
+        s = spec["session"]
+        m._resume(None, chunk.first)
+        entry, results, states = None, [], []
+        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.first, chunk.stop, self._sizes)):
+            if chunk.first + i == chunk.start:
+                entry = m._tracking_state()
+            r = m.match_frame(frame)
+            if chunk.first + i >= chunk.start:
+                results.append(r)
+                states.append(m._tracking_state())
+        ended = chunk.stop is None or len(results) < chunk.frames
+        return ChunkRecord(chunk, entry, results, states, ended, meta={"pid": os.getpid()})
+
+    def fixup(self, spec: dict, libraries, chunk: Chunk, entry, speculative: list) -> tuple:
+        """Match ``chunk`` again from the state ``entry`` (its predecessor's last), until the state after a
+        frame equals the speculative record's state after it. Returns (results, states) up to that frame."""
+        m = self._matcher_of(spec, libraries)
+        s = spec["session"]
+        m._resume(entry, chunk.start)
+        results, states = [], []
+        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.start, chunk.stop, self._sizes)):
+            results.append(m.match_frame(frame))
+            states.append(m._tracking_state())
+            if i < len(speculative) and same_state(states[-1], speculative[i]):
+                break
+        return results, states
+
+    # -- the matcher of a session ------------------------------------------------------------------------------
+    def _matcher_of(self, spec: dict, libraries):
+        s: Session = spec["session"]
+        key = (s.name, s.digest(), repr(sorted(spec["options"].items())))
+        if key == self._key:
+            return self._matcher
+        from ..app.video import read_image
+        from ..camera.camera import Camera
+        from ..matching.matcher import Matcher
+        from ..model.body import BodyModel
+        from ..poses.poseset import PoseSet
+
+        options = dict(spec["options"])
+        if libraries is not None:
+            _install(libraries, options.get("cache_dir"))
+        cameras = [Camera.load(p) for p in s.cameras]
+        backgrounds = [read_image(p) for p in s.backgrounds]
+        body = BodyModel.load(s.body)
+        poses = PoseSet.load(s.poses) if s.poses else None
+        several = len(cameras) > 1
+        m = Matcher(cameras if several else cameras[0], body, poses=poses, **options)
+        m.set_background(backgrounds if several else backgrounds[0])
+        self._sizes = [
+            tuple(c.image_size) if c.image_size else (b.shape[1], b.shape[0]) for c, b in zip(cameras, backgrounds)
+        ]
+        self._key, self._matcher = key, m
+        return m
+
+
+def _install(libraries, cache_dir) -> None:
+    """Write the libraries ``(names, [object ref])`` into the cache folder where missing (fetched only then)."""
+    from ..templates.library import default_cache_dir
+
+    names, box = libraries
+    folder = Path(cache_dir) if cache_dir else default_cache_dir()
+    if all((folder / n).exists() for n in names):
+        return
+    import ray
+
+    files = ray.get(box[0]) if not isinstance(box[0], dict) else box[0]
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        target = folder / name
+        if target.exists():
+            continue
+        tmp = folder / f".{name}.{os.getpid()}.tmp"
+        tmp.write_bytes(data)
+        os.replace(tmp, target)
