@@ -18,6 +18,7 @@ DATA = Path(__file__).parents[1] / "data"
 SUBCOMMANDS = [
     "demo",
     "run",
+    "batch",
     "poses",
     "build-library",
     "calibration-target",

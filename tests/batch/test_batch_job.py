@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 import pytest
 
 import armpose_gpu as ap
@@ -257,3 +256,20 @@ def test_a_chunk_that_fails_is_retried_then_its_session_reported_and_the_others_
     assert report["bad"]["retried"] == 1  # --retries 1: tried twice
     assert report["s3"]["status"] == "done"
     assert without_timings(out / "s3" / "poses.jsonl") == without_timings(runs["s3"][0])
+
+
+def test_smoothing_runs_in_frame_order_as_run_smooths(archive, tmp_path):
+    root, _, sessions = archive
+    m = root / "only_s2.json"
+    m.write_text(json.dumps({"sessions": [sessions[1]]}))
+    ref = tmp_path / "run.jsonl"
+    assert call(run_args(root, sessions[1], ref) + ["--smooth"]) == 0
+    out = tmp_path / "out"
+    assert call(batch_args(m, out, "--smooth")) == 0
+    assert without_timings(out / "s2" / "poses.jsonl") == without_timings(ref)
+    assert (out / "s2" / "arms.bvh").read_bytes() == ref.with_suffix(".bvh").read_bytes()
+    # the same records, written again without smoothing: nothing is matched again
+    assert call(batch_args(m, out)) == 0
+    report = json.loads((out / "batch-report.json").read_text())["sessions"][0]
+    assert report["computed"] == 0 and report["reused"] == 3 and report["status"] == "done"
+    assert without_timings(out / "s2" / "poses.jsonl") != without_timings(ref)

@@ -20,24 +20,43 @@ def test_the_plan_covers_every_frame_once_and_its_last_chunk_runs_to_the_end():
     assert [(c.start, c.stop) for c in plan_chunks("s", 20, 30, 5)] == [(0, None)]
 
 
-def record(chunk, entry, states, ended=False):
-    return ChunkRecord(chunk, entry, [f"r{chunk.start + i}" for i in range(len(states))], states, ended)
+def record(chunk, entry, states, ended=False, crc=None, exact=False):
+    crc = {chunk.start + i: chunk.start + i for i in range(len(states) + 1)} if crc is None else crc
+    return ChunkRecord(
+        chunk, entry, [f"r{chunk.start + i}" for i in range(len(states))], states, ended, crc=crc, exact=exact
+    )
 
 
 def test_records_join_where_each_entry_is_its_predecessors_last_state():
     plan = plan_chunks("s", 9, 3, 2)
     a, b = np.arange(10.0), np.arange(10.0) + 1
     recs = [record(plan[0], None, [None, a, a]), record(plan[1], a, [a, b, b]), None]
-    settled, state = join(recs)
-    assert settled == 2 and same_state(state, b)
+    settled, state, action = join(recs)
+    assert settled == 2 and same_state(state, b) and action is None
     recs[2] = record(plan[2], a, [a, a, a])  # its warm-up ended in a, the run is in b: a fix-up from b
-    settled, state = join(recs)
-    assert settled == 2 and same_state(state, b)
+    settled, state, action = join(recs)
+    assert settled == 2 and same_state(state, b) and action == "fixup"
     fixed = splice(recs[2], ["f6"], [a], b)  # matched again from b, met the speculative state after frame 6
     assert fixed.results == ["f6", "r7", "r8"] and fixed.fixed_from == 1
     recs[2] = fixed
     assert join(recs)[0] == 3
-    assert join([record(plan[0], a, [a])])[0] == 0  # the first chunk starts fresh, as a run does
+
+
+def test_a_fix_up_that_stops_before_meeting_the_chunk_is_refused():
+    chunk = plan_chunks("s", 9, 3, 2)[1]
+    a, b = np.zeros(10), np.ones(10)
+    with pytest.raises(ValueError, match="without meeting"):
+        splice(record(chunk, a, [a, a, a]), ["f3"], [b], b)
+    assert splice(record(chunk, a, [a, a, a]), ["f3", "f4", "f5"], [b, b, b], b).results == ["f3", "f4", "f5"]
+
+
+def test_a_chunk_whose_frames_differ_from_its_predecessors_reading_is_read_again():
+    plan = plan_chunks("s", 9, 3, 2)
+    a = np.zeros(10)
+    first = record(plan[0], None, [a, a, a])  # read frames 0..3 (3: the first frame after it)
+    shifted = record(plan[1], a, [a, a, a], crc={i: i + 1 for i in range(1, 7)})  # a seek one frame off
+    assert join([first, shifted, None])[2] == "reread"
+    assert join([first, record(plan[1], a, [a, a, a]), None])[2] is None
 
 
 def test_a_chunk_where_the_videos_end_closes_the_run():
@@ -45,12 +64,16 @@ def test_a_chunk_where_the_videos_end_closes_the_run():
     a = np.zeros(10)
     recs = [record(plan[0], None, [a, a], ended=True), None, None]
     assert join(recs)[0] == 3
+    # a middle chunk that ends while a later chunk has frames was cut short by its reading: read it again
+    recs = [record(plan[0], None, [a, a], ended=True), record(plan[1], a, [a, a, a]), None]
+    assert join(recs)[:1] == (0,) and join(recs)[2] == "reread"
 
 
 def test_states_compare_bit_for_bit():
     a = np.linspace(0, 1, 10)
     assert same_state(a, a.copy()) and same_state(None, None)
     assert not same_state(a, a + np.r_[1e-12, np.zeros(9)]) and not same_state(a, None)
+    assert same_state(np.full(10, np.nan), np.full(10, np.nan))  # a lost arm's NaN joins, not loops
 
 
 def test_the_store_keeps_records_under_their_key(tmp_path):

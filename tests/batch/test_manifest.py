@@ -97,6 +97,13 @@ def test_a_csv_manifest_is_one_row_per_camera(files):
         (good(extra=1), ["unknown field 'extra'"]),
         (good(backgrounds=["body.json"]), ["'backgrounds[0]'"]),
         (good(cameras=["body.json"]), ["'cameras[0]'", "camera file"]),
+        (good(name="batch-report.json"), ["field 'name'"]),
+        (
+            good(videos=["v0.mkv", "v0.mkv"], cameras=["cam0.json", "cam1.json"], backgrounds=["bg0.png", "bg1.png"]),
+            ["'videos': a file is given twice"],
+        ),
+        (good(poses="body.json"), ["'poses'", "not a pose set"]),
+        (good(poses="bg0.png"), ["'poses'"]),
     ],
 )
 def test_a_bad_session_is_refused_naming_the_session_and_the_field(files, entry, words):
@@ -104,6 +111,20 @@ def test_a_bad_session_is_refused_naming_the_session_and_the_field(files, entry,
         load_manifest(write(files, entry))
     for w in words:
         assert w in str(e.value), str(e.value)
+
+
+def test_a_csv_from_a_spreadsheet_with_a_byte_order_mark_reads(files):
+    p = files / "m.csv"
+    p.write_bytes("\ufeffsession,video,camera,background,body\ns1,v0.mkv,cam0.json,bg0.png,body.json\n".encode())
+    assert [s.name for s in load_manifest(p)] == ["s1"]
+    p.write_text("session,video,camera,background,body,frame_offset\ns1,v0.mkv,cam0.json,bg0.png,body.json,2\n")
+    with pytest.raises(ManifestError, match="'frame_offset': the first camera's row takes none"):
+        load_manifest(p)
+
+
+def test_names_that_differ_only_in_case_are_refused(files):
+    with pytest.raises(ManifestError, match="also in case"):
+        load_manifest(write(files, good(), good(name="S1")))
 
 
 def test_every_problem_is_reported_at_once_and_nothing_runs(files, tmp_path, capsys):

@@ -2,5 +2,6 @@
 
 manifest (the sessions, checked before any work), frames (a chunk's frames from the middle of its
 videos), chunks (the plan, the records on disk, how chunks join into one run), worker (a Ray
-actor's matching), job (the driver: tasks, retries, fix-ups, the outputs).
+actor's matching), dispatch (the tasks on the workers: retries, replaced workers, fix-ups), job
+(the driver: records, joins, the outputs and the report).
 """

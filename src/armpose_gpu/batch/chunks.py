@@ -8,9 +8,11 @@ exactly those of one run through the whole video when the state its warm-up
 ends in (its ``entry``) equals the state the previous chunk ended in. That is
 checked for every pair of chunks (:func:`join`); where they differ, the chunk
 is matched again from the previous chunk's state (a *fix-up*), only until its
-state meets the chunk's own again, from where its results stand. Measured on
-held-out motion: tracking falls back to a template within a frame or two, and
-the states meet there.
+state meets the chunk's own again, from where its results stand: the two meet
+where tracking falls back to a template for both arms in the same frame.
+Consecutive chunks also read some of the same frames (the warm-up, and the
+first frame after a chunk); their checksums must agree, or the later chunk's
+seek is not trusted and its videos are read again from their start.
 
 Records are written atomically, one file per chunk, under
 ``OUT/.armpose-batch/<session>/<key>/``: a rerun with the same session, files
@@ -57,13 +59,19 @@ class Chunk:
 @dataclass
 class ChunkRecord:
     """A chunk's results: one FrameResult and the matcher's state after it per frame of the chunk, and the
-    state its warm-up ended in (``entry``; None for the first chunk, which starts fresh as a run does)."""
+    state its warm-up ended in (``entry``; None for the first chunk, which starts fresh as a run does).
+
+    ``crc``: frame index -> CRC-32 of the decoded frame(s), for every frame the chunk read (its warm-up, its
+    own, and the first frame after it), so that two chunks' readings of the frames they share can be
+    compared. ``exact``: the videos were read from their start, not seeked."""
 
     chunk: Chunk
     entry: object
     results: list
     states: list
     ended: bool  # the videos ended before ``chunk.stop``
+    crc: dict = field(default_factory=dict)
+    exact: bool = False
     fixed_from: int | None = None  # a fix-up: the frames from here on are the speculative record's
     meta: dict = field(default_factory=dict)
 
@@ -87,40 +95,55 @@ def same_state(a, b) -> bool:
     """Two matcher states (a pose (10,) or None) are the same, bit for bit."""
     if a is None or b is None:
         return a is None and b is None
-    return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+    return bool(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True))
 
 
 def join(records: list):
     """How far the records of consecutive chunks (``records[c]`` None where not done) stand as one run.
 
-    Returns (settled, state): chunks ``0 .. settled - 1`` join up (each one's ``entry`` is the state its
-    predecessor ended in), and ``state`` is the state after the last of them. ``records[settled]``, if done,
-    needs a fix-up from ``state``.
+    Returns (settled, state, action): chunks ``0 .. settled - 1`` join up, and ``state`` is the state after
+    the last of them. ``action`` says what ``records[settled]`` needs: None (not done yet, or every chunk
+    joins), ``"fixup"`` (its warm-up ended in another state than ``state``: match it again from ``state``),
+    or ``"reread"`` (its frames are not those the chunk before it read where the two overlap, or it ended
+    early while a later chunk has frames: read its videos again from their start).
     """
     state = None
     for c, rec in enumerate(records):
         if rec is None:
-            return c, state
-        if c > 0 and not same_state(rec.entry, state):
-            return c, state
-        if c == 0 and rec.entry is not None:
-            return c, state
+            return c, state, None
+        if c > 0:
+            prev = records[c - 1]
+            if any(prev.crc[i] != rec.crc[i] for i in set(prev.crc) & set(rec.crc)):
+                return c, state, "reread"
+            if not same_state(rec.entry, state):
+                return c, state, "fixup"
+        if rec.ended and any(r is not None and r.results for r in records[c + 1 :]):
+            return c, state, "reread"
         state = rec.states[-1] if rec.states else state
         if rec.ended:  # the videos ended in this chunk: the ones after it hold no frames
-            return len(records), state
-    return len(records), state
+            return len(records), state, None
+    return len(records), state, None
 
 
 def splice(record: ChunkRecord, fixed_results: list, fixed_states: list, entry) -> ChunkRecord:
     """The record of a chunk matched again from ``entry``: its first ``len(fixed_results)`` frames from the
-    fix-up, the rest from the speculative ``record`` (the fix-up stopped where the states met)."""
+    fix-up, the rest from the speculative ``record``, which the fix-up must have met (its state after its last
+    frame equal to the record's after that frame) or read to its end."""
     n = len(fixed_results)
+    met = n > 0 and n <= len(record.states) and same_state(fixed_states[-1], record.states[n - 1])
+    if n < len(record.results) and not met:
+        raise ValueError(
+            f"the fix-up of frames {record.chunk.start}.. stopped after {n} of {len(record.results)} frames "
+            "without meeting the chunk's own run"
+        )
     return ChunkRecord(
         chunk=record.chunk,
         entry=entry,
         results=list(fixed_results) + record.results[n:],
         states=list(fixed_states) + record.states[n:],
-        ended=record.ended if n < len(record.results) else record.ended,
+        ended=record.ended,
+        crc=record.crc,
+        exact=record.exact,
         fixed_from=n,
         meta=record.meta,
     )
@@ -134,6 +157,7 @@ class ChunkStore:
 
     @staticmethod
     def key(session_digest: str, options: dict, chunk_frames: int, warmup: int) -> str:
+        """What a chunk's results depend on: the session's files, the matching options, the plan, the code."""
         from .. import __version__
 
         text = json.dumps([session_digest, options, chunk_frames, warmup, __version__], sort_keys=True, default=str)

@@ -17,8 +17,9 @@ CSV: a header ``session,video,camera,background,body`` (``frame_offset`` and
 cameras' order, share its name (``body``, ``poses`` and the first row's empty
 ``frame_offset`` repeat or stay empty).
 
-Relative paths are relative to the manifest's folder. Every problem of every
-session is reported at once, each naming its session and field.
+Relative paths are relative to the manifest's folder. Every problem of the
+sessions' fields and files is reported at once, each naming its session and
+field (a manifest that cannot be read as JSON or CSV at all stops at that).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ FIELDS = {
     "poses": (False, "path"),
 }
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")  # a session's outputs go to OUT/<name>/
+_RESERVED = {"batch-report.json"}  # what the job itself writes in OUT
 
 
 class ManifestError(ValueError):
@@ -73,8 +75,10 @@ class Session:
         """What the session's results depend on: its files (path, size, modification time) and offsets."""
         h = hashlib.sha256()
         for p in [*self.videos, *self.cameras, *self.backgrounds, self.body, *([self.poses] if self.poses else [])]:
-            st = Path(p).stat()
-            h.update(f"{Path(p).resolve()}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+            files = sorted(Path(p).iterdir()) if Path(p).is_dir() else [Path(p)]  # a folder: each image in it
+            for f in files:
+                st = f.stat()
+                h.update(f"{f.resolve()}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
         h.update(json.dumps(self.frame_offsets).encode())
         return h.hexdigest()[:16]
 
@@ -86,7 +90,7 @@ def load_manifest(path: str | Path) -> list:
         raise ManifestError(f"manifest {path} does not exist")
     if path.suffix.lower() not in (".json", ".csv"):
         raise ManifestError(f"manifest {path}: expected a .json or .csv file (see docs/batch.md for both schemas)")
-    text = path.read_text(encoding="utf-8", errors="replace")
+    text = path.read_text(encoding="utf-8-sig", errors="replace")  # -sig: a CSV saved by a spreadsheet
     raw = _from_csv(path, text) if path.suffix.lower() == ".csv" else _from_json(path, text)
     problems: list = []
     sessions = []
@@ -95,12 +99,14 @@ def load_manifest(path: str | Path) -> list:
         where = f"session {entry.get('name')!r}" if isinstance(entry.get("name"), str) else f"session #{i + 1}"
         before = len(problems)
         s = _session(entry, path.parent, where, problems)
-        if s is not None and s.name in names:
-            problems.append(f"{where}, field 'name': the name is used by an earlier session (names must differ)")
+        if s is not None and s.name.lower() in names:
+            problems.append(
+                f"{where}, field 'name': the name is used by an earlier session (names must differ, also in case)"
+            )
         if s is not None and len(problems) == before:
             _check_files(s, where, problems)
         if s is not None:
-            names.add(s.name)
+            names.add(s.name.lower())
             sessions.append(s)
     if not raw:
         problems.append("it lists no sessions")
@@ -153,6 +159,11 @@ def _from_csv(path: Path, text: str) -> list:
             if value and s.setdefault(key, value) != value:
                 raise ManifestError(f"manifest {path}, line {n}: session {name!r} has two different {key!r} files")
         offset = (row.get("frame_offset") or "").strip()
+        if len(s["videos"]) == 1 and offset:
+            raise ManifestError(
+                f"manifest {path}, line {n}: session {name!r}, field 'frame_offset': the first camera's row takes "
+                f"none (an offset is of a video after the first), got {offset!r}"
+            )
         if len(s["videos"]) > 1:
             try:
                 s.setdefault("frame_offsets", []).append(int(offset or 0))
@@ -179,7 +190,7 @@ def _session(entry: dict, base: Path, where: str, problems: list) -> Session | N
             continue
         v = entry[key]
         if kind == "name":
-            if not isinstance(v, str) or not _NAME.match(v):
+            if not isinstance(v, str) or not _NAME.match(v) or v.lower() in _RESERVED:
                 problems.append(
                     f"{where}, field 'name': expected letters, digits, '.', '_' or '-' (it names the output "
                     f"folder), got {v!r}"
@@ -218,6 +229,11 @@ def _session(entry: dict, base: Path, where: str, problems: list) -> Session | N
             f"{where}, field 'frame_offsets': {len(offsets)} given, {n - 1} expected (one per video after the first)"
         )
         ok = False
+    for key in ("videos", "cameras"):  # as `run`: one file twice is a mistake, not a rig
+        seen = [Path(p).resolve() for p in values[key]]
+        if len(set(seen)) < len(seen):
+            problems.append(f"{where}, field {key!r}: a file is given twice; give each camera's own")
+            ok = False
     if not ok:
         return None
     return Session(
@@ -250,8 +266,11 @@ def _check_files(s: Session, where: str, problems: list) -> None:
             return None
         try:
             return load(p)
-        except (ValueError, OSError) as exc:
-            problems.append(f"{where}, field {key}: {' '.join(str(exc).split())}")
+        except Exception as exc:  # any file that does not load is the manifest's problem, said in one line
+            text = " ".join(str(exc).split()) or type(exc).__name__
+            problems.append(
+                f"{where}, field {key}: {p}: {text}" if str(p) not in text else f"{where}, field {key}: {text}"
+            )
             return None
 
     check("'body'", s.body, BodyModel.load)

@@ -16,6 +16,8 @@ per node. On one machine the cache folder is shared, and the copy is skipped.
 from __future__ import annotations
 
 import os
+import time
+import zlib
 from pathlib import Path
 
 from .chunks import Chunk, ChunkRecord, same_state
@@ -46,30 +48,39 @@ class ChunkWorker:
         m = self._matcher_of(spec, None)
         return {Path(v.library_path).name: Path(v.library_path).read_bytes() for v in m.views}
 
-    def run_chunk(self, spec: dict, libraries, chunk: Chunk) -> ChunkRecord:
-        """Match ``chunk``: its warm-up from a fresh state, then its frames, recording the state after each."""
+    def run_chunk(self, spec: dict, libraries, chunk: Chunk, exact: bool = False) -> ChunkRecord:
+        """Match ``chunk``: its warm-up from a fresh state, then its frames, recording the state after each and
+        the checksum of every frame read (also of the first frame after the chunk, read for that alone)."""
+        t0 = time.perf_counter()
         m = self._matcher_of(spec, libraries)
+        t1 = time.perf_counter()
         s = spec["session"]
         m._resume(None, chunk.first)
-        entry, results, states = None, [], []
-        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.first, chunk.stop, self._sizes)):
-            if chunk.first + i == chunk.start:
+        entry, results, states, crc = None, [], [], {}
+        stop = None if chunk.stop is None else chunk.stop + 1
+        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.first, stop, self._sizes, exact=exact)):
+            index = chunk.first + i
+            crc[index] = _crc(frame)
+            if chunk.stop is not None and index >= chunk.stop:
+                break
+            if index == chunk.start:
                 entry = m._tracking_state()
             r = m.match_frame(frame)
-            if chunk.first + i >= chunk.start:
+            if index >= chunk.start:
                 results.append(r)
                 states.append(m._tracking_state())
         ended = chunk.stop is None or len(results) < chunk.frames
-        return ChunkRecord(chunk, entry, results, states, ended, meta={"pid": os.getpid()})
+        meta = {"pid": os.getpid(), "setup_s": t1 - t0, "match_s": time.perf_counter() - t1, "adapter": _adapter()}
+        return ChunkRecord(chunk, entry, results, states, ended, crc=crc, exact=exact, meta=meta)
 
-    def fixup(self, spec: dict, libraries, chunk: Chunk, entry, speculative: list) -> tuple:
+    def fixup(self, spec: dict, libraries, chunk: Chunk, entry, speculative: list, exact: bool = False) -> tuple:
         """Match ``chunk`` again from the state ``entry`` (its predecessor's last), until the state after a
         frame equals the speculative record's state after it. Returns (results, states) up to that frame."""
         m = self._matcher_of(spec, libraries)
         s = spec["session"]
         m._resume(entry, chunk.start)
         results, states = [], []
-        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.start, chunk.stop, self._sizes)):
+        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.start, chunk.stop, self._sizes, exact=exact)):
             results.append(m.match_frame(frame))
             states.append(m._tracking_state())
             if i < len(speculative) and same_state(states[-1], speculative[i]):
@@ -103,6 +114,23 @@ class ChunkWorker:
         ]
         self._key, self._matcher = key, m
         return m
+
+
+def _crc(frame) -> int:
+    """CRC-32 of a frame, or of one step's frames of several cameras."""
+    frames = frame if isinstance(frame, list) else [frame]
+    value = 0
+    for f in frames:
+        value = zlib.crc32(f.tobytes(), value)
+    return value
+
+
+def _adapter() -> str:
+    """The adapter this worker matches on (the results are bit for bit the same only on the same one)."""
+    from ..gpu.device import get_gpu
+
+    info = get_gpu().info
+    return f"{info.get('device')} ({info.get('backend_type')}, {info.get('description', '')})"
 
 
 def _install(libraries, cache_dir) -> None:

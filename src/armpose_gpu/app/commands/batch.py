@@ -133,7 +133,7 @@ def add_batch(sub) -> None:
     )
     c.add_argument("--chunk-frames", type=positive_int, default=600, help="frames per chunk")
     c.add_argument(
-        "--warmup", type=count, default=10, help="frames matched before each chunk so that tracking is under way"
+        "--warmup", type=count, default=30, help="frames matched before each chunk so that tracking is under way"
     )
     c.add_argument("--retries", type=count, default=2, help="times a chunk that fails is tried again")
     c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them (as run)")
