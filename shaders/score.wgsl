@@ -11,6 +11,8 @@
 //   windows_main  graded windows the grade kernel just wrote (silhouette refinement)
 //   bones_main    bones drawn here from 3 segments per pose (the default refinement);
 //                 NumPy reference src/armpose_gpu/reference/bone.py
+//   pairs_main    both arms' bones together, 6 segments per pose, against a region they share
+//                 (the same reference)
 //
 // Bindings (group 0):
 //   0  uniform            params    : Params
@@ -21,6 +23,7 @@
 //                                     main:    [atlas x, atlas y, layer, arm], [x0, y0, x1, y1]
 //                                     windows: [x0, y0, arm, 0], unused
 //                                     bones:   [box], [arm, R, 0, 0], 3 x [segment ends, f32 bits]
+//                                     pairs:   [box], [arm, R, 0, 0], 6 x [segment ends, f32 bits]
 //   4  read-only storage  cand      : array<u32>, template index per candidate (main)
 //   5  read-only storage  sum_m2    : array<f32>, per template (main)
 //   6  storage            scores    : array<f32>, per candidate
@@ -30,7 +33,7 @@
 //                                     from texel column org4[arm][s] (rows as in `inputs`), its
 //                                     texel u holding crop columns 4 u - s .. 4 u - s + 3 (0 outside)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection
-// (bones_main: one row of the pose's box per lane).
+// (bones_main, pairs_main: one row of the pose's box per lane).
 // Dispatch:  (min(n, 65535), ceil(n / 65535), 1).
 
 struct Params {
@@ -260,6 +263,93 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
                     m2 = m2 + m * m;
                     if (x >= ib.x && x < ib.z && y >= ib.y && y < ib.w) {
                         cross = cross + f32(p_at(arm, x, y)) * m;
+                    }
+                }
+            }
+        }
+    }
+    let total = reduce(lane, vec2<f32>(cross, m2));
+    if (valid && lane == 0u) {
+        scores[c] = eq2(total.x, params.sums[arm], total.y);
+    }
+}
+
+// both arms together (a region they share: hands together, arms crossed): the model image is the
+// union of the two arms' bones, 6 segments (left arm's 3 links, then the right's), graded as one
+// (m from the nearest of the 6), scored against input `arm` (the shared region's graded crop).
+// table, 8 per candidate: [x0, y0, x1, y1] (the union's box), [arm, R, 0, 0], 6 segments as in
+// bones_main. Per row, the columns of each arm's bands, their overlap taken once.
+// NumPy reference: src/armpose_gpu/reference/bone.py (score_bone on the 6 segments).
+const PAIR_SEGMENTS: u32 = 6u;
+const PAIR_STRIDE: u32 = 8u;
+
+@compute @workgroup_size(8, 8, 1)
+fn pairs_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let c = candidate_index(wid);
+    let lane = lid.y * 8u + lid.x;
+    let valid = c < params.dims.x;
+    var cross = 0.0;
+    var m2 = 0.0;
+    var arm = 0;
+    if (valid) {
+        let base = PAIR_STRIDE * c;
+        let box = table[base];
+        let info = table[base + 1u];
+        arm = info.x;
+        let r = f32(info.y);
+        var a: array<vec2<f32>, 6>;
+        var d: array<vec2<f32>, 6>;
+        var inv: array<f32, 6>;
+        for (var k = 0u; k < PAIR_SEGMENTS; k = k + 1u) {
+            let s = bitcast<vec4<f32>>(table[base + 2u + k]);
+            a[k] = s.xy;
+            d[k] = s.zw - s.xy;
+            inv[k] = 1.0 / max(dot(d[k], d[k]), 1e-12);
+        }
+        let rr = r * r;
+        let scale = 255.0 / (r + 1.0);
+        let ib = input_box(arm);
+        for (var y = box.y + i32(lane); y < box.w; y = y + 64) {
+            let fy = f32(y);
+            // each arm's columns in this row: [lo.x, hi.x] for the left arm, [lo.y, hi.y] for the right
+            var lo = vec2<f32>(1e9, 1e9);
+            var hi = vec2<f32>(-1e9, -1e9);
+            for (var k = 0u; k < PAIR_SEGMENTS; k = k + 1u) {
+                let b = band(a[k], d[k], fy, r);
+                if (k < 3u) {
+                    lo.x = min(lo.x, b.x);
+                    hi.x = max(hi.x, b.y);
+                } else {
+                    lo.y = min(lo.y, b.x);
+                    hi.y = max(hi.y, b.y);
+                }
+            }
+            let x0 = max(box.x, i32(floor(lo.x)));
+            let x1 = min(box.z - 1, i32(ceil(hi.x)));
+            let x2 = max(box.x, i32(floor(lo.y)));
+            let x3 = min(box.z - 1, i32(ceil(hi.y)));
+            for (var pass_ = 0; pass_ < 2; pass_ = pass_ + 1) {
+                var xa = x0;
+                var xb = x1;
+                if (pass_ == 1) {
+                    xa = x2;
+                    xb = x3;
+                }
+                for (var x = xa; x <= xb; x = x + 1) {
+                    if (pass_ == 1 && x >= x0 && x <= x1) {
+                        continue;  // the left arm's columns: counted in the first pass
+                    }
+                    let p = vec2<f32>(f32(x), fy);
+                    var dd = 1e30;
+                    for (var k = 0u; k < PAIR_SEGMENTS; k = k + 1u) {
+                        dd = min(dd, segment_d2(p, a[k], d[k], inv[k]));
+                    }
+                    if (dd <= rr) {
+                        let m = (r + 1.0 - sqrt(dd)) * scale;
+                        m2 = m2 + m * m;
+                        if (x >= ib.x && x < ib.z && y >= ib.y && y < ib.w) {
+                            cross = cross + f32(p_at(arm, x, y)) * m;
+                        }
                     }
                 }
             }

@@ -50,7 +50,9 @@ class Backend:
     def render_graded(self, camera, body, poses, labels, offsets, size, params) -> np.ndarray:
         raise NotImplementedError
 
-    def scoring(self, library=None) -> Scoring:
+    def scoring(self, library=None, *, share=None) -> Scoring:
+        """A new :class:`Scoring` of ``library``'s templates; ``share``: a Scoring of the same library whose
+        copy of it this one uses (on the GPU the atlas, uploaded once), with inputs of its own."""
         raise NotImplementedError
 
     def bones_of_views(self, jobs: list) -> list:
@@ -111,7 +113,7 @@ class NumpyBackend(Backend):
         masks = lab == labels[:, None, None]
         return reference_graded_chain(masks, params.dilate_radius, params.grade_radius)
 
-    def scoring(self, library=None) -> NumpyScoring:
+    def scoring(self, library=None, *, share=None) -> NumpyScoring:
         return NumpyScoring(library)
 
 
@@ -208,9 +210,11 @@ class WgpuBackend(Backend):
         data = self.chain.readback.submit_and_read(enc, buf, nbytes)
         return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]
 
-    def scoring(self, library=None) -> WgpuScoring:
+    def scoring(self, library=None, *, share=None) -> WgpuScoring:
         from .gpu.score import ScoreKernel
 
+        if share is not None:
+            return WgpuScoring(ScoreKernel(None, self.gpu, share=share.kernel), library)
         return WgpuScoring(ScoreKernel(library, self.gpu), library)
 
     def bones_of_views(self, jobs: list) -> list:

@@ -13,7 +13,7 @@ import pytest
 
 from armpose_gpu.gpu import morphology, silhouette
 from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
-from armpose_gpu.gpu.score import ScoreKernel
+from armpose_gpu.gpu.score import PAIR_SEGMENTS, PAIR_STRIDE, ScoreKernel
 from armpose_gpu.gpu.shaders import load_source
 from armpose_gpu.model.solids import N_CAPSULES, Label
 
@@ -31,6 +31,8 @@ CONSTANTS = {
     ("silhouette", "LABEL_RIGHT"): int(Label.RIGHT),
     ("silhouette", "LABEL_FACE"): int(Label.FACE),
     ("silhouette", "LABEL_SHIRT"): int(Label.SHIRT),
+    ("score", "PAIR_SEGMENTS"): PAIR_SEGMENTS,  # segments of a pair (both arms' bones) that encode_bones packs
+    ("score", "PAIR_STRIDE"): PAIR_STRIDE,  # table rows per pair
     ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
     ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count
@@ -47,6 +49,7 @@ WORKGROUPS = {
     ("score", "main"): (8, 8, 1),  # one workgroup per candidate, 64 lanes summed in workgroup memory
     ("score", "windows_main"): (8, 8, 1),
     ("score", "bones_main"): (8, 8, 1),
+    ("score", "pairs_main"): (8, 8, 1),
     ("ceiling_flops", "main"): (64, 1, 1),  # (ceil(n / 64),)
     ("ceiling_copy", "main"): (64, 1, 1),  # (ceil(n_vec4 / 64), ...)
 }

@@ -19,7 +19,7 @@ import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["ScoreKernel", "PARAMS_DTYPE", "pack_atlas"]
+__all__ = ["ScoreKernel", "PARAMS_DTYPE", "PAIR_SEGMENTS", "PAIR_STRIDE", "pack_atlas"]
 
 PARAMS_DTYPE = np.dtype(
     [
@@ -72,10 +72,11 @@ class ScoreKernel(Kernel):
         STORAGE_RO,
         TEXTURE_U32,
     )
-    entry_points = ("main", "windows_main", "bones_main")
+    entry_points = ("main", "windows_main", "bones_main", "pairs_main")
 
-    def __init__(self, library=None, gpu=None) -> None:
-        """``library`` None: only the ``windows_main`` entry point is of use (refinement)."""
+    def __init__(self, library=None, gpu=None, *, share: ScoreKernel | None = None) -> None:
+        """``library`` None: only the ``windows_main`` entry point is of use (refinement). ``share``: a kernel
+        whose library atlas this one scores against (inputs of its own, the atlas uploaded once)."""
         super().__init__(gpu)
         d = self.device
         usage_s = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST
@@ -94,7 +95,12 @@ class ScoreKernel(Kernel):
         self._input_size = (0, 0)
         self._input4_tex = None
         self._input4_size = (0, 0)
-        self._upload_library(library)
+        if share is not None:
+            self.atlas, self.atlas_view = share.atlas, share.atlas_view
+            self.table, self.sum_m2 = share.table, share.sum_m2
+            self.atlas_bytes, self.n_templates = 0, share.n_templates
+        else:
+            self._upload_library(library)
         self.warm_up()
 
     def warm_up(self) -> None:
@@ -104,6 +110,7 @@ class ScoreKernel(Kernel):
         self.set_inputs([None, None])
         self.score(np.zeros(1, np.uint32))
         self.score_bones(np.zeros((1, 3, 2, 2)), np.array([[0, 0, 1, 1]]), np.zeros(1, np.int64), 1)
+        self.score_bones(np.zeros((1, 6, 2, 2)), np.array([[0, 0, 1, 1]]), np.zeros(1, np.int64), 1)
 
     @staticmethod
     def _empty_library():
@@ -298,7 +305,8 @@ class ScoreKernel(Kernel):
 
     def score_bones(self, segments: np.ndarray, boxes: np.ndarray, arms: np.ndarray, radius: int) -> np.ndarray:
         """eq.(2) (float32) of bones, ``segments`` (N, 3, 2, 2) pixels (start, end of each link;
-        ``reference.bone.EMPTY`` for a hidden one) graded in ``boxes`` (N, 4), against arm ``arms[i]``'s input."""
+        ``reference.bone.EMPTY`` for a hidden one) graded in ``boxes`` (N, 4), against arm ``arms[i]``'s input;
+        (N, 6, 2, 2): both arms' bones together (entry ``pairs_main``), against input ``arms[i]``."""
         n = len(segments)
         if n == 0:
             return np.zeros(0, np.float32)
@@ -309,12 +317,14 @@ class ScoreKernel(Kernel):
     def encode_bones(self, encoder, segments: np.ndarray, boxes: np.ndarray, arms: np.ndarray, radius: int) -> int:
         """Record :meth:`score_bones`'s dispatch into ``encoder`` (its scores in :attr:`scores`);
         returns their byte count. Several kernels (the views of a matcher) share one submit so."""
-        n = len(segments)
-        table = np.zeros((n, 5, 4), np.int32)
+        n, k = len(segments), segments.shape[1]
+        if k not in _ENTRY_OF_SEGMENTS:
+            raise ValueError(f"bones have 3 segments (one arm) or 6 (both arms), got {k}")
+        table = np.zeros((n, 2 + k, 4), np.int32)
         table[:, 0] = boxes
         table[:, 1, 0] = arms
         table[:, 1, 1] = int(radius)
-        table[:, 2:] = np.ascontiguousarray(segments, dtype=np.float32).reshape(n, 3, 4).view(np.int32)
+        table[:, 2:] = np.ascontiguousarray(segments, dtype=np.float32).reshape(n, k, 4).view(np.int32)
         self.bone_table.write(table)
         p = self._params.copy()
         p["dims"] = (n, 0, 0, 0)
@@ -334,5 +344,10 @@ class ScoreKernel(Kernel):
                 self._input4_view,
             ],
         )
-        self._dispatch(encoder, group, *self._groups(n), entry="bones_main")
+        self._dispatch(encoder, group, *self._groups(n), entry=_ENTRY_OF_SEGMENTS[k])
         return 4 * n
+
+
+PAIR_SEGMENTS = 6  # pairs_main: both arms' bones, 3 links each
+PAIR_STRIDE = 2 + PAIR_SEGMENTS  # table rows per pair: box, info, the segments
+_ENTRY_OF_SEGMENTS = {3: "bones_main", PAIR_SEGMENTS: "pairs_main"}  # one arm's bone, both arms' together

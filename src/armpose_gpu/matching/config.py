@@ -35,6 +35,13 @@ class MatchConfig:
     # tracking: the previous frame's refined pose starts the refinement without a full
     # search when its eq.(2) score is at most this
     track_score: float = 0.25
+    # both arms in one region: matched together on it (matching.joint), from the per-arm estimate, the
+    # previous frame and this many templates per arm that score best on the shared region. Off by
+    # default: on 53 held-out contact frames (one camera, 640x480) it lowered the merged arms' wrist
+    # error from 7.9 to 7.0 px median and 45 to 38 px p90, but not all frames' median (10.1 -> 10.6 px),
+    # at 1.6x the time of a merged frame; docs/benchmarks.md, "Joint matching"
+    joint: bool = False
+    joint_candidates: int = 6
 
     def __post_init__(self) -> None:
         if self.refine_model not in ("bone", "silhouette"):
@@ -49,5 +56,7 @@ class MatchConfig:
             raise ValueError("MatchConfig.step_shrink must be in (0, 1)")
         if self.refine_iterations < 0:
             raise ValueError("MatchConfig.refine_iterations must be >= 0")
+        if self.joint_candidates < 0:
+            raise ValueError("MatchConfig.joint_candidates must be >= 0")
         if self.coarse_iterations < 0:
             raise ValueError("MatchConfig.coarse_iterations must be >= 0")

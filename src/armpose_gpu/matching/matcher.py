@@ -221,6 +221,7 @@ class Matcher:
         if first is not None:
             est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
             est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
+        self._match_jointly(est, segs, inputs, previous)
         if len(self.views) == 1:
             result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera)
         else:
@@ -243,6 +244,21 @@ class Matcher:
         result.frame_index = self._frame_index
         self._frame_index += 1
         return result
+
+    def _match_jointly(self, est, segs, inputs, previous) -> None:
+        """One camera, both arms in one region: the two arms matched together on it (matching.joint),
+        in place of the per-arm estimate (whose joint score the result never exceeds)."""
+        view = self.views[0]
+        if len(self.views) != 1 or view.joint is None or not view.joint.applies(segs[0], inputs[0]):
+            return
+        got = view.joint.improve(est.pose, previous, segs[0], inputs[0], use_prefilter=self.use_prefilter)
+        if got is None:
+            return
+        pose, score, iterations, ms = got
+        est.pose = pose
+        est.scores = np.array([score, score])
+        est.iterations = est.iterations + iterations
+        est.timings["joint_ms"] = ms
 
     def _frames(self, frame) -> list:
         """(frame, name for errors) per view, the count checked against the cameras."""

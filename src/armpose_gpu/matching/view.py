@@ -86,6 +86,12 @@ class View:
             )
         # the tracked pose is scored as the refinement will score it
         self.track_scorer = self.refiner.scorer if self.refiner is not None else self.scorer
+        # both arms in one region: matched together on it (drawn bones, as the refinement's)
+        self.joint = None
+        if refine and config.joint and config.refine_model == "bone":
+            from .joint import JointStage
+
+            self.joint = JointStage(self, backend, config, limits)
         self.last_segmentation = None
 
     def set_background(self, background) -> None:

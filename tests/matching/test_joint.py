@@ -1,0 +1,143 @@
+"""Both arms scored together on a region they share (issue 16): the pairs entry point against its NumPy
+reference and eq.(2)'s properties."""
+
+import numpy as np
+import pytest
+
+import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.matching.bone import bone_boxes, bone_segments
+from armpose_gpu.reference.bone import EMPTY, grade_bone, score_bone
+from armpose_gpu.segmentation import ArmInput, Status
+
+SIZE = (320, 240)
+CAMERA = default_camera(SIZE)
+BODY = ap.BodyModel()
+R = 5
+
+
+@pytest.fixture(scope="module")
+def kernel(gpu):
+    from armpose_gpu.gpu.score import ScoreKernel
+
+    return ScoreKernel(None, gpu)
+
+
+def pair_segments(poses) -> np.ndarray:
+    """(N, 6, 2, 2): the left arm's bone, then the right's, of each pose."""
+    poses = np.asarray(poses)
+    n = len(poses)
+    left = bone_segments(CAMERA, BODY, poses, np.zeros(n, np.int64))
+    right = bone_segments(CAMERA, BODY, poses, np.ones(n, np.int64))
+    return np.concatenate([left, right], axis=1)
+
+
+def union_input(segments):
+    box = tuple(int(v) for v in bone_boxes(segments[None], R, SIZE)[0])
+    m = np.floor(grade_bone(segments, box, R) + 0.5).astype(np.uint8)
+    return ArmInput(side=0, status=Status.MERGED, graded=m, bbox=box, sum_p2=float(np.sum(m.astype(float) ** 2)))
+
+
+def test_pairs_kernel_equals_reference(kernel):
+    rng = np.random.default_rng(4)
+    poses = ap.PoseSet.default().poses[rng.choice(4796, 30, replace=False)]
+    segs = pair_segments(poses)
+    boxes = bone_boxes(segs, R, SIZE)
+    inp = union_input(segs[0])
+    kernel.set_inputs([inp, inp])
+    got = kernel.score_bones(segs, boxes, np.zeros(len(segs), np.int64), R)
+    want = [score_bone(inp.graded, inp.bbox, inp.sum_p2, s, b, R) for s, b in zip(segs, boxes)]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    assert got[0] < 1e-3 and np.argmin(got) == 0
+
+
+def test_crossed_arms_count_their_shared_pixels_once(kernel):
+    # two bones crossing in an X: the union's grade is the nearer bone's, not the sum
+    a = np.array([[[100.0, 60.0], [140.0, 100.0]], [[140.0, 100.0], [180.0, 140.0]], [[180.0, 140.0], [190.0, 150.0]]])
+    b = a.copy()
+    b[..., 0] = 280.0 - b[..., 0]
+    segs = np.concatenate([a, b])[None]
+    boxes = bone_boxes(segs, R, SIZE)
+    inp = union_input(segs[0])
+    kernel.set_inputs([inp, None])
+    got = kernel.score_bones(segs, boxes, np.zeros(1, np.int64), R)
+    assert got[0] < 1e-3
+    assert score_bone(inp.graded, inp.bbox, inp.sum_p2, segs[0], boxes[0], R) == pytest.approx(got[0], abs=1e-5)
+
+
+def test_pairs_identical_zero_disjoint_one_empty_no_nan(kernel):
+    segs = pair_segments(ap.PoseSet.default().poses[[10]])
+    boxes = bone_boxes(segs, R, SIZE)
+    inp = union_input(segs[0])
+    far = segs + np.array([400.0, 0.0])
+    hidden = np.broadcast_to(EMPTY, segs.shape).copy()
+    kernel.set_inputs([inp, None])
+    got = kernel.score_bones(
+        np.concatenate([segs, far, hidden]),
+        np.concatenate([boxes, bone_boxes(far, R, SIZE), bone_boxes(hidden, R, SIZE)]),
+        np.zeros(3, np.int64),
+        R,
+    )
+    assert got[0] < 1e-3 and got[1] == 1.0 and got[2] == 1.0 and not np.isnan(got).any()
+    kernel.set_inputs([None, None])
+    got = kernel.score_bones(segs, boxes, np.zeros(1, np.int64), R)
+    assert got[0] == 1.0
+
+
+def test_other_segment_counts_are_refused(kernel):
+    with pytest.raises(ValueError, match="3 segments .* or 6"):
+        kernel.score_bones(np.zeros((1, 4, 2, 2)), np.array([[0, 0, 1, 1]]), np.zeros(1, np.int64), R)
+
+
+# -- the joint stage in a matcher (MatchConfig(joint=True)) --------------------------------------------------------
+@pytest.fixture(scope="module")
+def contact(gpu, tmp_path_factory):
+    """Two matchers of a reduced pose set at 320x240, per-arm and joint, and a frame of the hands touching."""
+    from armpose_gpu.eval.scene import SceneRenderer
+    from armpose_gpu.matching.config import MatchConfig
+
+    from conftest import touching_hands_pose
+
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=3)
+    poses = ap.PoseSet(ap.PoseSet.default().poses[::3])
+    cache = tmp_path_factory.mktemp("cache")
+    out = []
+    for joint in (False, True):
+        m = ap.Matcher(CAMERA, BODY, poses=poses, cache_dir=cache, config=MatchConfig(joint=joint))
+        m.set_background(scene.background)
+        out.append(m)
+    truth = touching_hands_pose()
+    return out, truth, scene.render(truth)
+
+
+def test_the_joint_stage_runs_on_a_shared_region_and_never_scores_worse(contact):
+    (apart, joint), truth, shot = contact
+    a = apart.match_frame(shot.frame)
+    b = joint.match_frame(shot.frame)
+    assert [x.status for x in a.arms] == [x.status for x in b.arms] == ["merged", "merged"]
+    assert "joint_ms" in b.timings and "joint_ms" not in a.timings
+    stage = joint.views[0].joint
+    js = stage.scorer.score(np.stack([a.pose_array(), b.pose_array()]))
+    assert js[1] <= js[0] + 1e-6  # the per-arm estimate is one of the pairs: the joint result is no worse
+    assert b.left.score == b.right.score == pytest.approx(js[1], abs=1e-5)
+    for s, arm in enumerate(b.arms):  # and it is near the truth
+        assert np.linalg.norm(np.asarray(arm.joints2d["wrist"]) - shot.joints2d[s, 2]) < 15.0
+
+
+def test_the_joint_stage_leaves_frames_with_the_arms_apart_alone(contact):
+    (apart, joint), _, _ = contact
+    from armpose_gpu.eval.scene import SceneRenderer
+
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=3)
+    compared = 0
+    for pose in ap.PoseSet.default().poses[::400]:
+        shot = scene.render(pose)
+        apart.reset_tracking()
+        joint.reset_tracking()
+        a, b = apart.match_frame(shot.frame), joint.match_frame(shot.frame)
+        if any(x.status == "merged" for x in a.arms):
+            continue
+        assert "joint_ms" not in b.timings
+        np.testing.assert_array_equal(a.pose_array(), b.pose_array())
+        compared += 1
+    assert compared >= 5
