@@ -65,6 +65,9 @@ MODES = {
     "track": dict(refine=True, track=True),
     # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
     "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette")),
+    # both arms matched together on a region they share (MatchConfig.joint, matching/joint.py)
+    "joint": dict(refine=True, track=False, config=ap.MatchConfig(joint=True)),
+    "joint_track": dict(refine=True, track=True, config=ap.MatchConfig(joint=True)),
 }
 
 

@@ -36,11 +36,12 @@ class MatchConfig:
     # search when its eq.(2) score is at most this
     track_score: float = 0.25
     # both arms in one region: matched together on it (matching.joint), from the per-arm estimate, the
-    # previous frame and this many templates per arm that score best on the shared region. Off by
-    # default: on 53 held-out contact frames (one camera, 640x480) it lowered the merged arms' wrist
-    # error from 7.9 to 7.0 px median and 45 to 38 px p90, but not all frames' median (10.1 -> 10.6 px),
-    # at 1.6x the time of a merged frame; docs/benchmarks.md, "Joint matching"
-    joint: bool = False
+    # previous frame and joint_candidates templates per arm that score best on the shared region.
+    # On the 53 held-out contact frames of tools/bench_accuracy.py --touching (5 scenes, tracking on)
+    # it lowered the wrist 2D median in 9 of 10 arm-scenes (e.g. noisy: 11.8 / 7.6 -> 10.9 / 3.2 px)
+    # and the elbow-angle median in 8 of 10; frames with the arms apart are not touched
+    # (docs/benchmarks.md, "Joint matching")
+    joint: bool = True
     joint_candidates: int = 6
 
     def __post_init__(self) -> None:

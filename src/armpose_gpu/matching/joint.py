@@ -31,7 +31,7 @@ import numpy as np
 from ..model.pose import ARM
 from ..segmentation.config import Status
 from ..segmentation.regions import ArmInput
-from .bone import bone_boxes, bone_segments
+from .bone import bone_boxes, bone_segments, link_visibility
 from .config import MatchConfig
 from .prefilter import prefilter
 from .refinement import perturbations
@@ -47,17 +47,31 @@ class JointScorer:
         self.body = body
         self.radius = int(radius)
         self.scoring = scoring
+        self.cut = None  # (H, W) bool: pixels the input leaves out (the expected face), or None
+        self._held = None
+
+    def hold_visibility(self, pose) -> None:
+        """Draw every pose with the visible stretches of ``pose``'s arms (10,), until ``hold_visibility(None)``
+        (as :meth:`BoneScorer.hold_visibility`: a refinement's perturbations move an arm by a few degrees)."""
+        if pose is None:
+            self._held = None
+            return
+        row = np.asarray(pose, dtype=np.float64)[None]
+        self._held = link_visibility(self.camera, self.body, np.repeat(row, 2, axis=0), np.array([0, 1]))
 
     def set_input(self, shared: ArmInput) -> None:
         """The shared region's graded crop, as the input of both arms (the templates of either score on it)."""
         self.scoring.set_inputs([shared, shared])
 
     def segments(self, poses: np.ndarray) -> np.ndarray:
-        """(N, 6, 2, 2): the left arm's visible bone, then the right's, of each pose."""
+        """(N, 6, 2, 2): the left arm's visible bone, then the right's, of each pose, less their stretches
+        inside :attr:`cut` (the expected face, which the shared region leaves out)."""
         n = len(poses)
-        left = bone_segments(self.camera, self.body, poses, np.zeros(n, np.int64))
-        right = bone_segments(self.camera, self.body, poses, np.ones(n, np.int64))
-        return np.concatenate([left, right], axis=1)
+        held = [None, None] if self._held is None else [self._held[s][None] for s in (0, 1)]
+        left = bone_segments(self.camera, self.body, poses, np.zeros(n, np.int64), visible=held[0])
+        right = bone_segments(self.camera, self.body, poses, np.ones(n, np.int64), visible=held[1])
+        seg = np.concatenate([left, right], axis=1)
+        return seg if self.cut is None else cut_segments(seg, self.cut)
 
     def score(self, poses) -> np.ndarray:
         """eq.(2) (N,) of each pose's two arms together against the shared region."""
@@ -65,6 +79,36 @@ class JointScorer:
         seg = self.segments(poses)
         boxes = bone_boxes(seg, self.radius, self.camera.image_size)
         return self.scoring.bones(seg, boxes, np.zeros(len(poses), np.int64), self.radius)
+
+
+def cut_segments(segments: np.ndarray, mask: np.ndarray, samples: int = 17) -> np.ndarray:
+    """``segments`` (N, k, 2, 2) less their stretches where ``mask`` (H, W) is set: each keeps the span from
+    its first to its last of ``samples`` points outside the mask (a segment wholly inside becomes EMPTY)."""
+    from ..reference.bone import EMPTY
+
+    seg = np.array(segments, dtype=np.float64)
+    a, b = seg[..., 0, :], seg[..., 1, :]
+    real = a[..., 0] > EMPTY[0] / 2
+    t = np.linspace(0.0, 1.0, samples)
+    pts = a[..., None, :] + (b - a)[..., None, :] * t[:, None]  # (N, k, S, 2)
+    h, w = mask.shape
+    xi = np.clip(np.rint(pts[..., 0]).astype(np.int64), 0, w - 1)
+    yi = np.clip(np.rint(pts[..., 1]).astype(np.int64), 0, h - 1)
+    inside = mask[yi, xi] & (pts[..., 0] >= 0) & (pts[..., 0] < w) & (pts[..., 1] >= 0) & (pts[..., 1] < h)
+    out = ~inside
+    if out.all():
+        return seg
+    first = np.argmax(out, axis=-1)
+    last = samples - 1 - np.argmax(out[..., ::-1], axis=-1)
+    step = t[1] - t[0]
+    t0 = np.where(first > 0, t[first] - step / 2, 0.0)
+    t1 = np.where(last < samples - 1, t[last] + step / 2, 1.0)
+    d = b - a
+    seg[..., 0, :] = a + d * t0[..., None]
+    seg[..., 1, :] = a + d * t1[..., None]
+    gone = real & ~out.any(axis=-1)
+    seg[gone] = EMPTY
+    return seg
 
 
 def refine_joint(scorer: JointScorer, start: np.ndarray, score: float, config: MatchConfig, limits):
@@ -115,6 +159,7 @@ class JointStage:
         shared = ArmInput(side=0, status=Status.MERGED, region=seg.shared, best_effort=True)
         shared.set_graded(graded)
         self.scorer.set_input(shared)
+        self.scorer.cut = self.view.segmenter.projected.face_mask  # the shared region leaves the face out
         lib = self.view.library
         k = self.config.joint_candidates
         cands = [prefilter(lib, s, inputs[s].bbox, self.config, enabled=use_prefilter)[0] for s in (0, 1)]
@@ -135,7 +180,11 @@ class JointStage:
             pairs[i, ARM[1]] = b
         sc = self.scorer.score(pairs)
         best = int(np.argmin(sc))
-        out, score, iterations = refine_joint(self.scorer, pairs[best], float(sc[best]), self.config, self.limits)
+        self.scorer.hold_visibility(pairs[best])
+        try:
+            out, score, iterations = refine_joint(self.scorer, pairs[best], float(sc[best]), self.config, self.limits)
+        finally:
+            self.scorer.hold_visibility(None)
         return out, score, iterations, (time.perf_counter() - t0) * 1e3
 
 
