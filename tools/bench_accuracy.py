@@ -65,9 +65,9 @@ MODES = {
     "track": dict(refine=True, track=True),
     # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
     "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette")),
-    # both arms matched together on a region they share (MatchConfig.joint, matching/joint.py)
-    "joint": dict(refine=True, track=False, config=ap.MatchConfig(joint=True)),
-    "joint_track": dict(refine=True, track=True, config=ap.MatchConfig(joint=True)),
+    # each arm matched alone on its part of a region both arms share (before MatchConfig.joint)
+    "per_arm": dict(refine=True, track=False, config=ap.MatchConfig(joint=False)),
+    "per_arm_track": dict(refine=True, track=True, config=ap.MatchConfig(joint=False)),
 }
 
 
@@ -209,6 +209,7 @@ def run(args) -> dict:
             errs = [ArmErrors(), ArmErrors()]
             oracle = [ArmErrors(), ArmErrors()]
             per_view = [[ArmErrors(), ArmErrors()] for _ in cameras]
+            trust = []  # (confidence, wrist 2D error in view 0) per found arm
             times = []
             for seq, frames in zip(job_seqs, rendered):
                 m.reset_tracking()
@@ -219,11 +220,17 @@ def run(args) -> dict:
                     vis = fr.visible_any() if multi else visible(fr.labels)
                     est = r.pose_array()
                     arm_errors(errs, truth, est, model, cam, vis)
+                    truth2d = cam.project(forward_kinematics(model, truth)[0])  # as arm_errors measures
+                    for s_, a in enumerate(r.arms):
+                        if a.found and vis[s_]:
+                            err = np.linalg.norm(np.asarray(a.joints2d["wrist"]) - truth2d[s_, 2])
+                            trust.append((a.confidence, float(err)))
                     if multi:
                         view_errors(per_view, r, fr)
                     elif mode == "refine":
                         arm_errors(oracle, truth, nearest_branch(model, cam, est, truth), model, cam, vis)
             res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
+            res[mode]["confidence"] = confidence_summary(trust)
             res[mode]["fps"] = float(1.0 / np.median(times))
             res[mode]["ms_median"] = float(np.median(times) * 1e3)
             if multi:
@@ -234,6 +241,23 @@ def run(args) -> dict:
                 res["branch_oracle"] = {side: summarise(oracle[s]) for s, side in enumerate(("left", "right"))}
         out["scenarios"][job_name] = res
     return out
+
+
+def confidence_summary(rows: list, cut: float = 0.5) -> dict:
+    """How ArmResult.confidence sorts the found arms: the share below ``cut`` and the wrist 2D error (px,
+    median and p90) of the arms at or above it and below it."""
+    if not rows:
+        return {}
+    c, e = np.array(rows).T
+
+    def stats(sel):
+        return {
+            "n": int(sel.sum()),
+            "median": float(np.median(e[sel])) if sel.any() else None,
+            "p90": float(np.percentile(e[sel], 90)) if sel.any() else None,
+        }
+
+    return {"cut": cut, "doubtful_share": float(np.mean(c < cut)), "kept": stats(c >= cut), "doubtful": stats(c < cut)}
 
 
 def nearest_branch(body, camera, est: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -290,6 +314,13 @@ def main() -> int:
                     f"{fmt(a['elbow_angle_deg']['median'])}/{fmt(a['elbow_angle_deg']['p90'])}"
                     + (f"   {r['fps']:5.1f}" if "fps" in r else "")
                 )
+                if side == "right" and r.get("confidence"):
+                    c = r["confidence"]
+                    print(
+                        f"      {'':15s} confidence < {c['cut']}: {c['doubtful_share']:.0%} of the arms, wrist2d "
+                        f"{fmt(c['doubtful']['median'])}/{fmt(c['doubtful']['p90'])}; the others "
+                        f"{fmt(c['kept']['median'])}/{fmt(c['kept']['p90'])}"
+                    )
                 if "views" in r:
                     per_view = "  ".join(
                         f"v{v} {fmt(pv[side]['wrist_2d_px']['median'])}/{fmt(pv[side]['wrist_2d_px']['p90'])}"

@@ -50,6 +50,10 @@ class Backend:
     def render_graded(self, camera, body, poses, labels, offsets, size, params) -> np.ndarray:
         raise NotImplementedError
 
+    def label_masks(self, camera, body, poses, labels, offsets, size) -> np.ndarray:
+        """(n, h, w) bool: pose i's pixels of label ``labels[i]`` in the window of ``size`` at ``offsets[i]``."""
+        raise NotImplementedError
+
     def scoring(self, library=None, *, share=None) -> Scoring:
         """A new :class:`Scoring` of ``library``'s templates; ``share``: a Scoring of the same library whose
         copy of it this one uses (on the GPU the atlas, uploaded once), with inputs of its own."""
@@ -112,6 +116,12 @@ class NumpyBackend(Backend):
         lab = render_labels(camera, body, poses, size=size, offsets=offsets)
         masks = lab == labels[:, None, None]
         return reference_graded_chain(masks, params.dilate_radius, params.grade_radius)
+
+    def label_masks(self, camera, body, poses, labels, offsets, size):
+        from .reference.silhouette import render_labels
+
+        lab = render_labels(camera, body, poses, size=size, offsets=offsets)
+        return lab == np.asarray(labels)[:, None, None]
 
     def scoring(self, library=None, *, share=None) -> NumpyScoring:
         return NumpyScoring(library)
@@ -209,6 +219,12 @@ class WgpuBackend(Backend):
         n, buf, nbytes, stride = self.encode_graded(enc, camera, body, poses, labels, offsets, size, params)
         data = self.chain.readback.submit_and_read(enc, buf, nbytes)
         return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]
+
+    def label_masks(self, camera, body, poses, labels, offsets, size):
+        from .gpu.bitmask import unpack
+
+        bits = self.silhouette.render_masks(camera, body, poses, labels, size=size, offsets=offsets)
+        return unpack(bits, int(size[0]))
 
     def scoring(self, library=None, *, share=None) -> WgpuScoring:
         from .gpu.score import ScoreKernel

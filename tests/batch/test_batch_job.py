@@ -273,3 +273,39 @@ def test_smoothing_runs_in_frame_order_as_run_smooths(archive, tmp_path):
     report = json.loads((out / "batch-report.json").read_text())["sessions"][0]
     assert report["computed"] == 0 and report["reused"] == 3 and report["status"] == "done"
     assert without_timings(out / "s2" / "poses.jsonl") != without_timings(ref)
+
+
+def test_a_job_joins_a_running_cluster_with_address(archive, runs, tmp_path):
+    """`ray start --head`, then `batch --address`: the job's workers are the cluster's, and the outputs the same."""
+    import socket
+
+    root, _, sessions = archive
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    ray_cli = str(Path(sys.executable).parent / "ray")
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    head = ["--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard=false", "--disable-usage-stats"]
+    subprocess.run([ray_cli, "start", *head], check=True, capture_output=True, env=env, timeout=120)
+    try:
+        m = root / "only_s1.json"
+        m.write_text(json.dumps({"sessions": [sessions[0]]}))
+        out = tmp_path / "out"
+        assert call(batch_args(m, out, "--address", f"127.0.0.1:{port}")) == 0
+        assert without_timings(out / "s1" / "poses.jsonl") == without_timings(runs["s1"][0])
+        assert ray.is_initialized() is False  # the job disconnected, and left the cluster running
+        assert (
+            subprocess.run(
+                [ray_cli, "status", "--address", f"127.0.0.1:{port}"], capture_output=True, env=env, timeout=60
+            ).returncode
+            == 0
+        )
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, env=env, timeout=120)
+
+
+def test_a_cluster_that_is_not_there_is_one_clear_error(archive, tmp_path, capsys):
+    root, manifest, _ = archive
+    assert call(batch_args(manifest, tmp_path / "out", "--address", "127.0.0.1:1")) == 2
+    err = capsys.readouterr().err
+    assert "cannot join the Ray cluster at 127.0.0.1:1" in err and "Traceback" not in err, err

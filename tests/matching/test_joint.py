@@ -110,6 +110,15 @@ def contact(gpu, tmp_path_factory):
     return out, truth, scene.render(truth)
 
 
+def shared_input(matcher) -> ArmInput:
+    """The graded region both arms shared in ``matcher``'s last frame."""
+    view = matcher.views[0]
+    seg = view.last_segmentation
+    shared = ArmInput(side=0, status=Status.MERGED, region=seg.shared, best_effort=True)
+    shared.set_graded(view.segmenter.grade([seg.shared])[0])
+    return shared
+
+
 def test_the_joint_stage_runs_on_a_shared_region_and_never_scores_worse(contact):
     (apart, joint), truth, shot = contact
     a = apart.match_frame(shot.frame)
@@ -117,9 +126,9 @@ def test_the_joint_stage_runs_on_a_shared_region_and_never_scores_worse(contact)
     assert [x.status for x in a.arms] == [x.status for x in b.arms] == ["merged", "merged"]
     assert "joint_ms" in b.timings and "joint_ms" not in a.timings
     stage = joint.views[0].joint
-    js = stage.scorer.score(np.stack([a.pose_array(), b.pose_array()]))
-    assert js[1] <= js[0] + 1e-6  # the per-arm estimate is one of the pairs: the joint result is no worse
-    assert b.left.score == b.right.score == pytest.approx(js[1], abs=1e-5)
+    js = stage.rendered_scores(np.stack([a.pose_array(), b.pose_array()]), shared_input(joint))
+    assert js[1] <= js[0] + 1e-6  # the per-arm estimate is a finalist: the joint result is no worse
+    assert b.left.score == b.right.score == pytest.approx(js[1], abs=1e-6)
     for s, arm in enumerate(b.arms):  # and it is near the truth
         assert np.linalg.norm(np.asarray(arm.joints2d["wrist"]) - shot.joints2d[s, 2]) < 15.0
 
@@ -141,3 +150,54 @@ def test_the_joint_stage_leaves_frames_with_the_arms_apart_alone(contact):
         np.testing.assert_array_equal(a.pose_array(), b.pose_array())
         compared += 1
     assert compared >= 5
+
+
+def test_label_masks_agree_between_backends(gpu):
+    from armpose_gpu.backend import make_backend
+    from armpose_gpu.model.solids import Label
+
+    poses = ap.PoseSet.default().poses[[5, 500, 2500]]
+    labels = np.array([int(Label.LEFT), int(Label.RIGHT), int(Label.LEFT)])
+    offsets = np.array([[40, 30], [40, 30], [0, 0]])
+    got = make_backend("wgpu", gpu).label_masks(CAMERA, BODY, poses, labels, offsets, (200, 150))
+    want = make_backend("numpy").label_masks(CAMERA, BODY, poses, labels, offsets, (200, 150))
+    assert got.shape == want.shape == (3, 150, 200)
+    assert (got != want).mean() < 1e-3 and got.any()  # the GPU's float32 rays may flip a pixel on an edge
+
+
+def test_the_rendered_union_scores_the_true_pose_best(contact):
+    """The last word of the stage: both arms rendered, less the face, thinned and graded as the input is."""
+    from armpose_gpu.model.pose import ELBOW
+
+    (_, joint), truth, shot = contact
+    joint.reset_tracking()
+    joint.match_frame(shot.frame)
+    stage = joint.views[0].joint
+    shared = shared_input(joint)
+    bent = truth.copy()
+    bent[ELBOW[0]] -= 0.6  # the left forearm 34 degrees off
+    sc = stage.rendered_scores(np.stack([truth, bent]), shared)
+    assert sc[0] < 0.05 and sc[1] > 1.5 * sc[0], sc
+
+
+def test_confidence_falls_with_the_score_and_the_hidden_part():
+    from armpose_gpu.matching.result import CONFIDENCE_FIT, confidence
+
+    assert confidence(0.0, 1.0) == 1.0
+    assert confidence(CONFIDENCE_FIT, 1.0) == 0.0 and confidence(0.9, 1.0) == 0.0
+    assert confidence(0.1, 0.5) == pytest.approx(0.5 * (1 - 0.1 / CONFIDENCE_FIT))
+    assert 0.0 <= confidence(float("inf"), 1.0) <= 1.0
+
+
+def test_every_found_arm_reports_a_confidence(contact):
+    (_, joint), truth, shot = contact
+    joint.reset_tracking()
+    r = joint.match_frame(shot.frame)
+    for arm in r.arms:
+        assert 0.0 < arm.confidence <= 1.0
+        assert arm.to_dict()["confidence"] == arm.confidence
+    view = joint.views[0]
+    assert np.all(view.visible_fraction(truth) <= 1.0) and np.all(view.visible_fraction(truth) > 0.3)
+    # arms hanging at the sides: nothing hides them
+    hanging = np.array([1.0, 0, 0, 0, 1.0, 0, 0, 0, 0.1, 0.1])
+    np.testing.assert_allclose(view.visible_fraction(hanging), 1.0)

@@ -211,6 +211,8 @@ def _start_ray(address: str | None, workers: int | None) -> bool:
     if ray.is_initialized():
         return False
     common = {"include_dashboard": False, "logging_level": logging.ERROR, "log_to_driver": False}
+    if address:
+        _check_reachable(address)
     try:
         if address:
             ray.init(address=address, **common)
@@ -222,3 +224,23 @@ def _start_ray(address: str | None, workers: int | None) -> bool:
         hint = " (start it with `ray start --head`; see docs/batch.md)" if address else ""
         raise ValueError(f"cannot {where}: {' '.join(str(exc).split())}{hint}") from None
     return True
+
+
+def _check_reachable(address: str, timeout: float = 10.0) -> None:
+    """A HOST:PORT address that nothing answers at is refused at once (Ray itself waits for it a long time);
+    ``auto`` and ``ray://`` addresses are left to Ray."""
+    import socket
+
+    if address == "auto" or "://" in address or ":" not in address:
+        return
+    host, _, port = address.rpartition(":")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            return
+    except ValueError:
+        raise ValueError(f"--address {address}: expected HOST:PORT (as `ray start --head` prints it) or auto") from None
+    except OSError as exc:
+        raise ValueError(
+            f"cannot join the Ray cluster at {address}: nothing answers there ({exc.strerror or exc}); start it "
+            "with `ray start --head` and pass the address it prints (see docs/batch.md)"
+        ) from None

@@ -20,6 +20,8 @@ import time
 import zlib
 from pathlib import Path
 
+import numpy as np
+
 from .chunks import Chunk, ChunkRecord, same_state
 from .frames import read_frames
 from .manifest import Session
@@ -121,7 +123,7 @@ def _crc(frame) -> int:
     frames = frame if isinstance(frame, list) else [frame]
     value = 0
     for f in frames:
-        value = zlib.crc32(f.tobytes(), value)
+        value = zlib.crc32(np.ascontiguousarray(f), value)
     return value
 
 

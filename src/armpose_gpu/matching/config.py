@@ -36,13 +36,14 @@ class MatchConfig:
     # search when its eq.(2) score is at most this
     track_score: float = 0.25
     # both arms in one region: matched together on it (matching.joint), from the per-arm estimate, the
-    # previous frame and joint_candidates templates per arm that score best on the shared region.
-    # On the 53 held-out contact frames of tools/bench_accuracy.py --touching (5 scenes, tracking on)
-    # it lowered the wrist 2D median in 9 of 10 arm-scenes (e.g. noisy: 11.8 / 7.6 -> 10.9 / 3.2 px)
-    # and the elbow-angle median in 8 of 10; frames with the arms apart are not touched
-    # (docs/benchmarks.md, "Joint matching")
+    # previous frame and joint_candidates templates per arm that score best on the shared region, the
+    # last word the rendered union's among joint_finalists + 2 poses. On the 53 held-out contact frames
+    # of tools/bench_accuracy.py --touching, with tracking, the wrist 2D median fell in 9 of 10
+    # arm-scenes (mesh body: 12.5 / 7.6 -> 8.3 / 4.6 px) at about 2.4x a merged frame's time; frames
+    # with the arms apart are not touched (docs/benchmarks.md, "Joint matching")
     joint: bool = True
-    joint_candidates: int = 6
+    joint_candidates: int = 4
+    joint_finalists: int = 1  # pairs after the refined one rendered for the last word (matching.joint)
 
     def __post_init__(self) -> None:
         if self.refine_model not in ("bone", "silhouette"):

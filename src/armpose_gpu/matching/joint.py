@@ -15,10 +15,19 @@ The stage runs after the per-arm estimate (:meth:`JointStage.improve`):
 2. every pair of one left and one right candidate, scored in one dispatch;
 3. the best pair refined jointly: each step perturbs each joint of either arm
    (16 poses per arm, 32 in one dispatch, every pose scored with both arms),
-   and takes the best one when it beats the current pose.
+   and takes the best one when it beats the current pose;
+4. the last word: the refined pair, the per-arm estimate and the next
+   ``MatchConfig.joint_finalists`` pairs, rendered together (what one arm
+   hides of the other left out), less the expected face, thinned and graded
+   as the input is, and scored against the shared region
+   (:meth:`JointStage.rendered_scores`). Drawn bones are a fast stand-in for
+   the thinned render of one arm; for two arms in one region they are not:
+   the thinned union has one skeleton where the arms overlap. On 41 contact
+   frames the true pose scored better than the per-arm estimate in 24 by
+   bones and in all 41 rendered.
 
-The per-arm estimate is one of the pairs, so the joint score of the result is
-never worse than the per-arm estimate's.
+The per-arm estimate is a finalist, so the result's rendered score is never
+worse than the per-arm estimate's; it is the score both arms report.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import time
 import numpy as np
 
 from ..model.pose import ARM
+from ..model.solids import Label
 from ..segmentation.config import Status
 from ..segmentation.regions import ArmInput
 from .bone import bone_boxes, bone_segments, link_visibility
@@ -139,6 +149,7 @@ class JointStage:
 
     def __init__(self, view, backend, config: MatchConfig, limits) -> None:
         self.view = view
+        self.backend = backend
         self.config = config
         self.limits = limits
         radius = view.segmenter.params.grade_radius
@@ -182,10 +193,44 @@ class JointStage:
         best = int(np.argmin(sc))
         self.scorer.hold_visibility(pairs[best])
         try:
-            out, score, iterations = refine_joint(self.scorer, pairs[best], float(sc[best]), self.config, self.limits)
+            out, _, iterations = refine_joint(self.scorer, pairs[best], float(sc[best]), self.config, self.limits)
         finally:
             self.scorer.hold_visibility(None)
-        return out, score, iterations, (time.perf_counter() - t0) * 1e3
+        # the last word is the rendered union's, the model the bones stand for: the refined pair, the per-arm
+        # estimate and the next best pairs, rendered, thinned and graded as the input is
+        order = np.argsort(sc, kind="stable")
+        finalists = np.concatenate([out[None], pose[None], pairs[order[1 : 1 + self.config.joint_finalists]]])
+        rendered = self.rendered_scores(finalists, shared)
+        k = int(np.argmin(rendered))
+        return finalists[k], float(rendered[k]), iterations, (time.perf_counter() - t0) * 1e3
+
+    def rendered_scores(self, poses: np.ndarray, shared: ArmInput) -> np.ndarray:
+        """eq.(2) of each pose's two arms rendered together (what one arm hides of the other left out), less
+        the expected face, thinned and graded as the input is, against the shared region ``shared``."""
+        from ..reference.score import cross_term, eq2, sum_sq
+        from ..templates.chain import crop_nonzero
+
+        view, backend = self.view, self.backend
+        params = view.segmenter.params
+        w, h = view.work_camera.image_size
+        boxes = bone_boxes(self.scorer.segments(poses), params.margin + params.grade_radius, (w, h))
+        x0, y0 = np.minimum(boxes[:, :2].min(axis=0), shared.bbox[:2]) - params.margin
+        x1, y1 = np.maximum(boxes[:, 2:].max(axis=0), shared.bbox[2:]) + params.margin
+        x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
+        n = len(poses)
+        both = np.concatenate([poses, poses])
+        labels = np.repeat([int(Label.LEFT), int(Label.RIGHT)], n)
+        offsets = np.tile([x0, y0], (2 * n, 1))
+        masks = backend.label_masks(view.work_camera, view.body, both, labels, offsets, (x1 - x0, y1 - y0))
+        union = (masks[:n] | masks[n:]) & ~view.segmenter.projected.face_mask[None, y0:y1, x0:x1]
+        graded = backend.graded_chain(union, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius)
+        out = np.ones(n)
+        for i, g in enumerate(graded):
+            crop = crop_nonzero(g, x0, y0)
+            if crop.image.size:
+                cross = cross_term(shared.graded, shared.bbox, crop.image, crop.bbox)
+                out[i] = eq2(cross, shared.sum_p2, sum_sq(crop.image))
+        return out
 
 
 def _unique_rows(rows: list) -> list:

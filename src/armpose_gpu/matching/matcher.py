@@ -222,10 +222,12 @@ class Matcher:
             est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
             est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
         self._match_jointly(est, segs, inputs, previous)
+        visible = np.max([v.visible_fraction(est.pose) for v in self.views], axis=0)
         if len(self.views) == 1:
-            result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera)
+            result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera, visible)
         else:
-            result = views_result(est, inputs, self.body, self.frame_cameras, view_scores(self.views, est.pose, inputs))
+            scores = view_scores(self.views, est.pose, inputs)
+            result = views_result(est, inputs, self.body, self.frame_cameras, scores, visible)
         found = [any(inp[s].usable for inp in inputs) for s in (0, 1)]
         if any(found):
             prev = self._previous if self._previous is not None else est.pose

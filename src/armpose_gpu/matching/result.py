@@ -11,9 +11,15 @@ from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.pose import ELBOW, JOINTS, SHOULDER, forward_kinematics
 
-__all__ = ["ArmResult", "FrameResult", "Estimate", "frame_result", "views_result", "SIDE_NAMES"]
+__all__ = ["ArmResult", "FrameResult", "Estimate", "frame_result", "views_result", "confidence", "SIDE_NAMES"]
 
 SIDE_NAMES = ("left", "right")
+CONFIDENCE_FIT = 0.4  # an eq.(2) score at which confidence reaches 0 (good fits score 0.02-0.15)
+
+
+def confidence(score: float, visible: float) -> float:
+    """An arm's confidence: ``(1 - score / CONFIDENCE_FIT)`` clipped to 0..1, times ``visible`` (0..1)."""
+    return float(np.clip(1.0 - score / CONFIDENCE_FIT, 0.0, 1.0) * np.clip(visible, 0.0, 1.0))
 
 
 @dataclass
@@ -37,6 +43,9 @@ class ArmResult:
     # every view agrees with the one estimate
     joints2d_views: list = field(default_factory=list)
     view_scores: list | None = None
+    # how far to trust the estimate, 0..1: CONFIDENCE_FIT of its eq.(2) score times the fraction of the
+    # arm's bone the model shows unhidden (in the view that shows the most); 0 when not found
+    confidence: float = 0.0
 
     def to_dict(self) -> dict:
         out = {
@@ -52,6 +61,7 @@ class ArmResult:
             "source": self.source,
             "candidates": int(self.candidates),
             "iterations": int(self.iterations),
+            "confidence": float(self.confidence),
         }
         if len(self.joints2d_views) > 1:  # one camera: the same keys as ever
             out["joints2d_views"] = [{k: [float(x) for x in v] for k, v in d.items()} for d in self.joints2d_views]
@@ -104,11 +114,11 @@ class Estimate:
     total_ms: float
 
 
-def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera) -> FrameResult:
+def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera, visible=None) -> FrameResult:
     """The :class:`FrameResult` of ``est`` for the arm inputs ``inputs`` (their status): the joints
     in world metres and in pixels of the frame as given (``camera``, with its lens); no timings.
     One camera's :func:`views_result` (``joints2d_views == [joints2d]``, no view scores)."""
-    result = views_result(est, [inputs], body, [camera], [[None, None]])
+    result = views_result(est, [inputs], body, [camera], [[None, None]], visible)
     for arm in result.arms:
         arm.view_scores = None
     return result
@@ -117,10 +127,13 @@ def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera) -> Fram
 _STATUS_RANK = {"found": 0, "merged": 1, "missing": 2}
 
 
-def views_result(est: Estimate, inputs: list, body: BodyModel, cameras: list, view_scores: list) -> FrameResult:
+def views_result(
+    est: Estimate, inputs: list, body: BodyModel, cameras: list, view_scores: list, visible=None
+) -> FrameResult:
     """:func:`frame_result` for several views: ``inputs[v]`` and ``cameras[v]`` per view (the frames as
     given), ``view_scores[v][s]`` the final pose's eq.(2) in view ``v`` (None where it does not see
-    arm ``s``). An arm is found when any view found it; its status is the best of the views'."""
+    arm ``s``). An arm is found when any view found it; its status is the best of the views'. ``visible[s]``:
+    the fraction of arm ``s``'s bone the model shows (None: all of it), for its confidence."""
     joints = forward_kinematics(body, est.pose)[0]
     px = [cam.project(joints, distort=True) for cam in cameras]
     arms = []
@@ -149,6 +162,7 @@ def views_result(est: Estimate, inputs: list, body: BodyModel, cameras: list, vi
                 iterations=int(est.iterations[s]),
                 joints2d_views=views2d,
                 view_scores=[vs[s] for vs in view_scores],
+                confidence=confidence(float(est.scores[s]), 1.0 if visible is None else visible[s]),
             )
         )
     return FrameResult(arms[0], arms[1], {})
