@@ -33,7 +33,15 @@ from ..model.raycast import box_t, capsule_t, ellipsoid_t
 from ..model.solids import static_solids
 from ..reference.bone import EMPTY
 
-__all__ = ["bone_segments", "link_visibility", "bone_boxes", "START_RADII", "END_RADII", "SAMPLES_PER_LINK"]
+__all__ = [
+    "bone_segments",
+    "link_visibility",
+    "link_weights",
+    "bone_boxes",
+    "START_RADII",
+    "END_RADII",
+    "SAMPLES_PER_LINK",
+]
 
 # where the skeleton of a thinned arm begins and ends, in radii: past the sleeve's end by
 # half an upper-arm radius, and 1.25 hand radii short of the finger tips (the hand capsule's
@@ -54,6 +62,15 @@ def _bone_world(body: BodyModel, j: np.ndarray) -> np.ndarray:
     fore = (tip - wr) / body.hand_length
     end = tip - fore * min(END_RADII * body.hand_radius, 0.9 * body.hand_length)
     return np.stack([start, el, wr, end], axis=1)
+
+
+def link_weights(body: BodyModel) -> np.ndarray:
+    """(3,) world lengths of the bone's links (upper arm's skin, forearm, hand), as :func:`_bone_world` draws them."""
+    skin = body.upper_arm_length - min(
+        body.sleeve_length + START_RADII * body.upper_arm_radius, 0.9 * body.upper_arm_length
+    )
+    hand = body.hand_length - min(END_RADII * body.hand_radius, 0.9 * body.hand_length)
+    return np.array([skin, body.forearm_length, hand])
 
 
 def link_visibility(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray:

@@ -116,17 +116,15 @@ class View:
         return seg
 
     def visible_fraction(self, pose: np.ndarray) -> np.ndarray:
-        """(2,) per arm the fraction of its bone's length (upper arm's skin, forearm, hand) that the model
-        shows in this view, unhidden by the torso, the head or the other arm (matching.bone)."""
-        from .bone import bone_segments
+        """(2,) per arm the fraction of its bone (upper arm's skin, forearm, hand; by their lengths in the
+        world) that the model shows in this view, unhidden by the torso, the head or the other arm."""
+        from .bone import link_visibility, link_weights
 
         row = np.repeat(np.asarray(pose, dtype=np.float64)[None], 2, axis=0)
-        full = bone_segments(self.work_camera, self.body, row, np.array([0, 1]), occlusion=False)
-        seen = bone_segments(self.work_camera, self.body, row, np.array([0, 1]))
-        length = np.linalg.norm(full[..., 1, :] - full[..., 0, :], axis=-1).sum(axis=1)
-        hidden = seen[..., 0, 0] <= -1e5
-        part = np.where(hidden, 0.0, np.linalg.norm(seen[..., 1, :] - seen[..., 0, :], axis=-1)).sum(axis=1)
-        return np.where(length > 1e-6, part / np.maximum(length, 1e-6), 1.0)
+        stretch = link_visibility(self.work_camera, self.body, row, np.array([0, 1]))  # (2, 3, 2)
+        seen = np.nan_to_num(stretch[..., 1] - stretch[..., 0], nan=0.0)  # (2, 3)
+        w = link_weights(self.body)
+        return seen @ w / w.sum()
 
     def project(self, pose: np.ndarray) -> np.ndarray:
         """(2, 4, 2) joints of ``pose`` in this view's working pixels."""

@@ -5,7 +5,16 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import CliError, add_command, beta, count, cutoff_hz, matcher_options, matching_options, positive_int
+from .common import (
+    CliError,
+    add_command,
+    allow_partial_option,
+    count,
+    matcher_options,
+    matching_options,
+    positive_int,
+    smoothing_options,
+)
 
 
 def cmd_batch(args) -> int:
@@ -136,14 +145,8 @@ def add_batch(sub) -> None:
         "--warmup", type=count, default=30, help="frames matched before each chunk so that tracking is under way"
     )
     c.add_argument("--retries", type=count, default=2, help="times a chunk that fails is tried again")
-    c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them (as run)")
-    c.add_argument("--smooth-cutoff", type=cutoff_hz, default=1.0, help="One Euro min cut-off in Hz")
-    c.add_argument("--smooth-beta", type=beta, default=0.05, help="One Euro speed coefficient")
-    c.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="keep the results of a video that decodes to fewer frames than its container lists",
-    )
+    smoothing_options(c, "One Euro filter the estimates before writing them (as run)")
+    allow_partial_option(c)
     c.add_argument("--force", action="store_true", help="write into an -o folder that holds other files")
     matching_options(c)
     c.set_defaults(func=cmd_batch)

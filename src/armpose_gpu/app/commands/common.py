@@ -108,6 +108,22 @@ def matching_options(p) -> None:
     library_options(p)
 
 
+def smoothing_options(p, smooth_help: str) -> None:
+    """--smooth (with ``smooth_help``) and the One Euro filter's --smooth-cutoff and --smooth-beta."""
+    p.add_argument("--smooth", action="store_true", help=smooth_help)
+    p.add_argument("--smooth-cutoff", type=cutoff_hz, default=1.0, help="One Euro min cut-off in Hz")
+    p.add_argument("--smooth-beta", type=beta, default=0.05, help="One Euro speed coefficient")
+
+
+def allow_partial_option(p) -> None:
+    """--allow-partial: keep the frames of a video that decodes to fewer than its container lists."""
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="keep the results of a video that decodes to fewer frames than its container lists",
+    )
+
+
 def library_options(p) -> None:
     """Where the template library is built and kept (build-library and every command that matches)."""
     p.add_argument("--width", type=width_px, default=640, help=WIDTH_HELP)

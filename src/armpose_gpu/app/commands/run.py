@@ -14,9 +14,8 @@ from .common import (
     FORCE_HELP,
     CliError,
     add_command,
-    beta,
+    allow_partial_option,
     count,
-    cutoff_hz,
     frame_size,
     matcher_of,
     matching_options,
@@ -25,6 +24,7 @@ from .common import (
     output_paths,
     positive_int,
     prepare_output_dir,
+    smoothing_options,
 )
 
 frame_offset = number(int)  # frames; negative: the first video starts earlier
@@ -403,14 +403,8 @@ def add_run(sub) -> None:
     )
     c.add_argument("--csv", help="also write the joint angles as CSV")
     c.add_argument("--bvh", help="also write the arm motion as BVH (Blender and other animation tools import it)")
-    c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates before writing them")
-    c.add_argument("--smooth-cutoff", type=cutoff_hz, default=1.0, help="One Euro min cut-off in Hz")
-    c.add_argument("--smooth-beta", type=beta, default=0.05, help="One Euro speed coefficient")
-    c.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="keep the results of a video that decodes to fewer frames than its container lists",
-    )
+    smoothing_options(c, "One Euro filter the estimates before writing them")
+    allow_partial_option(c)
     c.add_argument("--force", action="store_true", help=FORCE_HELP)
     matching_options(c)
     c.set_defaults(func=cmd_run)

@@ -11,8 +11,6 @@ from pathlib import Path
 from .common import (
     CliError,
     add_command,
-    beta,
-    cutoff_hz,
     frame_rate,
     matcher_of,
     matching_options,
@@ -20,6 +18,7 @@ from .common import (
     output_paths,
     port_number,
     positive_int,
+    smoothing_options,
 )
 
 
@@ -372,9 +371,7 @@ def add_serve(sub) -> None:
     c.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
     c.add_argument("--record-video", help="record the overlay video (.mp4)")
     c.add_argument("--fps", type=frame_rate, default=30.0, help="frame rate written into the BVH and video")
-    c.add_argument("--smooth", action="store_true", help="One Euro filter the estimates (off: the raw stream)")
-    c.add_argument("--smooth-cutoff", type=cutoff_hz, default=1.0, help="One Euro min cut-off in Hz")
-    c.add_argument("--smooth-beta", type=beta, default=0.05, help="One Euro speed coefficient")
+    smoothing_options(c, "One Euro filter the estimates (off: the raw stream)")
     c.add_argument("--max-frames", type=positive_int, help="stop after this many results (tests, benchmarks)")
     c.add_argument(
         "--force", action="store_true", help="replace existing recording files (when the server stops; never an input)"
