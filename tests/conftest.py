@@ -106,3 +106,18 @@ def touching_hands_pose() -> np.ndarray:
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     union = np.logical_or(a, b).sum()
     return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
+
+
+def write_video(path: Path, frames) -> None:
+    """``frames`` (each (h, w, 3) uint8 BGR, all one size) as a 30 fps video: FFV1 (lossless) for .mkv, mp4v
+    otherwise."""
+    import cv2
+
+    frames = list(frames)
+    h, w = frames[0].shape[:2]
+    fourcc = cv2.VideoWriter_fourcc(*("FFV1" if Path(path).suffix == ".mkv" else "mp4v"))
+    writer = cv2.VideoWriter(str(path), fourcc, 30.0, (w, h))
+    assert writer.isOpened(), path
+    for f in frames:
+        writer.write(f)
+    writer.release()

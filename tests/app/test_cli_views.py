@@ -17,6 +17,8 @@ from armpose_gpu.app.exports import Recorder
 from armpose_gpu.eval.multiview import MultiViewScene
 from armpose_gpu.eval.rigs import rig
 
+from conftest import write_video
+
 SIZE = (320, 240)
 
 
@@ -42,14 +44,6 @@ def checksums(folder: Path) -> dict:
     return {
         str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() for p in folder.rglob("*") if p.is_file()
     }
-
-
-def write_video(path: Path, frames) -> None:
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, SIZE)
-    assert writer.isOpened()
-    for f in frames:
-        writer.write(f)
-    writer.release()
 
 
 @pytest.fixture(scope="module")
@@ -172,10 +166,7 @@ def test_a_video_of_another_size_than_its_camera_is_refused_and_writes_nothing(r
             break
         small.append(cv2.resize(img, (160, 120)))
     cap.release()
-    writer = cv2.VideoWriter(str(tmp_path / "small.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, (160, 120))
-    for f in small:
-        writer.write(f)
-    writer.release()
+    write_video(tmp_path / "small.mkv", small)
     args = run_args(root, "-o", tmp_path / "p.jsonl", "--overlay", tmp_path / "o.mp4")
     args[2] = tmp_path / "small.mkv"
     assert call(args) == 2

@@ -21,6 +21,8 @@ from armpose_gpu.eval.multiview import MultiViewScene
 from armpose_gpu.eval.rigs import rig
 from armpose_gpu.poses.mocap import read_bvh, retarget
 
+from conftest import write_video
+
 pytestmark = pytest.mark.slow
 ray = pytest.importorskip("ray")
 
@@ -34,16 +36,6 @@ def call(args) -> int:
         return main([str(a) for a in args])
     except SystemExit as exc:
         return int(exc.code or 0)
-
-
-def write_video(path: Path, frames) -> None:
-    suffix = path.suffix
-    fourcc = cv2.VideoWriter_fourcc(*("FFV1" if suffix == ".mkv" else "mp4v"))
-    writer = cv2.VideoWriter(str(path), fourcc, 30.0, SIZE)
-    assert writer.isOpened()
-    for f in frames:
-        writer.write(f)
-    writer.release()
 
 
 @pytest.fixture(scope="module")

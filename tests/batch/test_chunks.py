@@ -10,6 +10,8 @@ import pytest
 from armpose_gpu.batch.chunks import Chunk, ChunkRecord, ChunkStore, join, plan_chunks, same_state, splice
 from armpose_gpu.batch.frames import read_frames
 
+from conftest import write_video
+
 
 def test_the_plan_covers_every_frame_once_and_its_last_chunk_runs_to_the_end():
     plan = plan_chunks("s", 100, 30, 5)
@@ -95,10 +97,7 @@ def test_frames_from_the_middle_equal_those_read_from_the_start(tmp_path, suffix
     frames = [rng.integers(0, 255, (48, 64, 3), dtype=np.uint8) for _ in range(40)]
     path = tmp_path / f"clip{suffix}"
     if fourcc:
-        w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 30.0, (64, 48))
-        for f in frames:
-            w.write(f)
-        w.release()
+        write_video(path, frames)
     else:
         path.mkdir()
         for i, f in enumerate(frames):

@@ -14,6 +14,8 @@ import armpose_gpu as ap
 from armpose_gpu.app.cli import main
 from armpose_gpu.batch.manifest import ManifestError, load_manifest
 
+from conftest import write_video
+
 SIZE = (160, 120)
 
 
@@ -31,10 +33,7 @@ def files(tmp_path):
     for v in range(2):
         cam.save(tmp_path / f"cam{v}.json")
         cv2.imwrite(str(tmp_path / f"bg{v}.png"), np.full((SIZE[1], SIZE[0], 3), 90, np.uint8))
-        w = cv2.VideoWriter(str(tmp_path / f"v{v}.mkv"), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, SIZE)
-        for _ in range(4 + v):
-            w.write(np.full((SIZE[1], SIZE[0], 3), 90, np.uint8))
-        w.release()
+        write_video(tmp_path / f"v{v}.mkv", [np.full((SIZE[1], SIZE[0], 3), 90, np.uint8)] * (4 + v))
     ap.BodyModel().save(tmp_path / "body.json")
     return tmp_path
 
