@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .chunks import ChunkStore, join, plan_chunks
@@ -228,23 +228,7 @@ class BatchJob:
             "frames": sum(r.frames for r in reps),
             "frames_matched": matched,
             "frames_per_second": matched / seconds if seconds > 0 and matched else None,
-            "sessions": [
-                {
-                    "name": r.name,
-                    "status": r.status,
-                    "frames": r.frames,
-                    "chunks": r.chunks,
-                    "computed": r.computed,
-                    "reused": r.reused,
-                    "fixups": r.fixups,
-                    "retried": r.retried,
-                    "fixup_frames": r.fixup_frames,
-                    "error": r.error,
-                    "warning": r.warning,
-                    "outputs": {k: str(v) for k, v in r.outputs.items()},
-                }
-                for r in reps
-            ],
+            "sessions": [{**asdict(r), "outputs": {k: str(v) for k, v in r.outputs.items()}} for r in reps],
         }
 
     def _write_report(self, report: dict) -> None:
