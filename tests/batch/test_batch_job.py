@@ -278,8 +278,25 @@ def test_a_job_joins_a_running_cluster_with_address(archive, runs, tmp_path):
     ray_cli = str(Path(sys.executable).parent / "ray")
     env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
     head = ["--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard=false", "--disable-usage-stats"]
-    subprocess.run([ray_cli, "start", *head], check=True, capture_output=True, env=env, timeout=120)
+    # --block: the head lives as long as this process, which stops only its own cluster (`ray stop` would
+    # stop every Ray on the machine, a driver's included)
+    proc = subprocess.Popen(
+        [ray_cli, "start", *head, "--block"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
+        deadline = time.monotonic() + 120
+        while (
+            subprocess.run(
+                [ray_cli, "status", "--address", f"127.0.0.1:{port}"], capture_output=True, env=env, timeout=60
+            ).returncode
+            != 0
+        ):
+            assert proc.poll() is None and time.monotonic() < deadline, "the Ray head did not start"
+            time.sleep(1.0)
         m = root / "only_s1.json"
         m.write_text(json.dumps({"sessions": [sessions[0]]}))
         out = tmp_path / "out"
@@ -293,7 +310,12 @@ def test_a_job_joins_a_running_cluster_with_address(archive, runs, tmp_path):
             == 0
         )
     finally:
-        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, env=env, timeout=120)
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
 
 
 def test_a_cluster_that_is_not_there_is_one_clear_error(archive, tmp_path, capsys):

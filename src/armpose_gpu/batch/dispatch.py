@@ -213,17 +213,22 @@ def _start_ray(address: str | None, workers: int | None) -> bool:
     common = {"include_dashboard": False, "logging_level": logging.ERROR, "log_to_driver": False}
     if address:
         _check_reachable(address)
-    try:
-        if address:
-            ray.init(address=address, **common)
-        else:
-            cpus = max(int(workers or 0), os.cpu_count() or 1)
-            ray.init(num_cpus=cpus, object_store_memory=256 * 1024 * 1024, **common)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        where = f"join the Ray cluster at {address}" if address else "start a local Ray"
-        hint = " (start it with `ray start --head`; see docs/batch.md)" if address else ""
-        raise ValueError(f"cannot {where}: {' '.join(str(exc).split())}{hint}") from None
-    return True
+    # a local start is tried twice (on a loaded machine its processes can miss their start-up deadline);
+    # a failed try is shut down, so that no half-started Ray stays connected to this process
+    for _ in range(1 if address else 2):
+        try:
+            if address:
+                ray.init(address=address, **common)
+            else:
+                cpus = max(int(workers or 0), os.cpu_count() or 1)
+                ray.init(num_cpus=cpus, object_store_memory=256 * 1024 * 1024, **common)
+            return True
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            ray.shutdown()
+            error = exc
+    where = f"join the Ray cluster at {address}" if address else "start a local Ray"
+    hint = " (start it with `ray start --head`; see docs/batch.md)" if address else ""
+    raise ValueError(f"cannot {where}: {' '.join(str(error).split())}{hint}") from None
 
 
 def _check_reachable(address: str, timeout: float = 10.0) -> None:
