@@ -221,7 +221,8 @@ def _start_ray(address: str | None, workers: int | None) -> bool:
                 ray.init(address=address, **common)
             else:
                 cpus = max(int(workers or 0), os.cpu_count() or 1)
-                ray.init(num_cpus=cpus, object_store_memory=256 * 1024 * 1024, **common)
+                # "local": a new Ray of this job's own, never a cluster that `ray start` left on the machine
+                ray.init(address="local", num_cpus=cpus, object_store_memory=256 * 1024 * 1024, **common)
             return True
         except (ConnectionError, RuntimeError, ValueError) as exc:
             ray.shutdown()
