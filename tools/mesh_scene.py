@@ -22,6 +22,7 @@ import numpy as np
 import trimesh
 
 from armpose_gpu.camera.camera import Camera
+from armpose_gpu.eval.appearance import Appearance
 from armpose_gpu.model.body import BodyModel
 from armpose_gpu.model.pose import as_pose_array, forward_kinematics
 from armpose_gpu.model.solids import Label
@@ -109,18 +110,20 @@ class MeshScene:
         hair_bgr=(20, 24, 30),
         light_dir=(0.4, 0.7, 0.6),
         ambient: float = 0.45,
+        appearance: Appearance | None = None,
     ) -> None:
         self.camera = camera
         self.body = body or BodyModel()
         self.shape = shape or MeshShape()
         self.noise_sigma = noise_sigma
         self.rng = np.random.default_rng(seed)
+        self.appearance = look = appearance or Appearance()
         self.colours = {
-            SKIN: np.array(skin_bgr, float),
-            SHIRT: np.array(shirt_bgr, float),
+            SKIN: np.array(look.skin_bgr or skin_bgr, float),
+            SHIRT: np.array(look.shirt_bgr or shirt_bgr, float),
             HAIR: np.array(hair_bgr, float),
         }
-        light = np.asarray(light_dir, float)
+        light = np.asarray(look.light_dir or light_dir, float)
         self.light = light / np.linalg.norm(light)
         self.ambient = ambient
         w, h = camera.image_size
@@ -139,7 +142,7 @@ class MeshScene:
                 rng.uniform(30, 100, 3).tolist(),
                 -1,
             )
-        self._background = np.clip(base, 0, 110)
+        self._background = look.lit_background(np.clip(base, 0, 110))
         self.background = self._noisy(self._background)
 
     def _noisy(self, img):
@@ -152,10 +155,13 @@ class MeshScene:
         j = forward_kinematics(b, pose[None])[0]
         parts = []
         y_top = b.shoulder_height + b.torso_top
-        tv, tf = _tube(np.array([0, -b.torso_bottom, 0.0]), np.array([0, y_top, 0.0]), 1.0, 1.0, 32)
-        tv[:, 0] *= sh.torso_size[0]
-        tv[:, 2] *= sh.torso_size[1]
-        parts.append((tv, tf, SHIRT, Label.SHIRT))
+        # one tube, or a stack of rings where the shirt has stripes (a triangle takes one colour)
+        rings = np.linspace(-b.torso_bottom, y_top, 25 if self.appearance.stripe_bgr is not None else 2)
+        for ya, yb in zip(rings[:-1], rings[1:]):
+            tv, tf = _tube(np.array([0, ya, 0.0]), np.array([0, yb, 0.0]), 1.0, 1.0, 32)
+            tv[:, 0] *= sh.torso_size[0]
+            tv[:, 2] *= sh.torso_size[1]
+            parts.append((tv, tf, SHIRT, Label.SHIRT))
         cap, capf = _ellipsoid(
             np.array([0, y_top, 0.0]), np.eye(3), (sh.torso_size[0], 0.03, sh.torso_size[1]), (16, 24)
         )
@@ -206,7 +212,8 @@ class MeshScene:
     def render(self, pose) -> MeshFrame:
         p = as_pose_array(pose)[0]
         w, h = self.camera.image_size
-        img = self._background.copy()
+        look = self.appearance
+        img = look.frame_background(self._background, self.rng)
         labels = np.zeros((h, w), np.uint8)
         tris, depth, col, lab = [], [], [], []
         eye = self.camera.center
@@ -221,7 +228,8 @@ class MeshScene:
             shade = self.ambient + (1 - self.ambient) * np.clip(n @ self.light, 0, 1)
             tris.append(tri)
             depth.append(self.camera.depth(c))
-            col.append(self.colours[mat][None] * shade[:, None])
+            albedo = look.shirt_colour(self.colours[SHIRT], c[:, 1]) if mat == SHIRT else self.colours[mat][None]
+            col.append(albedo * shade[:, None] * np.asarray(look.light_bgr, float))
             lab.append(np.full(len(f), int(lb)))
         tris = np.concatenate(tris)
         depth = np.concatenate(depth)
@@ -232,4 +240,4 @@ class MeshScene:
         for k in np.argsort(-depth):
             cv2.fillConvexPoly(img, fixed[k], col[k].tolist(), lineType=cv2.LINE_AA, shift=4)
             cv2.fillConvexPoly(labels, fixed[k], int(lab[k]), lineType=cv2.LINE_8, shift=4)
-        return MeshFrame(self._noisy(img), p, labels)
+        return MeshFrame(self._noisy(look.exposed(img)), p, labels)

@@ -20,6 +20,7 @@ from ..model.body import BodyModel
 from ..model.pose import ELBOW, SHOULDER, as_pose_array, forward_kinematics
 from ..model.raycast import PRIM_BOX, PRIM_HEAD, cast_rays
 from ..model.solids import N_CAPSULES, Label, capsules, static_solids
+from .appearance import Appearance
 
 __all__ = ["SceneRenderer", "SceneFrame", "procedural_motion"]
 
@@ -48,6 +49,8 @@ class SceneRenderer:
     seed : fixes the background texture and the noise
     blobs : per frame, this many random bright false-foreground blobs on the background
     holes : per frame, this many random dark holes punched into the skin
+    appearance : shirt, skin, light and scene changes (:mod:`.appearance`); its colours, where
+        given, replace ``skin_bgr``, ``shirt_bgr`` and ``light_dir``
     """
 
     def __init__(
@@ -62,6 +65,7 @@ class SceneRenderer:
         light_dir=(-0.3, 0.6, 0.75),
         blobs: int = 0,
         holes: int = 0,
+        appearance: Appearance | None = None,
     ) -> None:
         if camera.image_size is None:
             raise ValueError("the scene camera needs image_size=(width, height)")
@@ -69,13 +73,14 @@ class SceneRenderer:
         self.body = body or BodyModel()
         self.noise_sigma = float(noise_sigma)
         self.rng = np.random.default_rng(seed)
-        self.skin = np.asarray(skin_bgr, dtype=np.float64)
-        self.shirt = np.asarray(shirt_bgr, dtype=np.float64)
-        light = np.asarray(light_dir, dtype=np.float64)
+        self.appearance = look = appearance or Appearance()
+        self.skin = np.asarray(look.skin_bgr or skin_bgr, dtype=np.float64)
+        self.shirt = np.asarray(look.shirt_bgr or shirt_bgr, dtype=np.float64)
+        light = np.asarray(look.light_dir or light_dir, dtype=np.float64)
         self.light = light / np.linalg.norm(light)
         self.blobs = int(blobs)
         self.holes = int(holes)
-        self._clean_background = self._make_background(seed)
+        self._clean_background = look.lit_background(self._make_background(seed))
         self.background = self._noisy(self._clean_background)
 
     # -- background --------------------------------------------------------------
@@ -126,22 +131,26 @@ class SceneRenderer:
         caps = capsules(self.body, p)[0]
         w, h = self.camera.image_size
         labels = np.zeros((h, w), dtype=np.uint8)
-        img = self._clean_background.copy()
+        look = self.appearance
+        img = look.frame_background(self._clean_background, self.rng)
         x0, y0, x1, y1 = self._bbox(caps)
         if x1 > x0 and y1 > y0:
             ro = self.camera.center
             rd = self.camera.pixel_rays(x1 - x0, y1 - y0, x0, y0).reshape(-1, 3)
             t, lab, prim = cast_rays(ro, rd, caps, static_solids(self.body))
             hit = prim >= 0
-            normals = self._normals(ro + np.where(hit, t, 0)[:, None] * rd, prim, caps)
+            hitp = ro + np.where(hit, t, 0)[:, None] * rd
+            normals = self._normals(hitp, prim, caps)
             shade = 0.62 + 0.38 * np.clip(normals @ self.light, 0, 1)
-            albedo = np.where((lab == Label.SHIRT)[:, None], self.shirt, self.skin)
-            color = albedo * shade[:, None]
+            shirt = look.shirt_colour(self.shirt, hitp[:, 1])
+            albedo = np.where((lab == Label.SHIRT)[:, None], shirt, self.skin)
+            color = albedo * shade[:, None] * np.asarray(look.light_bgr, float)
             win = img[y0:y1, x0:x1].reshape(-1, 3)
             win[hit] = color[hit]
             img[y0:y1, x0:x1] = win.reshape(y1 - y0, x1 - x0, 3)
             labels[y0:y1, x0:x1] = lab.reshape(y1 - y0, x1 - x0)
         self._clutter(img, labels)
+        img = look.exposed(img)
         joints3d = forward_kinematics(self.body, p)[0]
         return SceneFrame(
             frame=self._noisy(img),
