@@ -181,11 +181,13 @@ def test_bad_input_gives_clear_errors_or_missing(segmenter):
 
 
 def test_configured_thresholds_are_used(gpu):
-    seg = Segmenter(CAMERA, BODY, config=SegmentationConfig(diff_threshold=30, brightness_threshold=90))
+    config = SegmentationConfig(skin_model="brightness", diff_threshold=30, brightness_threshold=90)
+    seg = Segmenter(CAMERA, BODY, config=config)
     scene = SceneRenderer(CAMERA, BODY, seed=8)
     seg.set_background(scene.background)
     s = seg.segment(scene.render(ap.Pose.rest()).frame)
-    assert s.thresholds == {"diff": 30.0, "brightness": 90.0}
+    assert s.thresholds["diff"] == 30.0 and s.thresholds["brightness"] == 90.0
+    assert s.thresholds["low_contrast"] is False and s.left.found and s.right.found
 
 
 def test_arms_merged_with_each_other_are_split_by_a_previous_pose(gpu):

@@ -85,6 +85,8 @@ class ServerState:
     stop: threading.Event = field(default_factory=threading.Event)
     lock: threading.Lock = field(default_factory=threading.Lock)
     status: str = "starting"
+    # the last frame's scene: whether the arms could be told from the clothes (any view), and how well
+    scene: dict = field(default_factory=dict)
     client_queue: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_QUEUE", QUEUE_SIZE))
     send_buffer: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_SNDBUF", SEND_BUFFER))
     max_pending: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_MAX_PENDING", MAX_PENDING))
@@ -181,6 +183,7 @@ class ServerState:
                         else None
                     )
                     self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
+            self.scene = _scene_state(seg if several else [seg])
             self.latest = (slot.frame, result, text, seg)
             self.frames_processed += 1
             self.fps_times.append(time.perf_counter())
@@ -209,6 +212,24 @@ class ServerState:
         if not client.dropped:
             self.clients_dropped += 1
             client.put_nowait_drop()
+
+
+LOW_CONTRAST_HINT = (
+    "the arms cannot be told from the clothes (a shirt of the skin's colour, or too little contrast): "
+    "wear a shirt whose colour differs from the skin's; see docs/segmentation.md"
+)
+
+
+def _scene_state(segmentations) -> dict:
+    """What /health says of the scene: low contrast in any view, and each view's colour confusion."""
+    low = [bool(s is not None and s.thresholds.get("low_contrast")) for s in segmentations]
+    out = {"low_contrast": any(low)}
+    confusion = [s.thresholds.get("colour_confusion") for s in segmentations if s is not None]
+    if confusion and all(v is not None for v in confusion):
+        out["colour_confusion"] = [round(float(v), 3) for v in confusion]
+    if any(low):
+        out["hint"] = LOW_CONTRAST_HINT
+    return out
 
 
 class _Client(asyncio.Queue):
@@ -263,10 +284,11 @@ def make_app(state: ServerState):
 
     async def health(request):
         src = state.capture.state
-        ok = src == "ok" and state.status in ("ok", "starting")
+        ok = src == "ok" and state.status in ("ok", "starting") and not state.scene.get("low_contrast")
         out = {
             "status": "ok" if ok else "degraded",
             "matcher": state.status,
+            "scene": state.scene,
             "source": src,
             "source_error": state.capture.error,
             "frames": state.frames_processed,

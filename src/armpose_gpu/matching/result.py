@@ -28,7 +28,7 @@ class ArmResult:
 
     side: str
     found: bool  # an estimate is given (status "found", or "merged" with the face: a best effort)
-    status: str  # found, missing, merged
+    status: str  # found, missing, merged, low_contrast (the arms cannot be told from the clothes)
     shoulder_quat: np.ndarray | None = None  # (4,) w, x, y, z
     elbow_angle: float | None = None  # radians
     joints3d: dict = field(default_factory=dict)  # name -> (3,) world metres
@@ -124,7 +124,7 @@ def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera, visible
     return result
 
 
-_STATUS_RANK = {"found": 0, "merged": 1, "missing": 2}
+_STATUS_RANK = {"found": 0, "merged": 1, "low_contrast": 2, "missing": 3}
 
 
 def views_result(

@@ -7,7 +7,7 @@ import numpy as np
 
 from .._checks import check_image
 
-__all__ = ["BackgroundModel", "estimate_noise_sigma"]
+__all__ = ["BackgroundModel", "estimate_noise_sigma", "fit_exposure"]
 
 
 def estimate_noise_sigma(gray: np.ndarray) -> float:
@@ -19,6 +19,42 @@ def estimate_noise_sigma(gray: np.ndarray) -> float:
     conv = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REFLECT)[1:-1, 1:-1]
     h, w = conv.shape
     return float(np.sqrt(np.pi / 2) * np.abs(conv).sum() / (6.0 * w * h))
+
+
+def fit_exposure(
+    frame: np.ndarray, background: np.ndarray, noise_sigma: float = 0.0, step: int = 16
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-channel gain and offset that map ``background`` onto ``frame`` (both (H, W, 3) uint8).
+
+    From the median difference, a least-squares line per channel over a grid of
+    every ``step``-th pixel, fitted three times on the pixels within 2.5 robust
+    sigmas of the last fit, so the subject (a minority of the frame) does not
+    pull it: what a change of
+    exposure or white balance between the background capture and the frame did.
+    ``noise_sigma``: the background's own noise, taken out of its variance (the
+    slope of a noisy abscissa is biased toward 0 by var / (var + sigma^2)).
+    """
+    y = np.ascontiguousarray(frame[::step, ::step].reshape(-1, 3).T, dtype=np.float32)  # (3, n)
+    x = np.ascontiguousarray(background[::step, ::step].reshape(-1, 3).T, dtype=np.float32)
+    xx, xy = x * x, x * y
+    # the start: an offset only (the median difference), which the subject cannot pull far
+    gain, offset = np.ones(3, np.float32), np.median(y - x, axis=1).astype(np.float32)
+    r = np.abs(y - (x + offset[:, None])).max(axis=0)
+    w = (r < 2.5 * (float(np.median(r)) * 1.4826 + 1.0)).astype(np.float32)
+    for _ in range(3):
+        n = float(w.sum())
+        if n < 16:
+            break
+        mx, my = (x @ w) / n, (y @ w) / n
+        var = (xx @ w) / n - mx * mx
+        cov = (xy @ w) / n - mx * my
+        var_true = np.maximum(var - noise_sigma**2, 0.5 * var)
+        # a flat channel (var < 1 grey level^2) says nothing of a gain: an offset only
+        gain = np.where(var_true >= 1.0, cov / np.maximum(var_true, 1.0), 1.0).astype(np.float32)
+        offset = (my - gain * mx).astype(np.float32)
+        r = np.abs(y - (gain[:, None] * x + offset[:, None])).max(axis=0)
+        w = (r < 2.5 * (float(np.median(r)) * 1.4826 + 1.0)).astype(np.float32)
+    return gain, offset
 
 
 class BackgroundModel:
@@ -58,6 +94,7 @@ class BackgroundModel:
             raise ValueError(f"adapt_rate must be in [0, 1], got {adapt_rate}")
         self.adapt_rate = float(adapt_rate)
         self._float = self.image.astype(np.float32)
+        self._range: dict = {}
 
     @property
     def size(self) -> tuple[int, int]:
@@ -72,6 +109,7 @@ class BackgroundModel:
         out.noise_sigma = self.noise_sigma / max(scale, 1.0)
         out.adapt_rate = self.adapt_rate
         out._float = out.image.astype(np.float32)
+        out._range = {}
         return out
 
     def undistorted(self, lens) -> BackgroundModel:
@@ -81,7 +119,23 @@ class BackgroundModel:
         out.__dict__.update(self.__dict__)
         out.image = lens.undistort_image(self.image)
         out._float = out.image.astype(np.float32)
+        out._range = {}
         return out
+
+    def local_range(self, radius: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per channel, the least and the greatest value within ``radius`` pixels (a square) of each pixel.
+
+        A pixel of a frame that lies inside its background's local range could be
+        the background seen 1-2 px off (the camera shook); only one outside it is
+        foreground.
+        """
+        if radius not in self._range:
+            if radius <= 0:
+                self._range[radius] = (self.image, self.image)
+            else:
+                k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+                self._range[radius] = (cv2.erode(self.image, k), cv2.dilate(self.image, k))
+        return self._range[radius]
 
     def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
         """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
@@ -91,3 +145,4 @@ class BackgroundModel:
         blend = cv2.addWeighted(self._float, 1 - self.adapt_rate, frame.astype(np.float32), self.adapt_rate, 0)
         self._float[keep] = blend[keep]
         self.image = np.clip(np.rint(self._float), 0, 255).astype(np.uint8)
+        self._range = {}

@@ -26,6 +26,10 @@ class ProjectedBody:
       a whole arm below the sleeve;
     - ``face_mask`` (H, W) bool: where the face and neck are seen, grown by the
       dilation radius plus 3 px;
+    - ``face_core`` (H, W) bool: the face and neck below the hair, where the skin's colour is learnt;
+    - ``clothes_mask`` (H, W) bool: the inner part of the torso, and the hips below it, where the
+      clothes' colour is learnt; ``person_core``: the two together, what the subject's foreground
+      is connected to;
     - ``min_area``: the smallest region kept (``min_area_at_640`` at this width);
     - ``roi`` (x0, y0, x1, y1): the box the head and the arms can reach.
     """
@@ -58,7 +62,15 @@ class ProjectedBody:
             + 2 * b.hand_radius * b.hand_length
         )
         self.arm_area_px = (self.focal_px / depth) ** 2 * skin
-        self.face_mask = self._expected_face_mask()
+        face = self._face_labels()
+        g = self.params.dilate_radius + 3
+        self.face_mask = cv2.dilate(face, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
+        # the face below the hair and above the chin (a collar may hide the neck)
+        self.face_core = cv2.erode(face, np.ones((3, 3), np.uint8)) > 0
+        self.face_core[: max(int(self.head_px[1] - 0.2 * self.head_radius_px), 0)] = False
+        self.face_core[max(int(self.head_px[1] + 0.8 * self.head_radius_px), 0) :] = False
+        self.clothes_mask = self._clothes_mask()
+        self.person_core = self.face_core | self.clothes_mask
         self.roi = self._reach_roi()
 
     def _reach_roi(self) -> tuple[int, int, int, int]:
@@ -86,8 +98,26 @@ class ProjectedBody:
         x1, y1 = np.ceil(px.max(axis=0)) + m
         return (int(np.clip(x0, 0, iw)), int(np.clip(y0, 0, ih)), int(np.clip(x1, 0, iw)), int(np.clip(y1, 0, ih)))
 
-    def _expected_face_mask(self) -> np.ndarray:
-        """Where the model's head and neck are seen (the arms hanging), grown by the dilation radius plus 3 px."""
+    def _clothes_mask(self) -> np.ndarray:
+        """The torso box shrunk to its inner part (where arms hanging do not cover it), with the hips
+        below it: the convex hull of its projected corners."""
+        from ..model.solids import static_solids
+
+        solids = static_solids(self.body)
+        lo, hi = solids.box_min.copy(), solids.box_max.copy()
+        size = hi - lo
+        lo[0], hi[0] = lo[0] + 0.2 * size[0], hi[0] - 0.2 * size[0]
+        lo[1], hi[1] = lo[1] - 0.15, hi[1] - 0.12 * size[1]  # down to the hips, below the shoulders
+        corners = np.array(np.meshgrid(*zip(lo, hi))).reshape(3, -1).T
+        iw, ih = self.camera.image_size
+        mask = np.zeros((ih, iw), np.uint8)
+        if np.all(self.camera.depth(corners) > 0.05):
+            hull = cv2.convexHull(np.rint(self.camera.project(corners)).astype(np.int32))
+            cv2.fillConvexPoly(mask, hull, 1)
+        return mask > 0
+
+    def _face_labels(self) -> np.ndarray:
+        """Where the model's head and neck are seen (the arms hanging), uint8 0/1."""
         from ..model.pose import Pose
         from ..model.solids import Label
         from ..reference.silhouette import render_labels
@@ -102,8 +132,7 @@ class ProjectedBody:
         if x1 > x0 and y1 > y0:
             lab = render_labels(self.camera, self.body, Pose.rest(), size=(x1 - x0, y1 - y0), offsets=[(x0, y0)])[0]
             mask[y0:y1, x0:x1] = lab == Label.FACE
-        g = self.params.dilate_radius + 3
-        return cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
+        return mask
 
     def outside_face(self, region: Region) -> np.ndarray:
         """The region's mask (its bbox) less where the model's face is seen."""

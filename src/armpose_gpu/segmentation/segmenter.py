@@ -50,7 +50,7 @@ from .config import SegmentationConfig, Status
 from .grading import crop_windows, pack_windows
 from .projection import ProjectedBody
 from .regions import ArmInput, Region, Segmentation, chain_disk, half_resolution, label_regions
-from .skin import skin_mask
+from .skin import SkinModel
 
 # Segmenter, and the names this module held before the stage was split into modules (still importable here)
 __all__ = [
@@ -115,6 +115,7 @@ class Segmenter:
     # -- where the body projects ------------------------------------------------------
     def _geometry(self) -> None:
         self.projected = ProjectedBody(self.camera, self.body, self.config, self.params)
+        self.skin_model = SkinModel(self.config, self.projected)
         self._disk = chain_disk(self.params.dilate_radius)  # labeling's expansion: the chain's dilation
 
     head_px = _projected("head_px")
@@ -132,6 +133,20 @@ class Segmenter:
         bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
         self.background = bg
         self._bg_work = bg.resized(self.camera.image_size)
+        self.skin_model.reset()
+
+    def reset_scene(self) -> None:
+        """Forget the colours learnt from the frames (a new subject, or unrelated video)."""
+        self.skin_model.reset()
+
+    @property
+    def scene_memory(self) -> int:
+        """How many frames (the current one included) the segmentation of a frame depends on."""
+        return self.skin_model.colour.memory if self.config.skin_model == "colour" else 1
+
+    def observe(self, frame: np.ndarray) -> None:
+        """Learn from ``frame`` what :meth:`segment` would (the colours), without segmenting it further."""
+        self.skin_mask(self._working_frame(frame))
 
     def _adapt_background(self, work: np.ndarray, skin: np.ndarray, diff_threshold: float) -> None:
         """Let an adaptive background follow the lighting, away from the skin and the foreground."""
@@ -150,11 +165,12 @@ class Segmenter:
 
     # -- the steps -------------------------------------------------------------------------------
     def skin_mask(self, frame: np.ndarray) -> tuple[np.ndarray, dict]:
-        """Skin mask (uint8 0/1) of a working-resolution frame and the thresholds used (:func:`~.skin.skin_mask`).
+        """Skin mask (uint8 0/1) of a working-resolution frame and what was measured
+        (:meth:`~.skin.SkinModel.mask`; the colour models learn from it).
 
         Only the box the body can reach (:attr:`roi`) is examined; the rest is 0.
         """
-        return skin_mask(frame, self._bg_work, self.config, self.roi)
+        return self.skin_model.mask(frame, self._bg_work)
 
     def regions(self, skin: np.ndarray) -> list[Region]:
         """Connected regions after the paper's expansion (:func:`~.regions.label_regions`)."""
@@ -220,6 +236,12 @@ class Segmenter:
         work = self._working_frame(frame)
         skin, thresholds = self.skin_mask(work)
         t1 = time.perf_counter()
+        if thresholds["low_contrast"]:
+            # skin and clothes look alike: whatever regions there are, they are not the arms
+            arms = [ArmInput(side=s, status=Status.LOW_CONTRAST) for s in range(2)]
+            self._adapt_background(work, skin, thresholds["diff"])
+            timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": 0.0, "grade_ms": 0.0}
+            return Segmentation(arms[0], arms[1], None, skin > 0, [], thresholds, timings)
         regions = self.regions(skin)
         assignment = self.assign(regions)
         arm_regions, best_effort = take_face_away(assignment, self.projected)

@@ -1,12 +1,20 @@
-"""The skin mask (paper 2.4): background subtraction, then a brightness threshold.
+"""The skin mask (paper 2.4): background subtraction, then skin against clothes.
 
-The user wears a black short-sleeved shirt, so the skin is what differs from
-the background AND is bright: the foreground is where a channel's difference
-to the background exceeds ``diff_threshold`` (default: from the background's
-noise), the skin the foreground brighter than ``brightness_threshold``
-(default: Otsu's threshold over the foreground's grey levels, which separates
-the shirt from the skin); a 3x3 median against salt noise and a closing
-against holes clean it up.
+The foreground is where a channel of the frame lies more than
+``diff_threshold`` (default: from the background's noise) outside the range
+of the background within ``shake_px`` pixels (a camera that shook by a pixel
+still matches), after a gain and offset per channel fitted to the frame
+(:func:`~.background.fit_exposure`: a change of exposure or white balance).
+Foreground not connected to the subject's torso and face, and farther than
+``person_gap_at_640`` from them, is an object that moved and is dropped.
+
+The skin is the foreground that looks like skin: with ``skin_model="colour"``
+(the default) more like the subject's skin than like the clothes
+(:mod:`.colour`, models learnt from the face and the torso as the frames come);
+with ``"brightness"`` (the paper's, for a black shirt) brighter than
+``brightness_threshold`` (default: Otsu's threshold over the foreground's grey
+levels). A 3x3 median against salt noise and a closing against holes clean it
+up.
 """
 
 from __future__ import annotations
@@ -14,10 +22,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .background import BackgroundModel
+from .background import BackgroundModel, fit_exposure
+from .colour import ColourModel, colour_bins
 from .config import SegmentationConfig
 
-__all__ = ["diff_threshold", "otsu_threshold", "skin_mask"]
+__all__ = ["SkinModel", "diff_threshold", "otsu_threshold"]
 
 _CLOSE = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
 
@@ -45,28 +54,145 @@ def otsu_threshold(gray: np.ndarray, mask: np.ndarray) -> float:
     return float(np.clip(np.argmax(between), 40, 200))
 
 
-def skin_mask(
-    frame: np.ndarray, background: BackgroundModel, config: SegmentationConfig, roi: tuple[int, int, int, int]
-) -> tuple[np.ndarray, dict]:
-    """Skin mask (uint8 0/1) of a frame and the thresholds used (``{"diff": ..., "brightness": ...}``).
-
-    ``frame`` (H, W, 3) uint8 BGR of ``background``'s size. Only ``roi``
-    (x0, y0, x1, y1; where the body can reach) is examined; the rest is 0.
-    """
-    x0, y0, x1, y1 = roi
-    skin = np.zeros(frame.shape[:2], np.uint8)
-    t_diff = diff_threshold(config, background.noise_sigma)
-    if x1 <= x0 or y1 <= y0:
-        return skin, {"diff": float(t_diff), "brightness": float(config.brightness_threshold or 0.0)}
-    f = frame[y0:y1, x0:x1]
-    d = cv2.absdiff(f, background.image[y0:y1, x0:x1])
-    # any channel's difference above the threshold: threshold each channel to 255, then
-    # their grey mix is nonzero exactly where one was (5x faster than a channel maximum)
-    _, d3 = cv2.threshold(d, t_diff, 255, cv2.THRESH_BINARY)
+def _any_channel_above(d: np.ndarray, t: float) -> np.ndarray:
+    """uint8 0/1: where any channel of ``d`` (h, w, 3) uint8 exceeds ``t``."""
+    # threshold each channel to 255, then their grey mix is nonzero exactly where one was (5x
+    # faster than a channel maximum)
+    _, d3 = cv2.threshold(d, t, 255, cv2.THRESH_BINARY)
     _, fg = cv2.threshold(cv2.cvtColor(d3, cv2.COLOR_BGR2GRAY), 0, 1, cv2.THRESH_BINARY)
-    gray = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
-    t_b = float(config.brightness_threshold) if config.brightness_threshold is not None else otsu_threshold(gray, fg)
-    _, bright = cv2.threshold(gray, t_b, 1, cv2.THRESH_BINARY)
-    s = cv2.medianBlur(cv2.bitwise_and(fg, bright), 3)
-    skin[y0:y1, x0:x1] = cv2.morphologyEx(s, cv2.MORPH_CLOSE, _CLOSE)
-    return skin, {"diff": float(t_diff), "brightness": float(t_b)}
+    return fg
+
+
+class SkinModel:
+    """The skin mask of one camera's frames (module docstring): the background subtraction that
+    holds up against exposure, shake and moved objects, and the colour models it learns.
+
+    ``projected`` (:class:`~.projection.ProjectedBody`) says where the face, the clothes and the
+    reach of the arms are in the working image.
+    """
+
+    def __init__(self, config: SegmentationConfig, projected) -> None:
+        self.config = config
+        self.projected = projected
+        self.colour = ColourModel(
+            frames=config.colour_frames, prior_share=config.colour_prior_share, floor=config.colour_floor
+        )
+        w = projected.camera.image_size[0]
+        g = max(int(round(config.person_gap_at_640 * w / 640.0 / 2)), 1)  # at half resolution
+        self._gap = np.ones((2 * g + 1, 2 * g + 1), np.uint8)  # a square: separable, 10x faster than a disk
+        x0, y0, x1, y1 = projected.roi
+        c = projected.person_core[y0:y1, x0:x1][: (y1 - y0) // 2 * 2, : (x1 - x0) // 2 * 2]
+        half = c[0::2, 0::2] | c[1::2, 0::2] | c[0::2, 1::2] | c[1::2, 1::2]
+        self._core_idx = np.flatnonzero(half)  # flat indices in the half-resolution roi
+        # where the colours are learnt, in the roi: 1 the face, 2 the clothes
+        self._zone = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        self._zone[projected.clothes_mask[y0:y1, x0:x1]] = 2
+        self._zone[projected.face_core[y0:y1, x0:x1]] = 1
+
+    def reset(self) -> None:
+        """Forget the learnt colours (a new subject, or a new background)."""
+        self.colour.reset()
+
+    def foreground(self, frame: np.ndarray, background: BackgroundModel) -> tuple[np.ndarray, dict]:
+        """uint8 0/1 foreground of the roi (h, w of the roi), and what was measured."""
+        cfg = self.config
+        x0, y0, x1, y1 = self.projected.roi
+        t_diff = diff_threshold(cfg, background.noise_sigma)
+        lo, hi = background.local_range(int(cfg.shake_px))
+        lo, hi = lo[y0:y1, x0:x1], hi[y0:y1, x0:x1]
+        info = {"diff": float(t_diff)}
+        if cfg.normalise_exposure:
+            gain, offset = fit_exposure(frame, background.image, background.noise_sigma)
+            info["gain"] = [float(v) for v in gain]
+            info["offset"] = [float(v) for v in offset]
+            # applied where it moves some grey level of the background by more than 2 (else noise in the fit)
+            top = float(background.image.max())
+            if max(np.abs(offset).max(), np.abs((gain - 1) * top + offset).max()) > 2.0:
+                m = np.concatenate([np.diag(gain), offset[:, None]], axis=1).astype(np.float32)
+                lo, hi = cv2.transform(lo, m), cv2.transform(hi, m)
+        f = frame[y0:y1, x0:x1]
+        d = cv2.add(cv2.subtract(f, hi), cv2.subtract(lo, f))  # 0 inside the range, else the distance
+        fg = _any_channel_above(d, t_diff)
+        return (self._connected_to_person(fg) if cfg.person_gap_at_640 > 0 else fg), info
+
+    def _connected_to_person(self, fg: np.ndarray) -> np.ndarray:
+        """The foreground less what lies apart from the subject (a moved object, noise): the
+        components that touch the torso or the face, and those within the gap of them.
+
+        Found at half the resolution (a 2x2 block is foreground when any of its pixels is, so
+        nothing splits), 4x cheaper; a component dropped there is dropped at full resolution."""
+        h, w = fg.shape
+        e = fg[: h // 2 * 2, : w // 2 * 2]
+        small = e[0::2, 0::2] | e[1::2, 0::2] | e[0::2, 1::2] | e[1::2, 1::2]
+        n, lab, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
+        if n <= 2:
+            return fg
+        ids = np.unique(lab.reshape(-1)[self._core_idx])
+        ids = ids[ids > 0]
+        others = np.setdiff1d(np.arange(1, n), ids)
+        if len(ids) == 0 or len(others) == 0:  # no subject to connect to, or nothing apart from it
+            return fg
+        keep = np.ones(n, np.uint8)
+        if len(others) > 64:  # much noise: one dilation of the whole subject
+            subject = np.zeros(n, np.uint8)
+            subject[ids] = 1
+            near = cv2.dilate(subject[lab], self._gap) > 0
+            keep[:] = 0
+            keep[np.unique(lab[near & (small > 0)])] = 1
+        else:
+            g = self._gap.shape[0] // 2
+            sh, sw = small.shape
+            for k in others:
+                x, y, cw, ch, _ = stats[k]
+                x0, y0, x1, y1 = max(x - g, 0), max(y - g, 0), min(x + cw + g, sw), min(y + ch + g, sh)
+                crop = lab[y0:y1, x0:x1]
+                subject = np.isin(crop, ids).view(np.uint8)
+                keep[k] = (cv2.dilate(subject, self._gap) & (crop == k)).any()
+        if keep[1:].all():
+            return fg
+        keep[0] = 0
+        full = cv2.resize(keep[lab], (w // 2 * 2, h // 2 * 2), interpolation=cv2.INTER_NEAREST)
+        out = np.zeros_like(fg)
+        out[: full.shape[0], : full.shape[1]] = fg[: full.shape[0], : full.shape[1]] & full
+        return out
+
+    def mask(self, frame: np.ndarray, background: BackgroundModel) -> tuple[np.ndarray, dict]:
+        """Skin mask (uint8 0/1, the frame's size; 0 outside the roi) and what was measured:
+        ``diff``, ``gain``/``offset`` (exposure), and for the colour model ``colour_confusion`` and
+        ``low_contrast``; for the brightness model ``brightness``."""
+        x0, y0, x1, y1 = self.projected.roi
+        skin = np.zeros(frame.shape[:2], np.uint8)
+        if x1 <= x0 or y1 <= y0:
+            return skin, {"diff": float(diff_threshold(self.config, background.noise_sigma)), "low_contrast": False}
+        fg, info = self.foreground(frame, background)
+        f = frame[y0:y1, x0:x1]
+        if self.config.skin_model == "brightness":
+            gray = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
+            t_b = self.config.brightness_threshold
+            t_b = float(t_b) if t_b is not None else otsu_threshold(gray, fg)
+            _, s = cv2.threshold(gray, t_b, 1, cv2.THRESH_BINARY)
+            s = cv2.bitwise_and(fg, s)
+            info.update(brightness=t_b, low_contrast=False)
+        else:
+            s = self._colour_skin(f, fg)
+            confusion = float(self.colour.confusion)
+            info.update(colour_confusion=confusion, low_contrast=confusion > self.config.low_contrast_confusion)
+        s = cv2.medianBlur(s, 3)
+        skin[y0:y1, x0:x1] = cv2.morphologyEx(s, cv2.MORPH_CLOSE, _CLOSE)
+        return skin, info
+
+    def _colour_skin(self, f: np.ndarray, fg: np.ndarray) -> np.ndarray:
+        """uint8 0/1 skin of the roi's foreground by the colour models (learnt from this frame first)."""
+        s = np.zeros(fg.shape, np.uint8)
+        bx, by, bw, bh = cv2.boundingRect(fg)  # only where there is foreground
+        if bw == 0 or bh == 0:
+            return s
+        box = (slice(by, by + bh), slice(bx, bx + bw))
+        idx = np.flatnonzero(fg[box])
+        bins = colour_bins(np.ascontiguousarray(f[box]).reshape(-1, 3)[idx])
+        zone = np.ascontiguousarray(self._zone[box]).reshape(-1)[idx]
+        self.colour.update(bins[zone == 1], bins[zone == 2])
+        sub = np.zeros(bw * bh, np.uint8)
+        sub[idx] = self.colour.log_ratio(bins) > 0
+        s[box] = sub.reshape(bh, bw)
+        return s
