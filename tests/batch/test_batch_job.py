@@ -245,7 +245,9 @@ def test_a_chunk_that_fails_is_retried_then_its_session_reported_and_the_others_
     assert "1 session failed (bad)" in captured.err
     report = {s["name"]: s for s in json.loads((out / "batch-report.json").read_text())["sessions"]}
     assert report["bad"]["status"] == "failed" and not (out / "bad" / "poses.jsonl").exists()
-    assert report["bad"]["retried"] == 1  # --retries 1: tried twice
+    # --retries 1: tried twice, the chunk that holds frame 15 and the next, which reads the frames before it
+    # for the colours they teach the segmentation (Matcher.scene_memory)
+    assert report["bad"]["retried"] == 2
     assert report["s3"]["status"] == "done"
     assert without_timings(out / "s3" / "poses.jsonl") == without_timings(runs["s3"][0])
 

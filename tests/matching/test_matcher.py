@@ -117,6 +117,36 @@ def test_tracking_uses_the_previous_pose(matcher, frames):
     assert r2.left.source == "tracking" and r2.left.score <= r1.left.score + 1e-6
 
 
+def test_a_matcher_resumed_after_the_frames_before_matches_as_one_run(matcher, scene, frames):
+    """What `armpose-gpu batch` relies on: the previous pose, and the colours the last scene_memory frames
+    taught the segmentation, are all a matcher carries; one resumed from them gives the run's results."""
+    truth = retarget(read_bvh(HELD_OUT))[:120:3]
+    imgs = [scene.render(p).frame for p in truth]
+    colour = matcher.views[0].segmenter.skin_model.colour
+
+    def match(f):
+        r = matcher.match_frame(f)
+        return {k: v for k, v in r.to_dict().items() if k != "timings"}, colour._lut.copy()
+
+    matcher.reset_tracking()
+    run = [match(f) for f in imgs[:30]]
+    state = matcher._tracking_state()
+    run += [match(f) for f in imgs[30:]]
+    memory = matcher.scene_memory
+    assert memory == 2 * ap.SegmentationConfig().colour_frames - 1 and memory < 30
+    matcher._resume(state, 30)
+    for f in imgs[30 - (memory - 1) : 30]:
+        matcher._observe(f)
+    resumed = [match(f) for f in imgs[30:]]
+    assert [r for r, _ in resumed] == [r for r, _ in run[30:]]
+    assert all(np.array_equal(a, b) for (_, a), (_, b) in zip(resumed, run[30:]))  # bit for bit
+    matcher._resume(state, 30)  # with fewer frames before than the window, the colours are not the run's
+    for f in imgs[30 - 3 : 30]:
+        matcher._observe(f)
+    assert not np.array_equal(match(imgs[30])[1], run[30][1])
+    matcher.reset_tracking()
+
+
 def test_touching_hands_are_found_in_a_single_frame(gpu, poses, scene, tmp_path_factory):
     # both forearms raised in front of the chest, the hands touching: one skin region, no
     # previous frame to split it by; a best effort for each arm, flagged "merged"

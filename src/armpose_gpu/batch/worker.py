@@ -34,6 +34,13 @@ def session_spec(session: Session, options: dict) -> dict:
     return {"session": session, "options": dict(options)}
 
 
+def _colour_start(m, chunk: Chunk) -> int:
+    """The first frame a chunk reads: its warm-up's, or earlier, so that the matcher has seen the
+    :attr:`~armpose_gpu.matching.matcher.Matcher.scene_memory` frames that the segmentation of the
+    chunk's first frame depends on (the colours learnt), exactly as one run through the video had."""
+    return min(chunk.first, max(0, chunk.start - (m.scene_memory - 1)))
+
+
 class ChunkWorker:
     """Matches chunks of sessions; ``cache_dir`` as the Matcher's (None: the default cache)."""
 
@@ -60,11 +67,15 @@ class ChunkWorker:
         m._resume(None, chunk.first)
         entry, results, states, crc = None, [], [], {}
         stop = None if chunk.stop is None else chunk.stop + 1
-        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.first, stop, self._sizes, exact=exact)):
-            index = chunk.first + i
+        begin = _colour_start(m, chunk)
+        for i, frame in enumerate(read_frames(s.videos, s.skips, begin, stop, self._sizes, exact=exact)):
+            index = begin + i
             crc[index] = _crc(frame)
             if chunk.stop is not None and index >= chunk.stop:
                 break
+            if index < chunk.first:  # before the warm-up: only what the frames teach the segmentation
+                m._observe(frame)
+                continue
             if index == chunk.start:
                 entry = m._tracking_state()
             r = m.match_frame(frame)
@@ -82,7 +93,13 @@ class ChunkWorker:
         s = spec["session"]
         m._resume(entry, chunk.start)
         results, states = [], []
-        for i, frame in enumerate(read_frames(s.videos, s.skips, chunk.start, chunk.stop, self._sizes, exact=exact)):
+        begin = max(0, chunk.start - (m.scene_memory - 1))
+        warm = chunk.start - begin
+        for k, frame in enumerate(read_frames(s.videos, s.skips, begin, chunk.stop, self._sizes, exact=exact)):
+            if k < warm:  # the frames before, for the colours they taught the segmentation
+                m._observe(frame)
+                continue
+            i = k - warm
             results.append(m.match_frame(frame))
             states.append(m._tracking_state())
             if i < len(speculative) and same_state(states[-1], speculative[i]):

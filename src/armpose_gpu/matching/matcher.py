@@ -173,20 +173,41 @@ class Matcher:
         self._previous = None
 
     def reset_tracking(self) -> None:
-        """Forget the previous frame (call between unrelated videos)."""
+        """Forget the previous frame and the colours learnt from the frames (call between unrelated videos)."""
         self._previous = None
+        for view in self.views:
+            view.segmenter.reset_scene()
 
     def _tracking_state(self):
-        """What this matcher carries from one frame to the next: the previous pose (10,), or None.
+        """What this matcher carries from one frame to the next besides what the last
+        :attr:`scene_memory` frames set (the colours learnt): the previous pose (10,), or None.
 
-        With it and the frame index, :meth:`_resume` puts a matcher where another one was, so that
-        ``armpose-gpu batch`` can match a video in chunks with exactly the results of one run."""
+        With it and the frame index, :meth:`_resume` puts a matcher where another one was, once it has
+        seen (:meth:`_observe`) the frames before, so that ``armpose-gpu batch`` can match a video in
+        chunks with exactly the results of one run."""
         return None if self._previous is None else self._previous.copy()
 
     def _resume(self, state, frame_index: int) -> None:
-        """Continue as a matcher whose :meth:`_tracking_state` was ``state``, at frame ``frame_index``."""
+        """Continue as a matcher whose :meth:`_tracking_state` was ``state``, at frame ``frame_index``,
+        with no colours learnt yet (a run's start; :meth:`_observe` the frames before to learn them)."""
         self._previous = None if state is None else np.array(state, dtype=np.float64)
         self._frame_index = int(frame_index)
+        for view in self.views:
+            view.segmenter.reset_scene()
+
+    @property
+    def scene_memory(self) -> int:
+        """How many frames (the current one included) a frame's segmentation depends on: the colour
+        models learn from the last ones, and after this many frames depend on nothing older."""
+        return max((v.segmenter.scene_memory for v in self.views), default=1)
+
+    def _observe(self, frame) -> None:
+        """Learn from ``frame`` (one per camera) what matching it would teach the segmentation (the
+        colours), without matching it or changing the tracking state."""
+        if not self._ready or any(v.segmenter.background is None for v in self.views):
+            raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
+        for view, (f, name) in zip(self.views, self._frames(frame)):
+            view.observe(f, name)
 
     # -- per frame -----------------------------------------------------------------------------------
     def match_frame(self, frame) -> FrameResult:

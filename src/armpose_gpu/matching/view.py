@@ -115,6 +115,13 @@ class View:
         self.last_segmentation = seg  # for overlays: the extracted regions
         return seg
 
+    def observe(self, frame: np.ndarray, name: str = "frame") -> None:
+        """Let the segmentation learn from ``frame`` (its colours) without matching it."""
+        check_image(frame, name, size=self.frame_size)
+        if self.lens is not None:
+            frame = self.lens.undistort_image(frame)
+        self.segmenter.observe(frame)
+
     def visible_fraction(self, pose: np.ndarray) -> np.ndarray:
         """(2,) per arm the fraction of its bone (upper arm's skin, forearm, hand; by their lengths in the
         world) that the model shows in this view, unhidden by the torso, the head or the other arm."""
