@@ -113,6 +113,7 @@ class SkinModel:
         f = frame[y0:y1, x0:x1]
         d = cv2.add(cv2.subtract(f, hi), cv2.subtract(lo, f))  # 0 inside the range, else the distance
         fg = _any_channel_above(d, t_diff)
+        self._last = (d, t_diff, background.image[y0:y1, x0:x1])
         return (self._connected_to_person(fg) if cfg.person_gap_at_640 > 0 else fg), info
 
     def _connected_to_person(self, fg: np.ndarray) -> np.ndarray:
@@ -175,6 +176,7 @@ class SkinModel:
             info.update(brightness=t_b, low_contrast=False)
         else:
             s = self._colour_skin(f, fg)
+            s |= self._faint_skin(f, fg)
             confusion = float(self.colour.confusion)
             info.update(colour_confusion=confusion, low_contrast=confusion > self.config.low_contrast_confusion)
         s = cv2.medianBlur(s, 3)
@@ -196,3 +198,25 @@ class SkinModel:
         sub[idx] = self.colour.log_ratio(bins) > 0
         s[box] = sub.reshape(bh, bw)
         return s
+
+    def _faint_skin(self, f: np.ndarray, fg: np.ndarray) -> np.ndarray:
+        """uint8 0/1 skin that differs from the background by less than the threshold (dark skin before a
+        dark wall) but has turned a colour the skin model claims from one it does not: within the
+        subject's box, more than half the threshold off the background, the frame's colour skin by a
+        likelihood ratio above e (log 1) and e^3 more than the background's colour there."""
+        d, t_diff, bg = self._last
+        out = np.zeros(fg.shape, np.uint8)
+        bx, by, bw, bh = cv2.boundingRect(fg)
+        if bw == 0 or bh == 0 or self.colour.face is None:
+            return out
+        box = (slice(by, by + bh), slice(bx, bx + bw))
+        faint = _any_channel_above(d[box], 0.5 * t_diff) & (fg[box] == 0)
+        idx = np.flatnonzero(faint)
+        if len(idx) == 0:
+            return out
+        now = self.colour.log_ratio(colour_bins(np.ascontiguousarray(f[box]).reshape(-1, 3)[idx]))
+        was = self.colour.log_ratio(colour_bins(np.ascontiguousarray(bg[box]).reshape(-1, 3)[idx]))
+        sub = np.zeros(bw * bh, np.uint8)
+        sub[idx] = (now > 1.0) & (now - was > 3.0)
+        out[box] = sub.reshape(bh, bw)
+        return out
