@@ -150,7 +150,7 @@ def test_fit_exposure_ignores_the_subject():
     frame = np.clip(bg * np.array([1.1, 0.9, 1.0]) + np.array([5, -4, 0]) + rng.normal(0, 2, bg.shape), 0, 255)
     frame = frame.astype(np.uint8)
     frame[20:90, 30:120] = 255  # a third of the frame is the subject
-    gain, offset = fit_exposure(frame, bg, noise_sigma=0.0, step=2)
+    gain, offset = fit_exposure(frame, bg, step=2)
     assert np.allclose(gain, [1.1, 0.9, 1.0], atol=0.01) and np.allclose(offset, [5, -4, 0], atol=1.0)
     gain, offset = fit_exposure(bg, bg)
     assert np.allclose(gain, 1) and np.allclose(offset, 0, atol=1e-3)
@@ -173,7 +173,7 @@ def test_local_range_is_the_neighbourhood_min_and_max():
 def test_colour_bins_are_the_features_of_the_quantised_colour():
     rng = np.random.default_rng(5)
     px = rng.integers(0, 256, (5000, 3)).astype(np.uint8)
-    assert np.array_equal(colour_bins(px), _feature_bins(colour_features((px >> 1) * 2 + 1)))
+    assert np.array_equal(colour_bins(px), _feature_bins(colour_features((px >> 2) * 4 + 2)))
     f = colour_features(np.array([[200, 200, 200], [100, 150, 220]], np.uint8))
     assert np.allclose(f[0, :2], 0) and f[1, 0] > 0.3 and f[1, 1] > 0.3  # grey: no chroma; skin: red > green > blue
     assert f[1, 2] < f[0, 2] + 0.2

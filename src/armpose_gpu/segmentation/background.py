@@ -21,9 +21,7 @@ def estimate_noise_sigma(gray: np.ndarray) -> float:
     return float(np.sqrt(np.pi / 2) * np.abs(conv).sum() / (6.0 * w * h))
 
 
-def fit_exposure(
-    frame: np.ndarray, background: np.ndarray, noise_sigma: float = 0.0, step: int = 16
-) -> tuple[np.ndarray, np.ndarray]:
+def fit_exposure(frame: np.ndarray, background: np.ndarray, step: int = 16) -> tuple[np.ndarray, np.ndarray]:
     """Per-channel gain and offset that map ``background`` onto ``frame`` (both (H, W, 3) uint8).
 
     From the median difference, a least-squares line per channel over a grid of
@@ -31,12 +29,13 @@ def fit_exposure(
     sigmas of the last fit, so the subject (a minority of the frame) does not
     pull it: what a change of
     exposure or white balance between the background capture and the frame did.
-    ``noise_sigma``: the background's own noise, taken out of its variance (the
-    slope of a noisy abscissa is biased toward 0 by var / (var + sigma^2)).
+    The line is a total least-squares fit, since the frame and the background
+    are equally noisy (least squares would bias the gain toward 0 by
+    var / (var + sigma^2)).
     """
     y = np.ascontiguousarray(frame[::step, ::step].reshape(-1, 3).T, dtype=np.float32)  # (3, n)
     x = np.ascontiguousarray(background[::step, ::step].reshape(-1, 3).T, dtype=np.float32)
-    xx, xy = x * x, x * y
+    xx, yy, xy = x * x, y * y, x * y
     # the start: an offset only (the median difference), which the subject cannot pull far
     gain, offset = np.ones(3, np.float32), np.median(y - x, axis=1).astype(np.float32)
     r = np.abs(y - (x + offset[:, None])).max(axis=0)
@@ -46,11 +45,16 @@ def fit_exposure(
         if n < 16:
             break
         mx, my = (x @ w) / n, (y @ w) / n
-        var = (xx @ w) / n - mx * mx
-        cov = (xy @ w) / n - mx * my
-        var_true = np.maximum(var - noise_sigma**2, 0.5 * var)
+        sxx = (xx @ w) / n - mx * mx
+        syy = (yy @ w) / n - my * my
+        sxy = (xy @ w) / n - mx * my
+        # total least squares (Deming with equal noise in both images, as one camera gives): unlike
+        # least squares, not biased toward 0 by the background's own noise
+        dev = syy - sxx
+        tls = (dev + np.sqrt(dev * dev + 4 * sxy * sxy)) / (2 * np.where(np.abs(sxy) > 1e-6, sxy, 1.0))
         # a flat channel (var < 1 grey level^2) says nothing of a gain: an offset only
-        gain = np.where(var_true >= 1.0, cov / np.maximum(var_true, 1.0), 1.0).astype(np.float32)
+        ok = (sxx >= 1.0) & (np.abs(sxy) > 1e-6)
+        gain = np.where(ok, tls, 1.0).astype(np.float32)
         offset = (my - gain * mx).astype(np.float32)
         r = np.abs(y - (gain[:, None] * x + offset[:, None])).max(axis=0)
         w = (r < 2.5 * (float(np.median(r)) * 1.4826 + 1.0)).astype(np.float32)
@@ -121,6 +125,13 @@ class BackgroundModel:
         out._float = out.image.astype(np.float32)
         out._range = {}
         return out
+
+    @property
+    def top(self) -> int:
+        """The brightest value of the background (what an exposure change moves most)."""
+        if "top" not in self._range:
+            self._range["top"] = int(self.image.max())
+        return self._range["top"]
 
     def local_range(self, radius: int) -> tuple[np.ndarray, np.ndarray]:
         """Per channel, the least and the greatest value within ``radius`` pixels (a square) of each pixel.

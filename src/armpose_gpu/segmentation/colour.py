@@ -65,13 +65,13 @@ def _feature_bins(f: np.ndarray) -> np.ndarray:
     return (iw * U_BINS + iu) * V_BINS + iv
 
 
-_BIN_OF_COLOUR: np.ndarray | None = None  # (2**21,) int16: the bin of each BGR colour at 7 bits a channel
+_BIN_OF_COLOUR: np.ndarray | None = None  # (2**18,) int16: the bin of each BGR colour at 6 bits a channel
 
 
 def _bin_table() -> np.ndarray:
     global _BIN_OF_COLOUR
     if _BIN_OF_COLOUR is None:
-        q = np.arange(128, dtype=np.uint8) * 2 + 1  # the middle of each pair of grey levels
+        q = np.arange(64, dtype=np.uint8) * 4 + 2  # the middle of each four grey levels
         b, g, r = np.meshgrid(q, q, q, indexing="ij")
         bgr = np.stack([b.ravel(), g.ravel(), r.ravel()], axis=1)
         _BIN_OF_COLOUR = _feature_bins(colour_features(bgr)).astype(np.int16)
@@ -81,11 +81,12 @@ def _bin_table() -> np.ndarray:
 def colour_bins(bgr: np.ndarray) -> np.ndarray:
     """(N,) histogram bin (w major, then u, then v) of (N, 3) uint8 BGR pixels.
 
-    By a table of every colour at 7 bits a channel (built once, 4 MB): a lookup
-    per pixel instead of three logarithms.
+    By a table of every colour at 6 bits a channel (built once, 512 kB, which
+    stays in the cache): a lookup per pixel instead of three logarithms. A step
+    of 4 grey levels moves a dark pixel's chroma by less than a bin.
     """
-    c = bgr >> 1
-    key = (c[:, 0].astype(np.int32) << 14) | (c[:, 1].astype(np.int32) << 7) | c[:, 2]
+    c = bgr >> 2
+    key = (c[:, 0].astype(np.int32) << 12) | (c[:, 1].astype(np.int32) << 6) | c[:, 2]
     return _bin_table()[key]
 
 
@@ -202,10 +203,10 @@ class ColourModel:
 
         The face: its pixels that the prior takes for skin, within 3 bins of
         chroma of their median (hair, eyes, a collar, a hand at the edge are a
-        minority). The clothes: without what the
-        skin model (with this face) calls skin, as long as that is a minority of the
-        torso (arms in front of it); when it is most of the torso it is the shirt,
-        and is learnt as such.
+        minority). The clothes: without what the skin model (with this face)
+        calls skin, as long as that is a minority of the torso (arms in front
+        of it); when it is most of the torso it is the shirt, and is learnt as
+        such.
         """
         floor = self.floor
         raw = np.bincount(clothes_bins, minlength=N_BINS) if len(clothes_bins) >= 50 else None

@@ -102,15 +102,17 @@ class SkinModel:
         lo, hi = lo[y0:y1, x0:x1], hi[y0:y1, x0:x1]
         info = {"diff": float(t_diff)}
         if cfg.normalise_exposure:
-            gain, offset = fit_exposure(frame, background.image, background.noise_sigma)
+            gain, offset = fit_exposure(frame, background.image)
             info["gain"] = [float(v) for v in gain]
             info["offset"] = [float(v) for v in offset]
-            # applied where it moves some grey level of the background by more than 2 (else noise in the fit)
-            top = float(background.image.max())
-            if max(np.abs(offset).max(), np.abs((gain - 1) * top + offset).max()) > 2.0:
-                m = np.concatenate([np.diag(gain), offset[:, None]], axis=1).astype(np.float32)
-                lo, hi = cv2.transform(lo, m), cv2.transform(hi, m)
         f = frame[y0:y1, x0:x1]
+        if cfg.normalise_exposure:
+            # applied where it moves some grey level of the background by more than 2 (else noise in the
+            # fit): the frame mapped back to the background's exposure (one transform, not two of the range)
+            top = float(background.top)
+            if max(np.abs(offset).max(), np.abs((gain - 1) * top + offset).max()) > 2.0:
+                inv = np.concatenate([np.diag(1 / gain), (-offset / gain)[:, None]], axis=1).astype(np.float32)
+                f = cv2.transform(f, inv)
         d = cv2.add(cv2.subtract(f, hi), cv2.subtract(lo, f))  # 0 inside the range, else the distance
         fg = _any_channel_above(d, t_diff)
         self._last = (d, t_diff, background.image[y0:y1, x0:x1])
@@ -125,7 +127,7 @@ class SkinModel:
         h, w = fg.shape
         e = fg[: h // 2 * 2, : w // 2 * 2]
         small = e[0::2, 0::2] | e[1::2, 0::2] | e[0::2, 1::2] | e[1::2, 1::2]
-        n, lab, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
+        n, lab = cv2.connectedComponents(small, connectivity=8)
         if n <= 2:
             return fg
         ids = np.unique(lab.reshape(-1)[self._core_idx])
@@ -133,22 +135,11 @@ class SkinModel:
         others = np.setdiff1d(np.arange(1, n), ids)
         if len(ids) == 0 or len(others) == 0:  # no subject to connect to, or nothing apart from it
             return fg
-        keep = np.ones(n, np.uint8)
-        if len(others) > 64:  # much noise: one dilation of the whole subject
-            subject = np.zeros(n, np.uint8)
-            subject[ids] = 1
-            near = cv2.dilate(subject[lab], self._gap) > 0
-            keep[:] = 0
-            keep[np.unique(lab[near & (small > 0)])] = 1
-        else:
-            g = self._gap.shape[0] // 2
-            sh, sw = small.shape
-            for k in others:
-                x, y, cw, ch, _ = stats[k]
-                x0, y0, x1, y1 = max(x - g, 0), max(y - g, 0), min(x + cw + g, sw), min(y + ch + g, sh)
-                crop = lab[y0:y1, x0:x1]
-                subject = np.isin(crop, ids).view(np.uint8)
-                keep[k] = (cv2.dilate(subject, self._gap) & (crop == k)).any()
+        subject = np.zeros(n, np.uint8)
+        subject[ids] = 1
+        near = cv2.dilate(subject[lab], self._gap) > 0  # within the gap of the subject
+        keep = np.zeros(n, np.uint8)
+        keep[np.unique(lab[near & (small > 0)])] = 1
         if keep[1:].all():
             return fg
         keep[0] = 0
@@ -198,6 +189,13 @@ class SkinModel:
         sub[idx] = self.colour.log_ratio(bins) > 0
         s[box] = sub.reshape(bh, bw)
         return s
+        box = (slice(by, by + bh), slice(bx, bx + bw))
+        ys, xs = np.nonzero(fg[box])
+        bins = colour_bins(f[box][ys, xs])
+        zone = self._zone[box][ys, xs]
+        self.colour.update(bins[zone == 1], bins[zone == 2])
+        s[box][ys, xs] = self.colour.log_ratio(bins) > 0
+        return s
 
     def _faint_skin(self, f: np.ndarray, fg: np.ndarray) -> np.ndarray:
         """uint8 0/1 skin that differs from the background by less than the threshold (dark skin before a
@@ -210,8 +208,7 @@ class SkinModel:
         if bw == 0 or bh == 0 or self.colour.face is None:
             return out
         box = (slice(by, by + bh), slice(bx, bx + bw))
-        faint = _any_channel_above(d[box], 0.5 * t_diff) & (fg[box] == 0)
-        idx = np.flatnonzero(faint)
+        idx = np.flatnonzero(_any_channel_above(d[box], 0.5 * t_diff) > fg[box])
         if len(idx) == 0:
             return out
         now = self.colour.log_ratio(colour_bins(np.ascontiguousarray(f[box]).reshape(-1, 3)[idx]))
