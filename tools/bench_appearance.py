@@ -12,7 +12,8 @@ and a shirt of the skin's colour), rendered by the package's capsule scene and
 by the independent mesh body (tools/mesh_scene.py). For each, with the default
 matcher (refinement and tracking): the found rate of the arms the frame shows,
 the wrist and elbow 2D errors (median, p90), the elbow-angle error, the median
-IoU of each found arm's segmented mask against the true arm pixels, the skin
+IoU of each shown arm's segmented mask against the true arm pixels (0 where
+the segmentation gave it no region), the skin
 step's time, and the wrist median as a ratio of the paper look's (black shirt,
 the renderer's own skin) on the same renderer. The baseline in the same run is
 the paper's segmentation (``SegmentationConfig.paper()``: background difference
@@ -51,11 +52,12 @@ RENDERERS = {
 }
 
 
-def arm_iou(seg, labels: np.ndarray, side: int) -> float | None:
-    """IoU of a found arm's segmented region (working pixels) against the true arm pixels, None if not found."""
+def arm_iou(seg, labels: np.ndarray, side: int) -> float:
+    """IoU of an arm's segmented region (working pixels; merged arms their share of the region, or all of
+    it) against the true arm pixels; 0 where the segmentation gave the arm no region."""
     arm = seg.arms[side]
-    if arm.region is None or not arm.found:
-        return None
+    if arm.region is None:
+        return 0.0
     h, w = seg.skin.shape
     truth = labels == (Label.LEFT if side == 0 else Label.RIGHT)
     if truth.shape != (h, w):
@@ -80,9 +82,7 @@ def run_look(m, scene, seqs, body, cam) -> dict:
             for s in range(2):
                 if vis[s]:
                     low.append(r.arms[s].status == "low_contrast")
-                    v = arm_iou(seg, fr.labels, s)
-                    if v is not None:
-                        ious.append(v)
+                    ious.append(arm_iou(seg, fr.labels, s))
     out = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
     both = ArmErrors()
     for e in errs:

@@ -111,6 +111,9 @@ def _catalogue() -> dict[str, Appearance]:
     out["exposure_down"] = Appearance("exposure_down", exposure=0.9)
     out["shake"] = Appearance("shake", shake_px=1)
     out["bright_room"] = Appearance("bright_room", background_gain=2.2)
+    # what changes in a bright room: +10 % exposure moves a wall by 20 grey levels, a shake smears its edges
+    out["bright_room_exposure"] = Appearance("bright_room_exposure", background_gain=2.2, exposure=1.1)
+    out["bright_room_shake"] = Appearance("bright_room_shake", background_gain=2.2, shake_px=1)
     # ordinary clothes and dark skin together, the case the paper's threshold cannot see at all
     out["grey_shirt_dark_skin"] = Appearance(
         "grey_shirt_dark_skin", shirt_bgr=SHIRTS["light_grey"], skin_bgr=SKIN_TONES["dark"]

@@ -22,16 +22,14 @@ def estimate_noise_sigma(gray: np.ndarray) -> float:
 
 
 def fit_exposure(frame: np.ndarray, background: np.ndarray, step: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """Per-channel gain and offset that map ``background`` onto ``frame`` (both (H, W, 3) uint8).
+    """Per-channel gain and offset that map ``background`` onto ``frame`` (both (H, W, 3) uint8): what a
+    change of exposure or white balance between the background capture and the frame did.
 
-    From the median difference, a least-squares line per channel over a grid of
-    every ``step``-th pixel, fitted three times on the pixels within 2.5 robust
-    sigmas of the last fit, so the subject (a minority of the frame) does not
-    pull it: what a change of
-    exposure or white balance between the background capture and the frame did.
-    The line is a total least-squares fit, since the frame and the background
-    are equally noisy (least squares would bias the gain toward 0 by
-    var / (var + sigma^2)).
+    Over a grid of every ``step``-th pixel: from the median difference, a line
+    per channel fitted twice on the pixels within 2.5 robust sigmas of the last
+    fit, so the subject (a minority of the frame) does not pull it. The line is
+    a total least-squares fit, since the frame and the background are equally
+    noisy (least squares would bias the gain toward 0 by var / (var + sigma^2)).
     """
     y = np.ascontiguousarray(frame[::step, ::step].reshape(-1, 3).T, dtype=np.float32)  # (3, n)
     x = np.ascontiguousarray(background[::step, ::step].reshape(-1, 3).T, dtype=np.float32)
@@ -40,7 +38,7 @@ def fit_exposure(frame: np.ndarray, background: np.ndarray, step: int = 16) -> t
     gain, offset = np.ones(3, np.float32), np.median(y - x, axis=1).astype(np.float32)
     r = np.abs(y - (x + offset[:, None])).max(axis=0)
     w = (r < 2.5 * (float(np.median(r)) * 1.4826 + 1.0)).astype(np.float32)
-    for _ in range(3):
+    for _ in range(2):
         n = float(w.sum())
         if n < 16:
             break

@@ -100,15 +100,18 @@ def _smooth(hist: np.ndarray, sigma_uv: float, sigma_w: float) -> np.ndarray:
     """A (W, U, V) histogram blurred by Gaussians of ``sigma_uv`` bins in chroma and ``sigma_w`` in brightness."""
     h = hist.astype(np.float32)
     if sigma_uv > 0:
-        # the brightness slices side by side, apart by enough zeros that none blurs into the next
-        pad = int(np.ceil(3 * sigma_uv)) + 1
+        # the brightness slices side by side, apart by enough zeros that none blurs into the next; the
+        # kernel cut at 2 sigma (5 taps for 1 bin: half of OpenCV's own choice, and as good here)
+        k = 2 * int(np.ceil(2 * sigma_uv)) + 1
+        pad = k // 2
         tall = np.zeros((W_BINS, U_BINS + 2 * pad, V_BINS), np.float32)
         tall[:, pad:-pad] = h
-        tall = cv2.GaussianBlur(tall.reshape(-1, V_BINS), (0, 0), sigma_uv, borderType=cv2.BORDER_CONSTANT)
+        tall = cv2.GaussianBlur(tall.reshape(-1, V_BINS), (k, k), sigma_uv, borderType=cv2.BORDER_CONSTANT)
         h = tall.reshape(W_BINS, U_BINS + 2 * pad, V_BINS)[:, pad:-pad]
     if sigma_w > 0:
-        flat = h.reshape(W_BINS, -1)
-        h = cv2.GaussianBlur(flat, (1, 0), sigmaX=0.01, sigmaY=sigma_w, borderType=cv2.BORDER_REPLICATE)
+        k = 2 * int(np.ceil(2 * sigma_w)) + 1
+        flat = np.ascontiguousarray(h).reshape(W_BINS, -1)
+        h = cv2.GaussianBlur(flat, (1, k), sigmaX=0.01, sigmaY=sigma_w, borderType=cv2.BORDER_REPLICATE)
         h = h.reshape(W_BINS, U_BINS, V_BINS)
     return h
 
@@ -179,9 +182,10 @@ class ColourModel:
             return self.prior
         return self.prior_share * self.prior + (1 - self.prior_share) * self.face
 
-    def _make_lut(self) -> np.ndarray:
+    def _make_lut(self, skin: np.ndarray | None = None) -> np.ndarray:
+        skin = self.skin if skin is None else skin
         clothes = self.clothes if self.clothes is not None else np.zeros_like(self.prior)
-        return (np.log(self.skin + 1e-12) - np.log(clothes + self.floor)).reshape(-1).astype(np.float32)
+        return (np.log(skin + 1e-12) - np.log(clothes + self.floor)).reshape(-1)
 
     def log_ratio(self, bins: np.ndarray) -> np.ndarray:
         """log p(colour | skin) - log p(colour | clothes), per bin index of :func:`colour_bins`."""
@@ -210,7 +214,7 @@ class ColourModel:
         """
         floor = self.floor
         raw = np.bincount(clothes_bins, minlength=N_BINS) if len(clothes_bins) >= 50 else None
-        here = self._density(raw, 1.0, 1.0) if raw is not None else None  # this frame's clothes
+        here = self._density(raw, 1.0, 0.0) if raw is not None else None  # this frame's clothes
         face = np.zeros(N_BINS, np.int32)
         if len(face_bins) >= 30:
             keep = face_bins[self._prior_flat[face_bins] > floor]
@@ -222,8 +226,9 @@ class ColourModel:
         self._push(0, face)
         self.face = self._density(self._sums[0], 1.0, 1.5)
         clothes = np.zeros(N_BINS, np.int32)
+        skin = self.skin
         if raw is not None:
-            skin_now = self.skin.reshape(-1)[clothes_bins] > here.reshape(-1)[clothes_bins] + floor
+            skin_now = skin.reshape(-1)[clothes_bins] > here.reshape(-1)[clothes_bins] + floor
             if np.count_nonzero(skin_now) < 0.5 * len(clothes_bins):
                 clothes = np.bincount(clothes_bins[~skin_now], minlength=N_BINS).astype(np.int32)
             else:
@@ -231,7 +236,7 @@ class ColourModel:
         self._push(1, clothes)
         self._slot = (self._slot + 1) % self.frames
         self.clothes = self._density(self._sums[1], 1.0, 1.0)
-        self._lut = self._make_lut()
+        self._lut = self._make_lut(skin)
         # how well the models tell the window's faces from its clothes (exact counts)
         skin = self._lut > 0
         n_face, n_clothes = int(self._sums[0].sum()), int(self._sums[1].sum())
