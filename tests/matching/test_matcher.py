@@ -128,7 +128,7 @@ def test_a_matcher_resumed_after_the_frames_before_matches_as_one_run(matcher, s
         r = matcher.match_frame(f)
         return {k: v for k, v in r.to_dict().items() if k != "timings"}, colour._lut.copy()
 
-    matcher.reset_tracking()
+    matcher._resume(None, 0)  # a run's start: no pose, no colours, frame 0
     run = [match(f) for f in imgs[:30]]
     state = matcher._tracking_state()
     run += [match(f) for f in imgs[30:]]

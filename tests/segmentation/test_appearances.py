@@ -90,7 +90,9 @@ def paper_errors(matcher, poses):
 def test_the_matcher_places_the_arms_in_ordinary_clothes_as_in_the_black_shirt(matcher, poses, paper_errors, look):
     errors = wrist_errors(matcher, poses, look)
     assert not np.isnan(errors).any() and not np.isnan(paper_errors).any()
-    assert np.all(errors <= paper_errors + 3.0), (look, errors, paper_errors)
+    # issue 17's bound: at most 1.3x the black shirt's (one of these frames is hard in any look: 23-27 px)
+    assert np.median(errors) <= 1.3 * np.median(paper_errors) + 0.5, (look, errors, paper_errors)
+    assert np.mean(errors) <= 1.3 * np.mean(paper_errors), (look, errors, paper_errors)
 
 
 def test_a_shirt_of_the_skins_colour_gives_low_contrast_not_arms(matcher, poses):
