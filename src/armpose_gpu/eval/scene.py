@@ -1,6 +1,7 @@
 """Synthetic test scenes: the subject in a black short-sleeved shirt with bright
 skin and a face, over a static background darker than the skin, with sensor
-noise; with the ground truth (pose, 3D and 2D joints, visible labels).
+noise (or in any look of :mod:`.appearance`); with the ground truth (pose, 3D
+and 2D joints, visible labels).
 
 The renderer ray-casts the body solids with the NumPy reference (shaded with a
 Lambert light), independent of the GPU kernels it is used to test. Tests,

@@ -96,7 +96,7 @@ class BackgroundModel:
             raise ValueError(f"adapt_rate must be in [0, 1], got {adapt_rate}")
         self.adapt_rate = float(adapt_rate)
         self._float = self.image.astype(np.float32)
-        self._range: dict = {}
+        self._derived: dict = {}  # what is computed from the image once: its local ranges, its brightest value
 
     @property
     def size(self) -> tuple[int, int]:
@@ -111,7 +111,7 @@ class BackgroundModel:
         out.noise_sigma = self.noise_sigma / max(scale, 1.0)
         out.adapt_rate = self.adapt_rate
         out._float = out.image.astype(np.float32)
-        out._range = {}
+        out._derived = {}
         return out
 
     def undistorted(self, lens) -> BackgroundModel:
@@ -121,15 +121,15 @@ class BackgroundModel:
         out.__dict__.update(self.__dict__)
         out.image = lens.undistort_image(self.image)
         out._float = out.image.astype(np.float32)
-        out._range = {}
+        out._derived = {}
         return out
 
     @property
     def top(self) -> int:
         """The brightest value of the background (what an exposure change moves most)."""
-        if "top" not in self._range:
-            self._range["top"] = int(self.image.max())
-        return self._range["top"]
+        if "top" not in self._derived:
+            self._derived["top"] = int(self.image.max())
+        return self._derived["top"]
 
     def local_range(self, radius: int) -> tuple[np.ndarray, np.ndarray]:
         """Per channel, the least and the greatest value within ``radius`` pixels (a square) of each pixel.
@@ -138,13 +138,13 @@ class BackgroundModel:
         the background seen 1-2 px off (the camera shook); only one outside it is
         foreground.
         """
-        if radius not in self._range:
+        if radius not in self._derived:
             if radius <= 0:
-                self._range[radius] = (self.image, self.image)
+                self._derived[radius] = (self.image, self.image)
             else:
                 k = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-                self._range[radius] = (cv2.erode(self.image, k), cv2.dilate(self.image, k))
-        return self._range[radius]
+                self._derived[radius] = (cv2.erode(self.image, k), cv2.dilate(self.image, k))
+        return self._derived[radius]
 
     def update(self, frame: np.ndarray, foreground: np.ndarray) -> None:
         """Blend ``frame`` in where ``foreground`` (bool) is False, at ``adapt_rate``."""
@@ -154,4 +154,4 @@ class BackgroundModel:
         blend = cv2.addWeighted(self._float, 1 - self.adapt_rate, frame.astype(np.float32), self.adapt_rate, 0)
         self._float[keep] = blend[keep]
         self.image = np.clip(np.rint(self._float), 0, 255).astype(np.uint8)
-        self._range = {}
+        self._derived = {}

@@ -1,16 +1,20 @@
 """Extracting the face and both arms from the camera image (paper 2.3-2.4): the stage's steps in order.
 
-The user wears a black short-sleeved shirt, so the skin (face, forearms,
-hands, the lower upper arms) is what differs from the background AND is
-bright. Per frame, at the working resolution, :class:`Segmenter` runs:
+The skin (face, forearms, hands, the lower upper arms) is what differs from
+the background and looks like skin rather than like the clothes. Per frame,
+at the working resolution, :class:`Segmenter` runs:
 
-1. skin (:mod:`.skin`): the foreground is the largest channel difference to
-   the background model (:mod:`.background`) above ``diff_threshold``
-   (default: from the background's noise statistics); the skin is the
-   foreground brighter than ``brightness_threshold`` (default: Otsu's
-   threshold over the foreground's grey levels, which separates the black
-   shirt from the skin); a 3x3 median against salt noise, a closing against
-   holes;
+1. skin (:mod:`.skin`, :mod:`.colour`): the foreground is where a channel
+   lies more than ``diff_threshold`` outside the background's local range
+   (default: from the background's noise statistics), after a gain and
+   offset fitted to the frame; what lies apart from the torso and face is
+   dropped. The skin is the foreground whose colour the subject's skin model
+   (learnt from the face) explains better than the clothes model (learnt
+   from the torso), or, with ``SegmentationConfig.paper()``, the paper's:
+   the foreground brighter than Otsu's threshold, for a black shirt. A 3x3
+   median against salt noise, a closing against holes. When skin and
+   clothes cannot be told apart, both arms are LOW_CONTRAST and nothing
+   further runs;
 2. regions (:mod:`.regions`): the paper's expansion by ``dilate_radius`` (5 px
    at 640) joins fragments that noise split; connected components (OpenCV)
    give each region's bounding box, centre of gravity and area; small ones

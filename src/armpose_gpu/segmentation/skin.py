@@ -63,6 +63,18 @@ def _any_channel_above(d: np.ndarray, t: float) -> np.ndarray:
     return fg
 
 
+_BLOCK = np.ones((4, 4), np.uint8)
+
+
+def _quarter(m: np.ndarray) -> np.ndarray:
+    """uint8 0/1 at a quarter of the resolution: 1 where any pixel of the 4x4 block is (the block's
+    maximum by a dilation toward its corner, then every 4th pixel; a partial last block left out)."""
+    h, w = m.shape
+    if h < 4 or w < 4:
+        return np.zeros((h // 4, w // 4), np.uint8)
+    return cv2.resize(cv2.dilate(m, _BLOCK, anchor=(0, 0)), (w // 4, h // 4), interpolation=cv2.INTER_NEAREST)
+
+
 class SkinModel:
     """The skin mask of one camera's frames (module docstring): the background subtraction that
     holds up against exposure, shake and moved objects, and the colour models it learns.
@@ -78,12 +90,11 @@ class SkinModel:
             frames=config.colour_frames, prior_share=config.colour_prior_share, floor=config.colour_floor
         )
         w = projected.camera.image_size[0]
-        g = max(int(round(config.person_gap_at_640 * w / 640.0 / 2)), 1)  # at half resolution
+        g = max(int(round(config.person_gap_at_640 * w / 640.0 / 4)), 1)  # at a quarter of the resolution
         self._gap = np.ones((2 * g + 1, 2 * g + 1), np.uint8)  # a square: separable, 10x faster than a disk
         x0, y0, x1, y1 = projected.roi
-        c = projected.person_core[y0:y1, x0:x1][: (y1 - y0) // 2 * 2, : (x1 - x0) // 2 * 2]
-        half = c[0::2, 0::2] | c[1::2, 0::2] | c[0::2, 1::2] | c[1::2, 1::2]
-        self._core_idx = np.flatnonzero(half)  # flat indices in the half-resolution roi
+        core = _quarter(np.ascontiguousarray(projected.person_core[y0:y1, x0:x1]).view(np.uint8))
+        self._core_idx = np.flatnonzero(core)  # flat indices in the quarter-resolution roi
         # where the colours are learnt, in the roi: 1 the face, 2 the clothes
         self._zone = np.zeros((y1 - y0, x1 - x0), np.uint8)
         self._zone[projected.clothes_mask[y0:y1, x0:x1]] = 2
@@ -93,59 +104,69 @@ class SkinModel:
         """Forget the learnt colours (a new subject, or a new background)."""
         self.colour.reset()
 
-    def foreground(self, frame: np.ndarray, background: BackgroundModel) -> tuple[np.ndarray, dict]:
-        """uint8 0/1 foreground of the roi (h, w of the roi), and what was measured."""
+    def _difference(self, frame: np.ndarray, background: BackgroundModel) -> tuple[np.ndarray, float, dict]:
+        """Per channel, how far the roi of ``frame`` lies outside the background's local range (uint8,
+        after the exposure fit), the foreground threshold, and what was measured."""
         cfg = self.config
         x0, y0, x1, y1 = self.projected.roi
         t_diff = diff_threshold(cfg, background.noise_sigma)
         lo, hi = background.local_range(int(cfg.shake_px))
         lo, hi = lo[y0:y1, x0:x1], hi[y0:y1, x0:x1]
         info = {"diff": float(t_diff)}
+        f = frame[y0:y1, x0:x1]
         if cfg.normalise_exposure:
             gain, offset = fit_exposure(frame, background.image)
             info["gain"] = [float(v) for v in gain]
             info["offset"] = [float(v) for v in offset]
-        f = frame[y0:y1, x0:x1]
-        if cfg.normalise_exposure:
             # applied where it moves some grey level of the background by more than 2 (else noise in the
             # fit): the frame mapped back to the background's exposure (one transform, not two of the range)
             top = float(background.top)
             if max(np.abs(offset).max(), np.abs((gain - 1) * top + offset).max()) > 2.0:
                 inv = np.concatenate([np.diag(1 / gain), (-offset / gain)[:, None]], axis=1).astype(np.float32)
                 f = cv2.transform(f, inv)
-        d = cv2.add(cv2.subtract(f, hi), cv2.subtract(lo, f))  # 0 inside the range, else the distance
+        return cv2.add(cv2.subtract(f, hi), cv2.subtract(lo, f)), t_diff, info  # 0 inside the range
+
+    def _foreground_of(self, d: np.ndarray, t_diff: float) -> np.ndarray:
         fg = _any_channel_above(d, t_diff)
-        self._last = (d, t_diff, background.image[y0:y1, x0:x1])
-        return (self._connected_to_person(fg) if cfg.person_gap_at_640 > 0 else fg), info
+        return self._connected_to_person(fg) if self.config.person_gap_at_640 > 0 else fg
+
+    def foreground(self, frame: np.ndarray, background: BackgroundModel) -> tuple[np.ndarray, dict]:
+        """uint8 0/1 foreground of the roi (h, w of the roi), and what was measured."""
+        d, t_diff, info = self._difference(frame, background)
+        return self._foreground_of(d, t_diff), info
 
     def _connected_to_person(self, fg: np.ndarray) -> np.ndarray:
-        """The foreground less what lies apart from the subject (a moved object, noise): the
-        components that touch the torso or the face, and those within the gap of them.
+        """The foreground less what lies apart from the subject (a moved object): components that
+        neither touch the torso or the face nor come within the gap of what does are dropped.
 
-        Found at half the resolution (a 2x2 block is foreground when any of its pixels is, so
-        nothing splits), 4x cheaper; a component dropped there is dropped at full resolution."""
-        h, w = fg.shape
-        e = fg[: h // 2 * 2, : w // 2 * 2]
-        small = e[0::2, 0::2] | e[1::2, 0::2] | e[0::2, 1::2] | e[1::2, 1::2]
-        n, lab = cv2.connectedComponents(small, connectivity=8)
+        Found at a quarter of the resolution (a 4x4 block is foreground when any of its pixels is,
+        so nothing splits), 16x cheaper. Specks of one block are left to the median filter that
+        follows: noise makes many, and judging each would cost more than the rest of the step."""
+        small = _quarter(fg)
+        n, lab = cv2.connectedComponents(small, connectivity=8)  # (with stats: 4x slower)
         if n <= 2:
             return fg
         ids = np.unique(lab.reshape(-1)[self._core_idx])
         ids = ids[ids > 0]
-        others = np.setdiff1d(np.arange(1, n), ids)
+        area = np.bincount(lab.reshape(-1), minlength=n)
+        others = np.setdiff1d(np.flatnonzero(area >= 2), np.concatenate([[0], ids]))
         if len(ids) == 0 or len(others) == 0:  # no subject to connect to, or nothing apart from it
             return fg
-        subject = np.zeros(n, np.uint8)
-        subject[ids] = 1
-        near = cv2.dilate(subject[lab], self._gap) > 0  # within the gap of the subject
-        keep = np.zeros(n, np.uint8)
-        keep[np.unique(lab[near & (small > 0)])] = 1
-        if keep[1:].all():
-            return fg
-        keep[0] = 0
-        full = cv2.resize(keep[lab], (w // 2 * 2, h // 2 * 2), interpolation=cv2.INTER_NEAREST)
-        out = np.zeros_like(fg)
-        out[: full.shape[0], : full.shape[1]] = fg[: full.shape[0], : full.shape[1]] & full
+        g = self._gap.shape[0] // 2
+        sh, sw = small.shape
+        out = fg
+        for k in others:
+            ys, xs = np.nonzero(lab == k)
+            x, y, cw, ch = int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
+            x0, y0, x1, y1 = max(x - g, 0), max(y - g, 0), min(x + cw + g, sw), min(y + ch + g, sh)
+            crop = lab[y0:y1, x0:x1]
+            subject = np.isin(crop, ids).view(np.uint8)
+            if (cv2.dilate(subject, self._gap) & (crop == k)).any():
+                continue  # within the gap of the subject
+            if out is fg:
+                out = fg.copy()
+            own = np.repeat(np.repeat(lab[y : y + ch, x : x + cw] == k, 4, axis=0), 4, axis=1)
+            out[4 * y : 4 * (y + ch), 4 * x : 4 * (x + cw)][own] = 0
         return out
 
     def mask(self, frame: np.ndarray, background: BackgroundModel) -> tuple[np.ndarray, dict]:
@@ -156,7 +177,8 @@ class SkinModel:
         skin = np.zeros(frame.shape[:2], np.uint8)
         if x1 <= x0 or y1 <= y0:
             return skin, {"diff": float(diff_threshold(self.config, background.noise_sigma)), "low_contrast": False}
-        fg, info = self.foreground(frame, background)
+        d, t_diff, info = self._difference(frame, background)
+        fg = self._foreground_of(d, t_diff)
         f = frame[y0:y1, x0:x1]
         if self.config.skin_model == "brightness":
             gray = cv2.cvtColor(f, cv2.COLOR_BGR2GRAY)
@@ -167,7 +189,7 @@ class SkinModel:
             info.update(brightness=t_b, low_contrast=False)
         else:
             s = self._colour_skin(f, fg)
-            s |= self._faint_skin(f, fg)
+            s |= self._faint_skin(f, fg, d, t_diff, background.image[y0:y1, x0:x1])
             confusion = float(self.colour.confusion)
             info.update(colour_confusion=confusion, low_contrast=confusion > self.config.low_contrast_confusion)
         s = cv2.medianBlur(s, 3)
@@ -197,12 +219,11 @@ class SkinModel:
         s[box][ys, xs] = self.colour.log_ratio(bins) > 0
         return s
 
-    def _faint_skin(self, f: np.ndarray, fg: np.ndarray) -> np.ndarray:
+    def _faint_skin(self, f: np.ndarray, fg: np.ndarray, d: np.ndarray, t_diff: float, bg: np.ndarray) -> np.ndarray:
         """uint8 0/1 skin that differs from the background by less than the threshold (dark skin before a
         dark wall) but has turned a colour the skin model claims from one it does not: within the
         subject's box, more than half the threshold off the background, the frame's colour skin by a
         likelihood ratio above e (log 1) and e^3 more than the background's colour there."""
-        d, t_diff, bg = self._last
         out = np.zeros(fg.shape, np.uint8)
         bx, by, bw, bh = cv2.boundingRect(fg)
         if bw == 0 or bh == 0 or self.colour.face is None:

@@ -105,6 +105,13 @@ def matching_options(p) -> None:
         default="bone",
         help="refinement's model images: drawn bones (fast) or rendered silhouettes (6x slower)",
     )
+    p.add_argument(
+        "--skin-model",
+        choices=("colour", "brightness"),
+        default="colour",
+        help="skin told from the clothes by colour (any shirt, any skin tone), or the paper's brightness "
+        "threshold (a black shirt and light skin; 3 ms faster); docs/segmentation.md",
+    )
     library_options(p)
 
 
@@ -141,10 +148,14 @@ def match_config(args):
 
 def matcher_options(args) -> dict:
     """The Matcher's keyword arguments that :func:`matching_options`' options describe."""
+    from ...segmentation import SegmentationConfig
+
+    skin = getattr(args, "skin_model", "colour")
     return {
         "refine": not args.no_refine,
         "track": not args.no_track,
         "config": match_config(args),
+        "segmentation": SegmentationConfig.paper() if skin == "brightness" else SegmentationConfig(),
         "working_width": args.width,
         "cache_dir": args.cache_dir,
     }
