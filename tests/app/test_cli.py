@@ -110,3 +110,17 @@ def test_poses_command_builds_a_pose_set(tmp_path, capsys):
     assert "exists" in capsys.readouterr().err
     assert main(["poses", str(tmp_path / "missing.bvh"), "-o", str(tmp_path / "q.npz")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_skin_model_option_chooses_the_segmentation():
+    import argparse
+
+    from armpose_gpu.app.commands.common import matcher_options, matching_options
+    from armpose_gpu.segmentation import SegmentationConfig
+
+    p = argparse.ArgumentParser()
+    matching_options(p)
+    assert matcher_options(p.parse_args([]))["segmentation"] == SegmentationConfig()
+    assert matcher_options(p.parse_args(["--skin-model", "brightness"]))["segmentation"] == SegmentationConfig.paper()
+    with pytest.raises(SystemExit):
+        p.parse_args(["--skin-model", "hue"])
