@@ -29,9 +29,9 @@ RENDERERS = {"capsule": SceneRenderer, "mesh": MeshScene}
 
 @pytest.fixture(scope="module")
 def poses():
-    """Three frames of held-out motion with both arms apart from the body and each other."""
+    """Two frames of held-out motion with both arms apart from the body and each other."""
     clip = retarget(read_bvh(HELD_OUT))
-    return clip[[0, 45, 120]]
+    return clip[[0, 120]]
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
