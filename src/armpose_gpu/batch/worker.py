@@ -34,11 +34,11 @@ def session_spec(session: Session, options: dict) -> dict:
     return {"session": session, "options": dict(options)}
 
 
-def _colour_start(m, chunk: Chunk) -> int:
-    """The first frame a chunk reads: its warm-up's, or earlier, so that the matcher has seen the
-    :attr:`~armpose_gpu.matching.matcher.Matcher.scene_memory` frames that the segmentation of the
-    chunk's first frame depends on (the colours learnt), exactly as one run through the video had."""
-    return min(chunk.first, max(0, chunk.start - (m.scene_memory - 1)))
+def _colour_start(m, start: int) -> int:
+    """The first frame the matcher must have seen before frame ``start``: the
+    :attr:`~armpose_gpu.matching.matcher.Matcher.scene_memory` frames that its segmentation depends on
+    (the colours learnt), as one run through the video had them."""
+    return max(0, start - (m.scene_memory - 1))
 
 
 class ChunkWorker:
@@ -67,7 +67,7 @@ class ChunkWorker:
         m._resume(None, chunk.first)
         entry, results, states, crc = None, [], [], {}
         stop = None if chunk.stop is None else chunk.stop + 1
-        begin = _colour_start(m, chunk)
+        begin = min(chunk.first, _colour_start(m, chunk.start))  # the warm-up's first frame, or earlier
         for i, frame in enumerate(read_frames(s.videos, s.skips, begin, stop, self._sizes, exact=exact)):
             index = begin + i
             crc[index] = _crc(frame)
@@ -93,7 +93,7 @@ class ChunkWorker:
         s = spec["session"]
         m._resume(entry, chunk.start)
         results, states = [], []
-        begin = max(0, chunk.start - (m.scene_memory - 1))
+        begin = _colour_start(m, chunk.start)
         warm = chunk.start - begin
         for k, frame in enumerate(read_frames(s.videos, s.skips, begin, chunk.stop, self._sizes, exact=exact)):
             if k < warm:  # the frames before, for the colours they taught the segmentation

@@ -26,7 +26,7 @@ class ProjectedBody:
       a whole arm below the sleeve;
     - ``face_mask`` (H, W) bool: where the face and neck are seen, grown by the
       dilation radius plus 3 px;
-    - ``face_core`` (H, W) bool: the face and neck below the hair, where the skin's colour is learnt;
+    - ``face_core`` (H, W) bool: the face between the hair and the chin, where the skin's colour is learnt;
     - ``clothes_mask`` (H, W) bool: the inner part of the torso, and the hips below it, where the
       clothes' colour is learnt; ``person_core``: the two together, what the subject's foreground
       is connected to;

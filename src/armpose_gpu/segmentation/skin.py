@@ -188,53 +188,46 @@ class SkinModel:
             s = cv2.bitwise_and(fg, s)
             info.update(brightness=t_b, low_contrast=False)
         else:
-            s = self._colour_skin(f, fg)
-            s |= self._faint_skin(f, fg, d, t_diff, background.image[y0:y1, x0:x1])
+            s = np.zeros(fg.shape, np.uint8)
+            bx, by, bw, bh = cv2.boundingRect(fg)  # only where there is foreground
+            if bw > 0 and bh > 0:
+                box = (slice(by, by + bh), slice(bx, bx + bw))
+                pixels = np.ascontiguousarray(f[box]).reshape(-1, 3)
+                sub = self._colour_skin(pixels, fg[box], box)
+                sub |= self._faint_skin(pixels, fg[box], d[box], t_diff, background.image[y0:y1, x0:x1][box])
+                s[box] = sub
             confusion = float(self.colour.confusion)
             info.update(colour_confusion=confusion, low_contrast=confusion > self.config.low_contrast_confusion)
         s = cv2.medianBlur(s, 3)
         skin[y0:y1, x0:x1] = cv2.morphologyEx(s, cv2.MORPH_CLOSE, _CLOSE)
         return skin, info
 
-    def _colour_skin(self, f: np.ndarray, fg: np.ndarray) -> np.ndarray:
-        """uint8 0/1 skin of the roi's foreground by the colour models (learnt from this frame first)."""
-        s = np.zeros(fg.shape, np.uint8)
-        bx, by, bw, bh = cv2.boundingRect(fg)  # only where there is foreground
-        if bw == 0 or bh == 0:
-            return s
-        box = (slice(by, by + bh), slice(bx, bx + bw))
-        idx = np.flatnonzero(fg[box])
-        bins = colour_bins(np.ascontiguousarray(f[box]).reshape(-1, 3)[idx])
+    def _colour_skin(self, pixels: np.ndarray, fg: np.ndarray, box) -> np.ndarray:
+        """uint8 0/1 skin of the foreground ``fg`` of the roi's ``box`` (its ``pixels`` (h*w, 3) BGR) by the
+        colour models, learnt from this frame first."""
+        idx = np.flatnonzero(fg)
+        bins = colour_bins(pixels[idx])
         zone = np.ascontiguousarray(self._zone[box]).reshape(-1)[idx]
         self.colour.update(bins[zone == 1], bins[zone == 2])
-        sub = np.zeros(bw * bh, np.uint8)
+        sub = np.zeros(fg.size, np.uint8)
         sub[idx] = self.colour.log_ratio(bins) > 0
-        s[box] = sub.reshape(bh, bw)
-        return s
-        box = (slice(by, by + bh), slice(bx, bx + bw))
-        ys, xs = np.nonzero(fg[box])
-        bins = colour_bins(f[box][ys, xs])
-        zone = self._zone[box][ys, xs]
-        self.colour.update(bins[zone == 1], bins[zone == 2])
-        s[box][ys, xs] = self.colour.log_ratio(bins) > 0
-        return s
+        return sub.reshape(fg.shape)
 
-    def _faint_skin(self, f: np.ndarray, fg: np.ndarray, d: np.ndarray, t_diff: float, bg: np.ndarray) -> np.ndarray:
+    def _faint_skin(
+        self, pixels: np.ndarray, fg: np.ndarray, d: np.ndarray, t_diff: float, bg: np.ndarray
+    ) -> np.ndarray:
         """uint8 0/1 skin that differs from the background by less than the threshold (dark skin before a
         dark wall) but has turned a colour the skin model claims from one it does not: within the
-        subject's box, more than half the threshold off the background, the frame's colour skin by a
-        likelihood ratio above e (log 1) and e^3 more than the background's colour there."""
+        subject's box (``pixels``, ``fg``, the difference ``d`` and the background ``bg`` of it), more than
+        half the threshold off the background, the frame's colour skin by a likelihood ratio above e
+        (log 1) and e^3 more than the background's colour there."""
         out = np.zeros(fg.shape, np.uint8)
-        bx, by, bw, bh = cv2.boundingRect(fg)
-        if bw == 0 or bh == 0 or self.colour.face is None:
+        if self.colour.face is None:
             return out
-        box = (slice(by, by + bh), slice(bx, bx + bw))
-        idx = np.flatnonzero(_any_channel_above(d[box], 0.5 * t_diff) > fg[box])
+        idx = np.flatnonzero(_any_channel_above(d, 0.5 * t_diff) > fg)
         if len(idx) == 0:
             return out
-        now = self.colour.log_ratio(colour_bins(np.ascontiguousarray(f[box]).reshape(-1, 3)[idx]))
-        was = self.colour.log_ratio(colour_bins(np.ascontiguousarray(bg[box]).reshape(-1, 3)[idx]))
-        sub = np.zeros(bw * bh, np.uint8)
-        sub[idx] = (now > 1.0) & (now - was > 3.0)
-        out[box] = sub.reshape(bh, bw)
+        now = self.colour.log_ratio(colour_bins(pixels[idx]))
+        was = self.colour.log_ratio(colour_bins(np.ascontiguousarray(bg).reshape(-1, 3)[idx]))
+        out.reshape(-1)[idx] = (now > 1.0) & (now - was > 3.0)
         return out

@@ -150,12 +150,11 @@ def matcher_options(args) -> dict:
     """The Matcher's keyword arguments that :func:`matching_options`' options describe."""
     from ...segmentation import SegmentationConfig
 
-    skin = getattr(args, "skin_model", "colour")
     return {
         "refine": not args.no_refine,
         "track": not args.no_track,
         "config": match_config(args),
-        "segmentation": SegmentationConfig.paper() if skin == "brightness" else SegmentationConfig(),
+        "segmentation": SegmentationConfig.paper() if args.skin_model == "brightness" else SegmentationConfig(),
         "working_width": args.width,
         "cache_dir": args.cache_dir,
     }
