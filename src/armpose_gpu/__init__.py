@@ -11,6 +11,7 @@ See DESIGN.md for the conventions; the public API::
     result = matcher.match_frame(frame)
 """
 
+from .bodyfit import fit_body
 from .camera.camera import Camera
 from .matching.config import MatchConfig
 from .matching.matcher import ArmResult, FrameResult, Matcher, match_frame, set_background
@@ -37,6 +38,7 @@ __all__ = [
     "match_frame",
     "set_background",
     "forward_kinematics",
+    "fit_body",
     "mirror_poses",
     "__version__",
 ]
