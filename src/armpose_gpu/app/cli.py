@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .commands import adapter, batch, calibrate, library, run, serve
+from .commands import adapter, batch, body, calibrate, library, run, serve
 from .commands.common import CliError, HelpFormatter, Parser
 
 __all__ = ["main"]
@@ -22,6 +22,7 @@ COMMANDS = (
     batch.add_batch,
     library.add_poses,
     library.add_build_library,
+    body.add_fit_body,
     calibrate.add_calibration_target,
     calibrate.add_calibrate,
     calibrate.add_cameras,
