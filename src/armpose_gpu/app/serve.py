@@ -90,6 +90,9 @@ class ServerState:
     client_queue: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_QUEUE", QUEUE_SIZE))
     send_buffer: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_SNDBUF", SEND_BUFFER))
     max_pending: int = field(default_factory=lambda: _env_int("ARMPOSE_GPU_WS_MAX_PENDING", MAX_PENDING))
+    # the body fit (app.bodyfit_job): the job, and while it records, a callable given every frame taken
+    body_fit: object = None
+    frame_tap: object = None
 
     @property
     def views(self) -> int:
@@ -124,6 +127,9 @@ class ServerState:
             if self.background is None:
                 self.status = "waiting for a background (POST /background with the subject out of view)"
                 continue
+            tap = self.frame_tap
+            if tap is not None:
+                tap(slot)
             try:
                 with self.lock:
                     self._ensure_matcher()
@@ -389,6 +395,37 @@ def make_app(state: ServerState):
             )
         return web.json_response({"background": f"median of {n} frames", "size": [bg.shape[1], bg.shape[0]]})
 
+    async def fit_body_status(request):
+        if state.body_fit is None:
+            return web.json_response({"error": "this server cannot fit a body"}, status=404)
+        return web.json_response(state.body_fit.to_dict())
+
+    async def fit_body_start(request):
+        job = state.body_fit
+        if job is None:
+            return web.json_response({"error": "this server cannot fit a body"}, status=404)
+        try:
+            seconds = float(request.query.get("seconds", "6"))
+        except ValueError:
+            return web.json_response({"error": "seconds must be a number"}, status=400)
+        if not 2 <= seconds <= 30:
+            return web.json_response(
+                {"error": "seconds must be in 2..30 (the guided sequence takes about 5)"}, status=400
+            )
+        try:
+            job.start(seconds)
+        except ValueError as exc:
+            return web.json_response({"error": str(exc)}, status=409)
+        return web.json_response(job.to_dict(), status=202)
+
+    async def fit_body_file(request):
+        job = state.body_fit
+        if job is None or job.body is None:
+            return web.json_response({"error": "no fitted body yet: POST /fit-body first"}, status=404)
+        return web.json_response(
+            job.body.to_dict(), headers={"Content-Disposition": 'attachment; filename="body.json"'}
+        )
+
     async def websocket(request):
         ws = web.WebSocketResponse(heartbeat=20)
         sock = request.transport.get_extra_info("socket") if request.transport else None
@@ -427,6 +464,9 @@ def make_app(state: ServerState):
             web.get("/latest", latest),
             web.get("/overlay.jpg", overlay),
             web.post("/background", background),
+            web.get("/fit-body", fit_body_status),
+            web.post("/fit-body", fit_body_start),
+            web.get("/fit-body/body.json", fit_body_file),
             web.get("/ws", websocket),
         ]
     )
@@ -623,3 +663,49 @@ connect();
 </script>
 </body></html>
 """
+
+# the body fit's controls, on both pages: a button that counts down and starts the recording
+# (POST /fit-body), the job's state polled from GET /fit-body, the report and a download when done
+_FIT_PANEL = """
+<div id="fit">
+<button id="fitbtn" title="fit the shoulders, arm lengths and radii to about 5 s of guided motion">Fit body</button>
+<span id="fitstate"></span> <a id="fitbody" hidden>download body.json</a>
+<pre id="fitreport"></pre>
+</div>
+<script>
+(() => {
+  const tk = new URLSearchParams(location.search).get("token");
+  const tq = tk ? "?token=" + encodeURIComponent(tk) : "";
+  const btn = document.getElementById("fitbtn"), st = document.getElementById("fitstate");
+  const rep = document.getElementById("fitreport"), link = document.getElementById("fitbody");
+  link.href = "/fit-body/body.json" + tq;
+  let counting = false;
+  function show(s) {
+    if (counting) return;
+    const busy = ["recording", "fitting", "building"].includes(s.state);
+    st.textContent = s.state === "idle" ? "" : s.state + (busy ? " " + Math.round(100 * s.progress) + " %" : "")
+      + ": " + s.message;
+    btn.disabled = busy;
+    rep.textContent = s.table || "";
+    link.hidden = s.state !== "done";
+  }
+  async function poll() {
+    try { const r = await fetch("/fit-body" + tq); if (r.ok) show(await r.json()); } catch (e) {}
+    setTimeout(poll, 500);
+  }
+  btn.onclick = async () => {
+    btn.disabled = true; counting = true;
+    for (let n = 3; n > 0; n--) {
+      st.textContent = "recording starts in " + n + " s: T-pose, forearms up, arms forward, elbows bent, arms up";
+      await new Promise(ok => setTimeout(ok, 1000));
+    }
+    counting = false;
+    const r = await fetch("/fit-body" + tq, {method: "POST"});
+    if (!r.ok) { st.textContent = (await r.json()).error; btn.disabled = false; }
+  };
+  poll();
+})();
+</script>
+"""
+PAGE = PAGE.replace("\n</body>", _FIT_PANEL + "</body>")
+_VIEWS_PAGE = _VIEWS_PAGE.replace("\n</body>", _FIT_PANEL + "</body>")

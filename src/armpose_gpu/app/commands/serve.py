@@ -284,6 +284,7 @@ def _serve_with(args, listener, camera, capture, background, body, label: str) -
     )
     print("preparing the matcher (the first run builds the template library)...", file=sys.stderr)
     state.matcher = factory()
+    state.body_fit = _body_fit_job(args, state, camera, poses)
     if background is not None:
         state.set_background(background)
     recorder = None  # last: the recordings are opened (and, with --force, replaced) only once all else is ready
@@ -311,6 +312,18 @@ def _serve_with(args, listener, camera, capture, background, body, label: str) -
     if recorder is not None:
         print(f"recorded {recorder.count} frames", file=sys.stderr)
     return 0
+
+
+def _body_fit_job(args, state, camera, poses):
+    """The page's "Fit body": a fit from the body being served, then a matcher of the fitted body."""
+    from ..bodyfit_job import BodyFitJob
+    from .common import matcher_options
+
+    def make_matcher(body, progress):
+        return matcher_of(args, camera, body, poses, progress=progress)
+
+    options = {k: v for k, v in matcher_options(args).items() if k not in ("refine", "track")}
+    return BodyFitJob(state, make_matcher, {**options, "poses": poses})
 
 
 def add_serve(sub) -> None:
