@@ -2,7 +2,10 @@
 package that cannot be imported (``pip install .`` is what a user and tools/dev.sh run)."""
 
 import pathlib
-import tomllib
+
+import pytest
+
+tomllib = pytest.importorskip("tomllib")  # Python 3.11 and newer
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

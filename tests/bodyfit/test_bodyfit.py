@@ -105,13 +105,18 @@ def test_fit_recovers_a_known_body(gpu, subject):
     report = BodyFitter(camera, scene.background, stride=1, working_width=320).fit(frames)
     fitted = report.body
     for name in LENGTHS:
-        assert abs(getattr(fitted, name) - getattr(body, name)) < 0.015, (name, getattr(fitted, name))
+        # the sleeve's end by the score alone, at half the resolution: 2 cm
+        tol = 0.02 if name == "sleeve_length" else 0.015
+        assert abs(getattr(fitted, name) - getattr(body, name)) < tol, (name, getattr(fitted, name))
     reach = fitted.upper_arm_length + fitted.forearm_length + fitted.hand_length
-    assert abs(reach - body.arm_length) < 0.02
+    assert abs(reach - body.arm_length) < 0.015
     for name in ("upper_arm_radius", "forearm_radius"):
         assert abs(getattr(fitted, name) / getattr(body, name) - 1) < 0.15, name
     assert report.score_after < report.score_before
     by_name = {p.name: p for p in report.parameters}
+    # the shoulders, the reach and the elbow measured from the image (lines and bends), not guessed
+    assert by_name["shoulder_width"].how == "lines of the straight arms"
+    assert by_name["upper_arm_length"].how == "reach of the straight arms; elbow of the bent arms"
     assert set(by_name) >= set(LENGTHS) | {"forearm_length", "hand_length", "forearm_radius", "head_width"}
     assert all(p.uncertainty > 0 for p in report.parameters if np.isfinite(p.uncertainty))
     assert len(report.frames_used) == 16 and report.frames_given == len(frames)

@@ -6,14 +6,18 @@
    is found alone in its region and (one view) lies flat to the camera.
 2. **Enough motion?** Otherwise a refusal saying what is missing (:mod:`.motion`).
 3. **Shoulders** where the straight arms' lines meet (:func:`.measure.shoulder_points`),
-   back-projected onto the shoulders' plane; by the score below where too few lines.
+   back-projected onto the shoulders' plane; the **reach** from how far the straight arms'
+   silhouettes end from them (:func:`.measure.reach_from_lines`) and the **upper arm** from
+   where the bent arms' two lines cross (:func:`.measure.upper_arm_from_bends`); each by the
+   score below where the frames do not show it.
 4. **Frames by diversity**: ``frames`` of them (:func:`.motion.diverse_frames`).
 5. **Widths**: the radii, the head and the wrist's place from the regions' widths (:mod:`.measure`).
-6. **Lengths by the score**: coordinate descent along the elbow (the hand's end kept), the reach
-   and the sleeve; every trial body re-poses every frame (the best of its pose and its best
-   templates, then the matcher's refinement) and is judged by the frames' total eq.(2) of the
-   drawn bones, all in one submit a step (:class:`.scoring.FrameSet`); then the same from 1 cm
-   steps judged by the rendered chain, the exact model of the input's skeleton.
+6. **Lengths by the score**: coordinate descent along the sleeve (and what step 3 could not
+   measure: the shoulders, the elbow with the hand's end kept, the reach); every trial body
+   re-poses every frame (the best of its pose and its best templates, then the matcher's
+   refinement) and is judged by the frames' total eq.(2) of the drawn bones, all in one submit
+   a step (:class:`.scoring.FrameSet`); then the same from 1 cm steps judged by the rendered
+   chain, the exact model of the input's skeleton.
 7. **Uncertainty** of each parameter (:meth:`BodyFitter._uncertainty`, :func:`_shoulder_uncertainty`).
 
 docs/body-fit.md says why each step is there. The templates are rendered only for the returned
@@ -31,9 +35,16 @@ import numpy as np
 
 from ..camera.camera import Camera
 from ..model.body import BodyModel
-from ..model.pose import ARM, JointLimits, forward_kinematics
+from ..model.pose import ARM, JointLimits, Pose, forward_kinematics
 from ..segmentation.config import Status
-from .measure import measure_shape, shoulder_points, shoulders_from_points, wrist_fraction
+from .measure import (
+    measure_shape,
+    reach_from_lines,
+    shoulder_points,
+    shoulders_from_points,
+    upper_arm_from_bends,
+    wrist_fraction,
+)
 from .motion import check_motion, diverse_frames
 from .scoring import FitFrame, FrameSet
 
@@ -56,7 +67,7 @@ SCORED_PARAMETERS = (
 # trading the upper arm against the forearm, which the score barely tells. Where the wrist lies
 # between the elbow and the hand's end the drawn bone cannot show at all (the model's hand continues
 # its forearm): the arm regions' widths tell it (measure.wrist_fraction).
-def _directions(body: BodyModel, shoulders: bool = True) -> tuple:
+def _directions(body: BodyModel, shoulders: bool = True, reach: bool = True, elbow: bool = True) -> tuple:
     lower = body.forearm_length + body.hand_length
     f, h = body.forearm_length / lower, body.hand_length / lower
     total = body.upper_arm_length + lower
@@ -67,7 +78,8 @@ def _directions(body: BodyModel, shoulders: bool = True) -> tuple:
         ("reach", {n: getattr(body, n) / total for n in ("upper_arm_length", "forearm_length", "hand_length")}, 0.04),
         ("sleeve", {"sleeve_length": 1.0}, 0.025),
     )
-    return moves if shoulders else moves[2:]
+    scored = {"shoulder width": shoulders, "shoulder height": shoulders, "reach": reach, "elbow": elbow}
+    return tuple(m for m in moves if scored.get(m[0], True))
 
 
 # rounds of re-searching the poses among the templates, then descending
@@ -286,6 +298,16 @@ class BodyFitter:
         camera = self.matcher.views[0].work_camera
         shoulders = shoulders_from_points(camera, points) if len(points) == 2 else {}
         self._scored_shoulders = len(shoulders) < 2
+        # the reach where the straight arms end, from those shoulders, else by the score
+        reach = None
+        if shoulders:
+            at = forward_kinematics(_apply(self.initial, shoulders) or self.initial, Pose.rest().to_array())[0, :, 0]
+            reach = reach_from_lines(camera, candidates, {0: at[0], 1: at[1]})
+            total = self.initial.upper_arm_length + self.initial.forearm_length + self.initial.hand_length
+            if reach is not None and not abs(reach[0] / total - 1) < MAX_CHANGE:
+                reach = None  # not this subject's arms (a blob, a sleeve taken for skin)
+        self._scored_reach = reach is None
+        self._scored_elbow = True
         chosen = diverse_frames(candidates, self.n_frames)
         t1 = time.perf_counter()
         views = self.matcher.views
@@ -303,10 +325,38 @@ class BodyFitter:
         poses, scores = fs.refine([body], fs.poses[None], 3, 0.05, 0.025)
         before = float(np.nanmean(scores))
         poses = poses[0]
+        upper = None
         if shoulders:
-            body = _apply(body, shoulders) or body
+            values = dict(shoulders)
+            if reach is not None:
+                total = body.upper_arm_length + body.forearm_length + body.hand_length
+                for n in ("upper_arm_length", "forearm_length", "hand_length"):
+                    values[n] = getattr(body, n) * reach[0] / total
+            body = _apply(body, values) or _apply(body, shoulders) or body
             got, _ = self._settle(fs, [body], poses, alternatives)
             poses = got[0]
+            if reach is not None:
+                # the elbow where the bent arms' two lines cross, from the poses under the measured reach
+                at = forward_kinematics(body, Pose.rest().to_array())[0, :, 0]
+                upper = upper_arm_from_bends(camera, candidates, body, {0: at[0], 1: at[1]})
+                if upper is not None and 0.3 * reach[0] < upper[0] < 0.55 * reach[0]:
+                    lower = reach[0] - upper[0]
+                    frac = body.forearm_length / (body.forearm_length + body.hand_length)
+                    moved = _apply(
+                        body,
+                        {
+                            "upper_arm_length": upper[0],
+                            "forearm_length": frac * lower,
+                            "hand_length": (1 - frac) * lower,
+                        },
+                    )
+                    if moved is not None:
+                        body = moved
+                        self._scored_elbow = False
+                        got, _ = self._settle(fs, [body], poses, alternatives)
+                        poses = got[0]
+                else:
+                    upper = None
         # radii, head and wrist from the regions' widths, the lengths by the score, the widths again
         body, shape, wrist = self._measure(fs, body, poses)
         rounds = 0
@@ -320,7 +370,9 @@ class BodyFitter:
         got, scores = fs.refine([body], poses[None], 2, 0.03, 0.015)
         poses = got[0]
         after = float(np.nanmean(scores))
-        unc = self._uncertainty(fs, body, poses, wrist)
+        unc = self._uncertainty(
+            fs, body, poses, wrist, None if reach is None else reach[1], None if upper is None else upper[1]
+        )
         if shoulders:
             unc.update(_shoulder_uncertainty(camera, body, points, line_rms))
         params = []
@@ -328,6 +380,10 @@ class BodyFitter:
             how = "score"
             if name in ("forearm_length", "hand_length"):
                 how = "score + wrist" if wrist[0] is not None else "score, initial proportion"
+            if name in ("upper_arm_length", "forearm_length", "hand_length") and reach is not None:
+                how = "reach of the straight arms; " + ("elbow of the bent arms" if upper is not None else how)
+                if name != "upper_arm_length" and upper is not None:
+                    how += "; wrist" if wrist[0] is not None else "; initial proportion"
             elif name.startswith("shoulder") and shoulders:
                 how = "lines of the straight arms"
             params.append(FitParameter(name, getattr(self.initial, name), getattr(body, name), unc[name], how))
@@ -423,14 +479,17 @@ class BodyFitter:
         pose (drawn bones, two steps) and is judged by the frames' total eq.(2): the drawn bones' (fast),
         or with ``chain`` the rendered chain's at those poses (the exact model of the input's skeleton;
         from steps of 1 cm). Returns (body, poses, rounds)."""
-        steps = [CHAIN_STEP if chain else step for _, _, step in _directions(body, self._scored_shoulders)]
+        steps = [
+            CHAIN_STEP if chain else step
+            for _, _, step in _directions(body, self._scored_shoulders, self._scored_reach, self._scored_elbow)
+        ]
         rounds = 0
         for _ in range(CHAIN_ROUNDS if chain else self.max_rounds):
             rounds += 1
             self._rounds_done += 1
             self._tell("fitting", min(self._rounds_done, self._rounds_total - 1), self._rounds_total)
             for d in range(len(steps)):
-                direction = _directions(body, self._scored_shoulders)[d][1]
+                direction = _directions(body, self._scored_shoulders, self._scored_reach, self._scored_elbow)[d][1]
                 h = steps[d]
                 if h < self.tolerance:
                     continue
@@ -472,10 +531,13 @@ class BodyFitter:
         return _apply(body, values)
 
     # -- 6. uncertainty ---------------------------------------------------------------------------
-    def _uncertainty(self, fs: FrameSet, body: BodyModel, poses: np.ndarray, wrist) -> dict:
+    def _uncertainty(
+        self, fs: FrameSet, body: BodyModel, poses: np.ndarray, wrist, reach_se=None, upper_se=None
+    ) -> dict:
         """Standard errors (metres) of the scored fields: along each direction of the descent, each
         frame's own best move (a parabola through its scores at -h, 0, +h), their robust spread over
-        the frames; the forearm's and hand's add the wrist's."""
+        the frames; the forearm's and hand's add the wrist's; ``reach_se``, ``upper_se``: the measured
+        reach's and upper arm's, where they were measured."""
         h = 2 * self.tolerance
         along = {}
         for label, direction, _ in _directions(body):
@@ -493,6 +555,10 @@ class BodyFitter:
             vertex = np.clip(h * (f[0, ok] - f[2, ok]) / (2 * curv[ok]), -3 * h, 3 * h)
             mad = np.median(np.abs(vertex - np.median(vertex)))
             along[label] = float(max(1.4826 * mad / np.sqrt(ok.sum()), 1e-4))
+        if reach_se is not None:
+            along["reach"] = reach_se
+        if upper_se is not None:
+            along["elbow"] = upper_se
         lower = body.forearm_length + body.hand_length
         frac = body.forearm_length / lower
         reach = along["reach"] * lower / (lower + body.upper_arm_length)

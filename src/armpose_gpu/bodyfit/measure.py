@@ -23,7 +23,7 @@ from ..model.body import BodyModel
 from ..model.pose import forward_kinematics
 from ..segmentation.config import Status
 
-__all__ = ["Shape", "measure_shape", "RADII", "HEAD_RANGE"]
+__all__ = ["Shape", "measure_shape", "reach_from_lines", "upper_arm_from_bends", "RADII", "HEAD_RANGE"]
 
 RADII = ("upper_arm_radius", "forearm_radius", "hand_radius")  # the bone's links, in order
 HEAD_RANGE = (0.8, 1.25)  # the head's measured size, as a factor of the initial body's
@@ -163,8 +163,8 @@ def _face_width(camera, body: BodyModel, face) -> float | None:
 # -- the wrist: where the arm's width steps from the forearm's to the hand's ---------------------------
 WRIST_RANGE = (0.4, 0.85)  # the wrist's place along forearm + hand, as a fraction of both, searched
 MIN_STEP_GAIN = 0.04  # the two-level profile must explain this much more of the widths than one level
-MIN_STEP = 0.1  # ... its levels must differ by this fraction of their mean
-MIN_AGREEMENT = 0.75  # ... and this share of the profiles must step the same way
+MIN_STEP = 0.04  # ... its levels must differ by this fraction of their mean (a body with no step: 1-2 %)
+MAX_STEP_SE = 0.03  # ... and the profiles' own steps must agree on its place (no step: 0.04; a step: 0.004-0.02)
 
 
 def wrist_fraction(fs, body: BodyModel, poses: np.ndarray) -> tuple[float | None, float, int]:
@@ -208,25 +208,19 @@ def wrist_fraction(fs, body: BodyModel, poses: np.ndarray) -> tuple[float | None
     gain = 1.0 - sse[best] / max(single, 1e-12)
     if gain < MIN_STEP_GAIN:
         return None, float("nan"), len(profiles)
-    w = grid[best]
-    signs = [
-        np.sign(np.median(r[t < w]) - np.median(r[t >= w]))
-        for t, r in profiles
-        if (t < w).sum() >= 3 and (t >= w).sum() >= 3
-    ]
     # the step lies where the width crosses halfway between its levels; for round links meeting at
     # the wrist (the model's capsules) that is past the wrist by the thicker link's cap, where its
-    # half-width falls to the middle: sqrt(r_big^2 - ((r_fore + r_hand) / 2)^2)
+    # half-width falls to the middle: sqrt(r_big^2 - ((r_fore + r_hand) / 2)^2). The direction of the
+    # step is not asked to agree: a flat hand is wider than its wrist face-on and narrower edge-on
     before = np.concatenate([r[t < grid[best]] for t, r in profiles])
     after = np.concatenate([r[t >= grid[best]] for t, r in profiles])
     r_fore, r_hand = float(np.median(before)), float(np.median(after))
     mid = (r_fore + r_hand) / 2
-    agree = max(np.mean(np.array(signs) > 0), np.mean(np.array(signs) < 0)) if signs else 0.0
-    if abs(r_fore - r_hand) < MIN_STEP * mid or agree < MIN_AGREEMENT:
+    if abs(r_fore - r_hand) < MIN_STEP * mid:
         return None, float("nan"), len(profiles)  # a hand as thick as its forearm: no wrist to see
     cap = np.sqrt(max(max(r_fore, r_hand) ** 2 - mid**2, 0.0)) * np.sign(r_fore - r_hand)
     length = body.forearm_length + body.hand_length
-    # each profile's own step, for the spread
+    # each profile's own step: where they scatter, the pooled step is a trend of the widths, not a wrist
     own = []
     for t, r in profiles:
         errs = [
@@ -236,7 +230,10 @@ def wrist_fraction(fs, body: BodyModel, poses: np.ndarray) -> tuple[float | None
             for w in grid
         ]
         own.append(grid[int(np.argmin(errs))])
-    return float(grid[best] - cap / length), _robust_se(own), len(profiles)
+    se = _robust_se(own)
+    if not se <= MAX_STEP_SE:
+        return None, float("nan"), len(profiles)
+    return float(grid[best] - cap / length), se, len(profiles)
 
 
 def _profile(camera, region, dist, elbow: np.ndarray, tip: np.ndarray, end: float):
@@ -330,6 +327,149 @@ def _arm_line(region):
     if np.degrees(np.arccos(min(abs(float(halves[0] @ halves[1])), 1.0))) > STRAIGHT_DEG:
         return None
     return centre, axis, float(np.sqrt(evals[1]))
+
+
+# the reach: how far the straight arms' silhouettes end from their shoulders ------------------------------
+REACH_OUTLIER = 0.015  # a farthest end this far beyond the next one is a blob on the hand: take the next
+MIN_REACH_LINES = 3  # straight arms a side needs
+
+
+def reach_from_lines(camera, frames: list, shoulders: dict):
+    """The arms' reach, shoulder joint to the hand's end (metres), from the straight arms of ``frames``
+    (FitFrames, view 0) and the shoulders' world points ``shoulders`` ({side: (3,)}): ``(reach, its
+    standard error, {side: lines})``, or None where a side has fewer than MIN_REACH_LINES straight arms.
+
+    A straight arm's silhouette ends at its fingertips. The ray through that end passes the shoulder at
+    no less than the reach projected across the ray: the arm tilted toward or away from the camera
+    only brings it nearer. Over the sequence's straight arms (down, sideways, up: the guided sequence
+    holds them in the frontal plane) the largest of these distances is the reach. The bone score
+    cannot tell it: a longer arm tilted a little in depth draws the same skeleton (one view: the fit
+    of the lengths by the score alone came out 1-4 cm long). A slightly bent elbow or an arm a few
+    degrees out of plane makes the measure a little short (0.5-0.8 cm in the benchmark's sequence)."""
+    per_side = {}
+    for s, shoulder in shoulders.items():
+        sh = np.asarray(shoulder, dtype=np.float64)
+        sh_px = camera.project(sh[None])[0]
+        got = []
+        for frame in frames:
+            if not frame.sees[0, s] or frame.arms[0][s].region is None:
+                continue
+            region = frame.arms[0][s].region
+            line = _arm_line(region)
+            if line is None:
+                continue
+            centre, axis, _ = line
+            if (centre - sh_px) @ axis < 0:
+                axis = -axis  # from the shoulder toward the hand
+            x0, y0, _, _ = region.bbox
+            ys, xs = np.nonzero(region.mask)
+            pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+            # the last pixel's centre lies half a pixel inside the silhouette's edge
+            end = camera.undistort_points(pts[np.argmax((pts - centre) @ axis)] + 0.5 * axis)
+            got.append(_ray_distance(camera, end, sh))
+        if len(got) >= MIN_REACH_LINES:
+            per_side[s] = np.sort(got)[::-1]
+    if not per_side or len(per_side) < len(shoulders):
+        return None
+    reach, spread = [], []
+    for top in per_side.values():
+        first = 1 if top[0] - top[1] > REACH_OUTLIER else 0
+        reach.append(top[first])
+        spread.append(top[first] - top[first + 1])
+    # the standard error: how far the next straight arm fell short, and a pixel at the hand
+    pixel = 1.0 / max(_across(camera, np.asarray(next(iter(shoulders.values()))), np.array([1.0, 0.0, 0.0])), 1e-9)
+    se = float(np.hypot(np.median(spread) / 2, pixel) / np.sqrt(len(reach)))
+    return float(np.mean(reach)), se, {s: len(v) for s, v in per_side.items()}
+
+
+MIN_BEND_DEG = 40.0  # an elbow bent this far shows where it is: its two links' lines cross there
+MIN_BENDS = 2  # bent arms, of either side, it needs (the guided sequence raises its forearms about 0.4 s)
+MIN_ELONGATION = 6.0  # the forearm-and-hand part of a bent arm's region must be this long for its width
+
+
+def upper_arm_from_bends(camera, frames: list, body: BodyModel, shoulders: dict):
+    """The upper arm's length (metres), shoulder joint to elbow joint, from the bent arms of ``frames``
+    (FitFrames, view 0, each at its matched pose under ``body``) and the shoulders' world points:
+    ``(length, its standard error, {side: elbows})``, or None where fewer than MIN_BENDS bent arms
+    show their elbow.
+
+    A bent arm's region is an L: the links' axes run through the elbow joint, so the forearm-and-hand
+    part's principal axis and the line from the shoulder through the upper arm's skin cross at the
+    elbow, whatever the body model says (the pose only splits the region's pixels between the two
+    links, away from the bend). As for the reach, the ray through that point passes the shoulder at
+    no less than the upper arm's length across the ray, and the largest over the sequence's bends
+    (the forearms raised with the upper arms sideways) is the length."""
+    joints = forward_kinematics(body, np.array([f.pose for f in frames])) if frames else None
+    got, sides = [], {}
+    for s, shoulder in shoulders.items():
+        sh = np.asarray(shoulder, dtype=np.float64)
+        sh_px = camera.project(sh[None])[0]
+        for k, frame in enumerate(frames):
+            if not frame.sees[0, s] or frame.arms[0][s].region is None or frame.pose[8 + s] < np.radians(MIN_BEND_DEG):
+                continue
+            elbow = _bend_point(camera, frame.arms[0][s].region, joints[k, s], sh_px, body)
+            if elbow is not None:
+                got.append(_ray_distance(camera, camera.undistort_points(elbow), sh))
+                sides[s] = sides.get(s, 0) + 1
+    if len(got) < MIN_BENDS:
+        return None
+    # both sides pooled (the body model has one upper arm length)
+    top = np.sort(got)[::-1]
+    first = 1 if len(top) > 2 and top[0] - top[1] > REACH_OUTLIER else 0
+    pixel = 1.0 / max(_across(camera, np.asarray(next(iter(shoulders.values()))), np.array([1.0, 0.0, 0.0])), 1e-9)
+    se = float(np.hypot((top[first] - top[first + 1]) / 2, pixel))
+    return float(top[first]), se, sides
+
+
+def _bend_point(camera, region, joints: np.ndarray, sh_px: np.ndarray, body: BodyModel):
+    """Where the lines of a bent arm's two parts cross (pixels), or None: the pixels nearer the pose's
+    forearm-and-hand than its upper arm, less those within two forearm radii of its elbow, give the
+    forearm's principal axis; those nearer the upper arm, as far from the elbow, its centroid, which
+    with the shoulder's image point gives the upper arm's line."""
+    px = camera.project(joints)  # shoulder, elbow, wrist, tip
+    x0, y0, _, _ = region.bbox
+    ys, xs = np.nonzero(region.mask)
+    pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+    if len(pts) < 100:
+        return None
+    d_up = _segment_distance(pts, px[0], px[1])
+    d_low = _segment_distance(pts, px[1], px[3])
+    r_px = body.forearm_radius * _across(camera, joints[1], joints[2] - joints[1])
+    if not np.isfinite(r_px):
+        return None
+    away = np.linalg.norm(pts - px[1], axis=1) > 2.0 * r_px
+    upper, lower = pts[(d_up < d_low) & away], pts[(d_low <= d_up) & away]
+    if len(upper) < 30 or len(lower) < 50:
+        return None
+    centre = lower.mean(axis=0)
+    evals, evecs = np.linalg.eigh(np.cov((lower - centre).T))
+    if evals[1] < MIN_ELONGATION * max(evals[0], 1e-9):
+        return None
+    a_dir = evecs[:, 1]
+    b_dir = upper.mean(axis=0) - sh_px
+    if np.linalg.norm(b_dir) < 1.0:
+        return None
+    b_dir /= np.linalg.norm(b_dir)
+    if abs(float(a_dir @ b_dir)) > np.cos(np.radians(MIN_BEND_DEG * 0.8)):
+        return None  # too shallow a bend for the crossing to be sharp
+    # centre + t a = sh_px + u b
+    t, _ = np.linalg.solve(np.stack([a_dir, -b_dir], axis=1), sh_px - centre)
+    return centre + t * a_dir
+
+
+def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = np.clip((pts - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(pts - (a + t[:, None] * ab), axis=1)
+
+
+def _ray_distance(camera, pixel: np.ndarray, point: np.ndarray) -> float:
+    """The distance (metres) of world ``point`` from the ray through ideal ``pixel``."""
+    c = np.asarray(camera.C, dtype=np.float64)
+    d = np.linalg.solve(c[:, :3], np.array([pixel[0], pixel[1], 1.0]))
+    d /= np.linalg.norm(d)
+    w = point - camera.center
+    return float(np.linalg.norm(w - (w @ d) * d))
 
 
 def shoulders_from_points(camera, points: dict) -> dict:
