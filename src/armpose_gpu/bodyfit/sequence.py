@@ -57,26 +57,23 @@ def guided_sequence(seconds: float = 5.0, fps: float = 30.0, *, hold: float = 0.
         v = _unit(fores[k] * (1 - f)[:, None] + fores[k + 1] * f[:, None])
         return u, v
 
-    out = np.zeros((n, POSE_WIDTH))
-    out[:, 4] = 1.0
-    # the left arm; straight arms keep the previous frame's twist (the forearm's bend side)
-    u, v = arm(t)
-    hint = None
-    for i in range(n):
-        q, flex = arm_from_directions(u[i : i + 1], v[i : i + 1], twist_hint=hint, straight_tol=1e-3)
-        out[i, SHOULDER[0]] = q[0]
-        out[i, 8] = flex[0]
-        hint = q
+    def left_arm(times: np.ndarray) -> np.ndarray:
+        """Poses whose left arm moves through the steps at ``times``; straight arms keep the previous
+        frame's twist (the forearm's bend side). The right arm rests (identity)."""
+        poses = np.zeros((n, POSE_WIDTH))
+        poses[:, 4] = 1.0
+        u, v = arm(times)
+        hint = None
+        for i in range(n):
+            q, flex = arm_from_directions(u[i : i + 1], v[i : i + 1], twist_hint=hint, straight_tol=1e-3)
+            poses[i, SHOULDER[0]] = q[0]
+            poses[i, 8] = flex[0]
+            hint = q
+        return poses
+
+    out = left_arm(t)
     # the right arm: the left's motion mirrored, a little later
-    lagged = np.zeros_like(out)
-    lagged[:, 4] = 1.0  # its right arm is not used
-    u, v = arm(np.clip(t - lag, 0.0, steps))
-    hint = None
-    for i in range(n):
-        q, flex = arm_from_directions(u[i : i + 1], v[i : i + 1], twist_hint=hint, straight_tol=1e-3)
-        lagged[i, SHOULDER[0]] = q[0]
-        lagged[i, 8] = flex[0]
-        hint = q
+    lagged = left_arm(np.clip(t - lag, 0.0, steps))
     mirrored = mirror_poses(lagged)
     out[:, SHOULDER[1]] = mirrored[:, SHOULDER[1]]
     out[:, 9] = mirrored[:, 9]
