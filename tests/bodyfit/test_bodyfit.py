@@ -105,8 +105,9 @@ def test_fit_recovers_a_known_body(gpu, subject):
     report = BodyFitter(camera, scene.background, stride=1, working_width=320).fit(frames)
     fitted = report.body
     for name in LENGTHS:
-        # the sleeve's end by the score alone, at half the resolution: 2 cm
-        tol = 0.02 if name == "sleeve_length" else 0.015
+        # the sleeve by the score fits where the segmented skin begins, 0.5-2 cm past the shirt's
+        # edge (docs/benchmarks.md, "Body fit"), at half the resolution here: 2.5 cm
+        tol = 0.025 if name == "sleeve_length" else 0.015
         assert abs(getattr(fitted, name) - getattr(body, name)) < tol, (name, getattr(fitted, name))
     reach = fitted.upper_arm_length + fitted.forearm_length + fitted.hand_length
     assert abs(reach - body.arm_length) < 0.015

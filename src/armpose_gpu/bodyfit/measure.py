@@ -22,6 +22,7 @@ from ..matching.bone import _bone_world, link_visibility
 from ..model.body import BodyModel
 from ..model.pose import forward_kinematics
 from ..segmentation.config import Status
+from ..segmentation.split import segment_distance
 
 __all__ = ["Shape", "measure_shape", "reach_from_lines", "upper_arm_from_bends", "RADII", "HEAD_RANGE"]
 
@@ -432,8 +433,8 @@ def _bend_point(camera, region, joints: np.ndarray, sh_px: np.ndarray, body: Bod
     pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
     if len(pts) < 100:
         return None
-    d_up = _segment_distance(pts, px[0], px[1])
-    d_low = _segment_distance(pts, px[1], px[3])
+    d_up = segment_distance(pts, px[0], px[1])
+    d_low = segment_distance(pts, px[1], px[3])
     r_px = body.forearm_radius * _across(camera, joints[1], joints[2] - joints[1])
     if not np.isfinite(r_px):
         return None
@@ -455,12 +456,6 @@ def _bend_point(camera, region, joints: np.ndarray, sh_px: np.ndarray, body: Bod
     # centre + t a = sh_px + u b
     t, _ = np.linalg.solve(np.stack([a_dir, -b_dir], axis=1), sh_px - centre)
     return centre + t * a_dir
-
-
-def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    t = np.clip((pts - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(pts - (a + t[:, None] * ab), axis=1)
 
 
 def _ray_distance(camera, pixel: np.ndarray, point: np.ndarray) -> float:

@@ -25,6 +25,7 @@ __all__ = [
     "grow_from_shoulders",
     "labels_by_links",
     "merged_region",
+    "segment_distance",
     "split_merged",
     "split_merged_at_shoulders",
     "use_split",
@@ -59,6 +60,13 @@ def split_merged(seg: Segmentation, joints2d: np.ndarray, view: ProjectedBody, g
     return use_split(seg, region, labels_by_links(region, joints2d), view.min_area, grade)
 
 
+def segment_distance(pts: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """(n,) distances of the points ``pts`` (n, 2) from the segment ``p0``-``p1``."""
+    d = p1 - p0
+    t = np.clip(((pts - p0) @ d) / max(d @ d, 1e-9), 0, 1)
+    return np.linalg.norm(pts - (p0 + t[:, None] * d), axis=1)
+
+
 def labels_by_links(region: Region, joints2d: np.ndarray) -> np.ndarray:
     """(h, w) uint8 over the region's bbox: 1 where the left arm's links (``joints2d[0]``, 4 joints) are
     nearer to a pixel of the region, 2 where the right arm's are, 0 off the region."""
@@ -67,10 +75,7 @@ def labels_by_links(region: Region, joints2d: np.ndarray) -> np.ndarray:
     dist = np.full((2, len(pts)), np.inf)
     for s in range(2):
         for k in range(3):
-            p0, p1 = joints2d[s, k], joints2d[s, k + 1]
-            d = p1 - p0
-            t = np.clip(((pts - p0) @ d) / max(d @ d, 1e-9), 0, 1)
-            dist[s] = np.minimum(dist[s], np.linalg.norm(pts - (p0 + t[:, None] * d), axis=1))
+            dist[s] = np.minimum(dist[s], segment_distance(pts, joints2d[s, k], joints2d[s, k + 1]))
     mine = np.zeros(region.mask.shape, np.uint8)
     mine[ys, xs] = np.where(dist[0] <= dist[1], 1, 2)
     return mine
