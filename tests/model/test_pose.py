@@ -103,3 +103,35 @@ def test_bad_pose_arrays():
     with pytest.raises(ValueError, match="NaN"):
         as_pose_array(np.full((1, 10), np.nan))
     assert len(JOINTS) == 4
+
+
+def test_shoulder_angles_read_as_a_person_would():
+    from armpose_gpu.model.pose import arm_from_directions, mirror_poses, shoulder_angles
+
+    def both(up, twist_deg=0.0):
+        q, flex = arm_from_directions(np.array([up], float), np.array([up], float))
+        twist = quat.from_axis_angle(np.array([0.0, -1.0, 0.0]), np.radians(twist_deg))
+        p = ap.Pose.rest().to_array().copy()
+        p[0:4] = quat.multiply(q[0], twist)  # the twist about the hanging arm comes first
+        p[8] = flex[0]
+        m = mirror_poses(p[None])[0]
+        p[4:8], p[9] = m[4:8], m[9]
+        return p
+
+    cases = {
+        (1, 0, 0): (90, 0),  # straight out to the side
+        (0, 0, 1): (90, 90),  # forward
+        (1, 0, -1): (90, -45),  # back and out
+        (1, -1, 1): (54.7356, 45),
+    }
+    for up, (elevation, azimuth) in cases.items():
+        got = shoulder_angles(both(up, 30.0))
+        # the same for both arms (the right arm is the left's mirror image)
+        np.testing.assert_allclose(got[0, 0], [elevation, azimuth, 30.0], atol=1e-3)
+        np.testing.assert_allclose(got[0, 1], got[0, 0], atol=1e-9)
+    hanging = shoulder_angles(ap.Pose.rest().to_array())
+    assert np.allclose(hanging[0, :, 0], 0.0) and np.isnan(hanging[0, :, 1]).all()
+    missing = ap.Pose.rest().to_array().copy()
+    missing[4:8] = np.nan
+    got = shoulder_angles(missing)
+    assert np.isfinite(got[0, 0, 0]) and np.isnan(got[0, 1]).all()

@@ -41,6 +41,7 @@ __all__ = [
     "forward_kinematics",
     "mirror_poses",
     "swing_twist",
+    "shoulder_angles",
     "arm_from_directions",
 ]
 
@@ -214,6 +215,38 @@ def swing_twist(q: np.ndarray, axis: np.ndarray = REST_DIRECTION) -> tuple[np.nd
     direction = quat.rotate(q, axis)
     swing = np.arccos(np.clip(np.sum(direction * axis, axis=-1), -1.0, 1.0))
     return swing, twist
+
+
+def shoulder_angles(poses) -> np.ndarray:
+    """Each arm's shoulder as three angles a person reads, in degrees: ``(N, 2, 3)``, pose, side
+    (``SIDES``), (elevation, azimuth, twist).
+
+    * **elevation**: the upper arm's angle from hanging straight down (0 hanging, 90 level, 180 up);
+    * **azimuth**: its direction seen from above, from straight out to the side (0) toward the front
+      (+90; behind the body is negative), each arm toward its own side (the right arm mirrored);
+    * **twist**: the rotation about the upper arm that the swing from hanging leaves (``swing_twist``),
+      positive counter-clockwise seen from the hand, the right arm mirrored.
+
+    The azimuth is undefined while the arm hangs or points up (elevation near 0 or 180): NaN within
+    a degree of those; rows of an arm that is not there (NaN) stay NaN.
+    """
+    p = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+    if p.ndim != 2 or p.shape[1] != POSE_WIDTH:
+        raise ValueError(f"poses must have shape (N, {POSE_WIDTH}), got {np.shape(poses)}")
+    out = np.full((len(p), 2, 3), np.nan)
+    # the right arm's quaternion mirrored through X = 0 (as mirror_poses): the left arm's angles
+    for s, q in enumerate((p[:, 0:4], p[:, 4:8] * np.array([1.0, 1.0, -1.0, -1.0]))):
+        ok = np.all(np.isfinite(q), axis=1) & (np.linalg.norm(q, axis=1) > 0.5)
+        if not ok.any():
+            continue
+        qn = q[ok] / np.linalg.norm(q[ok], axis=1, keepdims=True)
+        swing, twist = swing_twist(qn)
+        upper = quat.rotate(qn, REST_DIRECTION)
+        azimuth = np.degrees(np.arctan2(upper[:, 2], upper[:, 0]))
+        elevation = np.degrees(swing)
+        azimuth = np.where((elevation > 1.0) & (elevation < 179.0), azimuth, np.nan)
+        out[ok, s] = np.stack([elevation, azimuth, np.degrees(twist)], axis=1)
+    return out
 
 
 def forward_kinematics(body: BodyModel, poses) -> np.ndarray:
