@@ -93,6 +93,10 @@ class ServerState:
     # the body fit (app.bodyfit_job): the job, and while it records, a callable given every frame taken
     body_fit: object = None
     frame_tap: object = None
+    # the page's switches (GET/POST /settings): the One Euro filter's, and tracking (None: the matcher's own)
+    smooth_cutoff: float = 1.0
+    smooth_beta: float = 0.05
+    track: bool | None = None
 
     @property
     def views(self) -> int:
@@ -116,6 +120,65 @@ class ServerState:
             self.matcher = self.matcher_factory()
             if self.background is not None:
                 self.matcher.set_background(self.background)
+        if self.track is not None and self.matcher.track != self.track:  # a new matcher (GPU reset, body fit)
+            self.matcher.track = self.track
+            self.matcher.reset_tracking()
+
+    # -- the page's switches ------------------------------------------------------------------------
+    def settings(self) -> dict:
+        """What GET /settings reports: smoothing on or off, its cut-off and speed coefficient, tracking."""
+        if self.pose_filter is not None:
+            self.smooth_cutoff = float(self.pose_filter.options.get("min_cutoff", self.smooth_cutoff))
+            self.smooth_beta = float(self.pose_filter.options.get("beta", self.smooth_beta))
+        track = self.track
+        if track is None:
+            track = bool(getattr(self.matcher, "track", True))
+        return {
+            "smoothing": self.pose_filter is not None,
+            "smooth_cutoff": self.smooth_cutoff,
+            "smooth_beta": self.smooth_beta,
+            "track": track,
+        }
+
+    def apply_settings(self, given: dict) -> dict:
+        """Change the switches named in ``given`` (smoothing, smooth_cutoff, smooth_beta, track) between two
+        frames; ValueError, naming the field, for one that is unknown or out of range, and nothing changes."""
+        from .smoothing import PoseFilter
+
+        known = {"smoothing", "smooth_cutoff", "smooth_beta", "track"}
+        unknown = sorted(set(given) - known)
+        if unknown:
+            raise ValueError(f"unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        now = self.settings()
+        new = dict(now)
+        for name in ("smoothing", "track"):
+            if name in given:
+                new[name] = _flag(name, given[name])
+        for name, lo, hi in (("smooth_cutoff", 0.01, 30.0), ("smooth_beta", 0.0, 10.0)):
+            if name in given:
+                try:
+                    value = float(given[name])
+                except (TypeError, ValueError):
+                    raise ValueError(f"{name} must be a number, got {given[name]!r}") from None
+                if not lo <= value <= hi:  # NaN fails too
+                    raise ValueError(f"{name} must be in {lo:g}..{hi:g}, got {given[name]!r}")
+                new[name] = value
+        with self.lock:
+            self.smooth_cutoff, self.smooth_beta = new["smooth_cutoff"], new["smooth_beta"]
+            filter_changed = (new["smoothing"], new["smooth_cutoff"], new["smooth_beta"]) != (
+                now["smoothing"],
+                now["smooth_cutoff"],
+                now["smooth_beta"],
+            )
+            if filter_changed:  # a new filter: the old one's state was of other settings
+                self.pose_filter = (
+                    PoseFilter(min_cutoff=new["smooth_cutoff"], beta=new["smooth_beta"]) if new["smoothing"] else None
+                )
+            self.track = new["track"]
+            if self.matcher is not None and self.matcher.track != self.track:
+                self.matcher.track = self.track
+                self.matcher.reset_tracking()
+        return self.settings()
 
     def run_matching(self) -> None:
         from .overlay import draw_result
@@ -171,6 +234,7 @@ class ServerState:
             else:
                 seg = self.matcher.last_segmentation
                 msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
+            msg["angles_deg"] = _angles_deg(result)
             text = json.dumps(msg)
             if self.recorder is not None:
                 if several:
@@ -218,6 +282,77 @@ class ServerState:
         if not client.dropped:
             self.clients_dropped += 1
             client.put_nowait_drop()
+
+
+def _scene_geometry(matcher) -> dict | None:
+    """What the page's 3D view draws besides the arms: the body's torso and head, and each camera's
+    centre and axes in the world frame (+X the subject's left, +Y up, +Z toward the front)."""
+    cameras = matcher.frame_cameras if matcher.multiview else [matcher.frame_camera]
+    if not cameras or any(c is None for c in cameras):
+        return None  # the frame's cameras are known from the first background on
+    out = []
+    for cam in cameras:
+        _, R, _ = cam.decompose()
+        out.append(
+            {
+                "center": [float(v) for v in cam.center],
+                "right": [float(v) for v in R[0]],  # the image's +x
+                "down": [float(v) for v in R[1]],  # the image's +y
+                "forward": [float(v) for v in R[2]],  # the viewing direction
+                "image_size": list(cam.image_size) if cam.image_size else None,
+            }
+        )
+    b = matcher.body
+    return {
+        "cameras": out,
+        "body": {
+            "shoulder_width": b.shoulder_width,
+            "shoulder_height": b.shoulder_height,
+            "torso_width": b.torso_width,
+            "torso_depth": b.torso_depth,
+            "torso_top": b.torso_top,
+            "torso_bottom": b.torso_bottom,
+            "head_centre": list(b.head_centre),
+            "head_width": b.head_width,
+            "head_height": b.head_height,
+            "upper_arm_radius": b.upper_arm_radius,
+            "forearm_radius": b.forearm_radius,
+            "hand_radius": b.hand_radius,
+        },
+    }
+
+
+def _flag(name: str, value) -> bool:
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text in ("1", "true", "on", "yes"):
+        return True
+    if text in ("0", "false", "off", "no"):
+        return False
+    raise ValueError(f"{name} must be true or false, got {value!r}")
+
+
+def _angles_deg(result) -> dict:
+    """Both arms' angles in degrees for the page's plots: the elbow's flexion and the shoulder's elevation,
+    azimuth and twist (:func:`~armpose_gpu.model.pose.shoulder_angles`); None for an arm not found or
+    an angle undefined (the azimuth of a hanging arm)."""
+    from ..model.pose import shoulder_angles
+
+    pose = result.pose_array()
+    angles = shoulder_angles(pose)[0]
+    out = {}
+    for s, arm in enumerate(result.arms):
+        if not arm.found:
+            out[arm.side] = None
+            continue
+        values = {"flexion": float(np.degrees(arm.elbow_angle))}
+        for k, name in enumerate(("elevation", "azimuth", "twist")):
+            v = float(angles[s, k])
+            values[name] = round(v, 2) if np.isfinite(v) else None
+        values["flexion"] = round(values["flexion"], 2)
+        out[arm.side] = values
+    return out
 
 
 LOW_CONTRAST_HINT = (
@@ -279,7 +414,9 @@ def make_app(state: ServerState):
 
     @web.middleware
     async def auth(request, handler):
-        if request.path != "/health" and not _authorised(state, request):
+        # the page and its files hold no data: served without the token, the page asks for it
+        public = request.path in ("/", "/health") or request.path.startswith("/static/")
+        if not public and not _authorised(state, request):
             return web.json_response(
                 {"error": "a valid token is needed: ?token=... or Authorization: Bearer ..."}, status=401
             )
@@ -334,27 +471,44 @@ def make_app(state: ServerState):
             return web.json_response({"error": "no result yet"}, status=503)
         return web.Response(text=state.latest[2], content_type="application/json")
 
+    # the last overlay drawn, per view, with the result it shows: every viewer of one result gets the
+    # same bytes, drawn and encoded once (20 pages refreshing 10 times a second would otherwise encode
+    # 200 JPEGs a second)
+    drawn_cache: dict = {}
+    cache_lock = threading.Lock()
+
     def _overlay_jpeg(view: int | None = None) -> bytes | None:
+        latest = state.latest
+        if latest is None:
+            return None
+        with cache_lock:
+            hit = drawn_cache.get(view)
+            if hit is not None and hit[0] is latest:
+                return hit[1]
+            data = _draw_overlay(latest, view)
+            drawn_cache[view] = (latest, data)
+            return data
+
+    def _draw_overlay(latest, view: int | None) -> bytes | None:
         import cv2
 
         from .overlay import draw_result
 
-        if state.latest is None:
-            return None
-        frame, result, _, seg = state.latest
+        frame, result, _, seg = latest
+        # no frame rate drawn on the image: the page's status bar has the one readout (/health's fps)
         if state.views == 1:
-            drawn = draw_result(frame, result, fps=state.fps, segmentation=seg, camera=state.matcher.frame_camera)
+            drawn = draw_result(frame, result, fps=None, segmentation=seg, camera=state.matcher.frame_camera)
         elif view is None:  # every view side by side
             from .overlay import draw_views
 
-            drawn = draw_views(frame, result, fps=state.fps, segmentations=seg, cameras=state.matcher.frame_cameras)
+            drawn = draw_views(frame, result, fps=None, segmentations=seg, cameras=state.matcher.frame_cameras)
         else:  # one view: its frame, its regions, the arms in its pixels
             from .overlay import view_result
 
             drawn = draw_result(
                 frame[view],
                 view_result(result, view),
-                fps=state.fps if view == 0 else None,
+                fps=None,
                 segmentation=seg[view],
                 camera=state.matcher.frame_cameras[view],
             )
@@ -394,6 +548,36 @@ def make_app(state: ServerState):
                 {"background": f"median of {n} frames per view", "sizes": [[b.shape[1], b.shape[0]] for b in bg]}
             )
         return web.json_response({"background": f"median of {n} frames", "size": [bg.shape[1], bg.shape[0]]})
+
+    async def static(request):
+        name = request.match_info["name"]
+        if name not in STATIC:
+            return web.json_response({"error": f"no such file: /static/{name}"}, status=404)
+        path, kind = STATIC[name]
+        return web.Response(body=_web(path), content_type=kind, headers={"Cache-Control": "max-age=3600"})
+
+    async def scene(request):
+        if state.matcher is None:
+            return web.json_response({"error": "no matcher yet: it is being built"}, status=503)
+        geometry = _scene_geometry(state.matcher)
+        if geometry is None:
+            return web.json_response({"error": "no background yet: the cameras are known from the first"}, status=503)
+        return web.json_response(geometry)
+
+    async def settings_get(request):
+        return web.json_response(state.settings())
+
+    async def settings_post(request):
+        try:
+            given = await request.json() if request.can_read_body else dict(request.query)
+        except ValueError:
+            return web.json_response({"error": 'the body must be JSON: {"smoothing": true, ...}'}, status=400)
+        if not isinstance(given, dict):
+            return web.json_response({"error": "the body must be a JSON object"}, status=400)
+        try:
+            return web.json_response(state.apply_settings(given))
+        except ValueError as exc:
+            return web.json_response({"error": str(exc)}, status=400)
 
     async def fit_body_status(request):
         if state.body_fit is None:
@@ -464,6 +648,10 @@ def make_app(state: ServerState):
             web.get("/latest", latest),
             web.get("/overlay.jpg", overlay),
             web.post("/background", background),
+            web.get("/static/{name}", static),
+            web.get("/settings", settings_get),
+            web.get("/scene", scene),
+            web.post("/settings", settings_post),
             web.get("/fit-body", fit_body_status),
             web.post("/fit-body", fit_body_start),
             web.get("/fit-body/body.json", fit_body_file),
@@ -553,116 +741,31 @@ def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080,
         loop.close()
 
 
-PAGE = """<!doctype html>
-<html><head><meta charset="utf-8"><title>armpose-gpu</title>
-<style>
-body { background: #111; color: #ddd; font: 14px system-ui, sans-serif; margin: 16px; }
-#view { border: 1px solid #333; max-width: 100%; }
-#angles { font: 13px ui-monospace, monospace; white-space: pre; }
-.left { color: #ff5050; } .right { color: #50dc50; }
-</style></head>
-<body>
-<h1>armpose-gpu</h1>
-<img id="view" alt="the camera image with the fitted arms">
-<div id="angles">connecting...</div>
-<script>
-const params = new URLSearchParams(location.search);
-const token = params.get("token");
-const q = token ? "token=" + encodeURIComponent(token) : "";
-const view = document.getElementById("view");
-const angles = document.getElementById("angles");
-function refresh() {
-  const img = new Image();
-  img.onload = () => { view.src = img.src; setTimeout(refresh, 100); };
-  img.onerror = () => setTimeout(refresh, 500);
-  img.src = "/overlay.jpg?" + q + "&t=" + Date.now();
+def _web(name: str) -> bytes:
+    """A file of the page (``armpose_gpu/app/web``, shipped in the wheel)."""
+    from importlib.resources import files
+
+    return (files("armpose_gpu.app") / "web" / name).read_bytes()
+
+
+# the page's files, by the name it asks for under /static/ (uPlot vendored with its licence: no CDN)
+STATIC = {
+    "page.js": ("page.js", "text/javascript"),
+    "page.css": ("page.css", "text/css"),
+    "uPlot.iife.min.js": ("vendor/uPlot.iife.min.js", "text/javascript"),
+    "uPlot.min.css": ("vendor/uPlot.min.css", "text/css"),
+    "uPlot.LICENSE": ("vendor/uPlot.LICENSE", "text/plain"),
+    "three.min.js": ("vendor/three.min.js", "text/javascript"),
+    "three.LICENSE": ("vendor/three.LICENSE", "text/plain"),
 }
-refresh();
-let last = performance.now(), fps = 0;
-function connect() {
-  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws?" + q);
-  ws.onmessage = (ev) => {
-    const r = JSON.parse(ev.data);
-    const now = performance.now(); fps = 0.9 * fps + 0.1 * (1000 / Math.max(now - last, 1)); last = now;
-    const arm = (a) => a.found
-      ? `${a.side.padEnd(5)} elbow ${(a.elbow_angle * 180 / Math.PI).toFixed(1).padStart(6)} deg  q [\
-${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}`
-      : `${a.side.padEnd(5)} ${a.status}`;
-    angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps\\n<span class="left">${arm(r.left)}</span>\\n\
-<span class="right">${arm(r.right)}</span>`;
-  };
-  ws.onclose = () => { angles.textContent = "disconnected, retrying..."; setTimeout(connect, 1000); };
-}
-connect();
-</script>
-</body></html>
-"""
 
 
 def views_page(n: int) -> str:
-    """The live page for ``n`` cameras: every view's overlay in a row (wrapping on a narrow window), each
-    refreshed from ``/overlay.jpg?view=v``, and under them the angles, the frame rate and the skew of the
-    paired frames."""
-    return _VIEWS_PAGE.replace("__VIEWS__", str(int(n)))
+    """The live page for ``n`` cameras: the status bar, every view's overlay side by side (wrapping on
+    a narrow window, each refreshed from ``/overlay.jpg?view=v``), the controls, the plots of both
+    arms' angles and the body fit's panel (web/page.html, page.js)."""
+    return _PAGE_TEMPLATE.replace("__VIEWS__", str(int(n)))
 
-
-_VIEWS_PAGE = """<!doctype html>
-<html><head><meta charset="utf-8"><title>armpose-gpu</title>
-<style>
-body { background: #111; color: #ddd; font: 14px system-ui, sans-serif; margin: 16px; }
-#views { display: flex; flex-wrap: wrap; gap: 8px; }
-figure { margin: 0; flex: 1 1 320px; max-width: 100%; }
-figure img { border: 1px solid #333; width: 100%; display: block; }
-figcaption { color: #999; font-size: 12px; }
-#angles { font: 13px ui-monospace, monospace; white-space: pre; }
-.left { color: #ff5050; } .right { color: #50dc50; }
-</style></head>
-<body>
-<h1>armpose-gpu</h1>
-<div id="views"></div>
-<div id="angles">connecting...</div>
-<script>
-const VIEWS = __VIEWS__;
-const params = new URLSearchParams(location.search);
-const token = params.get("token");
-const q = token ? "token=" + encodeURIComponent(token) : "";
-const views = document.getElementById("views");
-const angles = document.getElementById("angles");
-for (let v = 0; v < VIEWS; v++) {
-  const fig = document.createElement("figure");
-  const view = document.createElement("img");
-  view.id = "view" + v;
-  view.alt = "camera " + v + " with the fitted arms";
-  const cap = document.createElement("figcaption");
-  cap.textContent = "view " + v;
-  fig.appendChild(view); fig.appendChild(cap); views.appendChild(fig);
-  const refresh = () => {
-    const img = new Image();
-    img.onload = () => { view.src = img.src; setTimeout(refresh, 100); };
-    img.onerror = () => setTimeout(refresh, 500);
-    img.src = "/overlay.jpg?view=" + v + "&" + q + "&t=" + Date.now();
-  };
-  refresh();
-}
-let last = performance.now(), fps = 0;
-function connect() {
-  const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws?" + q);
-  ws.onmessage = (ev) => {
-    const r = JSON.parse(ev.data);
-    const now = performance.now(); fps = 0.9 * fps + 0.1 * (1000 / Math.max(now - last, 1)); last = now;
-    const arm = (a) => a.found
-      ? `${a.side.padEnd(5)} elbow ${(a.elbow_angle * 180 / Math.PI).toFixed(1).padStart(6)} deg  q [\\
-${a.shoulder_quat.map(v => v.toFixed(3)).join(", ")}]  eq2 ${a.score.toFixed(3)}`
-      : `${a.side.padEnd(5)} ${a.status}`;
-    angles.innerHTML = `frame ${r.frame}   ${fps.toFixed(1)} fps   ${VIEWS} views, skew ${r.skew_ms.toFixed(1)} ms\\n\\
-<span class="left">${arm(r.left)}</span>\\n<span class="right">${arm(r.right)}</span>`;
-  };
-  ws.onclose = () => { angles.textContent = "disconnected, retrying..."; setTimeout(connect, 1000); };
-}
-connect();
-</script>
-</body></html>
-"""
 
 # the body fit's controls, on both pages: a button that counts down and starts the recording
 # (POST /fit-body), the job's state polled from GET /fit-body, the report and a download when done
@@ -674,7 +777,7 @@ _FIT_PANEL = """
 </div>
 <script>
 (() => {
-  const tk = new URLSearchParams(location.search).get("token");
+  const tk = window.armposeToken ? window.armposeToken() : new URLSearchParams(location.search).get("token");
   const tq = tk ? "?token=" + encodeURIComponent(tk) : "";
   const btn = document.getElementById("fitbtn"), st = document.getElementById("fitstate");
   const rep = document.getElementById("fitreport"), link = document.getElementById("fitbody");
@@ -707,5 +810,5 @@ _FIT_PANEL = """
 })();
 </script>
 """
-PAGE = PAGE.replace("\n</body>", _FIT_PANEL + "</body>")
-_VIEWS_PAGE = _VIEWS_PAGE.replace("\n</body>", _FIT_PANEL + "</body>")
+_PAGE_TEMPLATE = _web("page.html").decode().replace("\n</body>", _FIT_PANEL + "</body>")
+PAGE = views_page(1)
