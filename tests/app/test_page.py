@@ -77,7 +77,9 @@ async def _drive(url, tmp_path):
         page = await browser.open(url + "/")  # no token in the address
         # the token prompt, not a raw 401
         await page.wait_for("!document.getElementById('tokenform').hidden", what="the token prompt")
-        assert "token" in await page.eval("document.getElementById('notice').textContent")
+        await page.wait_for(
+            "document.getElementById('notice').textContent.includes('token')", what="the notice asking for it"
+        )
         await page.eval(
             "document.getElementById('tokeninput').value = 'wrong'; "
             "document.getElementById('tokenform').requestSubmit(); true"

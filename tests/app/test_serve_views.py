@@ -3,17 +3,16 @@
 
 import asyncio
 import json
-import os
 import re
 import shutil
 import signal
-import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from test_serve import DEADLINE, TOKEN, _get, chromium_home, spawned_server, wait_for
+from test_serve import DEADLINE, TOKEN, _get, spawned_server, wait_for
 
 from armpose_gpu.app.capture import CaptureSet, CaptureThread, FrameSlot
 
@@ -269,34 +268,36 @@ def test_one_overlay_per_view_and_every_view_side_by_side(server):
 def test_page_in_headless_chromium_shows_both_views(server, tmp_path):
     import cv2
 
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+    from cdp import Browser
+
     url, _, _ = server
     shot = tmp_path / "page.png"
-    subprocess.run(
-        [
-            "chromium",
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            f"--user-data-dir={tmp_path / 'profile'}",
-            "--window-size=1400,800",
-            "--virtual-time-budget=8000",
-            f"--screenshot={shot}",
-            f"{url}/?token={TOKEN}",
-        ],
-        capture_output=True,
-        timeout=DEADLINE,
-        env={**os.environ, **chromium_home(tmp_path)},
-    )
+
+    async def drive():
+        async with Browser(tmp_path, size=(1400, 900)) as browser:
+            page = await browser.open(f"{url}/?token={TOKEN}")
+            await page.wait_for(
+                "!document.getElementById('view0').hidden && !document.getElementById('view1').hidden",
+                what="both views' overlays",
+            )
+            await asyncio.sleep(1.0)
+            rects = await page.eval(
+                "[0, 1].map(v => { const r = document.getElementById('view' + v).getBoundingClientRect();"
+                " return [r.left, r.top, r.right, r.bottom].map(Math.round); })"
+            )
+            await page.screenshot(shot)
+        return rects
+
+    rects = asyncio.run(drive())
     img = cv2.imread(str(shot))
-    assert img is not None and img.shape[1] == 1400
-    # the two views side by side: each half of the page has a camera image with both arms drawn on it
-    for half in (img[:, :700], img[:, 700:]):
-        b, g, r = (half[..., k].astype(int) for k in range(3))
+    assert img is not None
+    # the two views side by side, each a camera image with both arms drawn on it
+    (l0, t0, r0, _), (l1, t1, _, _) = rects
+    assert l1 >= r0 and abs(t1 - t0) < 5, rects
+    for left, top, right, bottom in rects:
+        view = img[top:bottom, left:right]
+        b, g, r = (view[..., k].astype(int) for k in range(3))
         red = (r > 180) & (g < 110) & (b < 110)  # the left arm's drawn links
         green = (g > 180) & (r < 110) & (b < 110)  # the right arm's
         skin = (r > 150) & (g > 110) & (b > 80) & (r > b)  # the camera image itself

@@ -27,6 +27,7 @@
   }
   function askToken(message) {
     needToken = true;
+    notice("Enter the server's token to see the stream.", false);
     $("tokenform").hidden = false;
     $("tokenerror").textContent = message;
     $("tokeninput").focus();
