@@ -162,7 +162,9 @@ def _face_width(camera, body: BodyModel, face) -> float | None:
 
 
 # -- the wrist: where the arm's width steps from the forearm's to the hand's ---------------------------
-WRIST_RANGE = (0.4, 0.85)  # the wrist's place along forearm + hand, as a fraction of both, searched
+# the wrist's place along forearm + hand, as a fraction of both, searched: people's forearms are 0.55-0.6 of
+# the two (the adult default 0.58); a step at either end of the range is the range's, not a wrist
+WRIST_RANGE = (0.45, 0.72)
 MIN_STEP_GAIN = 0.04  # the two-level profile must explain this much more of the widths than one level
 MIN_STEP = 0.04  # ... its levels must differ by this fraction of their mean (a body with no step: 1-2 %)
 MAX_STEP_SE = 0.03  # ... and the profiles' own steps must agree on its place (no step: 0.04; a step: 0.004-0.02)
@@ -207,7 +209,7 @@ def wrist_fraction(fs, body: BodyModel, poses: np.ndarray) -> tuple[float | None
             sse[g] += np.sum((a - a.mean()) ** 2) + np.sum((b - b.mean()) ** 2)
     best = int(np.argmin(sse))
     gain = 1.0 - sse[best] / max(single, 1e-12)
-    if gain < MIN_STEP_GAIN:
+    if gain < MIN_STEP_GAIN or best in (0, len(grid) - 1):  # no step, or one the range cut short
         return None, float("nan"), len(profiles)
     # the step lies where the width crosses halfway between its levels; for round links meeting at
     # the wrist (the model's capsules) that is past the wrist by the thicker link's cap, where its
