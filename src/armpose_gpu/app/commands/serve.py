@@ -279,6 +279,8 @@ def _serve_with(args, listener, camera, capture, background, body, label: str) -
         matcher_factory=factory,
         capture=capture,
         pose_filter=PoseFilter(min_cutoff=args.smooth_cutoff, beta=args.smooth_beta) if args.smooth else None,
+        smooth_cutoff=args.smooth_cutoff,  # what the page's smoothing switch starts from
+        smooth_beta=args.smooth_beta,
         token=args.token,
         max_frames=args.max_frames,
     )
