@@ -35,7 +35,7 @@ import numpy as np
 
 from ..camera.camera import Camera
 from ..model.body import BodyModel
-from ..model.pose import ARM, JointLimits, Pose, forward_kinematics
+from ..model.pose import ARM, SIDES, JointLimits, forward_kinematics
 from ..segmentation.config import Status
 from .measure import (
     measure_shape,
@@ -301,10 +301,9 @@ class BodyFitter:
         # the reach where the straight arms end, from those shoulders, else by the score
         reach = None
         if shoulders:
-            at = forward_kinematics(_apply(self.initial, shoulders) or self.initial, Pose.rest().to_array())[0, :, 0]
-            reach = reach_from_lines(camera, candidates, {0: at[0], 1: at[1]})
-            total = self.initial.upper_arm_length + self.initial.forearm_length + self.initial.hand_length
-            if reach is not None and not abs(reach[0] / total - 1) < MAX_CHANGE:
+            at = _shoulder_joints(_apply(self.initial, shoulders) or self.initial)
+            reach = reach_from_lines(camera, candidates, at)
+            if reach is not None and not abs(reach[0] / self.initial.arm_length - 1) < MAX_CHANGE:
                 reach = None  # not this subject's arms (a blob, a sleeve taken for skin)
         self._scored_reach = reach is None
         self._scored_elbow = True
@@ -329,16 +328,14 @@ class BodyFitter:
         if shoulders:
             values = dict(shoulders)
             if reach is not None:
-                total = body.upper_arm_length + body.forearm_length + body.hand_length
                 for n in ("upper_arm_length", "forearm_length", "hand_length"):
-                    values[n] = getattr(body, n) * reach[0] / total
+                    values[n] = getattr(body, n) * reach[0] / body.arm_length
             body = _apply(body, values) or _apply(body, shoulders) or body
             got, _ = self._settle(fs, [body], poses, alternatives)
             poses = got[0]
             if reach is not None:
                 # the elbow where the bent arms' two lines cross, from the poses under the measured reach
-                at = forward_kinematics(body, Pose.rest().to_array())[0, :, 0]
-                upper = upper_arm_from_bends(camera, candidates, body, {0: at[0], 1: at[1]})
+                upper = upper_arm_from_bends(camera, candidates, body, _shoulder_joints(body))
                 if upper is not None and 0.3 * reach[0] < upper[0] < 0.55 * reach[0]:
                     lower = reach[0] - upper[0]
                     frac = body.forearm_length / (body.forearm_length + body.hand_length)
@@ -611,6 +608,11 @@ def _flat(camera: Camera, body: BodyModel, pose: np.ndarray, side: int) -> bool:
         if abs(d @ ray) / np.linalg.norm(ray) > np.sin(np.radians(FLAT_DEG)):
             return False
     return True
+
+
+def _shoulder_joints(body: BodyModel) -> dict:
+    """{side: (3,)} the shoulder joints' world points."""
+    return {s: np.array(body.shoulder_position(side)) for s, side in enumerate(SIDES)}
 
 
 def _apply(body: BodyModel, values: dict) -> BodyModel | None:

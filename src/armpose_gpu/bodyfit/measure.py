@@ -20,7 +20,7 @@ import numpy as np
 
 from ..matching.bone import _bone_world, link_visibility
 from ..model.body import BodyModel
-from ..model.pose import forward_kinematics
+from ..model.pose import ELBOW, forward_kinematics
 from ..segmentation.config import Status
 from ..segmentation.split import segment_distance
 
@@ -308,11 +308,9 @@ def shoulder_points(frames: list):
 
 def _arm_line(region):
     """(centroid (2,), unit direction (2,), weight) of a long thin region's principal axis, or None."""
-    x0, y0, _, _ = region.bbox
-    ys, xs = np.nonzero(region.mask)
-    if len(xs) < 50:
+    pts = region.points()
+    if len(pts) < 50:
         return None
-    pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
     centre = pts.mean(axis=0)
     evals, evecs = np.linalg.eigh(np.cov((pts - centre).T))
     if evals[1] < 12 * max(evals[0], 1e-9):
@@ -364,25 +362,19 @@ def reach_from_lines(camera, frames: list, shoulders: dict):
             centre, axis, _ = line
             if (centre - sh_px) @ axis < 0:
                 axis = -axis  # from the shoulder toward the hand
-            x0, y0, _, _ = region.bbox
-            ys, xs = np.nonzero(region.mask)
-            pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+            pts = region.points()
             # the last pixel's centre lies half a pixel inside the silhouette's edge
             end = camera.undistort_points(pts[np.argmax((pts - centre) @ axis)] + 0.5 * axis)
             got.append(_ray_distance(camera, end, sh))
         if len(got) >= MIN_REACH_LINES:
-            per_side[s] = np.sort(got)[::-1]
+            per_side[s] = got
     if not per_side or len(per_side) < len(shoulders):
         return None
-    reach, spread = [], []
-    for top in per_side.values():
-        first = 1 if top[0] - top[1] > REACH_OUTLIER else 0
-        reach.append(top[first])
-        spread.append(top[first] - top[first + 1])
+    largest = [_largest(v) for v in per_side.values()]
     # the standard error: how far the next straight arm fell short, and a pixel at the hand
-    pixel = 1.0 / max(_across(camera, np.asarray(next(iter(shoulders.values()))), np.array([1.0, 0.0, 0.0])), 1e-9)
-    se = float(np.hypot(np.median(spread) / 2, pixel) / np.sqrt(len(reach)))
-    return float(np.mean(reach)), se, {s: len(v) for s, v in per_side.items()}
+    spread = np.median([gap for _, gap in largest])
+    se = float(np.hypot(spread / 2, _pixel_metres(camera, shoulders)) / np.sqrt(len(largest)))
+    return float(np.mean([v for v, _ in largest])), se, {s: len(v) for s, v in per_side.items()}
 
 
 MIN_BEND_DEG = 40.0  # an elbow bent this far shows where it is: its two links' lines cross there
@@ -408,7 +400,8 @@ def upper_arm_from_bends(camera, frames: list, body: BodyModel, shoulders: dict)
         sh = np.asarray(shoulder, dtype=np.float64)
         sh_px = camera.project(sh[None])[0]
         for k, frame in enumerate(frames):
-            if not frame.sees[0, s] or frame.arms[0][s].region is None or frame.pose[8 + s] < np.radians(MIN_BEND_DEG):
+            straight = frame.pose[ELBOW[s]] < np.radians(MIN_BEND_DEG)
+            if straight or not frame.sees[0, s] or frame.arms[0][s].region is None:
                 continue
             elbow = _bend_point(camera, frame.arms[0][s].region, joints[k, s], sh_px, body)
             if elbow is not None:
@@ -417,11 +410,8 @@ def upper_arm_from_bends(camera, frames: list, body: BodyModel, shoulders: dict)
     if len(got) < MIN_BENDS:
         return None
     # both sides pooled (the body model has one upper arm length)
-    top = np.sort(got)[::-1]
-    first = 1 if len(top) > 2 and top[0] - top[1] > REACH_OUTLIER else 0
-    pixel = 1.0 / max(_across(camera, np.asarray(next(iter(shoulders.values()))), np.array([1.0, 0.0, 0.0])), 1e-9)
-    se = float(np.hypot((top[first] - top[first + 1]) / 2, pixel))
-    return float(top[first]), se, sides
+    length, gap = _largest(got)
+    return length, float(np.hypot(gap / 2, _pixel_metres(camera, shoulders))), sides
 
 
 def _bend_point(camera, region, joints: np.ndarray, sh_px: np.ndarray, body: BodyModel):
@@ -430,9 +420,7 @@ def _bend_point(camera, region, joints: np.ndarray, sh_px: np.ndarray, body: Bod
     forearm's principal axis; those nearer the upper arm, as far from the elbow, its centroid, which
     with the shoulder's image point gives the upper arm's line."""
     px = camera.project(joints)  # shoulder, elbow, wrist, tip
-    x0, y0, _, _ = region.bbox
-    ys, xs = np.nonzero(region.mask)
-    pts = np.stack([xs + x0, ys + y0], axis=1).astype(np.float64)
+    pts = region.points()
     if len(pts) < 100:
         return None
     d_up = segment_distance(pts, px[0], px[1])
@@ -458,6 +446,21 @@ def _bend_point(camera, region, joints: np.ndarray, sh_px: np.ndarray, body: Bod
     # centre + t a = sh_px + u b
     t, _ = np.linalg.solve(np.stack([a_dir, -b_dir], axis=1), sh_px - centre)
     return centre + t * a_dir
+
+
+def _largest(values) -> tuple[float, float]:
+    """The largest of the lower bounds ``values`` (at least 2), and how far the next one fell short of it. A
+    largest one beyond the next by more than REACH_OUTLIER, where a third confirms the next, is taken for a
+    blob on the region and passed over."""
+    top = np.sort(np.asarray(values, dtype=np.float64))[::-1]
+    first = 1 if len(top) > 2 and top[0] - top[1] > REACH_OUTLIER else 0
+    return float(top[first]), float(top[first] - top[first + 1])
+
+
+def _pixel_metres(camera, shoulders: dict) -> float:
+    """Metres a pixel spans sideways at a shoulder: the measures' resolution."""
+    point = np.asarray(next(iter(shoulders.values())), dtype=np.float64)
+    return 1.0 / max(_across(camera, point, np.array([1.0, 0.0, 0.0])), 1e-9)
 
 
 def _ray_distance(camera, pixel: np.ndarray, point: np.ndarray) -> float:

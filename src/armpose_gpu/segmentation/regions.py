@@ -25,6 +25,14 @@ class Region:
     _pixels: np.ndarray | None = field(default=None, repr=False, compare=False)
     # the mask dilated by the chain's disk (same bbox), where labeling already made it
     dilated: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _points: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def points(self) -> np.ndarray:
+        """(n, 2) float64 working-pixel coordinates (x, y) of every pixel of the region (made once)."""
+        if self._points is None:
+            ys, xs = np.nonzero(self.mask)
+            self._points = np.stack([xs + self.bbox[0], ys + self.bbox[1]], axis=1).astype(np.float64)
+        return self._points
 
     def full_mask(self, size: tuple[int, int]) -> np.ndarray:
         m = np.zeros((size[1], size[0]), bool)

@@ -70,14 +70,13 @@ def segment_distance(pts: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndar
 def labels_by_links(region: Region, joints2d: np.ndarray) -> np.ndarray:
     """(h, w) uint8 over the region's bbox: 1 where the left arm's links (``joints2d[0]``, 4 joints) are
     nearer to a pixel of the region, 2 where the right arm's are, 0 off the region."""
-    ys, xs = np.nonzero(region.mask)
-    pts = np.stack([xs + region.bbox[0], ys + region.bbox[1]], axis=1).astype(np.float64)
+    pts = region.points()
     dist = np.full((2, len(pts)), np.inf)
     for s in range(2):
         for k in range(3):
             dist[s] = np.minimum(dist[s], segment_distance(pts, joints2d[s, k], joints2d[s, k + 1]))
     mine = np.zeros(region.mask.shape, np.uint8)
-    mine[ys, xs] = np.where(dist[0] <= dist[1], 1, 2)
+    mine[np.nonzero(region.mask)] = np.where(dist[0] <= dist[1], 1, 2)
     return mine
 
 
