@@ -51,7 +51,8 @@ def _rate(url: str, seconds: float) -> float:
     return (b - a) / (time.perf_counter() - t0)
 
 
-def _serve(workdir: Path):
+def start_server(workdir: Path):
+    """`armpose-gpu serve --source synthetic` on a free port: (process, base url) once it serves."""
     cmd = [sys.executable, "-m", "armpose_gpu.app.cli", "serve", "--source", "synthetic", "--port", "0"]
     err = open(workdir / "serve.err", "w")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, text=True)
@@ -96,7 +97,7 @@ def main(argv=None) -> int:
     ap_.add_argument("--json", type=Path)
     args = ap_.parse_args(argv)
     workdir = Path(tempfile.mkdtemp(prefix="bench-page-"))
-    proc, url = _serve(workdir)
+    proc, url = start_server(workdir)
     try:
         time.sleep(args.warmup)
         before = _rate(url, args.seconds)

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_page import _serve  # noqa: E402
+from bench_page import start_server  # noqa: E402
 from cdp import Browser  # noqa: E402
 
 
@@ -35,7 +35,7 @@ def main(argv=None) -> int:
     args = ap_.parse_args(argv)
     w, h = (int(v) for v in args.size.split("x"))
     workdir = Path(tempfile.mkdtemp(prefix="page-shot-"))
-    proc, url = _serve(workdir)
+    proc, url = start_server(workdir)
     try:
         time.sleep(3.0)
         asyncio.run(_shoot(url, args.output, args.seconds, (w, h), workdir))

@@ -120,23 +120,25 @@ class ServerState:
             self.matcher = self.matcher_factory()
             if self.background is not None:
                 self.matcher.set_background(self.background)
-        if self.track is not None and self.matcher.track != self.track:  # a new matcher (GPU reset, body fit)
+        self._sync_track()  # a new matcher (GPU reset, body fit) keeps the page's switch
+
+    def _sync_track(self) -> None:
+        """The matcher tracks as the page's switch says (a switched matcher starts its tracking afresh)."""
+        if self.track is not None and self.matcher is not None and self.matcher.track != self.track:
             self.matcher.track = self.track
             self.matcher.reset_tracking()
 
     # -- the page's switches ------------------------------------------------------------------------
     def settings(self) -> dict:
         """What GET /settings reports: smoothing on or off, its cut-off and speed coefficient, tracking."""
-        if self.pose_filter is not None:
-            self.smooth_cutoff = float(self.pose_filter.options.get("min_cutoff", self.smooth_cutoff))
-            self.smooth_beta = float(self.pose_filter.options.get("beta", self.smooth_beta))
+        filter_options = self.pose_filter.options if self.pose_filter is not None else {}
         track = self.track
         if track is None:
             track = bool(getattr(self.matcher, "track", True))
         return {
             "smoothing": self.pose_filter is not None,
-            "smooth_cutoff": self.smooth_cutoff,
-            "smooth_beta": self.smooth_beta,
+            "smooth_cutoff": float(filter_options.get("min_cutoff", self.smooth_cutoff)),
+            "smooth_beta": float(filter_options.get("beta", self.smooth_beta)),
             "track": track,
         }
 
@@ -165,19 +167,13 @@ class ServerState:
                 new[name] = value
         with self.lock:
             self.smooth_cutoff, self.smooth_beta = new["smooth_cutoff"], new["smooth_beta"]
-            filter_changed = (new["smoothing"], new["smooth_cutoff"], new["smooth_beta"]) != (
-                now["smoothing"],
-                now["smooth_cutoff"],
-                now["smooth_beta"],
-            )
-            if filter_changed:  # a new filter: the old one's state was of other settings
+            if any(new[k] != now[k] for k in ("smoothing", "smooth_cutoff", "smooth_beta")):
+                # a new filter: the old one's state was of other settings
                 self.pose_filter = (
                     PoseFilter(min_cutoff=new["smooth_cutoff"], beta=new["smooth_beta"]) if new["smoothing"] else None
                 )
             self.track = new["track"]
-            if self.matcher is not None and self.matcher.track != self.track:
-                self.matcher.track = self.track
-                self.matcher.reset_tracking()
+            self._sync_track()
         return self.settings()
 
     def run_matching(self) -> None:
@@ -339,18 +335,16 @@ def _angles_deg(result) -> dict:
     an angle undefined (the azimuth of a hanging arm)."""
     from ..model.pose import shoulder_angles
 
-    pose = result.pose_array()
-    angles = shoulder_angles(pose)[0]
+    angles = shoulder_angles(result.pose_array())[0]
     out = {}
     for s, arm in enumerate(result.arms):
         if not arm.found:
             out[arm.side] = None
             continue
-        values = {"flexion": float(np.degrees(arm.elbow_angle))}
+        values = {"flexion": round(float(np.degrees(arm.elbow_angle)), 2)}
         for k, name in enumerate(("elevation", "azimuth", "twist")):
             v = float(angles[s, k])
             values[name] = round(v, 2) if np.isfinite(v) else None
-        values["flexion"] = round(values["flexion"], 2)
         out[arm.side] = values
     return out
 
@@ -767,48 +761,5 @@ def views_page(n: int) -> str:
     return _PAGE_TEMPLATE.replace("__VIEWS__", str(int(n)))
 
 
-# the body fit's controls, on both pages: a button that counts down and starts the recording
-# (POST /fit-body), the job's state polled from GET /fit-body, the report and a download when done
-_FIT_PANEL = """
-<div id="fit">
-<button id="fitbtn" title="fit the shoulders, arm lengths and radii to about 5 s of guided motion">Fit body</button>
-<span id="fitstate"></span> <a id="fitbody" hidden>download body.json</a>
-<pre id="fitreport"></pre>
-</div>
-<script>
-(() => {
-  const tk = window.armposeToken ? window.armposeToken() : new URLSearchParams(location.search).get("token");
-  const tq = tk ? "?token=" + encodeURIComponent(tk) : "";
-  const btn = document.getElementById("fitbtn"), st = document.getElementById("fitstate");
-  const rep = document.getElementById("fitreport"), link = document.getElementById("fitbody");
-  link.href = "/fit-body/body.json" + tq;
-  let counting = false;
-  function show(s) {
-    if (counting) return;
-    const busy = ["recording", "fitting", "building"].includes(s.state);
-    st.textContent = s.state === "idle" ? "" : s.state + (busy ? " " + Math.round(100 * s.progress) + " %" : "")
-      + ": " + s.message;
-    btn.disabled = busy;
-    rep.textContent = s.table || "";
-    link.hidden = s.state !== "done";
-  }
-  async function poll() {
-    try { const r = await fetch("/fit-body" + tq); if (r.ok) show(await r.json()); } catch (e) {}
-    setTimeout(poll, 500);
-  }
-  btn.onclick = async () => {
-    btn.disabled = true; counting = true;
-    for (let n = 3; n > 0; n--) {
-      st.textContent = "recording starts in " + n + " s: T-pose, forearms up, arms forward, elbows bent, arms up";
-      await new Promise(ok => setTimeout(ok, 1000));
-    }
-    counting = false;
-    const r = await fetch("/fit-body" + tq, {method: "POST"});
-    if (!r.ok) { st.textContent = (await r.json()).error; btn.disabled = false; }
-  };
-  poll();
-})();
-</script>
-"""
-_PAGE_TEMPLATE = _web("page.html").decode().replace("\n</body>", _FIT_PANEL + "</body>")
+_PAGE_TEMPLATE = _web("page.html").decode()
 PAGE = views_page(1)
