@@ -491,6 +491,7 @@ BAD = [
     ["serve", "--source", "synthetic", "--camera", "camera.json", "--record-jsonl", "camera.json", "--force"],
     ["serve", "--source", "synthetic", "--record-jsonl", "r.jsonl", "--record-csv", "r.jsonl"],
     ["serve", "--source", "synthetic", "--record-video", "r.xyz"],
+    ["serve", "--source", "synthetic", "--record-dir", "text.json"],
     ["serve", "--source", "nothere.mkv", "--camera", "camera.json"],
     ["serve", "--source", "sub", "--camera", "camera.json"],
     ["serve", "--source", "video.mkv", "--camera", "camera.json"],

@@ -22,7 +22,7 @@ def page_server(tmp_path_factory, gpu):
     """A server of its own: the page's background button replaces the synthetic scene's background."""
     d = tmp_path_factory.mktemp("page")
     cmd = [sys.executable, "-m", "armpose_gpu.app.cli", "serve", "--source", "synthetic", "--port", "0"]
-    cmd += ["--token", TOKEN, "--width", "320", "--no-refine"]
+    cmd += ["--token", TOKEN, "--width", "320", "--no-refine", "--record-dir", str(d / "recordings")]
     yield from spawned_server(cmd, d, startup_s=600)
 
 
@@ -65,8 +65,12 @@ _VIEW3D_PIXELS = """
 
 
 def test_page_asks_for_the_token_then_streams_plots_and_controls(page_server, tmp_path):
-    url, _, _ = page_server
+    url, d, _ = page_server
     asyncio.run(_drive(url, tmp_path))
+    # the recording the page made: its folder on the server, every format it ticked
+    (folder,) = (d / "recordings").iterdir()
+    assert sorted(p.name for p in folder.iterdir()) == ["angles.csv", "motion.bvh", "overlay.mp4", "poses.jsonl"]
+    assert len((folder / "poses.jsonl").read_text().splitlines()) >= 3
     # the switch the page set is the server's now
     status, body = _get(f"{url}/settings?token={TOKEN}")
     assert status == 200 and json.loads(body)["smoothing"] is True
@@ -113,6 +117,25 @@ async def _drive(url, tmp_path):
             what="the background captured",
         )
         assert state.startswith("background set"), state
+        # recording: every format ticked, a few results, stopped: the links download the files
+        await page.eval("document.querySelector('.recfmt[value=video]').checked = true; true")
+        await page.eval("document.getElementById('recbtn').click(); true")
+        await page.wait_for(
+            "(() => { const m = document.getElementById('recstate').textContent.match(/(\\d+) frames/);"
+            " return m && Number(m[1]) >= 3; })()",
+            timeout=60,
+            what="the recording counting frames",
+        )
+        await page.eval("document.getElementById('recbtn').click(); true")
+        links = await page.wait_for(
+            "(() => { const a = [...document.querySelectorAll('#recfiles a')];"
+            " return a.length === 4 ? a.map((x) => x.getAttribute('href')) : null; })()",
+            timeout=60,
+            what="the recording's download links",
+        )
+        jsonl = [u for u in links if u.split("?")[0].endswith("poses.jsonl")][0]
+        lines = await page.eval(f"fetch({json.dumps(jsonl)}).then((r) => r.text()).then((t) => t.split('\\n').length)")
+        assert lines >= 3
         await page.screenshot(tmp_path / "page.png")
     host = url.split("//", 1)[1]
     outside = [u for u in browser.requests if host not in u and not u.startswith(("about:", "data:"))]

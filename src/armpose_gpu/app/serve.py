@@ -93,6 +93,8 @@ class ServerState:
     # the body fit (app.bodyfit_job): the job, and while it records, a callable given every frame taken
     body_fit: object = None
     frame_tap: object = None
+    # the page's recordings (app.recording_job.RecordingJob), besides serve --record-*'s recorder
+    recording: object = None
     # the page's switches (GET/POST /settings): the One Euro filter's, and tracking (None: the matcher's own)
     smooth_cutoff: float = 1.0
     smooth_beta: float = 0.05
@@ -177,8 +179,6 @@ class ServerState:
         return self.settings()
 
     def run_matching(self) -> None:
-        from .overlay import draw_result
-
         while not self.stop.is_set():
             slot = self.capture.latest(timeout=0.5)
             if slot is None:
@@ -232,23 +232,7 @@ class ServerState:
                 msg = {"frame": slot.index, "timestamp": slot.time, **result.to_dict()}
             msg["angles_deg"] = _angles_deg(result)
             text = json.dumps(msg)
-            if self.recorder is not None:
-                if several:
-                    from .overlay import draw_views
-
-                    overlay = (
-                        draw_views(slot.frame, result, fps=self.fps, segmentations=seg, cameras=cameras)
-                        if self.recorder.video_path
-                        else None
-                    )
-                    self.recorder.write(result, time=slot.time - self.started, overlay=overlay)
-                else:
-                    overlay = (
-                        draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=cameras)
-                        if self.recorder.video_path
-                        else None
-                    )
-                    self.recorder.write(result, time=slot.time - self.started, frame=slot.frame, overlay=overlay)
+            self._record(slot, result, seg, cameras)
             self.scene = _scene_state(seg if several else [seg])
             self.latest = (slot.frame, result, text, seg)
             self.frames_processed += 1
@@ -261,6 +245,26 @@ class ServerState:
                 self.stop.set()
                 if self.loop is not None:
                     self.loop.call_soon_threadsafe(self.loop.stop)
+
+    def _record(self, slot, result, seg, cameras) -> None:
+        """The result to the recordings: ``serve --record-*``'s and the page's (the overlay drawn once)."""
+        job = self.recording
+        outputs = [r for r in (self.recorder, job if job is not None and job.recording else None) if r is not None]
+        if not outputs:
+            return
+        overlay = None
+        if self.recorder is not None and self.recorder.video_path or job is not None and job.wants_video:
+            if self.views > 1:
+                from .overlay import draw_views
+
+                overlay = draw_views(slot.frame, result, fps=self.fps, segmentations=seg, cameras=cameras)
+            else:
+                from .overlay import draw_result
+
+                overlay = draw_result(slot.frame, result, fps=self.fps, segmentation=seg, camera=cameras)
+        frame = None if self.views > 1 else slot.frame
+        for out in outputs:
+            out.write(result, time=slot.time - self.started, frame=frame, overlay=overlay)
 
     # -- the event loop -------------------------------------------------------------------------------
     def _broadcast(self, text: str) -> None:
@@ -604,6 +608,55 @@ def make_app(state: ServerState):
             job.body.to_dict(), headers={"Content-Disposition": 'attachment; filename="body.json"'}
         )
 
+    def _recording_job():
+        if state.recording is None:
+            raise web.HTTPNotFound(
+                text=json.dumps({"error": "this server records nothing from the page"}), content_type="application/json"
+            )
+        return state.recording
+
+    async def recording_status(request):
+        return web.json_response(_recording_job().to_dict())
+
+    async def recording_start(request):
+        from .recording_job import DEFAULT_FORMATS
+
+        job = _recording_job()
+        try:
+            given = await request.json() if request.can_read_body else {}
+        except ValueError:
+            return web.json_response({"error": 'the body must be JSON: {"formats": ["jsonl", "csv"]}'}, status=400)
+        formats = given.get("formats", list(DEFAULT_FORMATS)) if isinstance(given, dict) else None
+        if isinstance(formats, str):
+            formats = [f for f in formats.split(",") if f]
+        if not isinstance(formats, list) or not all(isinstance(f, str) for f in formats):
+            return web.json_response({"error": 'formats must be a list of names: {"formats": ["jsonl"]}'}, status=400)
+        try:
+            out = await asyncio.get_running_loop().run_in_executor(None, job.start, formats)
+        except ValueError as exc:
+            status = 409 if job.recording else 400
+            return web.json_response({"error": str(exc)}, status=status)
+        except OSError as exc:
+            return web.json_response({"error": f"cannot record: {exc}"}, status=500)
+        return web.json_response(out, status=201)
+
+    async def recording_stop(request):
+        job = _recording_job()
+        try:  # the BVH is written and the video finished here: not on the event loop
+            return web.json_response(await asyncio.get_running_loop().run_in_executor(None, job.stop))
+        except ValueError as exc:
+            return web.json_response({"error": str(exc)}, status=409)
+
+    async def recording_file(request):
+        job = _recording_job()
+        name, filename = request.match_info["name"], request.match_info["file"]
+        path = job.file(name, filename)
+        if path is None or not path.is_file():
+            return web.json_response(
+                {"error": f"no such recording file: {name}/{filename} (GET /recording lists them)"}, status=404
+            )
+        return web.FileResponse(path, headers={"Content-Disposition": f'attachment; filename="{name}-{filename}"'})
+
     async def websocket(request):
         ws = web.WebSocketResponse(heartbeat=20)
         sock = request.transport.get_extra_info("socket") if request.transport else None
@@ -649,6 +702,10 @@ def make_app(state: ServerState):
             web.get("/fit-body", fit_body_status),
             web.post("/fit-body", fit_body_start),
             web.get("/fit-body/body.json", fit_body_file),
+            web.get("/recording", recording_status),
+            web.post("/recording", recording_start),
+            web.post("/recording/stop", recording_stop),
+            web.get("/recordings/{name}/{file}", recording_file),
             web.get("/ws", websocket),
         ]
     )
@@ -731,6 +788,8 @@ def run_server(state: ServerState, *, host: str = "127.0.0.1", port: int = 8080,
         state.capture.stop()
         if state.recorder is not None:
             state.recorder.close()
+        if state.recording is not None:
+            state.recording.close()
         loop.run_until_complete(runner.cleanup())
         loop.close()
 

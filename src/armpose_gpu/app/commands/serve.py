@@ -100,6 +100,10 @@ def _check_source(source: str) -> Path | None:
 
 
 def _records(args) -> dict:
+    """The recordings named on the command line; ``--record-dir`` (the page's) checked on the way."""
+    folder = Path(args.record_dir)
+    if folder.exists() and not folder.is_dir():
+        raise CliError(f"--record-dir {folder} is a file; give a folder (made when the page first records)")
     return {
         "--record-jsonl": args.record_jsonl,
         "--record-csv": args.record_csv,
@@ -267,6 +271,7 @@ def _serve_with(args, listener, camera, capture, background, body, label: str) -
     """The matcher, the recordings and the server for ``camera`` (a Camera, or a list with several)."""
     from ...poses.poseset import PoseSet
     from ..exports import Recorder
+    from ..recording_job import RecordingJob
     from ..serve import ServerState, run_server
     from ..smoothing import PoseFilter
 
@@ -300,6 +305,9 @@ def _serve_with(args, listener, camera, capture, background, body, label: str) -
             video=args.record_video,
         )
     state.recorder = recorder
+    state.recording = RecordingJob(
+        args.record_dir, body_of=lambda: state.matcher.body if state.matcher is not None else body, fps=args.fps
+    )
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         print(
             f"warning: serving on {args.host}: anyone who can reach this machine can watch the camera"
@@ -385,6 +393,11 @@ def add_serve(sub) -> None:
     c.add_argument("--record-csv", help="record the joint angles as CSV")
     c.add_argument("--record-bvh", help="record the arm motion as BVH (written when the server stops)")
     c.add_argument("--record-video", help="record the overlay video (.mp4)")
+    c.add_argument(
+        "--record-dir",
+        default="recordings",
+        help="folder of the recordings started from the page, one new folder each (default: ./recordings)",
+    )
     c.add_argument("--fps", type=frame_rate, default=30.0, help="frame rate written into the BVH and video")
     smoothing_options(c, "One Euro filter the estimates (off: the raw stream)")
     c.add_argument("--max-frames", type=positive_int, help="stop after this many results (tests, benchmarks)")

@@ -338,6 +338,50 @@
   }
   for (const id of ["smooth", "cutoff", "track"]) $(id).onchange = saveSettings;
 
+  // recording: POST /recording with the formats ticked, POST /recording/stop, then the files' links
+  let recording = false;
+  function showRecording(s) {
+    recording = s.state === "recording";
+    $("recbtn").textContent = recording ? "Stop recording" : "Record";
+    $("recbtn").className = recording ? "recording" : "";
+    for (const box of document.querySelectorAll(".recfmt")) box.disabled = recording;
+    $("recstate").textContent = recording ? `\u25cf ${s.frames} frames, ${s.seconds.toFixed(0)} s` :
+      s.state === "idle" ? "" : s.message;
+    const files = $("recfiles");
+    files.textContent = "";
+    if (!recording && s.files) {
+      for (const f of s.files) {
+        const a = document.createElement("a");
+        a.href = f.url + (token ? "?" + tq() : "");
+        a.download = s.recording + "-" + f.name;
+        a.textContent = `${f.name} (${(f.bytes / 1024).toFixed(0)} KB)`;
+        files.appendChild(a);
+      }
+    }
+  }
+  async function pollRecording() {
+    if (!needToken) {
+      try {
+        const r = await api("/recording");
+        if (r.ok) showRecording(await r.json());
+        else if (r.status === 404) { $("recrow").hidden = true; return; }  // a server that records nothing
+      } catch (e) { /* the token */ }
+    }
+    setTimeout(pollRecording, 1000);
+  }
+  $("recbtn").onclick = async () => {
+    $("recbtn").disabled = true;
+    try {
+      const formats = [...document.querySelectorAll(".recfmt")].filter((b) => b.checked).map((b) => b.value);
+      const r = recording ? await api("/recording/stop", {method: "POST"})
+        : await api("/recording", {method: "POST", body: JSON.stringify({formats}),
+          headers: {"Content-Type": "application/json"}});
+      const j = await r.json();
+      if (r.ok) showRecording(j); else $("recstate").textContent = "not recorded: " + j.error;
+    } catch (e) { $("recstate").textContent = "not recorded: " + e.message; }
+    $("recbtn").disabled = false;
+  };
+
   function start() {
     loadSettings();
     if (started) return;
@@ -347,6 +391,7 @@
     requestAnimationFrame(draw);
     make3d();
     connect();
+    pollRecording();
   }
   poll();
   start();
