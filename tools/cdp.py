@@ -55,6 +55,10 @@ class Browser:
                 # WebGL on the CPU (the page's 3D view): SwiftShader through ANGLE
                 "--use-angle=swiftshader",
                 "--enable-unsafe-swiftshader",
+                # ...but the page composited by Chromium's software compositor: through SwiftShader's GL
+                # every frame of the live page cost ~130 ms of CPU (9 frames/s on 1.3 cores); this way
+                # 20 ms (60 frames/s, every result redrawn, on 0.6 cores)
+                "--disable-gpu-compositing",
                 "--disable-quic",
                 "--no-first-run",
                 "--disable-background-networking",

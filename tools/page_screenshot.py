@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """docs/images/live_page.jpg: the live page of `armpose-gpu serve --source synthetic`, after it has
-streamed long enough to fill its plots, in headless Chromium (tools/cdp.py).
+streamed long enough to fill its plots and made a short recording, in headless Chromium
+(tools/cdp.py).
 
     python tools/page_screenshot.py [-o docs/images/live_page.jpg] [--seconds 12] [--size 1400x1250]
 """
@@ -23,7 +24,12 @@ async def _shoot(url: str, out: Path, seconds: float, size, workdir: Path) -> No
     async with Browser(workdir / "chromium", size=size) as browser:
         page = await browser.open(url + "/")
         await page.wait_for("window.armposeCounts && window.armposeCounts.redraws > 3", timeout=120)
-        await asyncio.sleep(seconds)
+        # a short recording made and stopped: its download links shown
+        await page.eval("document.getElementById('recbtn').click(); true")
+        await asyncio.sleep(max(1.0, seconds - 3.0))
+        await page.eval("document.getElementById('recbtn').click(); true")
+        await page.wait_for("document.querySelectorAll('#recfiles a').length > 0", timeout=60)
+        await asyncio.sleep(2.0)
         await page.screenshot(out)
 
 

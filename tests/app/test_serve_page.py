@@ -100,3 +100,47 @@ def test_the_page_loads_nothing_from_elsewhere():
         for src in ("/static/uPlot.iife.min.js", "/static/three.min.js", "/static/page.js", "/static/page.css"):
             assert src in page
     assert "const VIEWS = 3" in views_page(3)
+
+
+def test_page_like_clients_get_the_stream_and_ask_for_what_the_page_asks_for():
+    """tools/page_clients.py (the page benchmark's viewers): every message, the page's requests."""
+    import sys
+    from pathlib import Path
+
+    from aiohttp import web
+    from aiohttp.test_utils import TestServer
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
+    import page_clients
+
+    state = ServerState(matcher_factory=None, capture=SimpleNamespace(views=1, state="ok", error=None), token="t0k")
+    seen = []
+
+    @web.middleware
+    async def log(request, handler):
+        seen.append(request.path)
+        return await handler(request)
+
+    async def run():
+        app = make_app(state)
+        app.middlewares.append(log)
+        server = TestServer(app)
+        await server.start_server()
+        state.loop = asyncio.get_running_loop()
+
+        async def produce():
+            for i in range(100):
+                state._broadcast(json.dumps({"frame": i}))
+                await asyncio.sleep(0.02)
+
+        try:
+            url = str(server.make_url("")).rstrip("/")
+            got, _ = await asyncio.gather(page_clients.run(url, 3, 1.5, token="t0k"), produce())
+        finally:
+            await server.close()
+        return got
+
+    got = asyncio.run(run())
+    assert len(got) == 3 and all(c["messages_per_s"] > 10 and c["closed"] is None for c in got)
+    for path in ("/ws", "/overlay.jpg", "/health", "/metrics", "/recording", "/fit-body", "/settings", "/scene"):
+        assert path in seen, path

@@ -164,12 +164,10 @@
     }
     dirty = true;
   }
-  let lastDraw = 0;
-  function draw(now) {
-    if (dirty && now - lastDraw >= 40) {  // at most 25 redraws a second, each with every new result
+  function draw() {
+    if (dirty) {  // once per display frame at most, and only with new results: every result when they are fewer
       for (const [key, plot] of plots) plot.setData([series.t, series[key][0], series[key][1]]);
       dirty = false;
-      lastDraw = now;
       counts.redraws++;
     }
     requestAnimationFrame(draw);
@@ -275,10 +273,13 @@
           m.quaternion.setFromUnitVectors(up, d.normalize());
         });
       });
+      view3d.dirty = true;
     };
-    let last = 0;
-    const loop = (now) => {
-      if (now - last >= 40) { renderer.render(scene, cam); last = now; }
+    // drawn when something moved (a new result, the view turned), at most once per display frame
+    view3d.dirty = true;
+    controls.addEventListener("change", () => { view3d.dirty = true; });
+    const loop = () => {
+      if (view3d.dirty) { renderer.render(scene, cam); view3d.dirty = false; }
       requestAnimationFrame(loop);
     };
     requestAnimationFrame(loop);
