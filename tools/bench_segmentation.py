@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
 """Benchmark: extracting face and arms from a frame (host segmentation + GPU grading) against the NumPy chain.
 
-    python tools/bench_segmentation.py [--size 640x480] [--frames 60] [--look paper] [--json out.json]
+    python tools/bench_segmentation.py [--size 640x480] [--frames 60] [--look paper] [--renderer mesh] [--json out.json]
 
 Renders synthetic frames (mocap-like procedural motion, sensor noise 2, in
-one look of armpose_gpu.eval.appearance), warms up, then times
+one look of armpose_gpu.eval.appearance; ``--renderer mesh``: the independent mesh body of
+tools/mesh_scene.py, noise 3), warms up, then times
 Segmenter.segment per frame in the same process for: the wgpu back-end, the
 numpy back-end (same host steps, NumPy reference kernels for
 dilate/thin/grade), and the paper's segmentation on wgpu
@@ -38,12 +39,19 @@ def main() -> int:
     p.add_argument("--size", default="640x480")
     p.add_argument("--frames", type=int, default=60)
     p.add_argument("--look", default="paper", choices=sorted(APPEARANCES))
+    p.add_argument("--renderer", default="capsule", choices=("capsule", "mesh"))
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     w, h = (int(v) for v in args.size.split("x"))
     cam = default_camera((w, h))
     body = ap.BodyModel()
-    scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1, appearance=APPEARANCES[args.look])
+    if args.renderer == "mesh":
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from mesh_scene import MeshScene
+
+        scene = MeshScene(cam, body, noise_sigma=3.0, seed=1, appearance=APPEARANCES[args.look])
+    else:
+        scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1, appearance=APPEARANCES[args.look])
     frames = [scene.render(q).frame for q in procedural_motion(args.frames, seed=3)]
     gpu = get_gpu()
     out = {
@@ -51,6 +59,7 @@ def main() -> int:
         "size": [w, h],
         "frames": len(frames),
         "look": args.look,
+        "renderer": args.renderer,
         "meta": metadata(gpu),
         "armpose_gpu": ap.__version__,
     }
