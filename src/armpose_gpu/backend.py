@@ -236,6 +236,8 @@ class WgpuBackend(Backend):
     def bones_of_views(self, jobs: list) -> list:
         # every view's dispatch in one encoder, their scores copied side by side into one staging
         # buffer: one submit and one wait for all views (a refinement step of several views)
+        from .gpu.kernel import submit
+
         jobs = [j for j in jobs]
         if not jobs:
             return []
@@ -250,7 +252,7 @@ class WgpuBackend(Backend):
             if nbytes:
                 readback.copy(enc, scoring.kernel.scores.buffer, nbytes, dst_offset=offset)
             offset += nbytes
-        self.gpu.device.queue.submit([enc.finish()])
+        submit(self.gpu.device, [enc.finish()])
         data = np.frombuffer(readback.read(offset), np.float32) if offset else np.zeros(0, np.float32)
         out, start = [], 0
         for nbytes in sizes:

@@ -73,12 +73,16 @@ def assert_bench_layout(res: dict) -> None:
         assert list(k) == keys, name
         assert list(k["gpu"]) == timing and list(k["numpy"]) == ["seconds", "units", "units_per_s"], name
         assert (k["timestamps_ms"] is None) == (not timed or name == "grade"), name
-    frame = ["fps", "median_ms", "p10_ms", "p90_ms", "stages_ms"]
+    frame = ["fps", "median_ms", "mean_ms", "fps_of_mean", "p10_ms", "p90_ms", "submits_per_frame", "stages_ms"]
     if timed:
         frame += ["gpu_ms_per_shader", "dispatches", "host_and_overhead_ms"]
-    assert list(res["frame"]) == ["refine+track", "no refinement", "numpy, refine+track", "numpy, no refinement"]
-    for name in ("refine+track", "no refinement"):
+    modes = ["refine+track", "refine, no tracking", "no refinement"]
+    assert list(res["frame"]) == modes + ["numpy, refine+track", "numpy, no refinement"]
+    for name in modes:
         assert list(res["frame"][name]) == frame, name
+        sub = res["frame"][name]["submits_per_frame"]
+        # every frame grades its arms on the GPU and scores them: one submit at the least, a few at most
+        assert 1 <= sub["median"] <= sub["max"] <= 40, (name, sub)
     for name in ("numpy, refine+track", "numpy, no refinement"):
         assert list(res["frame"][name]) == ["fps"], name
 
@@ -91,11 +95,22 @@ def test_quick_bench_with_two_views_adds_them_beside_one_view(gpu, tmp_path, cap
     res = json.loads((tmp_path / "v.json").read_text())
     views = res.pop("views")
     assert_bench_layout(res)  # every key of one view as it was
-    assert list(views) == ["rig", "views", "cameras", "refine+track", "no refinement"]
+    assert list(views) == ["rig", "views", "cameras", "refine+track", "refine, no tracking", "no refinement"]
     assert views["rig"] == "front+45" and views["views"] == 2 and len(views["cameras"]) == 2
-    for name in ("refine+track", "no refinement"):
+    for name in ("refine+track", "refine, no tracking", "no refinement"):
         f = views[name]
-        assert list(f) == ["fps", "median_ms", "p10_ms", "p90_ms", "stages_ms", "one_view_fps", "ratio_to_one_view"]
+        assert list(f) == [
+            "fps",
+            "median_ms",
+            "mean_ms",
+            "fps_of_mean",
+            "p10_ms",
+            "p90_ms",
+            "submits_per_frame",
+            "stages_ms",
+            "one_view_fps",
+            "ratio_to_one_view",
+        ]
         assert f["one_view_fps"] == res["frame"][name]["fps"] and f["fps"] > 0
     assert main(["bench", "--compare", str(tmp_path / "v.json"), str(tmp_path / "v.json")]) == 0
     assert "2 views refine+track" in capsys.readouterr().out

@@ -342,10 +342,7 @@ def _match_frame(cam, body, frames: int, timer: GpuTimer | None, *, quick: bool,
     scene = SceneRenderer(cam, body, noise_sigma=2.0, seed=1)
     imgs = [scene.render(q).frame for q in procedural_motion(frames, seed=3)]
     out = {}
-    for name, kw in {
-        "refine+track": dict(refine=True, track=True),
-        "no refinement": dict(refine=False, track=False),
-    }.items():
+    for name, kw in MODES.items():
         m = ap.Matcher(cam, body, **kw)
         m.set_background(scene.background)
         m.match_frame(imgs[0])
@@ -378,10 +375,7 @@ def _match_frame_views(size, body, views: int, frames: int, one_view: dict, *, p
     scene = MultiViewScene.capsules(the_rig.cameras, body, noise_sigma=2.0, seed=1)
     imgs = [scene.render(q).frames for q in procedural_motion(frames, seed=3)]
     out = {"rig": the_rig.name, "views": views, "cameras": np.round(the_rig.eyes, 3).tolist()}
-    for name, kw in {
-        "refine+track": dict(refine=True, track=True),
-        "no refinement": dict(refine=False, track=False),
-    }.items():
+    for name, kw in MODES.items():
         m = ap.Matcher(list(the_rig.cameras), body, **kw)
         m.set_background(scene.backgrounds)
         m.match_frame(imgs[0])
@@ -392,20 +386,37 @@ def _match_frame_views(size, body, views: int, frames: int, one_view: dict, *, p
     return out
 
 
+# the modes match_frame is timed in: the default (refinement and tracking), refinement from the templates
+# every frame (track=False, whose frame time varies most: issue 19 counts it on the mean), the best template
+MODES = {
+    "refine+track": dict(refine=True, track=True),
+    "refine, no tracking": dict(refine=True, track=False),
+    "no refinement": dict(refine=False, track=False),
+}
+
+
 def _frame_times(m, imgs) -> dict:
-    """Wall-clock milliseconds per frame over ``imgs``, and the median of each stage the result times."""
-    times, stages = [], {}
+    """Wall-clock milliseconds per frame over ``imgs`` (median, mean, spread), the median of each stage the result
+    times, and the GPU submits per frame (:func:`armpose_gpu.gpu.kernel.submits`: median and most)."""
+    from ..gpu.kernel import submits
+
+    times, stages, subs = [], {}, []
     for im in imgs:
+        n0 = submits()
         t1 = time.perf_counter()
         r = m.match_frame(im)
         times.append((time.perf_counter() - t1) * 1e3)
+        subs.append(submits() - n0)
         for k, v in r.timings.items():
             stages.setdefault(k, []).append(v)
     return {
         "fps": 1e3 / float(np.median(times)),
         "median_ms": float(np.median(times)),
+        "mean_ms": float(np.mean(times)),
+        "fps_of_mean": 1e3 / float(np.mean(times)),
         "p10_ms": float(np.percentile(times, 10)),
         "p90_ms": float(np.percentile(times, 90)),
+        "submits_per_frame": {"median": float(np.median(subs)), "mean": float(np.mean(subs)), "max": int(max(subs))},
         "stages_ms": {k: float(np.median(v)) for k, v in stages.items()},
     }
 
@@ -459,17 +470,24 @@ def print_report(res: dict) -> None:
     for name, f in res["frame"].items():
         line = f"  {name:24s} {f['fps']:6.1f} fps"
         if "median_ms" in f:
-            line += f"  ({f['median_ms']:.1f} ms median, p10-p90 {f['p10_ms']:.1f}-{f['p90_ms']:.1f})"
+            line += f"  ({f['median_ms']:.1f} ms median, p10-p90 {f['p10_ms']:.1f}-{f['p90_ms']:.1f}"
+            if "mean_ms" in f:
+                sub = f["submits_per_frame"]
+                line += (
+                    f"; mean {f['mean_ms']:.1f} ms = {f['fps_of_mean']:.1f} fps; "
+                    f"submits per frame {sub['median']:.0f} median, {sub['max']} at most"
+                )
+            line += ")"
         print(line)
     mv = res.get("views")
     if mv:
         print(f"match_frame, {mv['views']} views (rig {mv['rig']}), beside one view of this run:")
-        for name in ("refine+track", "no refinement"):
+        for name in MODES:
             f = mv[name]
             print(
                 f"  {name:24s} {f['fps']:6.1f} fps  ({f['median_ms']:.1f} ms median, p10-p90 "
-                f"{f['p10_ms']:.1f}-{f['p90_ms']:.1f}); one view {f['one_view_fps']:.1f} fps: "
-                f"{f['ratio_to_one_view']:.2f}x"
+                f"{f['p10_ms']:.1f}-{f['p90_ms']:.1f}; submits per frame {f['submits_per_frame']['median']:.0f} "
+                f"median); one view {f['one_view_fps']:.1f} fps: {f['ratio_to_one_view']:.2f}x"
             )
     for name, f in res["frame"].items():
         if "stages_ms" not in f:
@@ -516,7 +534,7 @@ def _print_comparison(a: dict, b: dict) -> None:
             lines.append(f"match_frame {name:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")
     va, vb = a.get("views"), b.get("views")
     if va and vb and va.get("views") == vb.get("views"):
-        for name in ("refine+track", "no refinement"):
+        for name in [m for m in MODES if m in va and m in vb]:  # a run before a mode was added lacks it
             fa, fb = float(va[name]["fps"]), float(vb[name]["fps"])
             label = f"{va['views']} views {name}"
             lines.append(f"match_frame {label:16s} {fa:9.1f} fps {fb:9.1f} fps {fb / fa:6.2f}x")

@@ -10,6 +10,8 @@
 * :class:`Readback` is a reusable MAP_READ staging buffer. Mapping it is how
   this package waits for the GPU (see :mod:`armpose_gpu.gpu.device`);
   :meth:`Readback.submit_and_read` ends every call that reads a result back.
+* :func:`submit` is every submit of the package's work, counted
+  (:func:`submits`: what ``armpose-gpu bench`` reports per frame).
 """
 
 from __future__ import annotations
@@ -29,7 +31,24 @@ __all__ = [
     "STORAGE_RW",
     "TEXTURE_U32",
     "TEXTURE_U32_ARRAY",
+    "submit",
+    "submits",
 ]
+
+_SUBMITS = 0
+
+
+def submit(device, command_buffers: list) -> None:
+    """``device.queue.submit(command_buffers)``, counted."""
+    global _SUBMITS
+    _SUBMITS += 1
+    device.queue.submit(command_buffers)
+
+
+def submits() -> int:
+    """How many submits this process has made so far through :func:`submit` (differences count a stage's)."""
+    return _SUBMITS
+
 
 UNIFORM = "uniform"
 STORAGE_RO = "read-only-storage"
@@ -95,7 +114,7 @@ class Readback:
         ``encoder``, submit it and wait for the bytes: the end of every call that reads a result back."""
         self.prepare(nbytes)
         self.copy(encoder, src.buffer if isinstance(src, GrowBuffer) else src, nbytes)
-        self.device.queue.submit([encoder.finish()])
+        submit(self.device, [encoder.finish()])
         return self.read(nbytes)
 
     def read(self, nbytes: int) -> bytes:
