@@ -199,6 +199,8 @@ def server(tmp_path_factory, gpu):
         str(d / "r.jsonl"),
         "--record-video",
         str(d / "r.mp4"),
+        "--record-dir",
+        str(d / "recordings"),
     ]
     # the first start renders two synthetic loops and builds two libraries
     yield from spawned_server(cmd, d, startup_s=900)
@@ -306,10 +308,26 @@ def test_page_in_headless_chromium_shows_both_views(server, tmp_path):
 
 @pytest.mark.slow
 def test_stopping_records_the_views_and_their_overlay_video(server):
+    import urllib.request
+
     url, d, proc = server
+    # a recording from the page as well, still running when the server stops: finished and kept
+    req = urllib.request.Request(
+        f"{url}/recording?token={TOKEN}",
+        data=json.dumps({"formats": ["jsonl", "bvh", "video"]}).encode(),
+        headers={"Content-Type": "application/json"},
+        method="POST",
+    )
+    with urllib.request.urlopen(req, timeout=60) as r:
+        assert r.status == 201
+    wait_for(lambda: _json(url, "/recording")["frames"] >= 3, "3 results recorded from the page")
     wait_for(lambda: _json(url, "/metrics")["frames_processed"] >= 20, "20 results")
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=DEADLINE) == 0
+    (page,) = (d / "recordings").iterdir()
+    assert sorted(p.name for p in page.iterdir()) == ["motion.bvh", "overlay.mp4", "poses.jsonl"]
+    page_rows = [json.loads(line) for line in (page / "poses.jsonl").read_text().splitlines()]
+    assert len(page_rows) >= 3 and all(len(r["left"]["joints2d_views"]) == 2 for r in page_rows)
     rows = [json.loads(line) for line in (d / "r.jsonl").read_text().splitlines()]
     assert len(rows) >= 20 and all(len(r["left"]["joints2d_views"]) == 2 for r in rows)
     import cv2
