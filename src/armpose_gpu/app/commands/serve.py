@@ -26,9 +26,17 @@ def _default_source() -> str:
     """Camera 0 when one is attached, else the synthetic scene."""
     import cv2
 
-    cap = cv2.VideoCapture(0)
-    ok = cap.isOpened()
-    cap.release()
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    level = log.getLogLevel() if log is not None else None
+    if log is not None:  # no camera is no fault here: OpenCV's warnings of the failed probe are not shown
+        log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        cap = cv2.VideoCapture(0)
+        ok = cap.isOpened()
+        cap.release()
+    finally:
+        if log is not None:
+            log.setLogLevel(level)
     return "0" if ok else "synthetic"
 
 
