@@ -11,11 +11,12 @@ from importlib import resources
 
 import pytest
 
-from armpose_gpu.gpu import morphology, silhouette
+from armpose_gpu.gpu import morphology, refine_loop, silhouette
 from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
 from armpose_gpu.gpu.score import PAIR_SEGMENTS, PAIR_STRIDE, ScoreKernel
 from armpose_gpu.gpu.shaders import load_source
 from armpose_gpu.model.solids import N_CAPSULES, Label
+from armpose_gpu.reference.bone import EMPTY
 
 SHADERS = sorted(
     p.name[: -len(".wgsl")] for p in resources.files("armpose_gpu.shaders").iterdir() if p.name.endswith(".wgsl")
@@ -38,6 +39,8 @@ CONSTANTS = {
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count
     ("grade", "MAX_ROWS"): morphology.GRADE_TILE_H
     + 2 * morphology.MAX_RADIUS,  # rows a tile reads, radius <= MAX_RADIUS
+    ("refine_loop", "PER_ARM"): refine_loop.PER_ARM,  # candidates per arm and iteration, as run() sizes them
+    ("refine_loop", "EMPTY"): float(EMPTY[0]),  # a hidden link's ends, as reference.bone draws them
 }
 
 # (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume
@@ -50,6 +53,8 @@ WORKGROUPS = {
     ("score", "windows_main"): (8, 8, 1),
     ("score", "bones_main"): (8, 8, 1),
     ("score", "pairs_main"): (8, 8, 1),
+    ("refine_loop", "perturb_main"): (64, 1, 1),  # (1, 1, 1): 2 x PER_ARM candidates in one workgroup
+    ("refine_loop", "choose_main"): (64, 1, 1),  # (1, 1, 1): lanes 0 and 1, one per arm
     ("ceiling_flops", "main"): (64, 1, 1),  # (ceil(n / 64),)
     ("ceiling_copy", "main"): (64, 1, 1),  # (ceil(n_vec4 / 64), ...)
 }
@@ -59,6 +64,7 @@ ENTRY_POINTS = {
     "thin": morphology.ThinKernel.entry_points,
     "grade": morphology.GradeKernel.entry_points,
     "score": ScoreKernel.entry_points,
+    "refine_loop": refine_loop.RefineLoop.entry_points,
     "ceiling_flops": FlopsKernel.entry_points,
     "ceiling_copy": CopyKernel.entry_points,
 }

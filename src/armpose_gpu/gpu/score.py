@@ -326,10 +326,21 @@ class ScoreKernel(Kernel):
         table[:, 1, 1] = int(radius)
         table[:, 2:] = np.ascontiguousarray(segments, dtype=np.float32).reshape(n, k, 4).view(np.int32)
         self.bone_table.write(table)
+        self.prepare_bones(n)
+        self.encode_bones_table(encoder, n, entry=_ENTRY_OF_SEGMENTS[k])
+        return 4 * n
+
+    def prepare_bones(self, n: int) -> None:
+        """The uniform and the room for ``n`` scores of a bones dispatch (written before the submit)."""
         p = self._params.copy()
         p["dims"] = (n, 0, 0, 0)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.scores.ensure(4 * n)
+
+    def encode_bones_table(self, encoder, n: int, *, entry: str = "bones_main") -> None:
+        """Record ``entry`` over the first ``n`` bones of :attr:`bone_table` as it will be when the
+        dispatch runs (written by the host, or on the GPU by :mod:`.refine_loop`); :meth:`prepare_bones`
+        first."""
         group = self._bind(
             "bones",
             [
@@ -344,8 +355,7 @@ class ScoreKernel(Kernel):
                 self._input4_view,
             ],
         )
-        self._dispatch(encoder, group, *self._groups(n), entry=_ENTRY_OF_SEGMENTS[k])
-        return 4 * n
+        self._dispatch(encoder, group, *self._groups(n), entry=entry)
 
 
 PAIR_SEGMENTS = 6  # pairs_main: both arms' bones, 3 links each

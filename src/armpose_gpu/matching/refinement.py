@@ -143,6 +143,7 @@ class Refiner:
         self.scorer = scorer  # what scores at the working resolution (the tracked pose is scored with it too)
         if self.with_bones:
             self.scorer = BoneScorer(camera, body, params.grade_radius, scoring=scorer.scoring)
+            self.scorer.gpu_refine_loop()  # built and warmed up with the matcher, not on the first frame
         # the coarse stage: half the working resolution, inputs of its own
         self.coarse = None
         if not self.with_bones and config.coarse_iterations > 0 and camera.image_size[0] >= 256:
@@ -184,7 +185,12 @@ def run_schedule(config, limits, pose, scores, found, *, bones, coarse, set_coar
     cfg = config
     if bones is not None:
         # bones: every iteration at the working resolution; the start is rescored with bones,
-        # and what hides each arm is found once, for the start
+        # and what hides each arm is found once, for the start. One view on the GPU: all the
+        # iterations in one submit (gpu.refine_loop), the same steps as refine() below
+        on_gpu = getattr(bones, "refine_on_gpu", None)
+        got = on_gpu(pose, found, cfg, limits) if on_gpu is not None else None
+        if got is not None:
+            return got
         bones.hold_visibility(pose)
         try:
             pose, scores, iterations, _, _, _ = refine(bones, pose, None, found, cfg, limits)

@@ -83,6 +83,34 @@ class BoneScorer:
     def set_inputs(self, arms) -> None:
         self.scoring.set_inputs(arms)
 
+    # the refinement's iterations in one submit (gpu.refine_loop) where the scoring is a GPU kernel's;
+    # False: every iteration from the host (refinement.refine), the loop's reference
+    gpu_loop = True
+
+    def refine_on_gpu(self, pose, found, config, limits):
+        """``refinement.refine`` of the ``found`` arms of ``pose`` from scratch, every iteration on the
+        GPU in one submit (:class:`~armpose_gpu.gpu.refine_loop.RefineLoop`); None where the scoring is
+        not a GPU kernel's (then the host refines)."""
+        loop = self.gpu_refine_loop() if self.gpu_loop else None
+        if loop is None:
+            return None
+        visible = None
+        if self.occlusion:  # what hides each arm, found once for the start (as hold_visibility)
+            visible = link_visibility(self.camera, self.body, np.repeat(as_pose_array(pose), 2, axis=0), [0, 1])
+        return loop.run(pose, found, visible, config, limits, self.radius)
+
+    def gpu_refine_loop(self):
+        """The :class:`~armpose_gpu.gpu.refine_loop.RefineLoop` of this scorer's kernel (made and warmed
+        up on the first call), or None where the scoring is not a GPU kernel's."""
+        kernel = getattr(self.scoring, "kernel", None)
+        if not hasattr(kernel, "encode_bones_table"):
+            return None
+        if getattr(self, "_loop", None) is None:
+            from ..gpu.refine_loop import RefineLoop
+
+            self._loop = RefineLoop(kernel, self.camera, self.body)
+        return self._loop
+
     def hold_visibility(self, pose) -> None:
         """Score every pose of an arm with the visible stretches of that arm in ``pose`` (10,),
         until ``hold_visibility(None)``. A refinement's perturbations move an arm by a few

@@ -1,0 +1,213 @@
+// The refinement loop on the GPU (paper 2.6 with drawn bones): every iteration's perturbations, their
+// forward kinematics, projection and bone table, and the choice of the next iterate, recorded for all
+// iterations into one submit with score.wgsl's bones_main between them; one readback at the end.
+//
+// NumPy reference: src/armpose_gpu/matching/refinement.py (refine, with a BoneScorer), whose
+// perturbations, forward kinematics (model/pose.py), bones (matching/bone.py: _bone_world, the held
+// visibility, bone_boxes) and acceptance rule this file follows step for step, in f32.
+//
+// Entry points:
+//   perturb_main  candidate i of 2 x 17 (arm i / 17; k = i % 17: 0 the current pose, 1..8 the shoulder
+//                 rotated about the sign combinations of its own axes, 9..16 the elbow by -4..-1, +1..+4
+//                 elbow steps): its pose into `poses`, its bone (3 visible stretches) and box into `table`
+//                 in bones_main's layout
+//   choose_main   per arm: the first iteration takes the current pose's score; the best perturbation is
+//                 taken when it beats it by 1e-7, else the arm's steps shrink, and it stops below the
+//                 smallest step
+//
+// Bindings (group 0):
+//   0  uniform            lp     : LoopParams (camera, body, schedule)
+//   1  storage            arms   : array<Arm, 2>, the state of each arm (read and written)
+//   2  storage            table  : array<vec4<i32>>, 5 per candidate: [box], [arm, R, 0, 0], 3 x segment
+//   3  storage            poses  : array<vec4<f32>>, 2 per candidate: quaternion (w, x, y, z), (elbow, 0, 0, 0)
+//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate
+// Workgroup: 64 x 1 x 1; dispatch (1, 1, 1) for both entry points.
+
+struct LoopParams {
+    cam0: vec4<f32>,        // the working camera's C (eq.(1)), row 0
+    cam1: vec4<f32>,
+    cam2: vec4<f32>,
+    shoulder0: vec4<f32>,   // the left shoulder joint (world, xyz)
+    shoulder1: vec4<f32>,   // the right
+    lengths: vec4<f32>,     // upper arm, forearm, hand, 0
+    bone: vec4<f32>,        // where the bone starts along the upper arm, how far short of the tips it ends
+    steps: vec4<f32>,       // step_shrink, the smallest shoulder step, 0, 0
+    limits: vec4<f32>,      // elbow min, elbow max, 0, 0
+    image: vec4<i32>,       // width, height, grade radius R, 0
+};
+
+struct Arm {
+    q: vec4<f32>,           // shoulder quaternion w, x, y, z
+    e: vec4<f32>,           // elbow flexion, shoulder step, elbow step, best score
+    flags: vec4<i32>,       // active, iterations done, rescore (the first iteration), moved (a step taken)
+    vis0: vec4<f32>,        // per link (upper arm's skin, forearm, hand): visible stretch t0, t1, hidden (1), 0
+    vis1: vec4<f32>,
+    vis2: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> lp: LoopParams;
+@group(0) @binding(1) var<storage, read_write> arms: array<Arm, 2>;
+@group(0) @binding(2) var<storage, read_write> table: array<vec4<i32>>;
+@group(0) @binding(3) var<storage, read_write> poses: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> scores: array<f32>;
+
+const PER_ARM: u32 = 17u;
+const EMPTY: f32 = -1.0e6;  // both ends of a hidden link (reference/bone.py EMPTY)
+
+fn qmul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
+    return vec4<f32>(
+        a.x * b.x - a.y * b.y - a.z * b.z - a.w * b.w,
+        a.x * b.y + a.y * b.x + a.z * b.w - a.w * b.z,
+        a.x * b.z - a.y * b.w + a.z * b.x + a.w * b.y,
+        a.x * b.w + a.y * b.z - a.z * b.y + a.w * b.x,
+    );
+}
+
+// R v for the unit quaternion q (w, x, y, z), as quaternion.to_matrix
+fn rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
+    let w = q.x;
+    let x = q.y;
+    let y = q.z;
+    let z = q.w;
+    let r0 = vec3<f32>(1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y));
+    let r1 = vec3<f32>(2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x));
+    let r2 = vec3<f32>(2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y));
+    return vec3<f32>(dot(r0, v), dot(r1, v), dot(r2, v));
+}
+
+fn project(p: vec3<f32>) -> vec2<f32> {
+    let h = vec4<f32>(p, 1.0);
+    let z = dot(lp.cam2, h);
+    return vec2<f32>(dot(lp.cam0, h), dot(lp.cam1, h)) / z;
+}
+
+fn link_vis(a: Arm, j: u32) -> vec4<f32> {
+    if (j == 0u) {
+        return a.vis0;
+    }
+    if (j == 1u) {
+        return a.vis1;
+    }
+    return a.vis2;
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = lid.x;
+    if (i >= 2u * PER_ARM) {
+        return;
+    }
+    let s = i / PER_ARM;
+    let k = i % PER_ARM;
+    let arm = arms[s];
+    var q = arm.q;
+    var flex = arm.e.x;
+    if (k >= 1u && k <= 8u) {
+        // SHOULDER_SIGNS: itertools.product((-1, 1), repeat=3), x the slowest
+        let j = k - 1u;
+        let signs = vec3<f32>(
+            select(-1.0, 1.0, (j & 4u) != 0u), select(-1.0, 1.0, (j & 2u) != 0u), select(-1.0, 1.0, (j & 1u) != 0u)
+        );
+        let half = 0.5 * arm.e.y * sqrt(3.0);
+        let rot = vec4<f32>(cos(half), sin(half) * signs / sqrt(3.0));
+        q = normalize(qmul(q, rot));
+        if (q.x < 0.0) {
+            q = -q;
+        }
+    } else if (k >= 9u) {
+        let j = i32(k) - 9;
+        let step = select(f32(j) - 3.0, f32(j) - 4.0, j < 4);  // -4, -3, -2, -1, 1, 2, 3, 4
+        flex = clamp(flex + arm.e.z * step, lp.limits.x, lp.limits.y);
+    }
+    poses[2u * i] = q;
+    poses[2u * i + 1u] = vec4<f32>(flex, 0.0, 0.0, 0.0);
+    // forward kinematics (model/pose.py) and the bone's four points (matching/bone.py _bone_world)
+    let qn = normalize(q);
+    var shoulder = lp.shoulder0.xyz;
+    if (s == 1u) {
+        shoulder = lp.shoulder1.xyz;
+    }
+    let upper = rotate(qn, vec3<f32>(0.0, -1.0, 0.0));
+    let fore = rotate(qn, vec3<f32>(0.0, -cos(flex), sin(flex)));
+    let elbow = shoulder + lp.lengths.x * upper;
+    let wrist = elbow + lp.lengths.y * fore;
+    let tip = wrist + lp.lengths.z * fore;
+    var pts: array<vec3<f32>, 4>;
+    pts[0] = shoulder + upper * lp.bone.x;
+    pts[1] = elbow;
+    pts[2] = wrist;
+    pts[3] = tip - fore * lp.bone.y;
+    let r = f32(lp.image.z) + 1.0;
+    var lo = vec2<f32>(1.0e30, 1.0e30);
+    var hi = vec2<f32>(-1.0e30, -1.0e30);
+    var any_seen = false;
+    for (var j = 0u; j < 3u; j = j + 1u) {
+        let v = link_vis(arm, j);
+        var seg = vec4<f32>(EMPTY, EMPTY, EMPTY, EMPTY);
+        if (v.z < 0.5) {
+            let a = pts[j];
+            let d = pts[j + 1u] - a;
+            let p0 = project(a + d * v.x);
+            let p1 = project(a + d * v.y);
+            seg = vec4<f32>(p0, p1);
+            lo = min(lo, min(p0, p1));
+            hi = max(hi, max(p0, p1));
+            any_seen = true;
+        }
+        table[5u * i + 2u + j] = bitcast<vec4<i32>>(seg);
+    }
+    // bone_boxes: every drawn end grown by R + 1, clipped to the image; empty when every link is hidden
+    var box = vec4<i32>(0, 0, 0, 0);
+    if (any_seen) {
+        let b0 = floor(lo - r);
+        let b1 = ceil(hi + r) + 1.0;
+        box = vec4<i32>(
+            clamp(i32(b0.x), 0, lp.image.x),
+            clamp(i32(b0.y), 0, lp.image.y),
+            clamp(i32(b1.x), 0, lp.image.x),
+            clamp(i32(b1.y), 0, lp.image.y),
+        );
+    }
+    table[5u * i] = box;
+    table[5u * i + 1u] = vec4<i32>(i32(s), lp.image.z, 0, 0);
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let s = lid.x;
+    if (s >= 2u) {
+        return;
+    }
+    var arm = arms[s];
+    if (arm.flags.x == 0) {
+        return;
+    }
+    let base = PER_ARM * s;
+    if (arm.flags.z != 0) {
+        arm.e.w = scores[base];
+        arm.flags.z = 0;
+    }
+    var k = 1u;
+    var lowest = scores[base + 1u];
+    for (var j = 2u; j < PER_ARM; j = j + 1u) {
+        let v = scores[base + j];
+        if (v < lowest) {
+            lowest = v;
+            k = j;
+        }
+    }
+    arm.flags.y = arm.flags.y + 1;
+    if (lowest < arm.e.w - 1.0e-7) {
+        arm.e.w = lowest;
+        arm.q = poses[2u * (base + k)];
+        arm.e.x = poses[2u * (base + k) + 1u].x;
+        arm.flags.w = 1;
+    } else {
+        arm.e.y = arm.e.y * lp.steps.x;
+        arm.e.z = arm.e.z * lp.steps.x;
+        if (arm.e.y < lp.steps.y) {
+            arm.flags.x = 0;
+        }
+    }
+    arms[s] = arm;
+}

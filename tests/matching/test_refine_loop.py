@@ -1,0 +1,100 @@
+"""The refinement loop on the GPU (shaders/refine_loop.wgsl, issue 19) held to the host's loop.
+
+``refinement.refine`` with a BoneScorer is the reference: the same perturbations, bones, scores and
+choices, every iteration from the host. The GPU does them in f32 in one submit.
+"""
+
+import numpy as np
+import pytest
+
+import armpose_gpu as ap
+from armpose_gpu.camera.camera import default_camera
+from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
+from armpose_gpu.gpu.kernel import submits
+from armpose_gpu.matching import BoneScorer, MatchConfig
+from armpose_gpu.matching.refinement import refine
+from armpose_gpu.model import JointLimits
+from armpose_gpu.model.pose import ARM
+
+CAMERA = default_camera((320, 240))
+BODY = ap.BodyModel()
+
+
+@pytest.fixture(scope="module")
+def scene_frames():
+    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=4)
+    return scene, [scene.render(q) for q in procedural_motion(12, seed=8)]
+
+
+def _host(bones, pose, found, cfg, limits):
+    bones.hold_visibility(pose)
+    try:
+        p, s, it, _, _, _ = refine(bones, pose, None, found, cfg, limits)
+    finally:
+        bones.hold_visibility(None)
+    return p, s, it
+
+
+def test_the_gpu_loop_takes_the_host_loops_steps(gpu, scene_frames):
+    scene, frames = scene_frames
+    m = ap.Matcher(CAMERA, BODY, track=False)
+    m.set_background(scene.background)
+    bones = m.views[0].refiner.scorer
+    assert isinstance(bones, BoneScorer) and bones.gpu_refine_loop() is not None
+    cfg, limits = MatchConfig(), JointLimits()
+    rng = np.random.default_rng(3)
+    for fr in frames:
+        r = m.match_frame(fr.frame)  # the inputs of this frame are set in the scorer
+        found = [a.found for a in r.arms]
+        start = np.array(fr.pose, dtype=float)
+        start[8:10] += rng.uniform(-0.2, 0.2, 2)  # off the truth: the loop has work to do
+        want = _host(bones, start, found, cfg, limits)
+        n0 = submits()
+        got = bones.refine_on_gpu(start, found, cfg, limits)
+        assert submits() - n0 == 1  # every iteration in one submit
+        np.testing.assert_array_equal(got[2], want[2])  # the same iterations per arm
+        np.testing.assert_allclose(got[1], want[1], atol=2e-6)
+        for s in (0, 1):
+            np.testing.assert_allclose(got[0][ARM[s]], want[0][ARM[s]], atol=1e-5)
+
+
+def test_an_arm_not_refined_is_left_as_it_was(gpu, scene_frames):
+    scene, frames = scene_frames
+    m = ap.Matcher(CAMERA, BODY, track=False)
+    m.set_background(scene.background)
+    m.match_frame(frames[0].frame)
+    bones = m.views[0].refiner.scorer
+    start = np.array(frames[0].pose, dtype=float)
+    pose, scores, iterations = bones.refine_on_gpu(start, [True, False], MatchConfig(), JointLimits())
+    np.testing.assert_array_equal(pose[ARM[1]], start[ARM[1]])
+    assert np.isinf(scores[1]) and iterations[1] == 0 and np.isfinite(scores[0]) and iterations[0] >= 1
+    # no iteration at all: nothing moves, as refine() with 0 iterations
+    pose, scores, iterations = bones.refine_on_gpu(start, [True, True], MatchConfig(refine_iterations=0), JointLimits())
+    np.testing.assert_array_equal(pose, start)
+    assert list(iterations) == [0, 0]
+
+
+def test_every_link_hidden_gives_no_nan(gpu, scene_frames):
+    scene, frames = scene_frames
+    m = ap.Matcher(CAMERA, BODY, track=False)
+    m.set_background(scene.background)
+    m.match_frame(frames[0].frame)
+    loop = m.views[0].refiner.scorer.gpu_refine_loop()
+    start = np.array(frames[0].pose, dtype=float)
+    hidden = np.full((2, 3, 2), np.nan)
+    pose, scores, iterations = loop.run(start, [True, True], hidden, MatchConfig(), JointLimits(), 11)
+    assert np.all(np.isfinite(pose)) and np.all(np.isfinite(scores)) and np.all(scores <= 1.0)
+
+
+def test_the_matcher_gives_the_same_poses_either_way(gpu, scene_frames):
+    scene, frames = scene_frames
+    out = {}
+    for on in (False, True):
+        BoneScorer.gpu_loop = on
+        try:
+            m = ap.Matcher(CAMERA, BODY)
+            m.set_background(scene.background)
+            out[on] = [m.match_frame(fr.frame).pose_array() for fr in frames]
+        finally:
+            BoneScorer.gpu_loop = True
+    np.testing.assert_allclose(np.array(out[True]), np.array(out[False]), atol=1e-5)
