@@ -9,18 +9,22 @@
 // Entry points:
 //   perturb_main  candidate i of 2 x 17 (arm i / 17; k = i % 17: 0 the current pose, 1..8 the shoulder
 //                 rotated about the sign combinations of its own axes, 9..16 the elbow by -4..-1, +1..+4
-//                 elbow steps): its pose into `poses`, its bone (3 visible stretches) and box into `table`
-//                 in bones_main's layout
-//   choose_main   per arm: the first iteration takes the current pose's score; the best perturbation is
-//                 taken when it beats it by 1e-7, else the arm's steps shrink, and it stops below the
-//                 smallest step
+//                 elbow steps): its pose into `poses`, its bone in this view (3 visible stretches) and
+//                 box into this view's `table` in bones_main's layout
+//   choose_main   per arm: a candidate's score is the mean of its eq.(2) over the views that see the
+//                 arm (matching/multiview.py CombinedScorer); the first iteration takes the current
+//                 pose's; the best perturbation is taken when it beats it by 1e-7, else the arm's steps
+//                 shrink, and it stops below the smallest step
+//
+// Several views: one LoopParams and one table per view (perturb_main and bones_main once per view),
+// the state, the poses and the scores (view v's at v x 34, copied there after its bones_main) shared.
 //
 // Bindings (group 0):
-//   0  uniform            lp     : LoopParams (camera, body, schedule)
+//   0  uniform            lp     : LoopParams (this view's camera and visibility, the body, the schedule)
 //   1  storage            arms   : array<Arm, 2>, the state of each arm (read and written)
 //   2  storage            table  : array<vec4<i32>>, 5 per candidate: [box], [arm, R, 0, 0], 3 x segment
 //   3  storage            poses  : array<vec4<f32>>, 2 per candidate: quaternion (w, x, y, z), (elbow, 0, 0, 0)
-//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate
+//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate, view after view
 // Workgroup: 64 x 1 x 1; dispatch (1, 1, 1) for both entry points.
 
 struct LoopParams {
@@ -34,15 +38,14 @@ struct LoopParams {
     steps: vec4<f32>,       // step_shrink, the smallest shoulder step, 0, 0
     limits: vec4<f32>,      // elbow min, elbow max, 0, 0
     image: vec4<i32>,       // width, height, grade radius R, 0
+    views: vec4<i32>,       // views, a bit per view that sees arm 0, the same for arm 1, 0
+    vis: array<vec4<f32>, 6>,  // per arm and link (upper arm's skin, forearm, hand): t0, t1, hidden (1), 0
 };
 
 struct Arm {
     q: vec4<f32>,           // shoulder quaternion w, x, y, z
     e: vec4<f32>,           // elbow flexion, shoulder step, elbow step, best score
     flags: vec4<i32>,       // active, iterations done, rescore (the first iteration), moved (a step taken)
-    vis0: vec4<f32>,        // per link (upper arm's skin, forearm, hand): visible stretch t0, t1, hidden (1), 0
-    vis1: vec4<f32>,
-    vis2: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> lp: LoopParams;
@@ -81,15 +84,6 @@ fn project(p: vec3<f32>) -> vec2<f32> {
     return vec2<f32>(dot(lp.cam0, h), dot(lp.cam1, h)) / z;
 }
 
-fn link_vis(a: Arm, j: u32) -> vec4<f32> {
-    if (j == 0u) {
-        return a.vis0;
-    }
-    if (j == 1u) {
-        return a.vis1;
-    }
-    return a.vis2;
-}
 
 @compute @workgroup_size(64, 1, 1)
 fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
@@ -100,6 +94,13 @@ fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     let s = i / PER_ARM;
     let k = i % PER_ARM;
     let arm = arms[s];
+    if (arm.flags.x == 0 || (k == 0u && arm.flags.z == 0)) {
+        // an arm that stopped (or was never refined), and the current pose once scored: an empty box,
+        // which bones_main passes over (its score is not read)
+        table[5u * i] = vec4<i32>(0, 0, 0, 0);
+        table[5u * i + 1u] = vec4<i32>(i32(s), lp.image.z, 0, 0);
+        return;
+    }
     var q = arm.q;
     var flex = arm.e.x;
     if (k >= 1u && k <= 8u) {
@@ -142,7 +143,7 @@ fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     var hi = vec2<f32>(-1.0e30, -1.0e30);
     var any_seen = false;
     for (var j = 0u; j < 3u; j = j + 1u) {
-        let v = link_vis(arm, j);
+        let v = lp.vis[3u * s + j];
         var seg = vec4<f32>(EMPTY, EMPTY, EMPTY, EMPTY);
         if (v.z < 0.5) {
             let a = pts[j];
@@ -172,6 +173,23 @@ fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     table[5u * i + 1u] = vec4<i32>(i32(s), lp.image.z, 0, 0);
 }
 
+// candidate c's score: the mean of its eq.(2) over the views that see arm s (1 where none does)
+fn mean_score(s: u32, c: u32) -> f32 {
+    let sees = u32(select(lp.views.y, lp.views.z, s == 1u));
+    var total = 0.0;
+    var count = 0.0;
+    for (var v = 0u; v < u32(lp.views.x); v = v + 1u) {
+        if ((sees & (1u << v)) != 0u) {
+            total = total + scores[2u * PER_ARM * v + c];
+            count = count + 1.0;
+        }
+    }
+    if (count == 0.0) {
+        return 1.0;
+    }
+    return total / count;
+}
+
 @compute @workgroup_size(64, 1, 1)
 fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     let s = lid.x;
@@ -184,13 +202,13 @@ fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     }
     let base = PER_ARM * s;
     if (arm.flags.z != 0) {
-        arm.e.w = scores[base];
+        arm.e.w = mean_score(s, base);
         arm.flags.z = 0;
     }
     var k = 1u;
-    var lowest = scores[base + 1u];
+    var lowest = mean_score(s, base + 1u);
     for (var j = 2u; j < PER_ARM; j = j + 1u) {
-        let v = scores[base + j];
+        let v = mean_score(s, base + j);
         if (v < lowest) {
             lowest = v;
             k = j;

@@ -98,3 +98,31 @@ def test_the_matcher_gives_the_same_poses_either_way(gpu, scene_frames):
         finally:
             BoneScorer.gpu_loop = True
     np.testing.assert_allclose(np.array(out[True]), np.array(out[False]), atol=1e-5)
+
+
+def test_two_views_refine_in_one_submit_as_the_host_does(gpu):
+    from armpose_gpu.eval.multiview import MultiViewScene
+    from armpose_gpu.eval.rigs import rig
+    from armpose_gpu.matching.multiview import CombinedScorer
+
+    cams = rig("front+45", (320, 240)).cameras
+    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=2)
+    frames = [scene.render(q).frames for q in procedural_motion(6, seed=9)]
+    m = ap.Matcher(list(cams), BODY, track=False)
+    m.set_background(scene.backgrounds)
+    cfg, limits = MatchConfig(), JointLimits()
+    for fr in frames:
+        r = m.match_frame(fr)
+        # the arms each view's segmentation found (their inputs are set in the views' scorers)
+        sees = np.array([[v.last_segmentation.arms[s].usable for s in (0, 1)] for v in m.views])
+        combined = CombinedScorer([v.refiner.scorer for v in m.views], sees)
+        start = r.pose_array()
+        start = np.where(np.isnan(start), ap.Pose.rest().to_array(), start)
+        start[8:10] += 0.1
+        want = _host(combined, start, list(sees.any(axis=0)), cfg, limits)
+        n0 = submits()
+        got = combined.refine_on_gpu(start, list(sees.any(axis=0)), cfg, limits)
+        assert submits() - n0 == 1  # both views, every iteration, one submit
+        np.testing.assert_array_equal(got[2], want[2])
+        np.testing.assert_allclose(got[1], want[1], atol=2e-6)
+        np.testing.assert_allclose(got[0], want[0], atol=1e-5)

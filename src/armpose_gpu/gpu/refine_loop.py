@@ -22,19 +22,21 @@ import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback, submit
 
-__all__ = ["RefineLoop", "PER_ARM"]
+__all__ = ["RefineLoop", "run_views", "PER_ARM"]
 
 PER_ARM = 17  # candidates per arm and iteration: the current pose, 8 shoulder and 8 elbow perturbations
 
 LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
     "cam0", "cam1", "cam2", "shoulder0", "shoulder1", "lengths", "bone", "steps", "limits"
-)] + [("image", "<i4", 4)])  # fmt: skip
-ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("vis", "<f4", (3, 4))])
+)] + [("image", "<i4", 4), ("views", "<i4", 4), ("vis", "<f4", (6, 4))])  # fmt: skip
+ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4)])
+CANDIDATES = 2 * PER_ARM
 
 
 class RefineLoop(Kernel):
-    """The refinement loop of one view's :class:`~armpose_gpu.gpu.score.ScoreKernel` (its inputs, its
-    bone table and its ``bones_main``), for ``camera`` (the working camera) and ``body``."""
+    """The refinement loop of one view: its :class:`~armpose_gpu.gpu.score.ScoreKernel` (its inputs,
+    its bone table and its ``bones_main``), ``camera`` (the working camera) and ``body``. Several views
+    refine together with :func:`run_views`."""
 
     shader = "refine_loop"
     bindings = (UNIFORM, STORAGE_RW, STORAGE_RW, STORAGE_RW, STORAGE_RO)
@@ -53,12 +55,13 @@ class RefineLoop(Kernel):
             usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST,
         )
         usage = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST | wgpu.BufferUsage.COPY_SRC
+        # the state, the poses and every view's scores: this view's when it leads a run of several
         self.state = GrowBuffer(d, usage, label="refine_loop.state", min_size=2 * ARM_STATE.itemsize)
-        self.poses = GrowBuffer(d, wgpu.BufferUsage.STORAGE, label="refine_loop.poses", min_size=2 * PER_ARM * 32)
+        self.poses = GrowBuffer(d, wgpu.BufferUsage.STORAGE, label="refine_loop.poses", min_size=32 * CANDIDATES)
+        self.scores = GrowBuffer(d, usage, label="refine_loop.scores", min_size=4 * CANDIDATES)
         self.readback = Readback(d, label="refine_loop.readback")
         p = np.zeros((), LOOP_PARAMS)
-        C = np.asarray(camera.C, dtype=np.float64)
-        p["cam0"], p["cam1"], p["cam2"] = C
+        p["cam0"], p["cam1"], p["cam2"] = np.asarray(camera.C, dtype=np.float64)
         p["shoulder0"][:3] = body.shoulder_position("left")
         p["shoulder1"][:3] = body.shoulder_position("right")
         p["lengths"][:3] = (body.upper_arm_length, body.forearm_length, body.hand_length)
@@ -76,48 +79,73 @@ class RefineLoop(Kernel):
 
         from ..model.pose import JointLimits, Pose
 
-        cfg = SimpleNamespace(step_shrink=0.5, min_step_fraction=0.2, shoulder_step=0.1, elbow_step=0.05)
-        self.run(Pose.rest().to_array(), [False, False], None, SimpleNamespace(**vars(cfg), refine_iterations=1),
-                 JointLimits(), 1)  # fmt: skip
+        cfg = SimpleNamespace(
+            step_shrink=0.5, min_step_fraction=0.2, shoulder_step=0.1, elbow_step=0.05, refine_iterations=1
+        )
+        self.run(Pose.rest().to_array(), [False, False], None, cfg, JointLimits(), 1)
 
     def run(self, pose: np.ndarray, found, visible: np.ndarray | None, config, limits, radius: int):
         """Refine the ``found`` arms of ``pose`` (10,) from scratch (their scores taken in the first
         iteration), ``visible`` (2, 3, 2) each arm's visible stretches (None: all of every link).
         Returns (pose, scores (2,) with inf for an arm not refined, iterations per arm), as ``refine``."""
-        from ..model.pose import ELBOW, SHOULDER
+        sees = np.array([found], dtype=bool)
+        return run_views([self], pose, sees, [visible], config, limits, [radius])
 
+    def _write_params(self, v: int, sees: np.ndarray, visible, config, limits, radius: int) -> None:
         p = self._base.copy()
         p["steps"][:2] = (config.step_shrink, config.min_step_fraction * config.shoulder_step)
         p["limits"][:2] = (limits.elbow_min, limits.elbow_max)
         p["image"][:3] = (*self.camera.image_size, int(radius))
+        bits = [int(sum(1 << u for u in range(len(sees)) if sees[u, s])) for s in (0, 1)]
+        p["views"][:3] = (len(sees), *bits)
+        vis = np.tile([0.0, 1.0], (2, 3, 1)) if visible is None else np.asarray(visible, dtype=np.float64)
+        hidden = np.isnan(vis[..., 0])
+        p["vis"][:, :2] = np.where(hidden[..., None], 0.0, vis).reshape(6, 2)
+        p["vis"][:, 2] = hidden.reshape(6)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
-        state = np.zeros(2, ARM_STATE)
-        for s in (0, 1):
-            state["q"][s] = pose[SHOULDER[s]]
-            state["e"][s] = (pose[ELBOW[s]], config.shoulder_step, config.elbow_step, np.inf)
-            state["flags"][s] = (int(bool(found[s])), 0, 1, 0)
-            vis = np.array([[0.0, 1.0]] * 3) if visible is None else np.asarray(visible[s], dtype=np.float64)
-            hidden = np.isnan(vis[:, 0])
-            state["vis"][s, :, :2] = np.where(hidden[:, None], 0.0, vis)
-            state["vis"][s, :, 2] = hidden
-        self.state.write(state)
-        n = 2 * PER_ARM
-        self.score.bone_table.ensure(5 * 16 * n)
-        self.poses.ensure(2 * 16 * n)
-        enc = self.device.create_command_encoder()
-        self.score.prepare_bones(n)  # the score kernel's uniform and its scores' room, before any pass
-        group = self._bind("loop", [self.params, self.state, self.score.bone_table, self.poses, self.score.scores])
-        for _ in range(config.refine_iterations):
-            self._dispatch(enc, group, 1, entry="perturb_main")
-            self.score.encode_bones_table(enc, n)
-            self._dispatch(enc, group, 1, entry="choose_main")
-        self.readback.prepare(self.state.size)
-        self.readback.copy(enc, self.state.buffer, 2 * ARM_STATE.itemsize)
-        submit(self.device, [enc.finish()])
-        out = np.frombuffer(self.readback.read(2 * ARM_STATE.itemsize), ARM_STATE)
-        result = np.array(pose, dtype=np.float64)
-        for s in (0, 1):
-            if found[s] and out["flags"][s, 3]:  # an arm that took no step keeps its pose exactly
-                result[SHOULDER[s]] = out["q"][s]
-                result[ELBOW[s]] = out["e"][s, 0]
-        return result, out["e"][:, 3].astype(np.float64), out["flags"][:, 1].astype(int)
+
+
+def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limits, radii: list):
+    """The refinement of ``pose`` over views (one :class:`RefineLoop` each, on one device), all its
+    iterations in one submit: per iteration every view's perturbations and bones, then the choice by
+    the mean over the views that see the arm (``sees`` (V, 2)). Returns (pose, scores, iterations)."""
+    from ..model.pose import ELBOW, SHOULDER
+
+    lead = loops[0]
+    sees = np.asarray(sees, dtype=bool)
+    found = sees.any(axis=0)
+    state = np.zeros(2, ARM_STATE)
+    for s in (0, 1):
+        state["q"][s] = pose[SHOULDER[s]]
+        state["e"][s] = (pose[ELBOW[s]], config.shoulder_step, config.elbow_step, np.inf)
+        state["flags"][s] = (int(found[s]), 0, 1, 0)
+    lead.state.write(state)
+    lead.scores.ensure(4 * CANDIDATES * len(loops))
+    groups = []
+    for v, loop in enumerate(loops):
+        loop._write_params(v, sees, visibles[v], config, limits, radii[v])
+        loop.score.bone_table.ensure(5 * 16 * CANDIDATES)
+        loop.score.prepare_bones(CANDIDATES)  # its uniform and its scores' room, before any pass
+        groups.append(
+            loop._bind(("run", id(lead)), [loop.params, lead.state, loop.score.bone_table, lead.poses, lead.scores])
+        )
+    enc = lead.device.create_command_encoder()
+    for _ in range(config.refine_iterations):
+        for v, loop in enumerate(loops):
+            loop._dispatch(enc, groups[v], 1, entry="perturb_main")
+            loop.score.encode_bones_table(enc, CANDIDATES)
+            enc.copy_buffer_to_buffer(
+                loop.score.scores.buffer, 0, lead.scores.buffer, 4 * CANDIDATES * v, 4 * CANDIDATES
+            )
+        lead._dispatch(enc, groups[0], 1, entry="choose_main")
+    nbytes = 2 * ARM_STATE.itemsize
+    lead.readback.prepare(nbytes)
+    lead.readback.copy(enc, lead.state.buffer, nbytes)
+    submit(lead.device, [enc.finish()])
+    out = np.frombuffer(lead.readback.read(nbytes), ARM_STATE)
+    result = np.array(pose, dtype=np.float64)
+    for s in (0, 1):
+        if found[s] and out["flags"][s, 3]:  # an arm that took no step keeps its pose exactly
+            result[SHOULDER[s]] = out["q"][s]
+            result[ELBOW[s]] = out["e"][s, 0]
+    return result, out["e"][:, 3].astype(np.float64), out["flags"][:, 1].astype(int)

@@ -73,6 +73,18 @@ class CombinedScorer:
         for scorer in self.scorers:
             scorer.hold_visibility(pose)
 
+    def refine_on_gpu(self, pose, found, config, limits):
+        """Bones of every view on the GPU: the whole refinement in one submit
+        (:func:`~armpose_gpu.gpu.refine_loop.run_views`, each step's score the mean over the views
+        that see the arm, as :meth:`score`); None where a view's scorer cannot (then the host refines)."""
+        from ..gpu.refine_loop import run_views
+
+        loops = [s.gpu_refine_loop() if getattr(s, "gpu_loop", False) else None for s in self.scorers]
+        if not loops or any(loop is None for loop in loops) or len({id(loop.device) for loop in loops}) > 1:
+            return None
+        visibles = [s.start_visibility(pose) for s in self.scorers]
+        return run_views(loops, pose, self.sees, visibles, config, limits, [s.radius for s in self.scorers])
+
 
 def search_views(
     views: list, sees: np.ndarray, arms: list, inputs: list, config: MatchConfig, *, use_prefilter=True, shortlist=32

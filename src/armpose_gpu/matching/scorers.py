@@ -94,10 +94,14 @@ class BoneScorer:
         loop = self.gpu_refine_loop() if self.gpu_loop else None
         if loop is None:
             return None
-        visible = None
-        if self.occlusion:  # what hides each arm, found once for the start (as hold_visibility)
-            visible = link_visibility(self.camera, self.body, np.repeat(as_pose_array(pose), 2, axis=0), [0, 1])
-        return loop.run(pose, found, visible, config, limits, self.radius)
+        return loop.run(pose, found, self.start_visibility(pose), config, limits, self.radius)
+
+    def start_visibility(self, pose) -> np.ndarray | None:
+        """(2, 3, 2) what hides each arm of ``pose`` (10,), as :meth:`hold_visibility` holds it; None
+        without occlusion."""
+        if not self.occlusion:
+            return None
+        return link_visibility(self.camera, self.body, np.repeat(as_pose_array(pose), 2, axis=0), np.array([0, 1]))
 
     def gpu_refine_loop(self):
         """The :class:`~armpose_gpu.gpu.refine_loop.RefineLoop` of this scorer's kernel (made and warmed
@@ -118,8 +122,7 @@ class BoneScorer:
         if pose is None or not self.occlusion:
             self._held = None
             return
-        row = as_pose_array(pose)
-        self._held = link_visibility(self.camera, self.body, np.repeat(row, 2, axis=0), np.array([0, 1]))
+        self._held = self.start_visibility(pose)
 
     def score(self, poses, sides) -> np.ndarray:
         """eq.(2) (N,) of arm ``sides[i]``'s bone in ``poses[i]`` against that arm's input."""
