@@ -91,7 +91,7 @@ class RefineLoop(Kernel):
         sees = np.array([found], dtype=bool)
         return run_views([self], pose, sees, [visible], config, limits, [radius])
 
-    def _write_params(self, v: int, sees: np.ndarray, visible, config, limits, radius: int) -> None:
+    def _write_params(self, sees: np.ndarray, visible, config, limits, radius: int) -> None:
         p = self._base.copy()
         p["steps"][:2] = (config.step_shrink, config.min_step_fraction * config.shoulder_step)
         p["limits"][:2] = (limits.elbow_min, limits.elbow_max)
@@ -123,7 +123,7 @@ def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limit
     lead.scores.ensure(4 * CANDIDATES * len(loops))
     groups = []
     for v, loop in enumerate(loops):
-        loop._write_params(v, sees, visibles[v], config, limits, radii[v])
+        loop._write_params(sees, visibles[v], config, limits, radii[v])
         loop.score.bone_table.ensure(5 * 16 * CANDIDATES)
         loop.score.prepare_bones(CANDIDATES)  # its uniform and its scores' room, before any pass
         groups.append(
