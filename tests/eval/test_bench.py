@@ -65,6 +65,7 @@ def assert_bench_layout(res: dict) -> None:
         "score eq.(2)": row + flops + bandwidth + ["macs_per_s"],
         "refinement step (32 silhouettes)": row,
         "refinement step (32 bones)": row,
+        "refinement loop (bones)": row,
     }
     assert list(res["kernels"]) == list(rows)
     timed = res["kernels"]["silhouette"]["timestamps_ms"] is not None  # the device has timestamp queries
