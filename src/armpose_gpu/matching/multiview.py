@@ -162,15 +162,27 @@ def _own_best(scored: list, arms: list) -> list:
 
 def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None) -> list:
     """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm), on the
-    scorer each view tracks with (drawn bones when it refines with them)."""
+    scorer each view tracks with (drawn bones when it refines with them).
+
+    The last answer is kept on the first view: the refinement asks for the refined pose's scores
+    (DISAGREE) and the matcher again for its result, the same question of the same frame where no
+    second start moved the pose. The key holds the views, the pose, the arms each view sees and the
+    inputs' identities (the inputs are kept with it, so that their ids stay theirs)."""
+    arms_of = [
+        tuple(s for s in (0, 1) if (inp[s].usable if sees is None else sees[v, s])) for v, inp in enumerate(inputs)
+    ]
+    key = (tuple(map(id, views)), np.asarray(pose, dtype=np.float64).tobytes(), tuple(arms_of), tuple(map(id, inputs)))
+    last = getattr(views[0], "_last_view_scores", None)
+    if last is not None and last[0] == key:
+        return [list(row) for row in last[2]]
     out = []
-    for v, (view, inp) in enumerate(zip(views, inputs)):
-        arms = [s for s in (0, 1) if (inp[s].usable if sees is None else sees[v, s])]
+    for view, arms in zip(views, arms_of):
         row: list = [None, None]
         if arms:
-            for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), arms)):
+            for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), list(arms))):
                 row[s] = float(sc)
         out.append(row)
+    views[0]._last_view_scores = (key, inputs, [list(row) for row in out])
     return out
 
 
