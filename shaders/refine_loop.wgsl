@@ -2,7 +2,7 @@
 // forward kinematics, projection and bone table, and the choice of the next iterate, recorded for all
 // iterations into one submit with score.wgsl's bones_main between them; one readback at the end.
 //
-// NumPy reference: src/armpose_gpu/matching/refinement.py (refine, with a BoneScorer), whose
+// NumPy reference: src/armpose_gpu/matching/refinement.py (refine_bones: refine with a BoneScorer), whose
 // perturbations, forward kinematics (model/pose.py), bones (matching/bone.py: _bone_world, the held
 // visibility, bone_boxes) and acceptance rule this file follows step for step, in f32.
 //

@@ -1,6 +1,6 @@
 """The refinement loop on the GPU (shaders/refine_loop.wgsl, issue 19) held to the host's loop.
 
-``refinement.refine`` with a BoneScorer is the reference: the same perturbations, bones, scores and
+``refinement.refine_bones`` (the host's loop) is the reference: the same perturbations, bones, scores and
 choices, every iteration from the host. The GPU does them in f32 in one submit.
 """
 
@@ -12,7 +12,7 @@ from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.eval.scene import SceneRenderer, procedural_motion
 from armpose_gpu.gpu.kernel import submits
 from armpose_gpu.matching import BoneScorer, MatchConfig
-from armpose_gpu.matching.refinement import refine
+from armpose_gpu.matching.refinement import refine_bones
 from armpose_gpu.model import JointLimits
 from armpose_gpu.model.pose import ARM
 
@@ -24,15 +24,6 @@ BODY = ap.BodyModel()
 def scene_frames():
     scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=4)
     return scene, [scene.render(q) for q in procedural_motion(12, seed=8)]
-
-
-def _host(bones, pose, found, cfg, limits):
-    bones.hold_visibility(pose)
-    try:
-        p, s, it, _, _, _ = refine(bones, pose, None, found, cfg, limits)
-    finally:
-        bones.hold_visibility(None)
-    return p, s, it
 
 
 def test_the_gpu_loop_takes_the_host_loops_steps(gpu, scene_frames):
@@ -48,7 +39,7 @@ def test_the_gpu_loop_takes_the_host_loops_steps(gpu, scene_frames):
         found = [a.found for a in r.arms]
         start = np.array(fr.pose, dtype=float)
         start[8:10] += rng.uniform(-0.2, 0.2, 2)  # off the truth: the loop has work to do
-        want = _host(bones, start, found, cfg, limits)
+        want = refine_bones(bones, start, found, cfg, limits)
         n0 = submits()
         got = bones.refine_on_gpu(start, found, cfg, limits)
         assert submits() - n0 == 1  # every iteration in one submit
@@ -119,7 +110,7 @@ def test_two_views_refine_in_one_submit_as_the_host_does(gpu):
         start = r.pose_array()
         start = np.where(np.isnan(start), ap.Pose.rest().to_array(), start)
         start[8:10] += 0.1
-        want = _host(combined, start, list(sees.any(axis=0)), cfg, limits)
+        want = refine_bones(combined, start, list(sees.any(axis=0)), cfg, limits)
         n0 = submits()
         got = combined.refine_on_gpu(start, list(sees.any(axis=0)), cfg, limits)
         assert submits() - n0 == 1  # both views, every iteration, one submit

@@ -337,17 +337,12 @@ def _refinement_step(table: _KernelTable, cam, body, params, renderer, kern, inp
     # the whole refinement of both arms (up to 5 iterations) in one submit (refine_loop.wgsl), against
     # the host's loop on the NumPy bones (refinement.refine)
     from ..matching import MatchConfig
-    from ..matching.refinement import refine
+    from ..matching.refinement import refine_bones
 
     cfg, limits = MatchConfig(), ap.JointLimits()
     start = p.copy()
     start[8:10] += 0.1  # off the input's pose: the loop has steps to take
-
-    def host_loop():
-        ref_bones.hold_visibility(start)
-        refine(ref_bones, start, None, [True, True], cfg, limits)
-        ref_bones.hold_visibility(None)
-
+    host_loop = lambda: refine_bones(ref_bones, start, [True, True], cfg, limits)  # noqa: E731
     loop = lambda: bones.refine_on_gpu(start, [True, True], cfg, limits)  # noqa: E731
     table.record("refinement loop (bones)", timeit(loop, repeat=repeat), _ref_rate(host_loop, 1), 1, "loops", fn=loop)
 

@@ -1,6 +1,6 @@
 """Wrapper of shaders/refine_loop.wgsl: the whole refinement with drawn bones in one submit.
 
-:func:`armpose_gpu.matching.refinement.refine` with a
+:func:`armpose_gpu.matching.refinement.refine_bones` with a
 :class:`~armpose_gpu.matching.scorers.BoneScorer` is the reference: per iteration
 the host makes 2 x 16 perturbations, draws their bones, submits one dispatch
 of ``bones_main`` and reads the scores back to choose. Here all of it stays on

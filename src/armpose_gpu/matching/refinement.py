@@ -32,7 +32,16 @@ from ..templates.renderer import ModelImageRenderer
 from .config import MatchConfig
 from .scorers import BoneScorer, PoseScorer
 
-__all__ = ["perturbations", "refine", "run_schedule", "refine_views", "Refiner", "SHOULDER_SIGNS", "ELBOW_STEPS"]
+__all__ = [
+    "perturbations",
+    "refine",
+    "refine_bones",
+    "run_schedule",
+    "refine_views",
+    "Refiner",
+    "SHOULDER_SIGNS",
+    "ELBOW_STEPS",
+]
 
 SHOULDER_SIGNS = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # (8, 3)
 ELBOW_STEPS = np.array([-4.0, -3.0, -2.0, -1.0, 1.0, 2.0, 3.0, 4.0])
@@ -178,25 +187,29 @@ class Refiner:
         return [_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0) for g in graded]
 
 
+def refine_bones(bones, pose, found, config, limits):
+    """:func:`refine` with drawn bones from scratch: the start is rescored with bones, and what hides
+    each arm is found once, for the start, and held. The host's loop, and the reference of the GPU's
+    (:mod:`armpose_gpu.gpu.refine_loop`). Returns (pose, scores, iterations per arm)."""
+    bones.hold_visibility(pose)
+    try:
+        pose, scores, iterations, _, _, _ = refine(bones, pose, None, found, config, limits)
+    finally:
+        bones.hold_visibility(None)
+    return pose, scores, iterations
+
+
 def run_schedule(config, limits, pose, scores, found, *, bones, coarse, set_coarse_inputs, fine):
     """Section 2.6's schedule: with ``bones`` (a scorer of drawn bones) every iteration at the working
     resolution; otherwise the first iterations on ``coarse`` (after ``set_coarse_inputs()``), the rest
     on ``fine``. Returns (pose, scores, iterations per arm)."""
     cfg = config
     if bones is not None:
-        # bones: every iteration at the working resolution; the start is rescored with bones,
-        # and what hides each arm is found once, for the start. One view on the GPU: all the
-        # iterations in one submit (gpu.refine_loop), the same steps as refine() below
+        # bones: every iteration at the working resolution, on the GPU in one submit where the
+        # scorer can (gpu.refine_loop, one view or several), else refine_bones from the host
         on_gpu = getattr(bones, "refine_on_gpu", None)
         got = on_gpu(pose, found, cfg, limits) if on_gpu is not None else None
-        if got is not None:
-            return got
-        bones.hold_visibility(pose)
-        try:
-            pose, scores, iterations, _, _, _ = refine(bones, pose, None, found, cfg, limits)
-        finally:
-            bones.hold_visibility(None)
-        return pose, scores, iterations
+        return got if got is not None else refine_bones(bones, pose, found, cfg, limits)
     n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if coarse is not None else 0
     iterations = np.zeros(2, dtype=int)
     steps = None
