@@ -33,7 +33,8 @@
 //                                     from texel column org4[arm][s] (rows as in `inputs`), its
 //                                     texel u holding crop columns 4 u - s .. 4 u - s + 3 (0 outside)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection
-// (bones_main, pairs_main: one row of the pose's box per lane).
+// (bones_main, pairs_main: one row of the pose's box per lane, 4 columns at a time: one texel of
+// inputs4 each).
 // Dispatch:  (min(n, 65535), ceil(n / 65535), 1).
 
 struct Params {
@@ -219,6 +220,33 @@ fn band(a: vec2<f32>, d: vec2<f32>, y: f32, r: f32) -> vec2<f32> {
     return vec2<f32>(min(xa, xb) - r - 1.0, max(xa, xb) + r + 1.0);
 }
 
+// the input's 4 pixels of columns x .. x + 3 of row y (0 outside arm `arm`'s box): one texel of
+// the copy of `inputs4` whose texels start at column x
+fn p4_at(arm: i32, ib: vec4<i32>, x: i32, y: i32) -> vec4<f32> {
+    let cx = x - ib.x;
+    if (y < ib.y || y >= ib.w || cx <= -4 || cx >= ib.z - ib.x) {
+        return vec4<f32>(0.0);
+    }
+    let s = (4 - (cx % 4 + 4) % 4) % 4;
+    let iy = input_origin(arm).y + y - ib.y;
+    return vec4<f32>(textureLoad(inputs4, vec2<i32>(params.org4[arm][s] + (cx + s) / 4, iy), 0));
+}
+
+// squared distances of the 4 pixels (x .. x + 3, y) to segment a + t d (t in 0..1)
+fn segment_d2_4(x: vec4<f32>, y: f32, a: vec2<f32>, d: vec2<f32>, inv_len2: f32) -> vec4<f32> {
+    let ex = x - a.x;
+    let ey = y - a.y;
+    let t = clamp((ex * d.x + ey * d.y) * inv_len2, vec4<f32>(0.0), vec4<f32>(1.0));
+    let vx = ex - t * d.x;
+    let vy = ey - t * d.y;
+    return vx * vx + vy * vy;
+}
+
+// the columns x .. x + 3 as floats
+fn columns4(x: i32) -> vec4<f32> {
+    return f32(x) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
+}
+
 @compute @workgroup_size(8, 8, 1)
 fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let c = candidate_index(wid);
@@ -247,7 +275,7 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
         let rr = r * r;
         let scale = 255.0 / (r + 1.0);
         let ib = input_box(arm);
-        // one row per invocation; in it only the columns that a segment's band can reach
+        // one row per invocation; in it only the columns that a segment's band can reach, 4 at a time
         for (var y = box.y + i32(lane); y < box.w; y = y + 64) {
             let fy = f32(y);
             let c0 = band(a0, d0, fy, r);
@@ -255,16 +283,13 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
             let c2 = band(a2, d2, fy, r);
             let x_lo = max(box.x, i32(floor(min(c0.x, min(c1.x, c2.x)))));
             let x_hi = min(box.z - 1, i32(ceil(max(c0.y, max(c1.y, c2.y)))));
-            for (var x = x_lo; x <= x_hi; x = x + 1) {
-                let p = vec2<f32>(f32(x), fy);
-                let dd = min(segment_d2(p, a0, d0, i0), min(segment_d2(p, a1, d1, i1), segment_d2(p, a2, d2, i2)));
-                if (dd <= rr) {
-                    let m = (r + 1.0 - sqrt(dd)) * scale;
-                    m2 = m2 + m * m;
-                    if (x >= ib.x && x < ib.z && y >= ib.y && y < ib.w) {
-                        cross = cross + f32(p_at(arm, x, y)) * m;
-                    }
-                }
+            for (var x = x_lo; x <= x_hi; x = x + 4) {
+                let px = columns4(x);
+                let dd = min(segment_d2_4(px, fy, a0, d0, i0), min(segment_d2_4(px, fy, a1, d1, i1), segment_d2_4(px, fy, a2, d2, i2)));
+                let inside = (dd <= vec4<f32>(rr)) & (px < vec4<f32>(f32(box.z)));
+                let m = select(vec4<f32>(0.0), (r + 1.0 - sqrt(dd)) * scale, inside);
+                m2 = m2 + dot(m, m);
+                cross = cross + dot(p4_at(arm, ib, x, y), m);
             }
         }
     }
@@ -328,6 +353,7 @@ fn pairs_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
             let x1 = min(box.z - 1, i32(ceil(hi.x)));
             let x2 = max(box.x, i32(floor(lo.y)));
             let x3 = min(box.z - 1, i32(ceil(hi.y)));
+            // each arm's columns 4 at a time; the second arm's skip the first's, counted once
             for (var pass_ = 0; pass_ < 2; pass_ = pass_ + 1) {
                 var xa = x0;
                 var xb = x1;
@@ -335,22 +361,19 @@ fn pairs_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
                     xa = x2;
                     xb = x3;
                 }
-                for (var x = xa; x <= xb; x = x + 1) {
-                    if (pass_ == 1 && x >= x0 && x <= x1) {
-                        continue;  // the left arm's columns: counted in the first pass
-                    }
-                    let p = vec2<f32>(f32(x), fy);
-                    var dd = 1e30;
+                for (var x = xa; x <= xb; x = x + 4) {
+                    let px = columns4(x);
+                    var dd = vec4<f32>(1e30);
                     for (var k = 0u; k < PAIR_SEGMENTS; k = k + 1u) {
-                        dd = min(dd, segment_d2(p, a[k], d[k], inv[k]));
+                        dd = min(dd, segment_d2_4(px, fy, a[k], d[k], inv[k]));
                     }
-                    if (dd <= rr) {
-                        let m = (r + 1.0 - sqrt(dd)) * scale;
-                        m2 = m2 + m * m;
-                        if (x >= ib.x && x < ib.z && y >= ib.y && y < ib.w) {
-                            cross = cross + f32(p_at(arm, x, y)) * m;
-                        }
+                    var inside = (dd <= vec4<f32>(rr)) & (px <= vec4<f32>(f32(xb)));
+                    if (pass_ == 1) {
+                        inside = inside & ((px < vec4<f32>(f32(x0))) | (px > vec4<f32>(f32(x1))));
                     }
+                    let m = select(vec4<f32>(0.0), (r + 1.0 - sqrt(dd)) * scale, inside);
+                    m2 = m2 + dot(m, m);
+                    cross = cross + dot(p4_at(arm, ib, x, y), m);
                 }
             }
         }

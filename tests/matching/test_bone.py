@@ -191,3 +191,26 @@ def test_occluded_bones_fit_the_rendered_arm_better():
     assert len(gains) >= 3
     # much better where a large part is hidden, a little worse at most where the cut is coarse
     assert np.mean(gains) > 0.05 and max(gains) > 0.2 and min(gains) > -0.05, gains
+
+
+def test_kernel_equals_reference_at_every_column_offset(kernel):
+    # the kernel reads the input 4 columns a time (one texel of a shifted copy): a bone moved one
+    # column at a time across an input box, off both its edges, at every alignment of the texels
+    pts = polyline(np.array([[60.0, 50.0], [90.0, 80.0], [120.0, 80.0], [135.0, 90.0]]))
+    inp = bone_input(pts, 1, box=(70, 40, 121, 100))  # the box clips the bone at both sides, odd width
+    kernel.set_inputs([None, inp])
+    shifts = np.arange(-40, 41, dtype=float)
+    segs = np.stack([pts + np.array([dx, 0.3 * dx]) for dx in shifts])
+    boxes = bone_boxes(segs, R, SIZE)
+    got = kernel.score_bones(segs, boxes, np.ones(len(segs), np.int64), R)
+    want = [score_bone(inp.graded, inp.bbox, inp.sum_p2, s, b, R) for s, b in zip(segs, boxes)]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+    assert got[40] < got[36] and got[40] < got[44]  # the unshifted bone fits its input best
+    # both arms' bones together, the second arm's columns overlapping the first's (an X)
+    other = pts.copy()
+    other[..., 0] = 195.0 - other[..., 0]
+    pairs = np.concatenate([segs, np.broadcast_to(other, segs.shape)], axis=1)
+    pboxes = bone_boxes(pairs, R, SIZE)
+    got = kernel.score_bones(pairs, pboxes, np.ones(len(pairs), np.int64), R)
+    want = [score_bone(inp.graded, inp.bbox, inp.sum_p2, s, b, R) for s, b in zip(pairs, pboxes)]
+    np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
