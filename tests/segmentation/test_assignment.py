@@ -71,3 +71,13 @@ def test_assignment_is_independent_of_the_regions_order():
     a, b = assign_regions(regs, VIEW, CONFIG), assign_regions(regs[::-1], VIEW, CONFIG)
     assert a.status == b.status and all(x is y for x, y in zip(a.regions, b.regions)) and a.face is b.face
     assert np.allclose(a.regions[0].cog, [389.5, 314.5])
+
+
+def test_the_face_holding_one_arm_does_not_take_the_other_arm_whose_skin_is_farther_than_the_face():
+    # a view from the side: the face lies near the far shoulder, nearer than that arm's skin (a long
+    # sleeve); what counts for the face region is the arm it holds, its skin outside the expected face
+    face_and_arm = region(ellipse(*VIEW.head_px, 22, 30, box(348, 195, 420, 215)))
+    right = region(box(235, 290, 255, 400))
+    assert face_and_arm.distance_to(VIEW.shoulder_px[1]) < right.distance_to(VIEW.shoulder_px[1]) < VIEW.reach_px[1]
+    a = assign_regions([face_and_arm, right], VIEW, CONFIG)
+    assert a.status == [Status.MERGED, Status.FOUND] and a.regions[0] is face_and_arm and a.regions[1] is right

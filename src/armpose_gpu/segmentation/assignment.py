@@ -8,8 +8,10 @@ of the sleeve's end, regions competing by that distance less
 shoulder does not beat the arm a little farther away). A region that is the
 best for both shoulders is both arms MERGED, unless another region (or the
 face, holding one arm) can take one side; a face region holding more than a
-face, reaching toward a shoulder, is that arm MERGED with the face; no region
-near a shoulder is MISSING.
+face, reaching toward a shoulder, is that arm MERGED with the face (how near
+it reaches is measured on its skin outside the expected face: seen from the
+side, the face itself lies near the far shoulder); no region near a shoulder
+is MISSING.
 """
 
 from __future__ import annotations
@@ -41,6 +43,9 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
     # an arm merged with the face: the face region holds more than a face
     # and has skin near a shoulder that no other region is nearer to
     face_merged = _sides_in_face(face, arms, view) if holds_arm else [False, False]
+    # how near the face region's arm comes to each shoulder: its skin outside the expected face (the
+    # face and neck of the far side lie near the far shoulder in a view from the side)
+    face_arm = [_face_arm_distance(face, view, s) for s in range(2)] if holds_arm else None
     best = [arms.best(s) for s in range(2)]
     if best[0] >= 0 and best[0] == best[1]:
         # one region is the nearest to both shoulders: both arms in one region, unless
@@ -56,7 +61,14 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
             status[1 - s], arm_regions[1 - s] = Status.FOUND, arms.regions[k]
             return Assignment(face, status, arm_regions)
         best = shared
-    return _by_side(face, face_merged, best, arms, view)
+    return _by_side(face, face_merged, face_arm, best, arms)
+
+
+def _face_arm_distance(face: Region, view: ProjectedBody, s: int) -> float:
+    """Distance from shoulder ``s`` to the face region's skin outside the expected face (the arm it
+    holds); to the whole region where too little is outside."""
+    part = view.without_face(face)
+    return (part if part is not None else face).distance_to(view.shoulder_px[s])
 
 
 def take_face_away(assignment: Assignment, view: ProjectedBody) -> tuple[list[Region | None], list[bool]]:
@@ -117,7 +129,7 @@ def _sides_in_face(face: Region, arms: _Candidates, view: ProjectedBody) -> list
     """Per shoulder: does the face region come within reach of it, and no other region nearer?"""
     merged = [False, False]
     for s in range(2):
-        df = face.distance_to(view.shoulder_px[s])
+        df = _face_arm_distance(face, view, s)
         if df <= view.reach_px[s] and not np.any(arms.dist[:, s] < df):
             merged[s] = True
     return merged
@@ -158,7 +170,7 @@ def _share_out(
     if arm_face is not None:
         extra = np.sqrt(max(arm_face.area - view.face_area_px, 0.0))
         for s in range(2):
-            df = arm_face.distance_to(view.shoulder_px[s])
+            df = _face_arm_distance(arm_face, view, s)
             if df <= view.reach_px[s]:
                 costs.append((df - config.size_weight * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
     if not costs:
@@ -167,13 +179,14 @@ def _share_out(
 
 
 def _by_side(
-    face: Region | None, face_merged: list[bool], best: list[int], arms: _Candidates, view: ProjectedBody
+    face: Region | None, face_merged: list[bool], face_arm: list | None, best: list[int], arms: _Candidates
 ) -> Assignment:
-    """Each arm its best region, or the face region if that holds it and is nearer to its shoulder."""
+    """Each arm its best region, or the face region if that holds it and its arm (``face_arm``: distances
+    to the shoulders) is nearer to the arm's shoulder."""
     status = [Status.MISSING, Status.MISSING]
     arm_regions: list[Region | None] = [None, None]
     for s in range(2):
-        if face_merged[s] and (best[s] < 0 or arms.dist[best[s], s] > face.distance_to(view.shoulder_px[s])):
+        if face_merged[s] and (best[s] < 0 or arms.dist[best[s], s] > face_arm[s]):
             status[s] = Status.MERGED
             arm_regions[s] = face
         elif best[s] >= 0:
