@@ -214,3 +214,25 @@ def test_kernel_equals_reference_at_every_column_offset(kernel):
     got = kernel.score_bones(pairs, pboxes, np.ones(len(pairs), np.int64), R)
     want = [score_bone(inp.graded, inp.bbox, inp.sum_p2, s, b, R) for s, b in zip(pairs, pboxes)]
     np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+
+
+def test_link_visibility_memo_answers_as_computed_and_keeps_cameras_apart():
+    from armpose_gpu.matching import bone
+
+    poses = ap.PoseSet.default().poses[[5, 900, 2100, 3300]]
+    sides = np.array([0, 1, 1, 0])
+    other = default_camera((640, 480))
+    first = bone.link_visibility(CAMERA, BODY, poses, sides)
+    again = bone.link_visibility(CAMERA, BODY, poses[[1, 0]], sides[[1, 0]])  # from the memo
+    np.testing.assert_array_equal(again, first[[1, 0]])
+    np.testing.assert_array_equal(first, bone._link_visibility(CAMERA, BODY, poses, sides))
+    again[:] = -1.0  # an answer is the caller's: changing it leaves the memo as it was
+    np.testing.assert_array_equal(bone.link_visibility(CAMERA, BODY, poses, sides), first)
+    # another camera or body is another question
+    np.testing.assert_array_equal(
+        bone.link_visibility(other, BODY, poses, sides), bone._link_visibility(other, BODY, poses, sides)
+    )
+    wide = ap.BodyModel(shoulder_width=BODY.shoulder_width + 0.1)
+    np.testing.assert_array_equal(
+        bone.link_visibility(CAMERA, wide, poses, sides), bone._link_visibility(CAMERA, wide, poses, sides)
+    )

@@ -24,6 +24,9 @@ search, which finds the first estimate, always uses the rendered chain.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
+
 import numpy as np
 
 from ..camera.camera import Camera
@@ -81,12 +84,45 @@ def link_visibility(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray
     9 samples per link on its axis; a sample is hidden when the ray from the camera centre
     to it meets one of those solids more than the link's radius in front of it. A link hidden
     in its middle only counts as visible.
+
+    The answers for the last :data:`VISIBILITY_MEMO` (camera, body, pose, arm) are kept: a frame
+    asks again for the same poses (the previous frame's pose when it is tracked and refined, the
+    result's per-view scores and visible fractions), at about 0.5 ms a call.
     """
     p = as_pose_array(poses)
     n = len(p)
     sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (n,))
     if n == 0:
         return np.zeros((0, 3, 2))
+    keys = [(id(camera), id(body), int(s), row.tobytes()) for row, s in zip(p, sides)]
+    with _MEMO_LOCK:
+        hits = [_MEMO.get(k) for k in keys]
+    todo = [i for i, h in enumerate(hits) if h is None or h[0] is not camera or h[1] is not body]
+    out = np.empty((n, 3, 2))
+    if todo:
+        fresh = _link_visibility(camera, body, p[todo], sides[todo])
+        out[todo] = fresh
+    with _MEMO_LOCK:
+        for i, h in enumerate(hits):
+            if i not in todo:
+                out[i] = h[2]
+                _MEMO.move_to_end(keys[i])
+        for i, v in zip(todo, fresh if todo else ()):
+            # the camera and the body are held with the answer, so that their ids stay theirs
+            _MEMO[keys[i]] = (camera, body, v.copy())
+        while len(_MEMO) > VISIBILITY_MEMO:
+            _MEMO.popitem(last=False)
+    return out
+
+
+VISIBILITY_MEMO = 64  # poses whose link_visibility is kept
+_MEMO: OrderedDict = OrderedDict()
+_MEMO_LOCK = threading.Lock()
+
+
+def _link_visibility(camera: Camera, body: BodyModel, p: np.ndarray, sides: np.ndarray) -> np.ndarray:
+    """:func:`link_visibility` computed, of poses ``p`` (N, 10) and arms ``sides`` (N,)."""
+    n = len(p)
     joints = forward_kinematics(body, p)  # (N, 2, 4, 3)
     world = _bone_world(body, joints[np.arange(n), sides])
     # (a test in the image first, to skip the rays of bones far from any occluder, measured
@@ -116,15 +152,12 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     per_ray = 3 * len(ts)
     fore = (ob[:, 3] - ob[:, 2]) / body.hand_length
     hand_end = ob[:, 3] - body.hand_radius * fore
-    for ca, cb, r in (
-        (ob[:, 0], ob[:, 1], body.upper_arm_radius),
-        (ob[:, 1], ob[:, 2], body.forearm_radius),
-        (ob[:, 2], hand_end, body.hand_radius),
-    ):
-        nearest = np.minimum(
-            nearest,
-            capsule_t(o, rd, np.repeat(ca, per_ray, axis=0), np.repeat(cb, per_ray, axis=0), np.full(len(rd), r)),
-        )
+    # the other arm's three capsules in one call: every ray against each, one capsule per ray
+    ca = np.concatenate([np.repeat(e, per_ray, axis=0) for e in (ob[:, 0], ob[:, 1], ob[:, 2])])
+    cb = np.concatenate([np.repeat(e, per_ray, axis=0) for e in (ob[:, 1], ob[:, 2], hand_end)])
+    cr = np.repeat([body.upper_arm_radius, body.forearm_radius, body.hand_radius], len(rd))
+    arm_t = capsule_t(o, np.tile(rd, (3, 1)), ca, cb, cr).reshape(3, len(rd))
+    nearest = np.minimum(nearest, arm_t.min(axis=0))
     seen = (nearest >= front).reshape(n, 3, len(ts))
     if seen.all():
         return out
