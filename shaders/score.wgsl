@@ -17,8 +17,9 @@
 // Bindings (group 0):
 //   0  uniform            params    : Params
 //   1  texture_2d<u32>    inputs    : r8uint; arm a's graded crop at texel (org[a].x, org[a].y)
-//   2  texture_2d_array<u32> atlas  : rgba8uint; the library's crops, shelf-packed in layers at x
-//                                     multiples of 4 pixels (texel u, byte k: pixel 4 u + k)
+//   2  texture_2d_array<u32> atlas  : rgba32uint; the library's crops, shelf-packed in layers at x
+//                                     multiples of 16 pixels (texel u, channel c, byte k: pixel
+//                                     16 u + 4 c + k)
 //   3  read-only storage  table     : array<vec4<i32>>, per entry:
 //                                     main:    [atlas x, atlas y, layer, arm], [x0, y0, x1, y1]
 //                                     windows: [x0, y0, arm, 0], unused
@@ -32,6 +33,10 @@
 //   8  texture_2d<u32>    inputs4   : rgba8uint; per arm 4 copies of its crop side by side, copy s
 //                                     from texel column org4[arm][s] (rows as in `inputs`), its
 //                                     texel u holding crop columns 4 u - s .. 4 u - s + 3 (0 outside)
+//   9  texture_2d<u32>    inputs16  : rgba32uint; the same with 16 pixels a texel, 16 copies: copy s
+//                                     from texel column org16[arm][s], its texel u holding crop
+//                                     columns 16 u - s .. 16 u - s + 15 (channel c, byte k: 16 u - s
+//                                     + 4 c + k)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection
 // (bones_main, pairs_main: one row of the pose's box per lane, 4 columns at a time: one texel of
 // inputs4 each).
@@ -44,6 +49,7 @@ struct Params {
     sums: vec4<f32>,    // sum p^2 of arm 0, of arm 1, 0, 0
     dims: vec4<u32>,    // n candidates, window width, window height, window qwords
     org4: array<vec4<i32>, 2>,  // per arm, the texel column in `inputs4` of its copy shifted by s = 0..3
+    org16: array<vec4<i32>, 8>, // arm a's copy shifted by s = 0..15 in `inputs16`: org16[4 a + s / 4][s % 4]
 };
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -55,6 +61,7 @@ struct Params {
 @group(0) @binding(6) var<storage, read_write> scores: array<f32>;
 @group(0) @binding(7) var<storage, read> windows: array<u32>;
 @group(0) @binding(8) var inputs4: texture_2d<u32>;
+@group(0) @binding(9) var inputs16: texture_2d<u32>;
 
 var<workgroup> partial: array<vec2<f32>, 64>;
 
@@ -102,6 +109,11 @@ fn candidate_index(wid: vec3<u32>) -> u32 {
     return wid.y * 65535u + wid.x;
 }
 
+// the products of 16 template pixels with 16 input pixels, summed (4 bytes a channel)
+fn dot16(m: vec4<u32>, p: vec4<u32>) -> u32 {
+    return dot4U8Packed(m.x, p.x) + dot4U8Packed(m.y, p.y) + dot4U8Packed(m.z, p.z) + dot4U8Packed(m.w, p.w);
+}
+
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let c = candidate_index(wid);
@@ -119,23 +131,35 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         let ib = input_box(arm);
         let lo = max(ib.xy, tb.xy);
         let hi = min(ib.zw, tb.zw);
-        // 4 template pixels per texel: groups g of template columns 4 g .. 4 g + 3 over the
+        // 16 template pixels per texel: groups g of template columns 16 g .. 16 g + 15 over the
         // intersection; pixels of a group outside it are 0 on one side (the template's
         // padding, or the input copy's zeros), so whole groups can be summed
-        let g0 = (lo.x - tb.x) / 4;
-        let g1 = (hi.x - tb.x + 3) / 4;
-        let col0 = tb.x - ib.x;                 // input column of template column 0
-        let s = (4 - (col0 % 4 + 4) % 4) % 4;   // the copy whose texels start where groups do
-        let copy_x = params.org4[arm][s];
-        let row0 = input_origin(arm).y;
-        let ax = a.x / 4;
-        for (var y = lo.y + i32(lid.y); y < hi.y; y = y + 8) {
-            let ay = a.y + y - tb.y;
-            let iy = row0 + y - ib.y;
-            for (var g = g0 + i32(lid.x); g < g1; g = g + 8) {
-                let m4 = textureLoad(atlas, vec2<i32>(ax + g, ay), a.z, 0);
-                let p4 = textureLoad(inputs4, vec2<i32>(copy_x + (col0 + 4 * g + s) / 4, iy), 0);
-                acc = acc + dot(m4, p4);
+        let g0 = (lo.x - tb.x) / 16;
+        let ng = (hi.x - tb.x + 15) / 16 - g0;
+        let nr = hi.y - lo.y;
+        let col0 = tb.x - ib.x;                    // input column of template column 0
+        let s = (16 - (col0 % 16 + 16) % 16) % 16;  // the copy whose texels start where groups do
+        let copy_x = params.org16[4 * arm + s / 4][s % 4] + (col0 + s) / 16 + g0;
+        let ax = a.x / 16 + g0;
+        let ay = a.y + lo.y - tb.y;
+        let iy = input_origin(arm).y + lo.y - ib.y;
+        if (ng > 0 && nr > 0) {
+            // the lanes walk the intersection's (row, group) cells in row order, 64 apart
+            let cells = nr * ng;
+            let dr = 64 / ng;
+            let dg = 64 % ng;
+            var r = i32(lane) / ng;
+            var g = i32(lane) % ng;
+            for (var k = i32(lane); k < cells; k = k + 64) {
+                let m16 = textureLoad(atlas, vec2<i32>(ax + g, ay + r), a.z, 0);
+                let p16 = textureLoad(inputs16, vec2<i32>(copy_x + g, iy + r), 0);
+                acc = acc + dot16(m16, p16);
+                g = g + dg;
+                r = r + dr;
+                if (g >= ng) {
+                    g = g - ng;
+                    r = r + 1;
+                }
             }
         }
     }

@@ -78,6 +78,24 @@ def test_kernel_equals_reference_on_templates_as_inputs(library, kernel):
         assert cand[np.argmin(got[: len(left)])] == a or got[: len(left)].min() == pytest.approx(0.0, abs=1e-6)
 
 
+def test_kernel_equals_reference_at_every_column_offset(library, kernel):
+    # the atlas and the input copies hold 16 pixels a texel: an input moved one column at a time,
+    # over two texels' worth, meets every template at every alignment, overlapping it in part
+    valid = np.flatnonzero(library.valid)
+    left = valid[library.arm[valid] == 0]
+    t = int(left[len(left) // 2])
+    base = as_input(library, t)
+    x0, y0, x1, y1 = base.bbox
+    for dx in range(-17, 18):
+        inp = ArmInput(
+            side=0, status=Status.FOUND, graded=base.graded, bbox=(x0 + dx, y0 + 1, x1 + dx, y1 + 1), sum_p2=base.sum_p2
+        )
+        kernel.set_inputs([inp, None])
+        got = kernel.score(left)
+        want = score_library(inp.graded, inp.bbox, inp.sum_p2, library, left)
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6, err_msg=f"input moved by {dx} columns")
+
+
 def test_empty_input_scores_one(library, kernel):
     kernel.set_inputs([None, None])
     got = kernel.score(np.flatnonzero(library.valid)[:20])

@@ -1,15 +1,17 @@
 """Wrapper of shaders/score.wgsl: eq.(2) for every candidate of both arms in one dispatch.
 
-The library's crops live on the GPU as an rgba8uint texture atlas (2D array,
-shelf-packed rows of templates at x multiples of 4 pixels, made once per
-library): one textureLoad brings 4 template pixels. Texture loads were
-measured several times faster on lavapipe than loads from a storage buffer at
-per-lane addresses for this access pattern, and 4 pixels per load another
-~3x over one (r8uint). Each frame uploads the two graded input crops as an
-r8uint texture (for the refinement's entry points) and, for the template
-search, as 4 rgba8uint copies shifted by 0..3 pixels, so that whatever a
-template's x offset from the input, one copy's texels line up with the
-template's.
+The library's crops live on the GPU as an rgba32uint texture atlas (2D array,
+shelf-packed rows of templates at x multiples of 16 pixels, made once per
+library): one textureLoad brings 16 template pixels, 4 per u32, and
+``dot4U8Packed`` multiplies them with the input's 4 at a time. Texture loads
+were measured several times faster on lavapipe than loads from a storage
+buffer at per-lane addresses for this access pattern, 4 pixels per load
+another ~3x over one (r8uint), and 16 per load (this layout) about 2x over 4.
+Each frame uploads the two graded input crops as an r8uint texture, as 4
+rgba8uint copies shifted by 0..3 pixels (the refinement's drawn bones read 4
+pixels a load) and, for the template search, as 16 rgba32uint copies shifted
+by 0..15 pixels, so that whatever a template's x offset from the input, one
+copy's texels line up with the template's.
 """
 
 from __future__ import annotations
@@ -29,8 +31,10 @@ PARAMS_DTYPE = np.dtype(
         ("sums", "<f4", 4),
         ("dims", "<u4", 4),
         ("org4", "<i4", (2, 4)),
+        ("org16", "<i4", (2, 16)),
     ]
-)  # per arm, the texel column where each shifted copy starts
+)  # per arm, the texel column where each shifted copy starts (of inputs4, of inputs16)
+ATLAS_PIXELS = 16  # template pixels per atlas texel (rgba32uint, 4 u8 per channel)
 MAX_GROUPS_X = 65535
 
 
@@ -71,6 +75,7 @@ class ScoreKernel(Kernel):
         STORAGE_RW,
         STORAGE_RO,
         TEXTURE_U32,
+        TEXTURE_U32,
     )
     entry_points = ("main", "windows_main", "bones_main", "pairs_main")
 
@@ -95,6 +100,8 @@ class ScoreKernel(Kernel):
         self._input_size = (0, 0)
         self._input4_tex = None
         self._input4_size = (0, 0)
+        self._input16_tex = None
+        self._input16_size = (0, 0)
         if share is not None:
             self.atlas, self.atlas_view = share.atlas, share.atlas_view
             self.table, self.sum_m2 = share.table, share.sum_m2
@@ -132,7 +139,8 @@ class ScoreKernel(Kernel):
         layer_size = int(min(4096, d.limits["max-texture-dimension-2d"]))
         sizes = library.size.astype(np.int64)
         padded = sizes.copy()
-        padded[:, 0] = -(-padded[:, 0] // 4) * 4  # x positions stay multiples of 4: whole texels
+        k = ATLAS_PIXELS
+        padded[:, 0] = -(-padded[:, 0] // k) * k  # x positions stay multiples of 16: whole texels
         pos, layers = pack_atlas(padded, layer_size)
         if layers > d.limits["max-texture-array-layers"]:
             raise ValueError(
@@ -142,8 +150,8 @@ class ScoreKernel(Kernel):
         used_h = layer_size if layers > 1 else int(max(1, (pos[:, 1] + sizes[:, 1]).max()))
         self.atlas = d.create_texture(
             label="score.atlas",
-            size=(layer_size // 4, used_h, layers),
-            format=wgpu.TextureFormat.rgba8uint,
+            size=(layer_size // k, used_h, layers),
+            format=wgpu.TextureFormat.rgba32uint,
             usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
         )
         host = np.zeros((layers, used_h, layer_size), np.uint8)
@@ -156,7 +164,7 @@ class ScoreKernel(Kernel):
                 {"texture": self.atlas, "origin": (0, 0, layer)},
                 host[layer],
                 {"bytes_per_row": layer_size, "rows_per_image": used_h},
-                (layer_size // 4, used_h, 1),
+                (layer_size // k, used_h, 1),
             )
         self.atlas_view = self.atlas.create_view(dimension=wgpu.TextureViewDimension.d2_array)
         table = np.zeros((len(sizes), 2, 4), np.int32)
@@ -226,6 +234,35 @@ class ScoreKernel(Kernel):
         self.device.queue.write_texture(
             {"texture": self._input4_tex}, host4, {"bytes_per_row": 16 * w4, "rows_per_image": h}, (4 * w4, h, 1)
         )
+        # the same with 16 pixels a texel (rgba32uint), 16 copies: copy s holds input column 16 u - s + k in
+        # its texel u, byte k (for the template search against the atlas)
+        k = ATLAS_PIXELS
+        w16 = -(-(w + k - 1) // k) + 1
+        if self._input16_tex is None or k * w16 > self._input16_size[0] or h > self._input16_size[1]:
+            size = (max(k * w16, self._input16_size[0], 64), max(h, self._input16_size[1], 64))
+            self._input16_tex = self.device.create_texture(
+                label="score.inputs16",
+                size=(size[0], size[1], 1),
+                format=wgpu.TextureFormat.rgba32uint,
+                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
+            )
+            self._input16_view = self._input16_tex.create_view()
+            self._input16_size = size
+        host16 = np.zeros((h, k * k * w16), np.uint8)
+        row = 0
+        for a, c in enumerate(crops):
+            ch, cw = c.shape
+            for shift in range(k):
+                x = k * w16 * shift + shift
+                host16[row : row + ch, x : x + cw] = c
+                p["org16"][a, shift] = w16 * shift
+            row += ch
+        self.device.queue.write_texture(
+            {"texture": self._input16_tex},
+            host16,
+            {"bytes_per_row": k * k * w16, "rows_per_image": h},
+            (k * w16, h, 1),
+        )
         self._params = p
 
     def _groups(self, n: int) -> tuple[int, int]:
@@ -254,6 +291,7 @@ class ScoreKernel(Kernel):
                 self.scores,
                 self.dummy,
                 self._input4_view,
+                self._input16_view,
             ],
         )
         return self._run(group, n, "main")
@@ -298,6 +336,7 @@ class ScoreKernel(Kernel):
                 self.scores,
                 windows,
                 self._input4_view,
+                self._input16_view,
             ],
         )
         self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
@@ -353,6 +392,7 @@ class ScoreKernel(Kernel):
                 self.scores,
                 self.dummy,
                 self._input4_view,
+                self._input16_view,
             ],
         )
         self._dispatch(encoder, group, *self._groups(n), entry=entry)
