@@ -9,8 +9,8 @@ buffer at per-lane addresses for this access pattern, 4 pixels per load
 another ~3x over one (r8uint), and 16 per load (this layout) about 2x over 4.
 Each frame uploads the two graded input crops as an r8uint texture, as 4
 rgba8uint copies shifted by 0..3 pixels (the refinement's drawn bones read 4
-pixels a load) and, for the template search, as 16 rgba32uint copies shifted
-by 0..15 pixels, so that whatever a template's x offset from the input, one
+pixels a load) and, when the template search first scores against them, as
+16 rgba32uint copies shifted by 0..15 pixels, so that whatever a template's x offset from the input, one
 copy's texels line up with the template's.
 """
 
@@ -102,6 +102,7 @@ class ScoreKernel(Kernel):
         self._input4_size = (0, 0)
         self._input16_tex = None
         self._input16_size = (0, 0)
+        self._crops16 = None
         if share is not None:
             self.atlas, self.atlas_view = share.atlas, share.atlas_view
             self.table, self.sum_m2 = share.table, share.sum_m2
@@ -234,8 +235,22 @@ class ScoreKernel(Kernel):
         self.device.queue.write_texture(
             {"texture": self._input4_tex}, host4, {"bytes_per_row": 16 * w4, "rows_per_image": h}, (4 * w4, h, 1)
         )
-        # the same with 16 pixels a texel (rgba32uint), 16 copies: copy s holds input column 16 u - s + k in
-        # its texel u, byte k (for the template search against the atlas)
+        self._params = p
+        # the template search's copies are made when it first scores against these inputs (a tracked
+        # frame never does)
+        self._crops16 = crops
+        if self._input16_tex is None:
+            self._upload_inputs16()
+
+    def _upload_inputs16(self) -> None:
+        """The inputs as 16 rgba32uint copies with 16 pixels a texel, for ``main`` against the atlas:
+        copy s holds input column 16 u - s + k in its texel u, byte k."""
+        crops, p = self._crops16, self._params
+        if crops is None:
+            return
+        self._crops16 = None
+        w = max(c.shape[1] for c in crops)
+        h = crops[0].shape[0] + crops[1].shape[0]
         k = ATLAS_PIXELS
         w16 = -(-(w + k - 1) // k) + 1
         if self._input16_tex is None or k * w16 > self._input16_size[0] or h > self._input16_size[1]:
@@ -263,7 +278,6 @@ class ScoreKernel(Kernel):
             {"bytes_per_row": k * k * w16, "rows_per_image": h},
             (k * w16, h, 1),
         )
-        self._params = p
 
     def _groups(self, n: int) -> tuple[int, int]:
         return min(n, MAX_GROUPS_X), -(-n // MAX_GROUPS_X)
@@ -274,6 +288,7 @@ class ScoreKernel(Kernel):
         n = len(cand)
         if n == 0:
             return np.zeros(0, np.float32)
+        self._upload_inputs16()  # (its texel origins go into the uniform)
         p = self._params.copy()
         p["dims"] = (n, 0, 0, 0)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
