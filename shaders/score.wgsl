@@ -37,10 +37,11 @@
 //                                     from texel column org16[arm][s], its texel u holding crop
 //                                     columns 16 u - s .. 16 u - s + 15 (channel c, byte k: 16 u - s
 //                                     + 4 c + k)
-// Workgroup: 8 x 8 x 1, one workgroup per candidate; lanes stride the intersection
+// Workgroup: 8 x 8 x 1, one workgroup per candidate (main: MAIN_PER_GROUP candidates, MAIN_LANES
+// lanes each); lanes stride the intersection
 // (bones_main, pairs_main: one row of the pose's box per lane, 4 columns at a time: one texel of
 // inputs4 each).
-// Dispatch:  (min(n, 65535), ceil(n / 65535), 1).
+// Dispatch:  (min(g, 65535), ceil(g / 65535), 1) for g workgroups (main: g = ceil(n / MAIN_PER_GROUP)).
 
 struct Params {
     ibox0: vec4<i32>,   // input bbox x0, y0, x1, y1 (exclusive) of arm 0 (left)
@@ -114,10 +115,16 @@ fn dot16(m: vec4<u32>, p: vec4<u32>) -> u32 {
     return dot4U8Packed(m.x, p.x) + dot4U8Packed(m.y, p.y) + dot4U8Packed(m.z, p.z) + dot4U8Packed(m.w, p.w);
 }
 
+// candidates per workgroup of `main`, 64 / MAIN_PER_GROUP lanes each: on lavapipe one workgroup a
+// candidate left most lanes idle on the small intersections (measured 2x slower than 16 a group)
+const MAIN_PER_GROUP: u32 = 16u;
+const MAIN_LANES: u32 = 4u;
+
 @compute @workgroup_size(8, 8, 1)
 fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let c = candidate_index(wid);
     let lane = lid.y * 8u + lid.x;
+    let sub = lane % MAIN_LANES;  // this lane's place among its candidate's lanes
+    let c = candidate_index(wid) * MAIN_PER_GROUP + lane / MAIN_LANES;
     let n = params.dims.x;
     let valid = c < n;
     var acc = 0u;
@@ -144,13 +151,14 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         let ay = a.y + lo.y - tb.y;
         let iy = input_origin(arm).y + lo.y - ib.y;
         if (ng > 0 && nr > 0) {
-            // the lanes walk the intersection's (row, group) cells in row order, 64 apart
+            // the candidate's lanes walk the intersection's (row, group) cells in row order
             let cells = nr * ng;
-            let dr = 64 / ng;
-            let dg = 64 % ng;
-            var r = i32(lane) / ng;
-            var g = i32(lane) % ng;
-            for (var k = i32(lane); k < cells; k = k + 64) {
+            let step = i32(MAIN_LANES);
+            let dr = step / ng;
+            let dg = step % ng;
+            var r = i32(sub) / ng;
+            var g = i32(sub) % ng;
+            for (var k = i32(sub); k < cells; k = k + step) {
                 let m16 = textureLoad(atlas, vec2<i32>(ax + g, ay + r), a.z, 0);
                 let p16 = textureLoad(inputs16, vec2<i32>(copy_x + g, iy + r), 0);
                 acc = acc + dot16(m16, p16);
@@ -163,9 +171,14 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
             }
         }
     }
-    let total = reduce(lane, vec2<f32>(f32(acc), 0.0));
-    if (valid && lane == 0u) {
-        scores[c] = eq2(total.x, params.sums[arm], sum_m2[t]);
+    partial[lane] = vec2<f32>(f32(acc), 0.0);
+    workgroupBarrier();
+    if (valid && sub == 0u) {
+        var total = 0.0;
+        for (var k = 0u; k < MAIN_LANES; k = k + 1u) {
+            total = total + partial[lane + k].x;
+        }
+        scores[c] = eq2(total, params.sums[arm], sum_m2[t]);
     }
 }
 

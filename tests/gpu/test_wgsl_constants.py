@@ -13,7 +13,7 @@ import pytest
 
 from armpose_gpu.gpu import morphology, refine_loop, silhouette
 from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
-from armpose_gpu.gpu.score import PAIR_SEGMENTS, PAIR_STRIDE, ScoreKernel
+from armpose_gpu.gpu.score import MAIN_LANES, MAIN_PER_GROUP, PAIR_SEGMENTS, PAIR_STRIDE, ScoreKernel
 from armpose_gpu.gpu.shaders import load_source
 from armpose_gpu.model.solids import N_CAPSULES, Label
 from armpose_gpu.reference.bone import EMPTY
@@ -34,6 +34,8 @@ CONSTANTS = {
     ("silhouette", "LABEL_SHIRT"): int(Label.SHIRT),
     ("score", "PAIR_SEGMENTS"): PAIR_SEGMENTS,  # segments of a pair (both arms' bones) that encode_bones packs
     ("score", "PAIR_STRIDE"): PAIR_STRIDE,  # table rows per pair
+    ("score", "MAIN_PER_GROUP"): MAIN_PER_GROUP,  # candidates per workgroup of main: the dispatch's count
+    ("score", "MAIN_LANES"): MAIN_LANES,  # lanes per candidate of main (64 / MAIN_PER_GROUP)
     ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
     ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count

@@ -21,7 +21,7 @@ import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["ScoreKernel", "PARAMS_DTYPE", "PAIR_SEGMENTS", "PAIR_STRIDE", "pack_atlas"]
+__all__ = ["ScoreKernel", "PARAMS_DTYPE", "PAIR_SEGMENTS", "PAIR_STRIDE", "MAIN_PER_GROUP", "MAIN_LANES", "pack_atlas"]
 
 PARAMS_DTYPE = np.dtype(
     [
@@ -35,6 +35,8 @@ PARAMS_DTYPE = np.dtype(
     ]
 )  # per arm, the texel column where each shifted copy starts (of inputs4, of inputs16)
 ATLAS_PIXELS = 16  # template pixels per atlas texel (rgba32uint, 4 u8 per channel)
+MAIN_PER_GROUP = 16  # candidates per workgroup of the template search's entry point (score.wgsl main)
+MAIN_LANES = 64 // MAIN_PER_GROUP
 MAX_GROUPS_X = 65535
 
 
@@ -314,7 +316,8 @@ class ScoreKernel(Kernel):
     def _run(self, group, n: int, entry: str) -> np.ndarray:
         """One submit: the dispatch of ``n`` candidates and the readback of their scores."""
         enc = self.device.create_command_encoder()
-        self._dispatch(enc, group, *self._groups(n), entry=entry)
+        groups = -(-n // MAIN_PER_GROUP) if entry == "main" else n
+        self._dispatch(enc, group, *self._groups(groups), entry=entry)
         return np.frombuffer(self.readback.submit_and_read(enc, self.scores, 4 * n), np.float32).copy()
 
     def encode_windows(
