@@ -38,10 +38,11 @@
 //                                     columns 16 u - s .. 16 u - s + 15 (channel c, byte k: 16 u - s
 //                                     + 4 c + k)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate (main: MAIN_PER_GROUP candidates, MAIN_LANES
-// lanes each); lanes stride the intersection
+// lanes each; bones_main: BONES_PER_GROUP poses, BONES_LANES lanes each); lanes stride the intersection
 // (bones_main, pairs_main: one row of the pose's box per lane, 4 columns at a time: one texel of
 // inputs4 each).
-// Dispatch:  (min(g, 65535), ceil(g / 65535), 1) for g workgroups (main: g = ceil(n / MAIN_PER_GROUP)).
+// Dispatch:  (min(g, 65535), ceil(g / 65535), 1) for g workgroups (main: g = ceil(n / MAIN_PER_GROUP),
+// bones_main: ceil(n / BONES_PER_GROUP), else n).
 
 struct Params {
     ibox0: vec4<i32>,   // input bbox x0, y0, x1, y1 (exclusive) of arm 0 (left)
@@ -284,10 +285,16 @@ fn columns4(x: i32) -> vec4<f32> {
     return f32(x) + vec4<f32>(0.0, 1.0, 2.0, 3.0);
 }
 
+// poses per workgroup of `bones_main`, 64 / BONES_PER_GROUP lanes (rows) each: 1.2-1.3x faster on
+// lavapipe than one pose a workgroup, whose lanes outnumbered the rows of most boxes
+const BONES_PER_GROUP: u32 = 4u;
+const BONES_LANES: u32 = 16u;
+
 @compute @workgroup_size(8, 8, 1)
 fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let c = candidate_index(wid);
     let lane = lid.y * 8u + lid.x;
+    let sub = lane % BONES_LANES;  // this lane's place among its pose's lanes
+    let c = candidate_index(wid) * BONES_PER_GROUP + lane / BONES_LANES;
     let valid = c < params.dims.x;
     var cross = 0.0;
     var m2 = 0.0;
@@ -313,7 +320,7 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
         let scale = 255.0 / (r + 1.0);
         let ib = input_box(arm);
         // one row per invocation; in it only the columns that a segment's band can reach, 4 at a time
-        for (var y = box.y + i32(lane); y < box.w; y = y + 64) {
+        for (var y = box.y + i32(sub); y < box.w; y = y + i32(BONES_LANES)) {
             let fy = f32(y);
             let c0 = band(a0, d0, fy, r);
             let c1 = band(a1, d1, fy, r);
@@ -330,8 +337,13 @@ fn bones_main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
             }
         }
     }
-    let total = reduce(lane, vec2<f32>(cross, m2));
-    if (valid && lane == 0u) {
+    partial[lane] = vec2<f32>(cross, m2);
+    workgroupBarrier();
+    if (valid && sub == 0u) {
+        var total = vec2<f32>(0.0);
+        for (var k = 0u; k < BONES_LANES; k = k + 1u) {
+            total = total + partial[lane + k];
+        }
         scores[c] = eq2(total.x, params.sums[arm], total.y);
     }
 }

@@ -13,7 +13,15 @@ import pytest
 
 from armpose_gpu.gpu import morphology, refine_loop, silhouette
 from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
-from armpose_gpu.gpu.score import MAIN_LANES, MAIN_PER_GROUP, PAIR_SEGMENTS, PAIR_STRIDE, ScoreKernel
+from armpose_gpu.gpu.score import (
+    BONES_LANES,
+    BONES_PER_GROUP,
+    MAIN_LANES,
+    MAIN_PER_GROUP,
+    PAIR_SEGMENTS,
+    PAIR_STRIDE,
+    ScoreKernel,
+)
 from armpose_gpu.gpu.shaders import load_source
 from armpose_gpu.model.solids import N_CAPSULES, Label
 from armpose_gpu.reference.bone import EMPTY
@@ -36,6 +44,8 @@ CONSTANTS = {
     ("score", "PAIR_STRIDE"): PAIR_STRIDE,  # table rows per pair
     ("score", "MAIN_PER_GROUP"): MAIN_PER_GROUP,  # candidates per workgroup of main: the dispatch's count
     ("score", "MAIN_LANES"): MAIN_LANES,  # lanes per candidate of main (64 / MAIN_PER_GROUP)
+    ("score", "BONES_PER_GROUP"): BONES_PER_GROUP,  # poses per workgroup of bones_main: the dispatch's count
+    ("score", "BONES_LANES"): BONES_LANES,  # lanes per pose of bones_main
     ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
     ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count

@@ -21,7 +21,17 @@ import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, TEXTURE_U32, TEXTURE_U32_ARRAY, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["ScoreKernel", "PARAMS_DTYPE", "PAIR_SEGMENTS", "PAIR_STRIDE", "MAIN_PER_GROUP", "MAIN_LANES", "pack_atlas"]
+__all__ = [
+    "ScoreKernel",
+    "PARAMS_DTYPE",
+    "PAIR_SEGMENTS",
+    "PAIR_STRIDE",
+    "MAIN_PER_GROUP",
+    "MAIN_LANES",
+    "BONES_PER_GROUP",
+    "BONES_LANES",
+    "pack_atlas",
+]
 
 PARAMS_DTYPE = np.dtype(
     [
@@ -37,6 +47,8 @@ PARAMS_DTYPE = np.dtype(
 ATLAS_PIXELS = 16  # template pixels per atlas texel (rgba32uint, 4 u8 per channel)
 MAIN_PER_GROUP = 16  # candidates per workgroup of the template search's entry point (score.wgsl main)
 MAIN_LANES = 64 // MAIN_PER_GROUP
+BONES_PER_GROUP = 4  # poses per workgroup of bones_main (the refinement's drawn bones)
+BONES_LANES = 64 // BONES_PER_GROUP
 MAX_GROUPS_X = 65535
 
 
@@ -413,7 +425,8 @@ class ScoreKernel(Kernel):
                 self._input16_view,
             ],
         )
-        self._dispatch(encoder, group, *self._groups(n), entry=entry)
+        groups = -(-n // BONES_PER_GROUP) if entry == "bones_main" else n
+        self._dispatch(encoder, group, *self._groups(groups), entry=entry)
 
 
 PAIR_SEGMENTS = 6  # pairs_main: both arms' bones, 3 links each
