@@ -28,7 +28,7 @@ from .multiview import CombinedScorer, refine_from_starts, search_views, view_sc
 from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
 from .search import search_templates
 from .tracking import rescore_templates, score_previous
-from .view import View
+from .view import View, segment_views
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
 
@@ -217,7 +217,7 @@ class Matcher:
         if not self._ready or any(v.segmenter.background is None for v in self.views):
             raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
         frames = self._frames(frame)
-        segs = [view.segment(f, name) for view, (f, name) in zip(self.views, frames)]
+        segs = segment_views(self.views, frames)  # every view's arms graded in one submit
         previous = self._previous if self.track else None
         # both arms in one region (hands together, arms crossed): split it by the previous pose, or, with
         # no pose to split by, first at the shoulders, then again by a first estimate's links

@@ -21,6 +21,7 @@ from ..model.body import BodyModel
 from ..model.pose import JointLimits, forward_kinematics
 from ..poses.poseset import PoseSet
 from ..segmentation import BackgroundModel, SegmentationConfig, Segmenter
+from ..segmentation.segmenter import grade_views
 from ..templates.chain import fit_working_scale
 from ..templates.library import TemplateLibrary
 from ..templates.renderer import ModelImageRenderer
@@ -28,7 +29,7 @@ from .config import MatchConfig
 from .refinement import Refiner
 from .scorers import PoseScorer
 
-__all__ = ["View"]
+__all__ = ["View", "segment_views"]
 
 
 class View:
@@ -108,12 +109,15 @@ class View:
 
     def segment(self, frame: np.ndarray, name: str = "frame"):
         """The segmentation of this camera's ``frame`` (checked, and undistorted through the lens)."""
+        return segment_views([self], [(frame, name)])[0]
+
+    def prepare(self, frame: np.ndarray, name: str = "frame"):
+        """:meth:`Segmenter.prepare <armpose_gpu.segmentation.segmenter.Segmenter.prepare>` of this
+        camera's ``frame`` (checked, and undistorted through the lens): all but the grading."""
         check_image(frame, name, size=self.frame_size)
         if self.lens is not None:
             frame = self.lens.undistort_image(frame)  # the segmentation is in the ideal camera's pixels
-        seg = self.segmenter.segment(frame)
-        self.last_segmentation = seg  # for overlays: the extracted regions
-        return seg
+        return self.segmenter.prepare(frame)
 
     def observe(self, frame: np.ndarray, name: str = "frame") -> None:
         """Let the segmentation learn from ``frame`` (its colours) without matching it."""
@@ -136,3 +140,17 @@ class View:
     def project(self, pose: np.ndarray) -> np.ndarray:
         """(2, 4, 2) joints of ``pose`` in this view's working pixels."""
         return self.work_camera.project(forward_kinematics(self.body, pose)[0])
+
+
+def segment_views(views: list, frames: list, pending: list | None = None) -> list:
+    """The segmentation of each view's frame (``frames[v]``: (frame, name for errors)), the arms of
+    all views graded in one batch (:func:`~armpose_gpu.segmentation.segmenter.grade_views`, one
+    submit on the GPU). ``pending``: the views' frames already prepared (:meth:`View.prepare`)."""
+    pending = pending if pending is not None else [v.prepare(f, name) for v, (f, name) in zip(views, frames)]
+    graded = grade_views([v.segmenter for v in views], pending)
+    segs = []
+    for view, pend, (crops, ms) in zip(views, pending, graded):
+        seg = view.segmenter.finish(pend, crops, ms)
+        view.last_segmentation = seg  # for overlays: the extracted regions
+        segs.append(seg)
+    return segs

@@ -38,6 +38,7 @@ at the working resolution, :class:`Segmenter` runs:
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -65,6 +66,9 @@ __all__ = [
     "ArmInput",
     "Segmentation",
     "Segmenter",
+    "PendingSegmentation",
+    "GradePlan",
+    "grade_views",
     "estimate_noise_sigma",
 ]
 
@@ -86,6 +90,70 @@ def _arm_input(
     else:
         a.best_effort = False
     return a
+
+
+@dataclass
+class PendingSegmentation:
+    """A frame prepared by :meth:`Segmenter.prepare`, its arms not graded yet (``done``: the whole
+    segmentation already, when nothing is left to grade)."""
+
+    done: Segmentation | None = None
+    assignment: Assignment | None = None
+    arm_regions: list = field(default_factory=lambda: [None, None])
+    best_effort: list = field(default_factory=lambda: [False, False])
+    skin: np.ndarray | None = None
+    regions: list = field(default_factory=list)
+    thresholds: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+
+
+@dataclass
+class GradePlan:
+    """The masks :meth:`Segmenter.grade` sends through the chain: ``n`` regions, those at ``todo``
+    packed into ``windows`` (k, 4) and ``masks`` (k, h, w), graded with ``params`` (``dilated``: the
+    masks are dilated already)."""
+
+    n: int
+    todo: list
+    windows: np.ndarray
+    masks: np.ndarray
+    params: ChainParams
+    dilated: bool
+
+
+def grade_views(segmenters: list, pendings: list) -> list:
+    """The graded crops of each prepared frame's arms (``pendings[v]`` of ``segmenters[v]``), the
+    masks of all cameras that share a backend, a chain and an image size sent through it in one
+    batch (on the GPU one submit). Returns, per camera, (crops as :meth:`Segmenter.grade` gives
+    them, or None for a frame already done; the milliseconds of its share of the grading)."""
+    out: list = [(None, 0.0)] * len(segmenters)
+    groups: dict = {}
+    for v, (seg, pend) in enumerate(zip(segmenters, pendings)):
+        if pend.done is not None:
+            continue
+        plan = seg.grade_plan(pend.arm_regions)
+        if plan is None:
+            out[v] = ([None, None], 0.0)
+            continue
+        key = (id(seg.backend), plan.params, plan.dilated, seg.camera.image_size)
+        groups.setdefault(key, []).append((v, seg, plan))
+    for members in groups.values():
+        t0 = time.perf_counter()
+        h = max(p.masks.shape[1] for _, _, p in members)
+        w = max(p.masks.shape[2] for _, _, p in members)
+        masks = np.zeros((sum(len(p.masks) for _, _, p in members), h, w), bool)
+        start = 0
+        for _, _, p in members:
+            masks[start : start + len(p.masks), : p.masks.shape[1], : p.masks.shape[2]] = p.masks
+            start += len(p.masks)
+        _, lead, plan0 = members[0]
+        graded = lead._graded_chain(masks, plan0.params, dilated=plan0.dilated)
+        ms = (time.perf_counter() - t0) * 1e3 / len(members)
+        start = 0
+        for v, seg, p in members:
+            out[v] = (seg.grade_finish(p, graded[start : start + len(p.masks)]), ms)
+            start += len(p.masks)
+    return out
 
 
 class Segmenter:
@@ -195,19 +263,37 @@ class Segmenter:
 
         ``params`` and ``image_size`` override the working ones (the coarse refinement stage).
         """
+        plan = self.grade_plan(regions, params=params, image_size=image_size)
+        if plan is None:
+            return [None] * len(regions)
+        return self.grade_finish(plan, self._graded_chain(plan.masks, plan.params, dilated=plan.dilated))
+
+    def grade_plan(
+        self,
+        regions: list[Region | None],
+        *,
+        params: ChainParams | None = None,
+        image_size: tuple[int, int] | None = None,
+    ) -> GradePlan | None:
+        """The windows and masks :meth:`grade` sends through the chain (None with no region): the
+        part that :func:`grade_views` batches over several cameras' segmenters."""
         params = params or self.params
         todo = [i for i, r in enumerate(regions) if r is not None]
-        out: list = [None] * len(regions)
         if not todo:
-            return out
+            return None
         # labeling dilated the regions already (at the working resolution, with the same disk):
         # then the GPU only thins and grades, and as the skeleton lies inside the dilated box
         # the window needs only the grade's reach around it
         pre = params == self.params and all(regions[i].dilated is not None for i in todo)
         m = params.grade_radius + 1 if pre else params.margin
         windows, masks = pack_windows([regions[i] for i in todo], m, image_size or self.camera.image_size, dilated=pre)
-        graded = self._graded_chain(masks, params, dilated=pre)
-        for i, crop in zip(todo, crop_windows(graded, windows)):
+        return GradePlan(len(regions), todo, windows, masks, params, pre)
+
+    @staticmethod
+    def grade_finish(plan: GradePlan, graded: np.ndarray) -> list[tuple[np.ndarray, tuple] | None]:
+        """:meth:`grade`'s crops from the chain's output ``graded`` (n, h, w) for ``plan``'s masks."""
+        out: list = [None] * plan.n
+        for i, crop in zip(plan.todo, crop_windows(graded, plan.windows)):
             out[i] = crop
         return out
 
@@ -236,6 +322,17 @@ class Segmenter:
 
     def segment(self, frame: np.ndarray) -> Segmentation:
         """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""
+        pending = self.prepare(frame)
+        if pending.done is not None:
+            return pending.done
+        t2 = time.perf_counter()
+        graded = self.grade(pending.arm_regions)
+        return self.finish(pending, graded, (time.perf_counter() - t2) * 1e3)
+
+    def prepare(self, frame: np.ndarray) -> PendingSegmentation:
+        """Everything of :meth:`segment` before the grading: the skin, the regions, the assignment,
+        and what the frame teaches the colour and background models (so the next frame may be
+        prepared before this one is graded, and several cameras' frames graded in one batch)."""
         t0 = time.perf_counter()
         work = self._working_frame(frame)
         skin, thresholds = self.skin_mask(work)
@@ -245,14 +342,30 @@ class Segmenter:
             arms = [ArmInput(side=s, status=Status.LOW_CONTRAST) for s in range(2)]
             self._adapt_background(work, skin, thresholds["diff"])
             timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": 0.0, "grade_ms": 0.0}
-            return Segmentation(arms[0], arms[1], None, skin > 0, [], thresholds, timings)
+            return PendingSegmentation(done=Segmentation(arms[0], arms[1], None, skin > 0, [], thresholds, timings))
         regions = self.regions(skin)
         assignment = self.assign(regions)
         arm_regions, best_effort = take_face_away(assignment, self.projected)
         t2 = time.perf_counter()
-        graded = self.grade(arm_regions)
-        t3 = time.perf_counter()
-        arms = [_arm_input(s, assignment.status[s], arm_regions[s], best_effort[s], graded[s]) for s in range(2)]
         self._adapt_background(work, skin, thresholds["diff"])
-        timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": (t2 - t1) * 1e3, "grade_ms": (t3 - t2) * 1e3}
-        return Segmentation(arms[0], arms[1], assignment.face, skin > 0, regions, thresholds, timings)
+        timings = {"skin_ms": (t1 - t0) * 1e3, "regions_ms": (t2 - t1) * 1e3}
+        return PendingSegmentation(
+            assignment=assignment,
+            arm_regions=arm_regions,
+            best_effort=best_effort,
+            skin=skin,
+            regions=regions,
+            thresholds=thresholds,
+            timings=timings,
+        )
+
+    @staticmethod
+    def finish(pending: PendingSegmentation, graded: list, grade_ms: float = 0.0) -> Segmentation:
+        """The :class:`Segmentation` of a prepared frame from its arms' graded crops (``graded``, as
+        :meth:`grade` returns them for ``pending.arm_regions``)."""
+        if pending.done is not None:
+            return pending.done
+        a = pending.assignment
+        arms = [_arm_input(s, a.status[s], pending.arm_regions[s], pending.best_effort[s], graded[s]) for s in range(2)]
+        timings = {**pending.timings, "grade_ms": grade_ms}
+        return Segmentation(arms[0], arms[1], a.face, pending.skin > 0, pending.regions, pending.thresholds, timings)
