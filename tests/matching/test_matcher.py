@@ -147,6 +147,44 @@ def test_a_matcher_resumed_after_the_frames_before_matches_as_one_run(matcher, s
     matcher.reset_tracking()
 
 
+def test_match_frames_gives_match_frames_results_reading_one_frame_ahead(matcher, frames):
+    _, imgs = frames
+    colour = matcher.views[0].segmenter.skin_model.colour
+
+    def plain(r):
+        return {k: v for k, v in r.to_dict().items() if k != "timings"}
+
+    matcher._resume(None, 0)
+    one_by_one = [plain(matcher.match_frame(f)) for f in imgs]
+    lut = colour._lut.copy()
+    matcher._resume(None, 0)
+    read = []
+
+    def source():
+        for f in imgs:
+            read.append(f)
+            yield f
+
+    results = []
+    for r in matcher.match_frames(source()):
+        assert len(read) - len(results) in (1, 2)  # the next frame is read (and prepared) ahead
+        results.append(r)
+    assert [plain(r) for r in results] == one_by_one
+    assert np.array_equal(colour._lut, lut)  # the segmentation learnt the same, bit for bit
+    assert all(r.timings["total_ms"] >= r.timings["segment_ms"] > 0 for r in results)
+    # a bad frame: the frames before it are matched, then its error, in its turn
+    got = []
+    with pytest.raises(ValueError, match="frame"):
+        for r in matcher.match_frames([imgs[0], imgs[1], imgs[2][:100]]):
+            got.append(r)
+    assert len(got) == 2
+    # leaving early stops the reading
+    it = matcher.match_frames(imgs)
+    next(it)
+    it.close()
+    matcher.reset_tracking()
+
+
 def test_touching_hands_are_found_in_a_single_frame(gpu, poses, scene, tmp_path_factory):
     # both forearms raised in front of the chest, the hands touching: one skin region, no
     # previous frame to split it by; a best effort for each arm, flagged "merged"

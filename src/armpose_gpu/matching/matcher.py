@@ -11,7 +11,8 @@ the NumPy reference kernels.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -204,8 +205,7 @@ class Matcher:
     def _observe(self, frame) -> None:
         """Learn from ``frame`` (one per camera) what matching it would teach the segmentation (the
         colours), without matching it or changing the tracking state."""
-        if not self._ready or any(v.segmenter.background is None for v in self.views):
-            raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
+        self._check_ready()
         for view, (f, name) in zip(self.views, self._frames(frame)):
             view.observe(f, name)
 
@@ -214,10 +214,50 @@ class Matcher:
         """Both arms' joint angles in ``frame`` ((H, W, 3) uint8 BGR, the background's size); with
         several cameras a list of synchronised frames, one per camera in the cameras' order."""
         t0 = time.perf_counter()
+        self._check_ready()
+        pending = [view.prepare(f, name) for view, (f, name) in zip(self.views, self._frames(frame))]
+        return self._match_prepared(pending, t0)
+
+    def match_frames(self, frames: Iterable) -> Iterator[FrameResult]:
+        """:meth:`match_frame` of each frame of ``frames`` (an iterable of what match_frame takes), in
+        order, with the same results: while one frame is matched, the next is read and prepared (its
+        segmentation up to the grading: skin, regions, assignment) on a second thread.
+
+        The next frame is read before a frame's result is given, so where frames arrive live a result
+        comes a frame later. Leaving the loop early leaves the matcher one frame further on than the
+        results given (its colour and background models have seen the frame read ahead).
+        """
+        self._check_ready()
+        it = iter(frames)
+
+        def prepare_next():
+            try:
+                frame = next(it)
+            except StopIteration:
+                return None
+            t0 = time.perf_counter()
+            pending = [view.prepare(f, name) for view, (f, name) in zip(self.views, self._frames(frame))]
+            return pending, time.perf_counter() - t0
+
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="armpose-prepare") as pool:
+            ahead = pool.submit(prepare_next)
+            while True:
+                got = ahead.result()  # a bad frame's error is raised here, in its turn
+                if got is None:
+                    return
+                ahead = pool.submit(prepare_next)
+                pending, prepare_s = got
+                # the frame's timings count its preparation, as match_frame's do
+                yield self._match_prepared(pending, time.perf_counter() - prepare_s)
+
+    def _check_ready(self) -> None:
         if not self._ready or any(v.segmenter.background is None for v in self.views):
             raise ValueError("no background set: call matcher.set_background(frame_without_subject) first")
-        frames = self._frames(frame)
-        segs = segment_views(self.views, frames)  # every view's arms graded in one submit
+
+    def _match_prepared(self, pending: list, t0: float) -> FrameResult:
+        """The rest of :meth:`match_frame` once every view's frame is prepared (``pending``, one per view);
+        ``t0``: when the frame's work began (its timings run from it)."""
+        segs = segment_views(self.views, None, pending)  # every view's arms graded in one submit
         previous = self._previous if self.track else None
         # both arms in one region (hands together, arms crossed): split it by the previous pose, or, with
         # no pose to split by, first at the shoulders, then again by a first estimate's links

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -79,10 +81,21 @@ def _match_frames(matcher, source, rec, bar, *, smooth, draw: bool, truth, label
     """The per-frame loop: each frame matched, smoothed, drawn (``draw``) and recorded; returns (results, seconds
     per frame)."""
     results, times = [], []
-    for i, frame in enumerate(source):
+    read = deque()  # the frames read, the next one ahead of its result (Matcher.match_frames)
+
+    def frames():
+        for frame in source:
+            read.append(frame)
+            yield frame
+
+    matched = matcher.match_frames(frames())
+    for i in itertools.count():
         t = time.perf_counter()
-        r = matcher.match_frame(frame)
+        r = next(matched, None)
+        if r is None:
+            break
         times.append(time.perf_counter() - t)
+        frame = read.popleft()
         if smooth is not None:
             r = smooth(r, i / source.fps, matcher.body, _frame_cameras(matcher))
         results.append(r)
