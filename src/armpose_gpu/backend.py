@@ -64,6 +64,11 @@ class Backend:
         boxes, sides, radius), one per view; returns one float64 array per job (on the GPU one submit)."""
         return [scoring.bones(seg, boxes, sides, radius) for scoring, seg, boxes, sides, radius in jobs]
 
+    def templates_of_views(self, jobs: list) -> list:
+        """:meth:`Scoring.templates` in several views at once: ``jobs`` a list of (scoring, candidates,
+        arms), one per view; returns one float64 array per job (on the GPU one submit)."""
+        return [scoring.templates(cands, arms) for scoring, cands, arms in jobs]
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
 
@@ -236,19 +241,32 @@ class WgpuBackend(Backend):
     def bones_of_views(self, jobs: list) -> list:
         # every view's dispatch in one encoder, their scores copied side by side into one staging
         # buffer: one submit and one wait for all views (a refinement step of several views)
-        from .gpu.kernel import submit
-
-        jobs = [j for j in jobs]
-        if not jobs:
-            return []
         enc = self.gpu.device.create_command_encoder()
         sizes = []
         for scoring, seg, boxes, sides, radius in jobs:
             sizes.append(scoring.kernel.encode_bones(enc, seg, boxes, sides, radius) if len(seg) else 0)
-        readback = jobs[0][0].kernel.readback
+        return self._read_views(enc, [j[0] for j in jobs], sizes)
+
+    def templates_of_views(self, jobs: list) -> list:
+        # as bones_of_views: the template search of every view in one submit
+        enc = self.gpu.device.create_command_encoder()
+        sizes = []
+        for scoring, cands, _ in jobs:
+            c = np.concatenate(cands) if len(cands) else np.zeros(0, np.uint32)
+            sizes.append(scoring.kernel.encode_templates(enc, c) if len(c) else 0)
+        return self._read_views(enc, [j[0] for j in jobs], sizes)
+
+    def _read_views(self, enc, scorings: list, sizes: list) -> list:
+        """Submit ``enc`` (each scoring's kernel's dispatch recorded, ``sizes[i]`` bytes of scores), their
+        scores copied side by side into one staging buffer and read in one wait: one float64 array each."""
+        from .gpu.kernel import submit
+
+        if not scorings:
+            return []
+        readback = scorings[0].kernel.readback
         readback.prepare(sum(sizes))
         offset = 0
-        for (scoring, *_), nbytes in zip(jobs, sizes):
+        for scoring, nbytes in zip(scorings, sizes):
             if nbytes:
                 readback.copy(enc, scoring.kernel.scores.buffer, nbytes, dst_offset=offset)
             offset += nbytes

@@ -298,10 +298,18 @@ class ScoreKernel(Kernel):
 
     def score(self, candidates: np.ndarray) -> np.ndarray:
         """eq.(2) (float32) of each library template index in ``candidates`` against its arm's input."""
-        cand = np.ascontiguousarray(candidates, dtype=np.uint32)
-        n = len(cand)
+        n = len(candidates)
         if n == 0:
             return np.zeros(0, np.float32)
+        enc = self.device.create_command_encoder()
+        nbytes = self.encode_templates(enc, candidates)
+        return np.frombuffer(self.readback.submit_and_read(enc, self.scores, nbytes), np.float32).copy()
+
+    def encode_templates(self, encoder, candidates: np.ndarray) -> int:
+        """Record :meth:`score`'s dispatch into ``encoder`` (its scores in :attr:`scores`); returns their
+        byte count. Several kernels (the views of a matcher) share one submit so."""
+        cand = np.ascontiguousarray(candidates, dtype=np.uint32)
+        n = len(cand)
         self._upload_inputs16()  # (its texel origins go into the uniform)
         p = self._params.copy()
         p["dims"] = (n, 0, 0, 0)
@@ -323,14 +331,8 @@ class ScoreKernel(Kernel):
                 self._input16_view,
             ],
         )
-        return self._run(group, n, "main")
-
-    def _run(self, group, n: int, entry: str) -> np.ndarray:
-        """One submit: the dispatch of ``n`` candidates and the readback of their scores."""
-        enc = self.device.create_command_encoder()
-        groups = -(-n // MAIN_PER_GROUP) if entry == "main" else n
-        self._dispatch(enc, group, *self._groups(groups), entry=entry)
-        return np.frombuffer(self.readback.submit_and_read(enc, self.scores, 4 * n), np.float32).copy()
+        self._dispatch(encoder, group, *self._groups(-(-n // MAIN_PER_GROUP)), entry="main")
+        return 4 * n
 
     def encode_windows(
         self,

@@ -385,7 +385,7 @@ class Matcher:
             best_pose = [None if b is None else (int(view.library.pose_index[b[0]]), b[1]) for b in best]
         else:
             best_pose, counts, own_best = search_views(
-                self.views, sees, search, inputs, self.config, use_prefilter=self.use_prefilter
+                self.views, sees, search, inputs, self.config, use_prefilter=self.use_prefilter, backend=self._backend
             )
         t3 = time.perf_counter()
         tracked = [s for s in search if best_pose[s] is not None and source[s] is None and previous is not None]

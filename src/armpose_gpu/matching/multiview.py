@@ -87,7 +87,15 @@ class CombinedScorer:
 
 
 def search_views(
-    views: list, sees: np.ndarray, arms: list, inputs: list, config: MatchConfig, *, use_prefilter=True, shortlist=32
+    views: list,
+    sees: np.ndarray,
+    arms: list,
+    inputs: list,
+    config: MatchConfig,
+    *,
+    use_prefilter=True,
+    shortlist=32,
+    backend=None,
 ):
     """Best (pose index, score) per arm of ``arms`` over all views, and the poses scored per arm.
 
@@ -104,15 +112,16 @@ def search_views(
     if not arms:
         return best, counts, [[None, None] for _ in views]
     scored = [dict() for _ in views]  # per view: {arm: {pose index: eq.(2)}}
+    jobs = []
     for v, view in enumerate(views):
         seen = [s for s in arms if sees[v, s]]
-        cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
-        if not seen:
-            continue
-        scores = view.scoring.templates(cands, seen)
+        if seen:
+            cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
+            jobs.append((v, seen, cands))
+    for (v, seen, cands), scores in zip(jobs, _templates_of_views(views, jobs, backend)):
         start = 0
         for s, c in zip(seen, cands):
-            scored[v][s] = dict(zip(view.library.pose_index[c].tolist(), scores[start : start + len(c)].tolist()))
+            scored[v][s] = dict(zip(views[v].library.pose_index[c].tolist(), scores[start : start + len(c)].tolist()))
             start += len(c)
     short = {}
     for s in arms:
@@ -122,6 +131,7 @@ def search_views(
             keep.update(sorted(own, key=own.get)[:shortlist])
         short[s] = np.array(sorted(keep), dtype=np.int64)
         counts[s] = sum(len(scored[v].get(s, {})) for v in range(len(views)))
+    jobs, rest = [], []
     for v, view in enumerate(views):
         missing = {s: [k for k in short[s].tolist() if k not in scored[v].get(s, {})] for s in arms if sees[v, s]}
         missing = {s: k for s, k in missing.items() if k}
@@ -130,7 +140,9 @@ def search_views(
         seen = list(missing)
         templates = [view.library.template_index(s)[np.array(missing[s])] for s in seen]
         has = [t >= 0 for t in templates]
-        scores = view.scoring.templates([t[h] for t, h in zip(templates, has)], seen)
+        jobs.append((v, seen, [t[h] for t, h in zip(templates, has)]))
+        rest.append((missing, templates, has))
+    for (v, seen, _), (missing, templates, has), scores in zip(jobs, rest, _templates_of_views(views, jobs, backend)):
         start = 0
         for s, t, h in zip(seen, templates, has):
             sc = np.ones(len(t))  # a pose without a template in this view: the arm is not in its image
@@ -145,6 +157,14 @@ def search_views(
         k = int(np.argmin(mean))
         best[s] = (int(short[s][k]), float(mean[k]))
     return best, counts, _own_best(scored, arms)
+
+
+def _templates_of_views(views: list, jobs: list, backend) -> list:
+    """eq.(2) of each job's (view, arms, candidates per arm) templates against that view's inputs: every
+    view in one submit where ``backend`` can (its ``templates_of_views``), else one call per view."""
+    if backend is not None and hasattr(backend, "templates_of_views"):
+        return backend.templates_of_views([(views[v].scoring, cands, seen) for v, seen, cands in jobs])
+    return [views[v].scoring.templates(cands, seen) for v, seen, cands in jobs]
 
 
 def _own_best(scored: list, arms: list) -> list:
