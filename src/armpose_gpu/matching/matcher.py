@@ -287,7 +287,7 @@ class Matcher:
         if len(self.views) == 1:
             result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera, visible)
         else:
-            scores = view_scores(self.views, est.pose, inputs)
+            scores = view_scores(self.views, est.pose, inputs, backend=self._backend)
             result = views_result(est, inputs, self.body, self.frame_cameras, scores, visible)
         found = [any(inp[s].usable for inp in inputs) for s in (0, 1)]
         if any(found):

@@ -180,7 +180,7 @@ def _own_best(scored: list, arms: list) -> list:
     return out
 
 
-def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None) -> list:
+def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=None) -> list:
     """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm), on the
     scorer each view tracks with (drawn bones when it refines with them).
 
@@ -195,13 +195,18 @@ def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None) -> list:
     last = getattr(views[0], "_last_view_scores", None)
     if last is not None and last[0] == key:
         return [list(row) for row in last[2]]
-    out = []
-    for view, arms in zip(views, arms_of):
-        row: list = [None, None]
-        if arms:
-            for s, sc in zip(arms, view.track_scorer.score(np.tile(pose, (len(arms), 1)), list(arms))):
-                row[s] = float(sc)
-        out.append(row)
+    out = [[None, None] for _ in views]
+    busy = [v for v, arms in enumerate(arms_of) if arms]
+    scorers = [views[v].track_scorer for v in busy]
+    rows = [(np.tile(pose, (len(arms_of[v]), 1)), list(arms_of[v])) for v in busy]
+    if backend is not None and all(hasattr(sc, "bones") for sc in scorers):
+        # drawn bones of every view in one submit
+        scores = backend.bones_of_views([(sc.scoring, *sc.bones(p, a)) for sc, (p, a) in zip(scorers, rows)])
+    else:
+        scores = [sc.score(p, a) for sc, (p, a) in zip(scorers, rows)]
+    for v, sc in zip(busy, scores):
+        for s, x in zip(arms_of[v], sc):
+            out[v][s] = float(x)
     views[0]._last_view_scores = (key, inputs, [list(row) for row in out])
     return out
 
@@ -217,7 +222,7 @@ def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_b
     found = np.asarray(sees).any(axis=0)
     library_poses = views[0].library.poses
     pose, scores, iterations = refine_views(views, sees, pose, scores, inputs, config, backend)
-    per_view = view_scores(views, pose, inputs, sees)
+    per_view = view_scores(views, pose, inputs, sees, backend)
     for s in (0, 1):
         if not (found[s] and source[s] == "template"):
             continue
