@@ -77,10 +77,12 @@ class JointScorer:
         """(N, 6, 2, 2): the left arm's visible bone, then the right's, of each pose, less their stretches
         inside :attr:`cut` (the expected face, which the shared region leaves out)."""
         n = len(poses)
-        held = [None, None] if self._held is None else [self._held[s][None] for s in (0, 1)]
-        left = bone_segments(self.camera, self.body, poses, np.zeros(n, np.int64), visible=held[0])
-        right = bone_segments(self.camera, self.body, poses, np.ones(n, np.int64), visible=held[1])
-        seg = np.concatenate([left, right], axis=1)
+        # both arms' bones in one call (one forward kinematics and one occlusion cast for both)
+        both = np.concatenate([poses, poses])
+        sides = np.repeat(np.array([0, 1], np.int64), n)
+        held = None if self._held is None else np.repeat(self._held, n, axis=0)
+        drawn = bone_segments(self.camera, self.body, both, sides, visible=held)
+        seg = np.concatenate([drawn[:n], drawn[n:]], axis=1)
         return seg if self.cut is None else cut_segments(seg, self.cut)
 
     def score(self, poses) -> np.ndarray:
