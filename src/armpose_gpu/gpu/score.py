@@ -49,6 +49,9 @@ MAIN_PER_GROUP = 16  # candidates per workgroup of the template search's entry p
 MAIN_LANES = 64 // MAIN_PER_GROUP
 BONES_PER_GROUP = 4  # poses per workgroup of bones_main (the refinement's drawn bones)
 BONES_LANES = 64 // BONES_PER_GROUP
+# the shifted input copies' texture, by pixels a texel: the drawn bones read 4 (rgba8uint), the template
+# search 16 (rgba32uint, as the atlas)
+SHIFTED_FORMATS = {4: wgpu.TextureFormat.rgba8uint, ATLAS_PIXELS: wgpu.TextureFormat.rgba32uint}
 MAX_GROUPS_X = 65535
 
 
@@ -112,10 +115,7 @@ class ScoreKernel(Kernel):
         self.readback = Readback(d, label="score.readback")
         self._input_tex = None
         self._input_size = (0, 0)
-        self._input4_tex = None
-        self._input4_size = (0, 0)
-        self._input16_tex = None
-        self._input16_size = (0, 0)
+        self._shifted: dict = {}  # texture format -> (texture, view, size) of the shifted input copies
         self._crops16 = None
         if share is not None:
             self.atlas, self.atlas_view = share.atlas, share.atlas_view
@@ -223,75 +223,58 @@ class ScoreKernel(Kernel):
             p[f"ibox{k}"] = box
             p["sums"][k] = a.sum_p2 if a is not None and a.graded is not None else 0.0
         p["org"] = (0, 0, 0, crops[0].shape[0])
-        # the packed copies, side by side (4 x ~w/4 texels wide, as tall as the r8uint inputs):
-        # copy s of arm a starts at texel column org4[a][s] and holds input column 4 u - s + k in
-        # its texel u, byte k (rows as in the r8uint texture)
-        w4 = -(-(w + 3) // 4) + 1
-        if self._input4_tex is None or 4 * w4 > self._input4_size[0] or h > self._input4_size[1]:
-            size = (max(4 * w4, self._input4_size[0], 64), max(h, self._input4_size[1], 64))
-            self._input4_tex = self.device.create_texture(
-                label="score.inputs4",
-                size=(size[0], size[1], 1),
-                format=wgpu.TextureFormat.rgba8uint,
-                usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
-            )
-            self._input4_view = self._input4_tex.create_view()
-            self._input4_size = size
-        host4 = np.zeros((h, 16 * w4), np.uint8)
-        row = 0
-        for k, c in enumerate(crops):
-            ch, cw = c.shape
-            for shift in range(4):
-                x = 4 * w4 * shift + shift
-                host4[row : row + ch, x : x + cw] = c
-                p["org4"][k, shift] = w4 * shift
-            row += ch
-        self.device.queue.write_texture(
-            {"texture": self._input4_tex}, host4, {"bytes_per_row": 16 * w4, "rows_per_image": h}, (4 * w4, h, 1)
-        )
+        # the packed copies (4 pixels a texel) for the drawn bones' entry points
+        p["org4"] = self._upload_shifted(crops, 4)
         self._params = p
         # the template search's copies are made when it first scores against these inputs (a tracked
         # frame never does)
         self._crops16 = crops
-        if self._input16_tex is None:
+        if SHIFTED_FORMATS[ATLAS_PIXELS] not in self._shifted:
             self._upload_inputs16()
 
     def _upload_inputs16(self) -> None:
-        """The inputs as 16 rgba32uint copies with 16 pixels a texel, for ``main`` against the atlas:
-        copy s holds input column 16 u - s + k in its texel u, byte k."""
-        crops, p = self._crops16, self._params
-        if crops is None:
-            return
-        self._crops16 = None
+        """The inputs as 16 rgba32uint copies with 16 pixels a texel, for ``main`` against the atlas."""
+        if self._crops16 is not None:
+            self._params["org16"] = self._upload_shifted(self._crops16, ATLAS_PIXELS)
+            self._crops16 = None
+
+    def _upload_shifted(self, crops: list, k: int) -> np.ndarray:
+        """The two crops as ``k`` copies each, shifted by 0..k-1 pixels, side by side in one texture of
+        ``k`` pixels a texel (:data:`SHIFTED_FORMATS`), as tall as the r8uint inputs: copy s of arm a
+        starts at texel column org[a][s] and holds input column k u - s + b in its texel u, byte b (0
+        outside the crop). Returns org (2, k)."""
+        fmt = SHIFTED_FORMATS[k]
         w = max(c.shape[1] for c in crops)
         h = crops[0].shape[0] + crops[1].shape[0]
-        k = ATLAS_PIXELS
-        w16 = -(-(w + k - 1) // k) + 1
-        if self._input16_tex is None or k * w16 > self._input16_size[0] or h > self._input16_size[1]:
-            size = (max(k * w16, self._input16_size[0], 64), max(h, self._input16_size[1], 64))
-            self._input16_tex = self.device.create_texture(
-                label="score.inputs16",
+        wk = -(-(w + k - 1) // k) + 1  # texels a copy: the crop, its shifts and a texel to spare
+        tex, view, size = self._shifted.get(fmt, (None, None, (0, 0)))
+        if tex is None or k * wk > size[0] or h > size[1]:
+            size = (max(k * wk, size[0], 64), max(h, size[1], 64))
+            tex = self.device.create_texture(
+                label=f"score.inputs{k}",
                 size=(size[0], size[1], 1),
-                format=wgpu.TextureFormat.rgba32uint,
+                format=fmt,
                 usage=wgpu.TextureUsage.TEXTURE_BINDING | wgpu.TextureUsage.COPY_DST,
             )
-            self._input16_view = self._input16_tex.create_view()
-            self._input16_size = size
-        host16 = np.zeros((h, k * k * w16), np.uint8)
+            view = tex.create_view()
+            self._shifted[fmt] = (tex, view, size)
+        host = np.zeros((h, k * k * wk), np.uint8)
+        org = np.zeros((2, k), np.int32)
         row = 0
         for a, c in enumerate(crops):
             ch, cw = c.shape
             for shift in range(k):
-                x = k * w16 * shift + shift
-                host16[row : row + ch, x : x + cw] = c
-                p["org16"][a, shift] = w16 * shift
+                x = k * wk * shift + shift
+                host[row : row + ch, x : x + cw] = c
+                org[a, shift] = wk * shift
             row += ch
         self.device.queue.write_texture(
-            {"texture": self._input16_tex},
-            host16,
-            {"bytes_per_row": k * k * w16, "rows_per_image": h},
-            (k * w16, h, 1),
+            {"texture": tex}, host, {"bytes_per_row": k * k * wk, "rows_per_image": h}, (k * wk, h, 1)
         )
+        return org
+
+    _input4_view = property(lambda self: self._shifted[SHIFTED_FORMATS[4]][1])
+    _input16_view = property(lambda self: self._shifted[SHIFTED_FORMATS[ATLAS_PIXELS]][1])
 
     def _groups(self, n: int) -> tuple[int, int]:
         return min(n, MAX_GROUPS_X), -(-n // MAX_GROUPS_X)
