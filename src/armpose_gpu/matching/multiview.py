@@ -161,8 +161,9 @@ def search_views(
 
 def _templates_of_views(views: list, jobs: list, backend) -> list:
     """eq.(2) of each job's (view, arms, candidates per arm) templates against that view's inputs: every
-    view in one submit where ``backend`` can (its ``templates_of_views``), else one call per view."""
-    if backend is not None and hasattr(backend, "templates_of_views"):
+    view in one submit with ``backend`` (:meth:`~armpose_gpu.backend.Backend.templates_of_views`), else
+    one call per view."""
+    if backend is not None:
         return backend.templates_of_views([(views[v].scoring, cands, seen) for v, seen, cands in jobs])
     return [views[v].scoring.templates(cands, seen) for v, seen, cands in jobs]
 
