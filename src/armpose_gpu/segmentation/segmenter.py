@@ -139,14 +139,16 @@ def grade_views(segmenters: list, pendings: list) -> list:
         groups.setdefault(key, []).append((v, seg, plan))
     for members in groups.values():
         t0 = time.perf_counter()
-        h = max(p.masks.shape[1] for _, _, p in members)
-        w = max(p.masks.shape[2] for _, _, p in members)
-        masks = np.zeros((sum(len(p.masks) for _, _, p in members), h, w), bool)
-        start = 0
-        for _, _, p in members:
-            masks[start : start + len(p.masks), : p.masks.shape[1], : p.masks.shape[2]] = p.masks
-            start += len(p.masks)
         _, lead, plan0 = members[0]
+        masks = plan0.masks
+        if len(members) > 1:  # the cameras' windows padded to the largest, one batch
+            h = max(p.masks.shape[1] for _, _, p in members)
+            w = max(p.masks.shape[2] for _, _, p in members)
+            masks = np.zeros((sum(len(p.masks) for _, _, p in members), h, w), bool)
+            start = 0
+            for _, _, p in members:
+                masks[start : start + len(p.masks), : p.masks.shape[1], : p.masks.shape[2]] = p.masks
+                start += len(p.masks)
         graded = lead._graded_chain(masks, plan0.params, dilated=plan0.dilated)
         ms = (time.perf_counter() - t0) * 1e3 / len(members)
         start = 0
