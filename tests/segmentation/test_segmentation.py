@@ -289,3 +289,39 @@ def test_a_speck_at_the_shoulder_does_not_take_the_arms_place(gpu):
         pytest.skip("this pose did not merge the arms in this scene")
     s = seg.segment(skin_blob(fr.frame, shoulder))
     assert s.left.status == s.right.status == Status.MERGED
+
+
+def test_several_cameras_graded_in_one_batch_as_each_alone(gpu):
+    # grade_views sends every camera's arms through the chain in one batch (one submit); each camera's
+    # crops are what its own segment() gives, also beside a camera of another size (its own batch)
+    from armpose_gpu.backend import make_backend
+    from armpose_gpu.gpu.kernel import submits
+    from armpose_gpu.segmentation.segmenter import grade_views
+
+    backend = make_backend("wgpu", gpu)  # one backend, as a matcher's views share theirs
+    small = default_camera((320, 240))
+    cams = [CAMERA, CAMERA, small]
+    scenes = [SceneRenderer(c, BODY, noise_sigma=2.0, seed=5 + i) for i, c in enumerate(cams)]
+    poses = ap.PoseSet.default().poses[[100, 2500, 4000]]
+    frames = [sc.render(p).frame for sc, p in zip(scenes, poses)]
+
+    def segmenters():
+        out = [Segmenter(c, BODY, backend=backend) for c in cams]
+        for s, sc in zip(out, scenes):
+            s.set_background(sc.background)
+        return out
+
+    alone = [s.segment(f) for s, f in zip(segmenters(), frames)]
+    segs = segmenters()
+    pending = [s.prepare(f) for s, f in zip(segs, frames)]
+    n0 = submits()
+    graded = grade_views(segs, pending)
+    assert submits() - n0 == 2  # the two 640x480 cameras in one batch, the 320x240 one in its own
+    batched = [s.finish(p, crops, ms) for s, p, (crops, ms) in zip(segs, pending, graded)]
+    for a, b in zip(alone, batched):
+        for x, y in zip(a.arms, b.arms):
+            assert x.status == y.status and x.bbox == y.bbox
+            if x.graded is not None:
+                np.testing.assert_array_equal(x.graded, y.graded)
+        assert b.timings["grade_ms"] >= 0 and set(b.timings) == set(a.timings)
+    assert sum(a.graded is not None for s in batched for a in s.arms) >= 4
