@@ -40,18 +40,18 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
     face = find_face(regions, view)
     arms = _Candidates([r for r in regions if r is not face], view, config.size_weight)
     holds_arm = face is not None and face_holds_arm(face, view, config)
-    # an arm merged with the face: the face region holds more than a face
-    # and has skin near a shoulder that no other region is nearer to
-    face_merged = _sides_in_face(face, arms, view) if holds_arm else [False, False]
     # how near the face region's arm comes to each shoulder: its skin outside the expected face (the
     # face and neck of the far side lie near the far shoulder in a view from the side)
-    face_arm = [_face_arm_distance(face, view, s) for s in range(2)] if holds_arm else None
+    face_arm = _face_arm_distances(face, view) if holds_arm else None
+    # an arm merged with the face: the face region holds more than a face
+    # and has skin near a shoulder that no other region is nearer to
+    face_merged = _sides_in_face(face_arm, arms, view) if holds_arm else [False, False]
     best = [arms.best(s) for s in range(2)]
     if best[0] >= 0 and best[0] == best[1]:
         # one region is the nearest to both shoulders: both arms in one region, unless
         # another region can take one side
         k = best[0]
-        shared = _share_out(k, face if holds_arm else None, arms, view, config)
+        shared = _share_out(k, face if holds_arm else None, face_arm, arms, view, config)
         if shared is None:
             return Assignment(face, [Status.MERGED, Status.MERGED], [arms.regions[k], arms.regions[k]])
         if "face" in shared:
@@ -64,11 +64,11 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
     return _by_side(face, face_merged, face_arm, best, arms)
 
 
-def _face_arm_distance(face: Region, view: ProjectedBody, s: int) -> float:
-    """Distance from shoulder ``s`` to the face region's skin outside the expected face (the arm it
+def _face_arm_distances(face: Region, view: ProjectedBody) -> list[float]:
+    """Distance from each shoulder to the face region's skin outside the expected face (the arm it
     holds); to the whole region where too little is outside."""
     part = view.without_face(face)
-    return (part if part is not None else face).distance_to(view.shoulder_px[s])
+    return [(part if part is not None else face).distance_to(view.shoulder_px[s]) for s in range(2)]
 
 
 def take_face_away(assignment: Assignment, view: ProjectedBody) -> tuple[list[Region | None], list[bool]]:
@@ -125,11 +125,12 @@ class _Candidates:
         return int(np.argmin(np.where(self.within[:, s], self.score[:, s], np.inf)))
 
 
-def _sides_in_face(face: Region, arms: _Candidates, view: ProjectedBody) -> list[bool]:
-    """Per shoulder: does the face region come within reach of it, and no other region nearer?"""
+def _sides_in_face(face_arm: list[float], arms: _Candidates, view: ProjectedBody) -> list[bool]:
+    """Per shoulder: does the face region's arm (``face_arm``: its distances to the shoulders) come
+    within reach of it, and no other region nearer?"""
     merged = [False, False]
     for s in range(2):
-        df = _face_arm_distance(face, view, s)
+        df = face_arm[s]
         if df <= view.reach_px[s] and not np.any(arms.dist[:, s] < df):
             merged[s] = True
     return merged
@@ -150,12 +151,18 @@ def _others_for_one_side(
 
 
 def _share_out(
-    k: int, arm_face: Region | None, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig
+    k: int,
+    arm_face: Region | None,
+    face_arm: list[float] | None,
+    arms: _Candidates,
+    view: ProjectedBody,
+    config: SegmentationConfig,
 ) -> list | None:
     """Region ``k`` is the best for both shoulders: the cheapest way to give one side to another region.
 
     Either another region takes one side, or the face region (``arm_face``,
-    given when it holds an arm) holds one arm, raised across the face, while
+    given when it holds an arm, its arm ``face_arm`` distances from the
+    shoulders) holds one arm, raised across the face, while
     the other arm's hand is near that arm's shoulder. Returns (left, right) as
     indices into ``arms.regions`` or ``"face"``; None if neither can: both
     arms are in region ``k``.
@@ -170,7 +177,7 @@ def _share_out(
     if arm_face is not None:
         extra = np.sqrt(max(arm_face.area - view.face_area_px, 0.0))
         for s in range(2):
-            df = _face_arm_distance(arm_face, view, s)
+            df = face_arm[s]
             if df <= view.reach_px[s]:
                 costs.append((df - config.size_weight * extra + d[k, 1 - s], ("face", k) if s == 0 else (k, "face")))
     if not costs:
