@@ -98,18 +98,15 @@ def link_visibility(camera: Camera, body: BodyModel, poses, sides) -> np.ndarray
     with _MEMO_LOCK:
         hits = [_MEMO.get(k) for k in keys]
     todo = [i for i, h in enumerate(hits) if h is None or h[0] is not camera or h[1] is not body]
+    fresh = _link_visibility(camera, body, p[todo], sides[todo]) if todo else ()
     out = np.empty((n, 3, 2))
-    if todo:
-        fresh = _link_visibility(camera, body, p[todo], sides[todo])
-        out[todo] = fresh
     with _MEMO_LOCK:
-        for i, h in enumerate(hits):
-            if i not in todo:
-                out[i] = h[2]
-                _MEMO.move_to_end(keys[i])
-        for i, v in zip(todo, fresh if todo else ()):
+        for i, v in zip(todo, fresh):
             # the camera and the body are held with the answer, so that their ids stay theirs
-            _MEMO[keys[i]] = (camera, body, v.copy())
+            hits[i] = _MEMO[keys[i]] = (camera, body, v.copy())
+        for i, (key, h) in enumerate(zip(keys, hits)):
+            out[i] = h[2]
+            _MEMO.move_to_end(key)
         while len(_MEMO) > VISIBILITY_MEMO:
             _MEMO.popitem(last=False)
     return out
