@@ -10,8 +10,8 @@ another ~3x over one (r8uint), and 16 per load (this layout) about 2x over 4.
 Each frame uploads the two graded input crops as an r8uint texture, as 4
 rgba8uint copies shifted by 0..3 pixels (the refinement's drawn bones read 4
 pixels a load) and, when the template search first scores against them, as
-16 rgba32uint copies shifted by 0..15 pixels, so that whatever a template's x offset from the input, one
-copy's texels line up with the template's.
+16 rgba32uint copies shifted by 0..15 pixels, so that whatever a template's x
+offset from the input, one copy's texels line up with the template's.
 """
 
 from __future__ import annotations

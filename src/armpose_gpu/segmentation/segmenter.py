@@ -325,8 +325,6 @@ class Segmenter:
     def segment(self, frame: np.ndarray) -> Segmentation:
         """Face and arms of one frame (H, W, 3) uint8 BGR of the background's size."""
         pending = self.prepare(frame)
-        if pending.done is not None:
-            return pending.done
         t2 = time.perf_counter()
         graded = self.grade(pending.arm_regions)
         return self.finish(pending, graded, (time.perf_counter() - t2) * 1e3)
