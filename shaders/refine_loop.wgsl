@@ -13,8 +13,9 @@
 //                 box into this view's `table` in bones_main's layout
 //   choose_main   per arm: a candidate's score is the mean of its eq.(2) over the views that see the
 //                 arm (matching/multiview.py CombinedScorer); the first iteration takes the current
-//                 pose's; the best perturbation is taken when it beats it by 1e-7, else the arm's steps
-//                 shrink, and it stops below the smallest step
+//                 pose's (kept in the arm's `start` too: the tracking score); the best perturbation is
+//                 taken when it beats it by 1e-7, else the arm's steps shrink, and it stops below the
+//                 smallest step
 //
 // Several views: one LoopParams and one table per view (perturb_main and bones_main once per view),
 // the state, the poses and the scores (view v's at v x 34, copied there after its bones_main) shared.
@@ -46,6 +47,10 @@ struct Arm {
     q: vec4<f32>,           // shoulder quaternion w, x, y, z
     e: vec4<f32>,           // elbow flexion, shoulder step, elbow step, best score
     flags: vec4<i32>,       // active, iterations done, rescore (the first iteration), moved (a step taken)
+    start: vec4<f32>,       // the start's score (the first iteration's; the tracking score), the gate (< 0:
+                            // none): at most it the arm is tracked and a template search recorded after the
+                            // loop skips it (score.wgsl main); above it the arm's refinement stops unmoved
+                            // before its first step, 0, 0
 };
 
 @group(0) @binding(0) var<uniform> lp: LoopParams;
@@ -203,7 +208,15 @@ fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     let base = PER_ARM * s;
     if (arm.flags.z != 0) {
         arm.e.w = mean_score(s, base);
+        arm.start.x = arm.e.w;
         arm.flags.z = 0;
+        if (arm.start.y >= 0.0 && arm.start.x > arm.start.y) {
+            // tracking failed: the arm is searched next and refined from the template it gets (or again
+            // from here), so this refinement stops before its first step
+            arm.flags.x = 0;
+            arms[s] = arm;
+            return;
+        }
     }
     var k = 1u;
     var lowest = mean_score(s, base + 1u);

@@ -37,6 +37,11 @@
 //                                     from texel column org16[arm][s], its texel u holding crop
 //                                     columns 16 u - s .. 16 u - s + 15 (channel c, byte k: 16 u - s
 //                                     + 4 c + k)
+//  10  read-only storage  gate      : array<vec4<f32>>, GATE_STRIDE per arm (refine_loop.wgsl's Arm state),
+//                                     entry GATE_AT of arm a holding (its start's score, its gate): main
+//                                     skips a candidate of arm a (scores it SKIPPED) when score <= gate, so
+//                                     that a search recorded after the refinement loop in one submit does no
+//                                     work for an arm the loop's first iteration tracked (gate -1: never)
 // Workgroup: 8 x 8 x 1, one workgroup per candidate (main: MAIN_PER_GROUP candidates, MAIN_LANES
 // lanes each; bones_main: BONES_PER_GROUP poses, BONES_LANES lanes each); lanes stride the intersection
 // (bones_main, pairs_main: one row of the pose's box per lane, 4 columns at a time: one texel of
@@ -64,6 +69,11 @@ struct Params {
 @group(0) @binding(7) var<storage, read> windows: array<u32>;
 @group(0) @binding(8) var inputs4: texture_2d<u32>;
 @group(0) @binding(9) var inputs16: texture_2d<u32>;
+@group(0) @binding(10) var<storage, read> gate: array<vec4<f32>>;
+
+const GATE_STRIDE: u32 = 4u;  // vec4s per arm of the gate (refine_loop.wgsl's Arm: q, e, flags, start)
+const GATE_AT: u32 = 3u;      // the one holding (the start's score, the gate)
+const SKIPPED: f32 = 2.0;     // the score of a candidate the gate skipped (eq.(2) is at most 1)
 
 var<workgroup> partial: array<vec2<f32>, 64>;
 
@@ -131,11 +141,16 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     var acc = 0u;
     var t = 0u;
     var arm = 0;
+    var skip = false;
     if (valid) {
         t = cand[c];
+        arm = table[2u * t].w;
+        let g = gate[GATE_STRIDE * u32(arm) + GATE_AT];
+        skip = g.x <= g.y;
+    }
+    if (valid && !skip) {
         let a = table[2u * t];
         let tb = table[2u * t + 1u];
-        arm = a.w;
         let ib = input_box(arm);
         let lo = max(ib.xy, tb.xy);
         let hi = min(ib.zw, tb.zw);
@@ -179,7 +194,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         for (var k = 0u; k < MAIN_LANES; k = k + 1u) {
             total = total + partial[lane + k].x;
         }
-        scores[c] = eq2(total, params.sums[arm], sum_m2[t]);
+        scores[c] = select(eq2(total, params.sums[arm], sum_m2[t]), SKIPPED, skip);
     }
 }
 

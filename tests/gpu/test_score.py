@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import wgpu
 
 import armpose_gpu as ap
 from armpose_gpu.camera.camera import default_camera
@@ -76,6 +77,35 @@ def test_kernel_equals_reference_on_templates_as_inputs(library, kernel):
         # the template itself is the winner with a score of 0
         assert got[np.flatnonzero(cand == a)[0]] == pytest.approx(0.0, abs=1e-6)
         assert cand[np.argmin(got[: len(left)])] == a or got[: len(left)].min() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_the_gate_skips_the_arms_it_closes_and_leaves_the_others_exact(library, kernel):
+    """``main`` with a gate (the refinement loop's state layout): an arm whose start scored at most its
+    gate has its candidates scored SKIPPED; the other arm's are eq.(2), as without a gate."""
+    from armpose_gpu.gpu.kernel import GrowBuffer
+    from armpose_gpu.gpu.score import GATE_AT, GATE_STRIDE, SKIPPED
+
+    valid = np.flatnonzero(library.valid)
+    left, right = valid[library.arm[valid] == 0], valid[library.arm[valid] == 1]
+    kernel.set_inputs([as_input(library, int(left[3])), as_input(library, int(right[5]))])
+    cand = np.concatenate([left, right])
+    want = kernel.score(cand)
+    usage = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST
+    gate = GrowBuffer(kernel.device, usage, label="test.gate")
+    for start, limit, closed in (
+        ((0.1, 0.5), (0.2, 0.2), [True, False]),  # arm 0 passes (0.1 <= 0.2), arm 1 does not
+        ((0.3, 0.2), (0.3, 0.2), [True, True]),  # at the gate counts as passing
+        ((0.1, 0.1), (-1.0, -1.0), [False, False]),  # a negative gate closes nothing
+    ):
+        state = np.zeros((2, GATE_STRIDE, 4), np.float32)
+        state[:, GATE_AT, 0], state[:, GATE_AT, 1] = start, limit
+        gate.write(state)
+        enc = kernel.device.create_command_encoder()
+        nbytes = kernel.encode_templates(enc, cand, gate=gate.buffer)
+        got = np.frombuffer(kernel.readback.submit_and_read(enc, kernel.scores, nbytes), np.float32)
+        skipped = np.isin(library.arm[cand], np.flatnonzero(closed))
+        assert np.all(got[skipped] == SKIPPED)
+        np.testing.assert_array_equal(got[~skipped], want[~skipped])
 
 
 def test_kernel_equals_reference_at_every_column_offset(library, kernel):

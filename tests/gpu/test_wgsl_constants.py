@@ -16,10 +16,13 @@ from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
 from armpose_gpu.gpu.score import (
     BONES_LANES,
     BONES_PER_GROUP,
+    GATE_AT,
+    GATE_STRIDE,
     MAIN_LANES,
     MAIN_PER_GROUP,
     PAIR_SEGMENTS,
     PAIR_STRIDE,
+    SKIPPED,
     ScoreKernel,
 )
 from armpose_gpu.gpu.shaders import load_source
@@ -46,6 +49,10 @@ CONSTANTS = {
     ("score", "MAIN_LANES"): MAIN_LANES,  # lanes per candidate of main (64 / MAIN_PER_GROUP)
     ("score", "BONES_PER_GROUP"): BONES_PER_GROUP,  # poses per workgroup of bones_main: the dispatch's count
     ("score", "BONES_LANES"): BONES_LANES,  # lanes per pose of bones_main
+    # main's gate is the refinement loop's state: its vec4s per arm, and the one with (start score, gate)
+    ("score", "GATE_STRIDE"): refine_loop.ARM_STATE.itemsize // 16,
+    ("score", "GATE_AT"): refine_loop.ARM_STATE.names.index("start"),
+    ("score", "SKIPPED"): SKIPPED,  # a gated candidate's score, which the matcher tells from eq.(2)'s
     ("thin", "MAX_WORDS"): morphology.MAX_WINDOW_WORDS,  # workgroup memory per window, checked before dispatch
     ("thin", "WG"): None,  # lanes per window: checked against the shader's own @workgroup_size below
     ("grade", "TILE_H"): morphology.GRADE_TILE_H,  # rows per workgroup: the dispatch's y count
@@ -54,6 +61,14 @@ CONSTANTS = {
     ("refine_loop", "PER_ARM"): refine_loop.PER_ARM,  # candidates per arm and iteration, as run() sizes them
     ("refine_loop", "EMPTY"): float(EMPTY[0]),  # a hidden link's ends, as reference.bone draws them
 }
+
+
+def test_gate_layout_is_the_loop_state():
+    """score.py's gate constants (the no-gate buffer it writes) describe the loop's state too."""
+    assert GATE_STRIDE == refine_loop.ARM_STATE.itemsize // 16
+    assert GATE_AT == refine_loop.ARM_STATE.names.index("start")
+    assert refine_loop.ARM_STATE["start"].shape == (4,)
+
 
 # (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume
 WORKGROUPS = {

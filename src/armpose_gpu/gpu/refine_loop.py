@@ -17,19 +17,23 @@ two to each other).
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback, submit
 
-__all__ = ["RefineLoop", "run_views", "PER_ARM"]
+__all__ = ["RefineLoop", "LoopRun", "run_views", "run_and_search", "PER_ARM"]
 
 PER_ARM = 17  # candidates per arm and iteration: the current pose, 8 shoulder and 8 elbow perturbations
 
 LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
     "cam0", "cam1", "cam2", "shoulder0", "shoulder1", "lengths", "bone", "steps", "limits"
 )] + [("image", "<i4", 4), ("views", "<i4", 4), ("vis", "<f4", (6, 4))])  # fmt: skip
-ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4)])
+# per arm: shoulder quaternion; elbow, steps, best score; active, iterations, rescore, moved; the start's
+# score (the first iteration's) and the gate of a search recorded after the loop (score.wgsl main)
+ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4)])
 CANDIDATES = 2 * PER_ARM
 
 
@@ -109,6 +113,35 @@ def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limit
     """The refinement of ``pose`` over views (one :class:`RefineLoop` each, on one device), all its
     iterations in one submit: per iteration every view's perturbations and bones, then the choice by
     the mean over the views that see the arm (``sees`` (V, 2)). Returns (pose, scores, iterations)."""
+    got = run_and_search(loops, pose, sees, visibles, config, limits, radii)
+    return got.pose, got.scores, got.iterations
+
+
+@dataclass
+class LoopRun:
+    """What :func:`run_and_search` found: the refined ``pose`` (10,), ``scores`` (2,) (inf for an arm not
+    refined) and ``iterations`` (2,), as ``refine``; ``start`` (2,) the start pose's score per arm (its
+    first iteration's, the mean over the views that see the arm; inf for an arm not refined);
+    ``searched`` each search's eq.(2) per candidate (float64; SKIPPED for a gated arm's)."""
+
+    pose: np.ndarray
+    scores: np.ndarray
+    iterations: np.ndarray
+    start: np.ndarray
+    searched: list = field(default_factory=list)
+
+
+def run_and_search(
+    loops: list, pose: np.ndarray, sees, visibles: list, config, limits, radii: list, *, gates=None, searches=()
+) -> LoopRun:
+    """:func:`run_views`, and after the loop, in the same submit, the template search of ``searches``
+    (one (ScoreKernel, candidates) per view whose templates are to be scored, each against its own
+    inputs): tracking, the search and a refinement in one round trip.
+
+    ``gates`` (2,): an arm whose start scores at most its gate (tracked: the previous frame's pose
+    still fits) has its candidates skipped on the GPU (scored SKIPPED) instead of scored; one whose
+    start scores above it is not refined (it keeps its start, 0 iterations: it is refined from its
+    search's start next). None, or a negative gate: every arm is refined and searched."""
     from ..model.pose import ELBOW, SHOULDER
 
     lead = loops[0]
@@ -119,8 +152,12 @@ def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limit
         state["q"][s] = pose[SHOULDER[s]]
         state["e"][s] = (pose[ELBOW[s]], config.shoulder_step, config.elbow_step, np.inf)
         state["flags"][s] = (int(found[s]), 0, 1, 0)
+        state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], 0.0, 0.0)
     lead.state.write(state)
     lead.scores.ensure(4 * CANDIDATES * len(loops))
+    searches = [(kernel, np.ascontiguousarray(c, dtype=np.uint32)) for kernel, c in searches]
+    for kernel, c in searches:  # every buffer the search writes made before any pass is recorded
+        kernel.prepare_templates(max(len(c), CANDIDATES))
     groups = []
     for v, loop in enumerate(loops):
         loop._write_params(sees, visibles[v], config, limits, radii[v])
@@ -139,13 +176,32 @@ def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limit
             )
         lead._dispatch(enc, groups[0], 1, entry="choose_main")
     nbytes = 2 * ARM_STATE.itemsize
-    lead.readback.prepare(nbytes)
+    sizes = []
+    for kernel, c in searches:
+        sizes.append(kernel.encode_templates(enc, c, gate=lead.state) if len(c) else 0)
+    lead.readback.prepare(nbytes + sum(sizes))
     lead.readback.copy(enc, lead.state.buffer, nbytes)
+    offset = nbytes
+    for (kernel, _), size in zip(searches, sizes):
+        if size:
+            lead.readback.copy(enc, kernel.scores.buffer, size, dst_offset=offset)
+        offset += size
     submit(lead.device, [enc.finish()])
-    out = np.frombuffer(lead.readback.read(nbytes), ARM_STATE)
+    data = lead.readback.read(offset)
+    out = np.frombuffer(data[:nbytes], ARM_STATE)
+    searched, at = [], nbytes
+    for size in sizes:
+        searched.append(np.frombuffer(data[at : at + size], np.float32).astype(np.float64))
+        at += size
     result = np.array(pose, dtype=np.float64)
     for s in (0, 1):
         if found[s] and out["flags"][s, 3]:  # an arm that took no step keeps its pose exactly
             result[SHOULDER[s]] = out["q"][s]
             result[ELBOW[s]] = out["e"][s, 0]
-    return result, out["e"][:, 3].astype(np.float64), out["flags"][:, 1].astype(int)
+    return LoopRun(
+        result,
+        out["e"][:, 3].astype(np.float64),
+        out["flags"][:, 1].astype(int),
+        out["start"][:, 0].astype(np.float64),
+        searched,
+    )

@@ -30,6 +30,9 @@ __all__ = [
     "MAIN_LANES",
     "BONES_PER_GROUP",
     "BONES_LANES",
+    "GATE_STRIDE",
+    "GATE_AT",
+    "SKIPPED",
     "pack_atlas",
 ]
 
@@ -53,6 +56,9 @@ BONES_LANES = 64 // BONES_PER_GROUP
 # search 16 (rgba32uint, as the atlas)
 SHIFTED_FORMATS = {4: wgpu.TextureFormat.rgba8uint, ATLAS_PIXELS: wgpu.TextureFormat.rgba32uint}
 MAX_GROUPS_X = 65535
+GATE_STRIDE = 4  # the gate of `main`: vec4s per arm, entry GATE_AT holding (the start's score, the gate)
+GATE_AT = 3
+SKIPPED = 2.0  # the score `main` gives a candidate whose arm the gate skipped
 
 
 def pack_atlas(sizes: np.ndarray, layer_size: int) -> tuple[np.ndarray, int]:
@@ -93,6 +99,7 @@ class ScoreKernel(Kernel):
         STORAGE_RO,
         TEXTURE_U32,
         TEXTURE_U32,
+        STORAGE_RO,
     )
     entry_points = ("main", "windows_main", "bones_main", "pairs_main")
 
@@ -105,6 +112,13 @@ class ScoreKernel(Kernel):
         self.params = d.create_buffer(
             label="score.params", size=PARAMS_DTYPE.itemsize, usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST
         )
+        # the template search's own uniform: it can share a submit with bones dispatches (the refinement
+        # loop's), and a uniform written before a submit holds one value for all of it
+        self.params_main = d.create_buffer(
+            label="score.params_main",
+            size=PARAMS_DTYPE.itemsize,
+            usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST,
+        )
         self.table = GrowBuffer(d, usage_s, label="score.table")
         self.window_table = GrowBuffer(d, usage_s, label="score.window_table")
         self.bone_table = GrowBuffer(d, usage_s, label="score.bone_table")
@@ -112,6 +126,11 @@ class ScoreKernel(Kernel):
         self.sum_m2 = GrowBuffer(d, usage_s, label="score.sum_m2")
         self.scores = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC, label="score.scores")
         self.dummy = GrowBuffer(d, usage_s, label="score.dummy")
+        # the gate of a search on its own: no arm is ever skipped
+        self.no_gate = GrowBuffer(d, usage_s, label="score.no_gate", min_size=16 * GATE_STRIDE * 2)
+        open_gate = np.zeros((2, GATE_STRIDE, 4), np.float32)
+        open_gate[:, GATE_AT, 1] = -1.0
+        self.no_gate.write(open_gate)
         self.readback = Readback(d, label="score.readback")
         self._input_tex = None
         self._input_size = (0, 0)
@@ -288,21 +307,32 @@ class ScoreKernel(Kernel):
         nbytes = self.encode_templates(enc, candidates)
         return np.frombuffer(self.readback.submit_and_read(enc, self.scores, nbytes), np.float32).copy()
 
-    def encode_templates(self, encoder, candidates: np.ndarray) -> int:
+    def prepare_templates(self, n: int) -> None:
+        """What a template search of ``n`` candidates writes, made before a submit's first pass is
+        recorded (a search recorded after other dispatches of this kernel must not regrow their buffers):
+        the input's 16-pixel copies and the room for the scores."""
+        self._upload_inputs16()
+        self.scores.ensure(4 * n)
+
+    def encode_templates(self, encoder, candidates: np.ndarray, gate=None) -> int:
         """Record :meth:`score`'s dispatch into ``encoder`` (its scores in :attr:`scores`); returns their
-        byte count. Several kernels (the views of a matcher) share one submit so."""
+        byte count. Several kernels (the views of a matcher) share one submit so. ``gate``: a buffer in
+        the gate's layout (:data:`GATE_STRIDE`, :data:`GATE_AT`; the refinement loop's state) as it will
+        be when the dispatch runs; an arm whose start scored at most its gate is skipped (its candidates
+        scored :data:`SKIPPED`). None: none is."""
         cand = np.ascontiguousarray(candidates, dtype=np.uint32)
         n = len(cand)
         self._upload_inputs16()  # (its texel origins go into the uniform)
         p = self._params.copy()
         p["dims"] = (n, 0, 0, 0)
-        self.device.queue.write_buffer(self.params, 0, p.tobytes())
+        self.device.queue.write_buffer(self.params_main, 0, p.tobytes())
         self.cand.write(cand)
         self.scores.ensure(4 * n)
+        gate = self.no_gate if gate is None else gate
         group = self._bind(
-            "main",
+            ("main", id(gate)),
             [
-                self.params,
+                self.params_main,
                 self._input_view,
                 self.atlas_view,
                 self.table,
@@ -312,6 +342,7 @@ class ScoreKernel(Kernel):
                 self.dummy,
                 self._input4_view,
                 self._input16_view,
+                gate,
             ],
         )
         self._dispatch(encoder, group, *self._groups(-(-n // MAIN_PER_GROUP)), entry="main")
@@ -352,6 +383,7 @@ class ScoreKernel(Kernel):
                 windows,
                 self._input4_view,
                 self._input16_view,
+                self.dummy,
             ],
         )
         self._dispatch(encoder, group, *self._groups(n), entry="windows_main")
@@ -408,6 +440,7 @@ class ScoreKernel(Kernel):
                 self.dummy,
                 self._input4_view,
                 self._input16_view,
+                self.dummy,
             ],
         )
         groups = -(-n // BONES_PER_GROUP) if entry == "bones_main" else n
