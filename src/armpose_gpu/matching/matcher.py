@@ -26,9 +26,10 @@ from ..poses.poseset import PoseSet
 from ..segmentation import BackgroundModel, SegmentationConfig
 from .config import MatchConfig
 from .multiview import CombinedScorer, refine_from_starts, search_views, view_scores
+from .refinement import refine_views
 from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
-from .search import search_templates
-from .tracking import rescore_templates, score_previous
+from .search import best_of, search_templates
+from .tracking import rescore_templates, score_previous, track_and_search, track_threshold
 from .view import View, segment_views
 
 __all__ = ["Matcher", "FrameResult", "ArmResult", "match_frame", "set_background", "default_matcher"]
@@ -367,25 +368,62 @@ class Matcher:
         template_scores: list = [None, None]
         source: list = [None, None]
         search = [s for s in (0, 1) if found[s]]
-        # tracking: the previous refined pose, scored against this frame
-        if previous is not None and search:
-            for s, sc in score_previous(track_scorer, previous, search).items():
-                scores[s] = sc
-                # several views: the mean over the views must pass track_score / views, i.e. their sum
-                # track_score (measured on 75 frames of two views: elbow 3.4 against 3.9 degrees median)
-                if sc <= self.config.track_score / max(1, int(sees[:, s].sum())):
-                    search.remove(s)
-                    source[s] = "tracking"
-                    template_scores[s] = float(sc)
-        t2 = time.perf_counter()
-        if one:
-            best, counts = search_templates(
-                view.library, view.scoring, search, inputs[0], self.config, use_prefilter=self.use_prefilter
+        # tracking: the previous refined pose, scored against this frame. On the GPU with drawn bones in
+        # one submit with the template search (of the arms tracking does not keep) and the refinement
+        # of the previous pose (the frame's refinement where every arm is tracked)
+        fused = None
+        if previous is not None and search and self.refine and self.config.refine_model == "bone":
+            fused = track_and_search(
+                self.views,
+                [v.track_scorer for v in self.views],
+                previous,
+                sees,
+                search,
+                inputs,
+                self.config,
+                self.limits,
+                use_prefilter=self.use_prefilter,
             )
+        if fused is not None:
+            tracking = {s: (fused.start[s], fused.tracked[s]) for s in search}
+        elif previous is not None and search:
+            tracking = {
+                s: (sc, sc <= track_threshold(self.config, sees[:, s].sum()))
+                for s, sc in score_previous(track_scorer, previous, search).items()
+            }
+        else:
+            tracking = {}
+        for s, (sc, kept) in tracking.items():
+            scores[s] = sc
+            # several views: the mean over the views must pass track_score / views, i.e. their sum
+            # track_score (measured on 75 frames of two views: elbow 3.4 against 3.9 degrees median)
+            if kept:
+                search.remove(s)
+                source[s] = "tracking"
+                template_scores[s] = float(sc)
+        t2 = time.perf_counter()
+        first = None if fused is None else (fused.jobs, fused.scores)
+        if one:
+            if first is not None:
+                jobs, job_scores = first
+                best, counts = (
+                    best_of(jobs[0][1], jobs[0][2], job_scores[0], keep=search) if jobs else ([None, None], [0, 0])
+                )
+            else:
+                best, counts = search_templates(
+                    view.library, view.scoring, search, inputs[0], self.config, use_prefilter=self.use_prefilter
+                )
             best_pose = [None if b is None else (int(view.library.pose_index[b[0]]), b[1]) for b in best]
         else:
             best_pose, counts, own_best = search_views(
-                self.views, sees, search, inputs, self.config, use_prefilter=self.use_prefilter, backend=self._backend
+                self.views,
+                sees,
+                search,
+                inputs,
+                self.config,
+                use_prefilter=self.use_prefilter,
+                backend=self._backend,
+                first=first,
             )
         t3 = time.perf_counter()
         tracked = [s for s in search if best_pose[s] is not None and source[s] is None and previous is not None]
@@ -406,13 +444,40 @@ class Matcher:
             elif source[s] is None:
                 source[s] = "tracking"
         iterations = np.zeros(2, dtype=int)
+        refined = None
+        if fused is not None and "template" not in source and self.refine:
+            # no arm took a template: the start is the previous pose, whose refinement ran with the
+            # tracking for the arms it kept; an arm it did not keep stopped there and is refined now
+            refined = tuple(np.array(x) for x in fused.refined)
+            rest = np.array(found) & ~fused.tracked
+            if rest.any():
+                if one:
+                    got = view.refiner.refine(pose, scores, list(rest), inputs[0])
+                else:
+                    got = refine_views(self.views, sees & rest, pose, scores, inputs, self.config, self._backend)
+                for s in np.flatnonzero(rest):  # the arms refine independently from one start
+                    refined[0][ARM[s]] = got[0][ARM[s]]
+                    refined[1][s], refined[2][s] = got[1][s], got[2][s]
         if self.refine and any(found):
             if one:
-                pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
+                if refined is not None:
+                    pose, scores, iterations = refined
+                else:
+                    pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
             else:
                 chosen = [None if b is None else b[0] for b in best_pose]
                 pose, scores, iterations = refine_from_starts(
-                    self.views, sees, pose, scores, inputs, self.config, self._backend, own_best, source, chosen
+                    self.views,
+                    sees,
+                    pose,
+                    scores,
+                    inputs,
+                    self.config,
+                    self._backend,
+                    own_best,
+                    source,
+                    chosen,
+                    refined=refined,
                 )
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}

@@ -96,6 +96,7 @@ def search_views(
     use_prefilter=True,
     shortlist=32,
     backend=None,
+    first=None,
 ):
     """Best (pose index, score) per arm of ``arms`` over all views, and the poses scored per arm.
 
@@ -106,22 +107,29 @@ def search_views(
     over the views decides among them. Scoring every view's candidates in
     every view costs about 10 us per template and view on lavapipe, most of it
     on poses no view ranks near the top.
+
+    ``first``: the first round already scored, (jobs, scores) of
+    :func:`~armpose_gpu.matching.tracking.track_and_search` (its arms a superset of ``arms``).
     """
     best: list = [None, None]
     counts = [0, 0]
     if not arms:
         return best, counts, [[None, None] for _ in views]
     scored = [dict() for _ in views]  # per view: {arm: {pose index: eq.(2)}}
-    jobs = []
-    for v, view in enumerate(views):
-        seen = [s for s in arms if sees[v, s]]
-        if seen:
-            cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
-            jobs.append((v, seen, cands))
-    for (v, seen, cands), scores in zip(jobs, _templates_of_views(views, jobs, backend)):
+    if first is None:
+        jobs = []
+        for v, view in enumerate(views):
+            seen = [s for s in arms if sees[v, s]]
+            if seen:
+                cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
+                jobs.append((v, seen, cands))
+        first = (jobs, _templates_of_views(views, jobs, backend))
+    for (v, seen, cands), scores in zip(*first):
         start = 0
         for s, c in zip(seen, cands):
-            scored[v][s] = dict(zip(views[v].library.pose_index[c].tolist(), scores[start : start + len(c)].tolist()))
+            if s in arms:  # (the first round may hold arms tracking kept since: skipped, not scored)
+                pose_index = views[v].library.pose_index[c].tolist()
+                scored[v][s] = dict(zip(pose_index, scores[start : start + len(c)].tolist()))
             start += len(c)
     short = {}
     for s in arms:
@@ -212,17 +220,20 @@ def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=
     return out
 
 
-def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_best, source, chosen):
+def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_best, source, chosen, refined=None):
     """Refinement over the views, from the search's pose and, for an arm the search chose
     (``source[s] == "template"``, pose index ``chosen[s]``) that some view disagrees with, also
     from each view's own best template (``own_best[v][s]``): the views' silhouettes can favour
     different depth branches, and a start that fits one view badly can hold the refinement in the
-    wrong one. The best final score per arm is kept (see DISAGREE). Returns (pose, scores, iterations)."""
+    wrong one. The best final score per arm is kept (see DISAGREE). ``refined``: the refinement of
+    ``pose`` already run (pose, scores, iterations). Returns (pose, scores, iterations)."""
     from .refinement import refine_views
 
     found = np.asarray(sees).any(axis=0)
     library_poses = views[0].library.poses
-    pose, scores, iterations = refine_views(views, sees, pose, scores, inputs, config, backend)
+    if refined is None:
+        refined = refine_views(views, sees, pose, scores, inputs, config, backend)
+    pose, scores, iterations = (np.array(x) for x in refined)
     per_view = view_scores(views, pose, inputs, sees, backend)
     for s in (0, 1):
         if not (found[s] and source[s] == "template"):

@@ -110,7 +110,9 @@ class Estimate:
     source: list  # per arm "template", "tracking" or None
     counts: list  # candidates searched per arm
     iterations: np.ndarray  # refinement iterations per arm
-    timings: dict  # tracking_ms, match_ms, refine_ms
+    # tracking_ms, match_ms, refine_ms; where tracking, the search's first round and the refinement of
+    # the previous pose share one submit (tracking.track_and_search), tracking_ms holds all three
+    timings: dict
     total_ms: float
 
 

@@ -9,7 +9,7 @@ from ..templates.library import TemplateLibrary
 from .config import MatchConfig
 from .prefilter import prefilter
 
-__all__ = ["search_templates"]
+__all__ = ["search_templates", "best_of"]
 
 
 def search_templates(
@@ -26,11 +26,21 @@ def search_templates(
     counts = [0, 0]
     if not arms:
         return best, counts
-    scores = scoring.templates(cands, arms)
+    return best_of(arms, cands, scoring.templates(cands, arms))
+
+
+def best_of(arms: list, cands: list, scores: np.ndarray, keep=None) -> tuple[list, list]:
+    """Best (template index, score) per arm and the candidates counted per arm, from the candidates
+    ``cands[k]`` of arm ``arms[k]`` and their ``scores`` concatenated; ``keep``: only these arms
+    (the others left None and 0)."""
+    best: list = [None, None]
+    counts = [0, 0]
     start = 0
     for s, c in zip(arms, cands):
         sc = scores[start : start + len(c)]
         start += len(c)
+        if keep is not None and s not in keep:
+            continue
         if len(c):
             k = int(np.argmin(sc))
             best[s] = (int(c[k]), float(sc[k]))

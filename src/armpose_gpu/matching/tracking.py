@@ -3,15 +3,31 @@
 An arm whose previous pose still scores at most ``MatchConfig.track_score`` is
 not searched; the others are searched, and their best template competes with
 the previous pose (on the same scorer) before the refinement starts.
+
+On the GPU with drawn bones (:func:`track_and_search`) the three go into one
+submit: the refinement of the previous pose (its first iteration scores the
+previous pose: the tracking score), then every view's template search of the
+arms to search, each arm's candidates skipped on the GPU when its tracking
+score passes. Where every arm is tracked, the refinement is the frame's; an arm
+that is not has its candidates scored already.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..model.pose import ARM
+from .prefilter import prefilter
 
-__all__ = ["score_previous", "rescore_templates"]
+__all__ = ["score_previous", "rescore_templates", "track_and_search", "Tracked", "track_threshold"]
+
+
+def track_threshold(config, views_seeing: int) -> float:
+    """The score at most which an arm seen in ``views_seeing`` views keeps the previous pose: the
+    mean over those views must pass ``track_score / views`` (their sum ``track_score``)."""
+    return config.track_score / max(1, int(views_seeing))
 
 
 def score_previous(scorer, previous: np.ndarray, arms: list) -> dict:
@@ -26,3 +42,56 @@ def rescore_templates(scorer, previous: np.ndarray, arms: list, template_poses: 
     for i, s in enumerate(arms):
         cand[i, ARM[s]] = template_poses[i][ARM[s]]
     return dict(zip(arms, scorer.score(cand, arms)))
+
+
+@dataclass
+class Tracked:
+    """What :func:`track_and_search` found. ``start`` (2,): each arm's tracking score (the previous
+    pose's eq.(2), the mean over the views that see the arm); ``tracked`` (2,): it passed;
+    ``jobs``: the search's (view, arms, candidates per arm) and ``scores``: their eq.(2) (the
+    tracked arms' not scored); ``refined``: (pose, scores, iterations) of the refinement of the
+    previous pose, the frame's where no arm takes a template."""
+
+    start: np.ndarray
+    tracked: np.ndarray
+    jobs: list
+    scores: list
+    refined: tuple
+
+
+def track_and_search(
+    views: list, scorers: list, previous: np.ndarray, sees: np.ndarray, arms: list, inputs: list, config, limits,
+    *, use_prefilter: bool = True,
+) -> Tracked | None:  # fmt: skip
+    """Tracking, the template search (its first round: each view's prefilter candidates) and the
+    refinement of ``previous`` in one submit (:func:`~armpose_gpu.gpu.refine_loop.run_and_search`).
+
+    ``scorers[v]``: view ``v``'s tracking scorer (drawn bones); ``sees`` (V, 2): the views whose input
+    of an arm counts; ``arms``: the arms to track (found ones), searched where tracking fails.
+    Returns None where a scorer cannot refine on the GPU (then tracking, search and refinement go
+    one after another)."""
+    from ..gpu.refine_loop import run_and_search
+
+    if config.refine_iterations < 1:  # no iteration scores the previous pose
+        return None
+    loops = [s.gpu_refine_loop() if getattr(s, "gpu_loop", False) else None for s in scorers]
+    if not loops or any(loop is None for loop in loops) or len({id(loop.device) for loop in loops}) > 1:
+        return None
+    sees = np.asarray(sees, dtype=bool)
+    # the gate as the GPU compares it (f32), so that the host takes the same decision
+    gates = np.full(2, -1.0)
+    for s in arms:
+        gates[s] = float(np.float32(track_threshold(config, sees[:, s].sum())))
+    jobs = []
+    for v, view in enumerate(views):
+        seen = [s for s in arms if sees[v, s]]
+        if seen:
+            cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
+            jobs.append((v, seen, cands))
+    searches = [(views[v].scoring.kernel, np.concatenate(cands)) for v, _, cands in jobs]
+    visibles = [s.start_visibility(previous) for s in scorers]
+    got = run_and_search(
+        loops, previous, sees, visibles, config, limits, [s.radius for s in scorers], gates=gates, searches=searches
+    )
+    tracked = np.array([s in arms and got.start[s] <= gates[s] for s in (0, 1)])
+    return Tracked(got.start, tracked, jobs, got.searched, (got.pose, got.scores, got.iterations))
