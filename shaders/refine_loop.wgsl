@@ -11,11 +11,16 @@
 //                 rotated about the sign combinations of its own axes, 9..16 the elbow by -4..-1, +1..+4
 //                 elbow steps): its pose into `poses`, its bone in this view (3 visible stretches) and
 //                 box into this view's `table` in bones_main's layout
-//   choose_main   per arm: a candidate's score is the mean of its eq.(2) over the views that see the
-//                 arm (matching/multiview.py CombinedScorer); the first iteration takes the current
-//                 pose's (kept in the arm's `start` too: the tracking score); the best perturbation is
-//                 taken when it beats it by 1e-7, else the arm's steps shrink, and it stops below the
-//                 smallest step
+//   choose_main   per arm (one lane for both): a candidate's score is the mean of its eq.(2) over the
+//                 views that see the arm (matching/multiview.py CombinedScorer); the first iteration
+//                 takes the current pose's (kept in the arm's `start` too: the tracking score); the best
+//                 perturbation is taken when it beats it by 1e-7, else the arm's steps shrink, and it
+//                 stops below the smallest step
+//
+// A gated run (an arm's gate >= 0: tracking, refine_loop.py run_and_search) has a first pass that scores
+// only the starts (perturb_main leaves the perturbations empty): the refinement goes on only when every
+// gated arm's start is at most its gate, else every arm stops there unmoved, 0 iterations. The passes
+// after it are the ungated run's, step for step.
 //
 // Several views: one LoopParams and one table per view (perturb_main and bones_main once per view),
 // the state, the poses and the scores (view v's at v x 34, copied there after its bones_main) shared.
@@ -47,10 +52,9 @@ struct Arm {
     q: vec4<f32>,           // shoulder quaternion w, x, y, z
     e: vec4<f32>,           // elbow flexion, shoulder step, elbow step, best score
     flags: vec4<i32>,       // active, iterations done, rescore (the first iteration), moved (a step taken)
-    start: vec4<f32>,       // the start's score (the first iteration's; the tracking score), the gate (< 0:
-                            // none): at most it the arm is tracked and a template search recorded after the
-                            // loop skips it (score.wgsl main); above it the arm's refinement stops unmoved
-                            // before its first step, 0, 0
+    start: vec4<f32>,       // the start's score (the tracking score), the gate (< 0: none): at most it the
+                            // arm is tracked and a template search recorded after the loop skips it
+                            // (score.wgsl main), above it no arm is refined; 0, 0
 };
 
 @group(0) @binding(0) var<uniform> lp: LoopParams;
@@ -99,9 +103,10 @@ fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     let s = i / PER_ARM;
     let k = i % PER_ARM;
     let arm = arms[s];
-    if (arm.flags.x == 0 || (k == 0u && arm.flags.z == 0)) {
-        // an arm that stopped (or was never refined), and the current pose once scored: an empty box,
-        // which bones_main passes over (its score is not read)
+    if (arm.flags.x == 0 || (k == 0u && arm.flags.z == 0) || (k > 0u && gated_start(arm))) {
+        // an arm that stopped (or was never refined), the current pose once scored, and the
+        // perturbations of a gated run's first pass (its starts only): an empty box, which bones_main
+        // passes over (its score is not read)
         table[5u * i] = vec4<i32>(0, 0, 0, 0);
         table[5u * i + 1u] = vec4<i32>(i32(s), lp.image.z, 0, 0);
         return;
@@ -195,28 +200,23 @@ fn mean_score(s: u32, c: u32) -> f32 {
     return total / count;
 }
 
-@compute @workgroup_size(64, 1, 1)
-fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
-    let s = lid.x;
-    if (s >= 2u) {
-        return;
-    }
-    var arm = arms[s];
+// a gated run's first pass (refine_loop.py run_and_search): only the arms' starts are scored
+fn gated_start(arm: Arm) -> bool {
+    return arm.flags.x != 0 && arm.flags.z != 0 && arm.start.y >= 0.0;
+}
+
+// one iteration's choice for arm s: its start's score taken in the first, then the best perturbation
+// when it beats the current score by 1e-7, else the steps shrink
+fn choose(s: u32, state: Arm) -> Arm {
+    var arm = state;
     if (arm.flags.x == 0) {
-        return;
+        return arm;
     }
     let base = PER_ARM * s;
     if (arm.flags.z != 0) {
         arm.e.w = mean_score(s, base);
         arm.start.x = arm.e.w;
         arm.flags.z = 0;
-        if (arm.start.y >= 0.0 && arm.start.x > arm.start.y) {
-            // tracking failed: the arm is searched next and refined from the template it gets (or again
-            // from here), so this refinement stops before its first step
-            arm.flags.x = 0;
-            arms[s] = arm;
-            return;
-        }
     }
     var k = 1u;
     var lowest = mean_score(s, base + 1u);
@@ -240,5 +240,44 @@ fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
             arm.flags.x = 0;
         }
     }
-    arms[s] = arm;
+    return arm;
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
+    // one lane for both arms: a gated start decides for both
+    if (lid.x != 0u) {
+        return;
+    }
+    var a0 = arms[0];
+    var a1 = arms[1];
+    let g0 = gated_start(a0);
+    let g1 = gated_start(a1);
+    if (g0 || g1) {
+        // the starts' scores (the tracking scores); the refinement goes on only when every gated arm
+        // is tracked (at most its gate), else every arm stops here unmoved, to be refined from the
+        // start the search gives (which the other arm's occlusion depends on)
+        var fails = false;
+        if (g0) {
+            a0.e.w = mean_score(0u, 0u);
+            a0.start.x = a0.e.w;
+            a0.flags.z = 0;
+            fails = fails || a0.start.x > a0.start.y;
+        }
+        if (g1) {
+            a1.e.w = mean_score(1u, PER_ARM);
+            a1.start.x = a1.e.w;
+            a1.flags.z = 0;
+            fails = fails || a1.start.x > a1.start.y;
+        }
+        if (fails) {
+            a0.flags.x = 0;
+            a1.flags.x = 0;
+        }
+    } else {
+        a0 = choose(0u, a0);
+        a1 = choose(1u, a1);
+    }
+    arms[0] = a0;
+    arms[1] = a1;
 }

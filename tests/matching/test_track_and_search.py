@@ -18,7 +18,6 @@ from armpose_gpu.gpu.kernel import submits
 from armpose_gpu.gpu.score import SKIPPED
 from armpose_gpu.matching.prefilter import prefilter
 from armpose_gpu.matching.tracking import score_previous, track_and_search
-from armpose_gpu.model.pose import ARM
 
 CAMERA = default_camera((320, 240))
 BODY = ap.BodyModel()
@@ -67,13 +66,10 @@ def test_one_submit_gives_the_tracking_scores_the_search_and_the_refinement(gpu,
     own = [scores[:first], scores[first:]]
     assert np.all(own[kept] == SKIPPED)
     np.testing.assert_allclose(own[1 - kept], view.scoring.templates([cands[1 - kept]], [1 - kept]), atol=1e-6)
-    # the refinement: the tracked arm's is the refinement of the previous pose; the other stopped unmoved
+    # an arm not tracked: neither is refined (the search's start changes what hides the other arm)
     pose, scores_, iterations = got.refined
-    want = scorer.refine_on_gpu(previous, [True, True], config, m.limits)
-    np.testing.assert_array_equal(pose[ARM[kept]], want[0][ARM[kept]])
-    assert scores_[kept] == want[1][kept] and iterations[kept] == want[2][kept] >= 1
-    np.testing.assert_array_equal(pose[ARM[1 - kept]], previous[ARM[1 - kept]])
-    assert iterations[1 - kept] == 0
+    np.testing.assert_array_equal(pose, previous)
+    assert list(iterations) == [0, 0]
 
 
 def test_every_arm_tracked_skips_the_whole_search(gpu, scene_frames):
@@ -84,8 +80,20 @@ def test_every_arm_tracked_skips_the_whole_search(gpu, scene_frames):
     sees = np.array([[True, True]])
     got = track_and_search([view], [view.track_scorer], previous, sees, [0, 1], [inputs], config, m.limits)
     assert got.tracked.all() and np.all(got.scores[0] == SKIPPED)
+    # every arm tracked: the refinement of the previous pose, step for step that of the ungated loop
     want = view.track_scorer.refine_on_gpu(previous, [True, True], config, m.limits)
     np.testing.assert_array_equal(got.refined[0], want[0])
+    np.testing.assert_array_equal(got.refined[1], want[1])
+    np.testing.assert_array_equal(got.refined[2], want[2])
+    assert np.all(got.refined[2] >= 1)
+    np.testing.assert_allclose(got.start, list(score_previous(view.track_scorer, previous, [0, 1]).values()), atol=2e-6)
+    # the refinement left out of the submit (tracking expected to fail): the same decisions, no iteration
+    lean = track_and_search(
+        [view], [view.track_scorer], previous, sees, [0, 1], [inputs], config, m.limits, refine=False
+    )
+    np.testing.assert_array_equal(lean.start, got.start)
+    assert lean.tracked.all() and list(lean.refined[2]) == [0, 0]
+    np.testing.assert_array_equal(lean.refined[0], previous)
 
 
 def _run(frames_of, cams, backgrounds, fused: bool, monkeypatch):

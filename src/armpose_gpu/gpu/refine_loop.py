@@ -132,16 +132,30 @@ class LoopRun:
 
 
 def run_and_search(
-    loops: list, pose: np.ndarray, sees, visibles: list, config, limits, radii: list, *, gates=None, searches=()
+    loops: list,
+    pose: np.ndarray,
+    sees,
+    visibles: list,
+    config,
+    limits,
+    radii: list,
+    *,
+    gates=None,
+    searches=(),
+    refine: bool = True,
 ) -> LoopRun:
     """:func:`run_views`, and after the loop, in the same submit, the template search of ``searches``
     (one (ScoreKernel, candidates) per view whose templates are to be scored, each against its own
     inputs): tracking, the search and a refinement in one round trip.
 
-    ``gates`` (2,): an arm whose start scores at most its gate (tracked: the previous frame's pose
-    still fits) has its candidates skipped on the GPU (scored SKIPPED) instead of scored; one whose
-    start scores above it is not refined (it keeps its start, 0 iterations: it is refined from its
-    search's start next). None, or a negative gate: every arm is refined and searched."""
+    ``gates`` (2,): a first pass scores only the starts. An arm whose start scores at most its gate
+    (tracked: the previous frame's pose still fits) has its candidates skipped on the GPU (scored
+    SKIPPED) instead of scored. The refinement goes on only when every gated arm is tracked; else
+    every arm keeps its start with 0 iterations (it is refined from the start the search gives, on
+    which the other arm's occlusion depends). None, or negative gates: the ungated run.
+
+    ``refine`` False (with gates): only the starts' pass is recorded (every arm 0 iterations): where
+    tracking is expected to fail, the iterations would do no work and cost their passes."""
     from ..model.pose import ELBOW, SHOULDER
 
     lead = loops[0]
@@ -167,7 +181,11 @@ def run_and_search(
             loop._bind(("run", id(lead)), [loop.params, lead.state, loop.score.bone_table, lead.poses, lead.scores])
         )
     enc = lead.device.create_command_encoder()
-    for _ in range(config.refine_iterations):
+    gated = gates is not None and max(gates) >= 0
+    passes = config.refine_iterations
+    if gated:  # a first pass that scores the starts; without refine the only one
+        passes = 1 + (config.refine_iterations if refine else 0)
+    for _ in range(passes):
         for v, loop in enumerate(loops):
             loop._dispatch(enc, groups[v], 1, entry="perturb_main")
             loop.score.encode_bones_table(enc, CANDIDATES)

@@ -95,6 +95,7 @@ class Matcher:
         self._gpu = gpu
         self._ready = False
         self._previous: np.ndarray | None = None
+        self._tracking_held = True  # every arm was tracked in the last frame that tracked (a guess, no result)
         self._frame_index = 0
         self.views: list[View] = []
         if all(c.image_size is not None for c in cameras):
@@ -383,9 +384,13 @@ class Matcher:
                 self.config,
                 self.limits,
                 use_prefilter=self.use_prefilter,
+                # the refinement in the same submit where tracking held last time: where it fails, every
+                # iteration's passes would be recorded for nothing
+                refine=self._tracking_held,
             )
         if fused is not None:
             tracking = {s: (fused.start[s], fused.tracked[s]) for s in search}
+            self._tracking_held = bool(all(fused.tracked[s] for s in search))
         elif previous is not None and search:
             tracking = {
                 s: (sc, sc <= track_threshold(self.config, sees[:, s].sum()))
@@ -447,9 +452,10 @@ class Matcher:
         refined = None
         if fused is not None and "template" not in source and self.refine:
             # no arm took a template: the start is the previous pose, whose refinement ran with the
-            # tracking for the arms it kept; an arm it did not keep stopped there and is refined now
+            # tracking where it kept every arm; where it did not, every arm stopped there (0 iterations)
+            # and is refined now
             refined = tuple(np.array(x) for x in fused.refined)
-            rest = np.array(found) & ~fused.tracked
+            rest = np.array(found) & (refined[2] == 0)
             if rest.any():
                 if one:
                     got = view.refiner.refine(pose, scores, list(rest), inputs[0])

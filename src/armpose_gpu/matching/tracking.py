@@ -5,11 +5,11 @@ not searched; the others are searched, and their best template competes with
 the previous pose (on the same scorer) before the refinement starts.
 
 On the GPU with drawn bones (:func:`track_and_search`) the three go into one
-submit: the refinement of the previous pose (its first iteration scores the
-previous pose: the tracking score), then every view's template search of the
-arms to search, each arm's candidates skipped on the GPU when its tracking
-score passes. Where every arm is tracked, the refinement is the frame's; an arm
-that is not has its candidates scored already.
+submit: the refinement loop from the previous pose (its first pass scores the
+previous pose: the tracking score; it refines only when every arm is tracked),
+then every view's template search, each arm's candidates skipped on the GPU
+when its tracking score passes. Where every arm is tracked, the refinement is
+the frame's; an arm that is not has its candidates scored already.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ class Tracked:
     pose's eq.(2), the mean over the views that see the arm); ``tracked`` (2,): it passed;
     ``jobs``: the search's (view, arms, candidates per arm) and ``scores``: their eq.(2) (the
     tracked arms' not scored); ``refined``: (pose, scores, iterations) of the refinement of the
-    previous pose, the frame's where no arm takes a template."""
+    previous pose where every arm is tracked (the frame's), else the previous pose with 0 iterations."""
 
     start: np.ndarray
     tracked: np.ndarray
@@ -61,13 +61,15 @@ class Tracked:
 
 def track_and_search(
     views: list, scorers: list, previous: np.ndarray, sees: np.ndarray, arms: list, inputs: list, config, limits,
-    *, use_prefilter: bool = True,
+    *, use_prefilter: bool = True, refine: bool = True,
 ) -> Tracked | None:  # fmt: skip
     """Tracking, the template search (its first round: each view's prefilter candidates) and the
     refinement of ``previous`` in one submit (:func:`~armpose_gpu.gpu.refine_loop.run_and_search`).
 
     ``scorers[v]``: view ``v``'s tracking scorer (drawn bones); ``sees`` (V, 2): the views whose input
     of an arm counts; ``arms``: the arms to track (found ones), searched where tracking fails.
+    ``refine`` False: the refinement is left out of the submit (a guess that tracking fails, as it did
+    in the frame before: its iterations would do no work), so that ``refined`` has 0 iterations.
     Returns None where a scorer cannot refine on the GPU (then tracking, search and refinement go
     one after another)."""
     from ..gpu.refine_loop import run_and_search
@@ -90,8 +92,9 @@ def track_and_search(
             jobs.append((v, seen, cands))
     searches = [(views[v].scoring.kernel, np.concatenate(cands)) for v, _, cands in jobs]
     visibles = [s.start_visibility(previous) for s in scorers]
+    radii = [s.radius for s in scorers]
     got = run_and_search(
-        loops, previous, sees, visibles, config, limits, [s.radius for s in scorers], gates=gates, searches=searches
+        loops, previous, sees, visibles, config, limits, radii, gates=gates, searches=searches, refine=refine
     )
     tracked = np.array([s in arms and got.start[s] <= gates[s] for s in (0, 1)])
     return Tracked(got.start, tracked, jobs, got.searched, (got.pose, got.scores, got.iterations))
