@@ -25,7 +25,7 @@ from ..model.pose import ARM, JointLimits, arm_mask
 from ..poses.poseset import PoseSet
 from ..segmentation import BackgroundModel, SegmentationConfig
 from .config import MatchConfig
-from .multiview import CombinedScorer, refine_from_starts, search_views, view_scores
+from .multiview import CombinedScorer, prefer_hidden, refine_from_starts, search_views, view_scores
 from .refinement import refine_views
 from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
 from .search import best_of, search_templates
@@ -485,6 +485,11 @@ class Matcher:
                     chosen,
                     refined=refined,
                 )
+                if self.config.refine_model == "bone":
+                    pose, scores, extra = prefer_hidden(
+                        self.views, sees, pose, scores, inputs, self.config, self._backend
+                    )
+                    iterations = iterations + extra
         t4 = time.perf_counter()
         timings = {"tracking_ms": (t2 - t1) * 1e3, "match_ms": (t3 - t2) * 1e3, "refine_ms": (t4 - t3) * 1e3}
         return Estimate(pose, scores, template_scores, source, counts, iterations, timings, (t4 - t1) * 1e3)

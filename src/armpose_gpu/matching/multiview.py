@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.pose import ARM
+from ..model.pose import ARM, ELBOW
 from .config import MatchConfig
 from .prefilter import prefilter
 
-__all__ = ["CombinedScorer", "search_views", "refine_from_starts", "view_scores", "DISAGREE"]
+__all__ = ["CombinedScorer", "search_views", "refine_from_starts", "view_scores", "prefer_hidden", "DISAGREE"]
 
 # a refined arm whose eq.(2) in some view is above this is refined again, alone, from each view's
 # own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured on 90
@@ -251,3 +251,73 @@ def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_b
                 pose[ARM[s]] = alt_pose[ARM[s]]
                 scores[s] = alt_scores[s]
     return pose, scores, iterations
+
+
+# the hidden-view check (prefer_hidden): a view where an arm is missing counts against a pose that shows
+# the arm there by HIDDEN_WEIGHT x the fraction of its bone that view would see unhidden; checked where
+# the estimate shows at least HIDDEN_LEAST of it
+HIDDEN_WEIGHT = 0.5
+HIDDEN_LEAST = 0.25
+
+
+def prefer_hidden(views, sees, pose, scores, inputs, config, backend):
+    """An arm that some view sees and another view misses (its segmentation found no region, with the
+    arm's joints inside that image): where the estimate would show that view at least HIDDEN_LEAST of
+    the arm's bone unhidden, the views that see the arm cannot have told its depth (one silhouette,
+    the depth branches of :mod:`armpose_gpu.eval.depth_branches`), and the miss can. The arm's other
+    depth branches in each seeing view's camera are scored with the penalty HIDDEN_WEIGHT x the bone
+    fraction the missing views would see; the best is refined over the seeing views and replaces the
+    estimate where its score plus its penalty is lower. Returns (pose, scores, extra iterations)."""
+    from ..eval.depth_branches import depth_branches
+    from ..segmentation.config import Status
+    from .refinement import refine_views
+
+    sees = np.asarray(sees, dtype=bool)
+    pose, scores = np.array(pose, dtype=np.float64), np.array(scores, dtype=np.float64)
+    extra = np.zeros(2, dtype=int)
+    limits = views[0].refiner.limits
+    for s in (0, 1):
+        if not sees[:, s].any():
+            continue
+        missing = [
+            v for v, inp in enumerate(inputs) if inp[s].status == Status.MISSING and _in_image(views[v], pose, s)
+        ]
+        if not missing:
+            continue
+
+        def penalty(p, s=s, missing=missing):
+            return HIDDEN_WEIGHT * sum(float(views[v].visible_fraction(p)[s]) for v in missing)
+
+        now = penalty(pose)
+        if now < HIDDEN_WEIGHT * HIDDEN_LEAST:
+            continue
+        starts = [
+            row
+            for v in np.flatnonzero(sees[:, s])
+            for row in depth_branches(views[v].body, views[v].work_camera, pose, s)[1:]
+            if limits.elbow_min <= row[ELBOW[s]] <= limits.elbow_max
+        ]
+        if not starts:
+            continue
+        starts = np.array(starts)
+        scorer = CombinedScorer([v.track_scorer for v in views], sees & (np.arange(2) == s), backend)
+        raw = scorer.score(starts, np.full(len(starts), s)) + [penalty(p) for p in starts]
+        k = int(np.argmin(raw))
+        if raw[k] >= scores[s] + now:
+            continue
+        only = sees & (np.arange(2) == s)
+        alt_pose, alt_scores, alt_iterations = refine_views(views, only, starts[k], np.ones(2), inputs, config, backend)
+        extra[s] += int(alt_iterations[s])
+        if alt_scores[s] + penalty(alt_pose) < scores[s] + now:
+            pose[ARM[s]] = alt_pose[ARM[s]]
+            scores[s] = alt_scores[s]
+    return pose, scores, extra
+
+
+def _in_image(view, pose, s) -> bool:
+    """Arm ``s``'s elbow and wrist of ``pose`` project inside ``view``'s working image."""
+    from ..model.pose import forward_kinematics
+
+    p = view.work_camera.project(forward_kinematics(view.body, pose)[0])[s, 1:3]
+    w, h = view.work_camera.image_size
+    return bool(np.all((p >= 0) & (p < (w, h))))
