@@ -264,12 +264,12 @@ def prefer_hidden(views, sees, pose, scores, inputs, config, backend):
     """An arm that some view sees and another view misses (its segmentation found no region, with the
     arm's joints inside that image): where the estimate would show that view at least HIDDEN_LEAST of
     the arm's bone unhidden, the views that see the arm cannot have told its depth (one silhouette,
-    the depth branches of :mod:`armpose_gpu.eval.depth_branches`), and the miss can. The arm's other
+    the depth branches of :mod:`armpose_gpu.matching.branches`), and the miss can. The arm's other
     depth branches in each seeing view's camera are scored with the penalty HIDDEN_WEIGHT x the bone
     fraction the missing views would see; the best is refined over the seeing views and replaces the
     estimate where its score plus its penalty is lower. Returns (pose, scores, extra iterations)."""
-    from ..eval.depth_branches import depth_branches
     from ..segmentation.config import Status
+    from .branches import depth_branches
     from .refinement import refine_views
 
     sees = np.asarray(sees, dtype=bool)
