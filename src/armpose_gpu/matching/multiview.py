@@ -25,8 +25,17 @@ import numpy as np
 from ..model.pose import ARM, ELBOW
 from .config import MatchConfig
 from .prefilter import prefilter
+from .scorers import gpu_loops
 
-__all__ = ["CombinedScorer", "search_views", "refine_from_starts", "view_scores", "prefer_hidden", "DISAGREE"]
+__all__ = [
+    "CombinedScorer",
+    "search_views",
+    "prefilter_jobs",
+    "refine_from_starts",
+    "view_scores",
+    "prefer_hidden",
+    "DISAGREE",
+]
 
 # a refined arm whose eq.(2) in some view is above this is refined again, alone, from each view's
 # own best template (good fits score 0.02-0.15 per view, the failures 0.2-0.6). Measured on 90
@@ -79,8 +88,8 @@ class CombinedScorer:
         that see the arm, as :meth:`score`); None where a view's scorer cannot (then the host refines)."""
         from ..gpu.refine_loop import run_views
 
-        loops = [s.gpu_refine_loop() if getattr(s, "gpu_loop", False) else None for s in self.scorers]
-        if not loops or any(loop is None for loop in loops) or len({id(loop.device) for loop in loops}) > 1:
+        loops = gpu_loops(self.scorers)
+        if loops is None:
             return None
         visibles = [s.start_visibility(pose) for s in self.scorers]
         return run_views(loops, pose, self.sees, visibles, config, limits, [s.radius for s in self.scorers])
@@ -117,12 +126,7 @@ def search_views(
         return best, counts, [[None, None] for _ in views]
     scored = [dict() for _ in views]  # per view: {arm: {pose index: eq.(2)}}
     if first is None:
-        jobs = []
-        for v, view in enumerate(views):
-            seen = [s for s in arms if sees[v, s]]
-            if seen:
-                cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
-                jobs.append((v, seen, cands))
+        jobs = prefilter_jobs(views, sees, arms, inputs, config, use_prefilter=use_prefilter)
         first = (jobs, _templates_of_views(views, jobs, backend))
     for (v, seen, cands), scores in zip(*first):
         start = 0
@@ -165,6 +169,18 @@ def search_views(
         k = int(np.argmin(mean))
         best[s] = (int(short[s][k]), float(mean[k]))
     return best, counts, _own_best(scored, arms)
+
+
+def prefilter_jobs(views: list, sees: np.ndarray, arms: list, inputs: list, config, *, use_prefilter=True) -> list:
+    """The search's first round: per view that sees some arm of ``arms``, (view, the arms it sees,
+    each arm's prefilter candidates in that view's library)."""
+    jobs = []
+    for v, view in enumerate(views):
+        seen = [s for s in arms if sees[v, s]]
+        if seen:
+            cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
+            jobs.append((v, seen, cands))
+    return jobs
 
 
 def _templates_of_views(views: list, jobs: list, backend) -> list:

@@ -23,7 +23,7 @@ from ..model.pose import as_pose_array
 from ..templates.renderer import ModelImageRenderer
 from .bone import bone_boxes, bone_segments, link_visibility
 
-__all__ = ["PoseScorer", "BoneScorer"]
+__all__ = ["PoseScorer", "BoneScorer", "gpu_loops"]
 
 
 class PoseScorer:
@@ -139,3 +139,12 @@ class BoneScorer:
         seg = bone_segments(self.camera, self.body, p, sides, occlusion=self.occlusion, visible=visible)
         boxes = bone_boxes(seg, self.radius, self.camera.image_size)
         return seg, boxes, sides, self.radius
+
+
+def gpu_loops(scorers: list) -> list | None:
+    """The GPU refinement loops of ``scorers`` (one per view, :meth:`BoneScorer.gpu_refine_loop`), or
+    None where one cannot refine on the GPU or they are on different devices (then the host refines)."""
+    loops = [s.gpu_refine_loop() if getattr(s, "gpu_loop", False) else None for s in scorers]
+    if not loops or any(loop is None for loop in loops) or len({id(loop.device) for loop in loops}) > 1:
+        return None
+    return loops

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.pose import ARM
-from .prefilter import prefilter
+from .multiview import prefilter_jobs
+from .scorers import gpu_loops
 
 __all__ = ["score_previous", "rescore_templates", "track_and_search", "Tracked", "track_threshold"]
 
@@ -76,20 +77,15 @@ def track_and_search(
 
     if config.refine_iterations < 1:  # no iteration scores the previous pose
         return None
-    loops = [s.gpu_refine_loop() if getattr(s, "gpu_loop", False) else None for s in scorers]
-    if not loops or any(loop is None for loop in loops) or len({id(loop.device) for loop in loops}) > 1:
+    loops = gpu_loops(scorers)
+    if loops is None:
         return None
     sees = np.asarray(sees, dtype=bool)
     # the gate as the GPU compares it (f32), so that the host takes the same decision
     gates = np.full(2, -1.0)
     for s in arms:
         gates[s] = float(np.float32(track_threshold(config, sees[:, s].sum())))
-    jobs = []
-    for v, view in enumerate(views):
-        seen = [s for s in arms if sees[v, s]]
-        if seen:
-            cands = [prefilter(view.library, s, inputs[v][s].bbox, config, enabled=use_prefilter)[0] for s in seen]
-            jobs.append((v, seen, cands))
+    jobs = prefilter_jobs(views, sees, arms, inputs, config, use_prefilter=use_prefilter)
     searches = [(views[v].scoring.kernel, np.concatenate(cands)) for v, _, cands in jobs]
     visibles = [s.start_visibility(previous) for s in scorers]
     radii = [s.radius for s in scorers]
