@@ -26,7 +26,6 @@ from ..poses.poseset import PoseSet
 from ..segmentation import BackgroundModel, SegmentationConfig
 from .config import MatchConfig
 from .multiview import CombinedScorer, prefer_hidden, refine_from_starts, search_views, view_scores
-from .refinement import refine_views
 from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
 from .search import best_of, search_templates
 from .tracking import rescore_templates, score_previous, track_and_search, track_threshold
@@ -450,20 +449,11 @@ class Matcher:
                 source[s] = "tracking"
         iterations = np.zeros(2, dtype=int)
         refined = None
-        if fused is not None and "template" not in source and self.refine:
-            # no arm took a template: the start is the previous pose, whose refinement ran with the
-            # tracking where it kept every arm; where it did not, every arm stopped there (0 iterations)
-            # and is refined now
+        if fused is not None and "template" not in source and np.all(fused.refined[2][found] > 0):
+            # no arm took a template, so the start is the previous pose, and the shared submit refined it
+            # (it does where it kept every arm and the refinement was recorded; else every arm stopped
+            # there with 0 iterations and is refined below, from the same start)
             refined = tuple(np.array(x) for x in fused.refined)
-            rest = np.array(found) & (refined[2] == 0)
-            if rest.any():
-                if one:
-                    got = view.refiner.refine(pose, scores, list(rest), inputs[0])
-                else:
-                    got = refine_views(self.views, sees & rest, pose, scores, inputs, self.config, self._backend)
-                for s in np.flatnonzero(rest):  # the arms refine independently from one start
-                    refined[0][ARM[s]] = got[0][ARM[s]]
-                    refined[1][s], refined[2][s] = got[1][s], got[2][s]
         if self.refine and any(found):
             if one:
                 if refined is not None:
