@@ -139,11 +139,14 @@ def test_two_views_give_the_stepwise_results(gpu, monkeypatch):
     assert n_new < n_old
 
 
-def test_no_refinement_iteration_leaves_tracking_to_the_stepwise_path(gpu, scene_frames):
-    # the loop's first iteration is what scores the previous pose: with none, tracking scores it alone
+def test_no_refinement_iteration_still_gives_the_tracking_scores(gpu, scene_frames):
+    # the starts' own pass scores the previous pose: with refine_iterations=0 tracking works as before
     scene, frames = scene_frames
     m, view, inputs = _tracked_matcher(scene, frames)
     config = dataclasses.replace(m.config, refine_iterations=0)
     sees = np.array([[True, True]])
-    args = ([view], [view.track_scorer], m._previous, sees, [0, 1], [inputs], config, m.limits)
-    assert track_and_search(*args) is None
+    got = track_and_search([view], [view.track_scorer], m._previous, sees, [0, 1], [inputs], config, m.limits)
+    want = score_previous(view.track_scorer, m._previous, [0, 1])
+    np.testing.assert_allclose(got.start, [want[0], want[1]], atol=2e-6)
+    assert list(got.refined[2]) == [0, 0]
+    np.testing.assert_array_equal(got.refined[0], m._previous)

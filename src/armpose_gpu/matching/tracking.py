@@ -75,8 +75,6 @@ def track_and_search(
     one after another)."""
     from ..gpu.refine_loop import run_and_search
 
-    if config.refine_iterations < 1:  # no iteration scores the previous pose
-        return None
     loops = gpu_loops(scorers)
     if loops is None:
         return None
