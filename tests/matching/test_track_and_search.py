@@ -53,7 +53,8 @@ def test_one_submit_gives_the_tracking_scores_the_search_and_the_refinement(gpu,
     config = dataclasses.replace(m.config, track_score=float(np.mean(list(want_start.values()))))
     kept = int(np.argmin([want_start[0], want_start[1]]))
     n0 = submits()
-    got = track_and_search([view], [scorer], previous, sees, [0, 1], [inputs], config, m.limits)
+    # tracking expected to fail (as in the frame before): the search goes into the submit
+    got = track_and_search([view], [scorer], previous, sees, [0, 1], [inputs], config, m.limits, expect_tracked=False)
     assert submits() - n0 == 1
     np.testing.assert_allclose(got.start, [want_start[0], want_start[1]], atol=2e-6)
     assert list(got.tracked) == [kept == 0, kept == 1]
@@ -79,7 +80,7 @@ def test_every_arm_tracked_skips_the_whole_search(gpu, scene_frames):
     config = dataclasses.replace(m.config, track_score=1.0)  # every score passes
     sees = np.array([[True, True]])
     got = track_and_search([view], [view.track_scorer], previous, sees, [0, 1], [inputs], config, m.limits)
-    assert got.tracked.all() and np.all(got.scores[0] == SKIPPED)
+    assert got.tracked.all() and got.jobs is None and got.scores is None  # tracking expected: no search
     # every arm tracked: the refinement of the previous pose, step for step that of the ungated loop
     want = view.track_scorer.refine_on_gpu(previous, [True, True], config, m.limits)
     np.testing.assert_array_equal(got.refined[0], want[0])
@@ -87,12 +88,14 @@ def test_every_arm_tracked_skips_the_whole_search(gpu, scene_frames):
     np.testing.assert_array_equal(got.refined[2], want[2])
     assert np.all(got.refined[2] >= 1)
     np.testing.assert_allclose(got.start, list(score_previous(view.track_scorer, previous, [0, 1]).values()), atol=2e-6)
-    # the refinement left out of the submit (tracking expected to fail): the same decisions, no iteration
+    # tracking expected to fail: the search in the submit, the refinement left out; the same decisions,
+    # every arm's candidates skipped, no iteration
     lean = track_and_search(
-        [view], [view.track_scorer], previous, sees, [0, 1], [inputs], config, m.limits, refine=False
+        [view], [view.track_scorer], previous, sees, [0, 1], [inputs], config, m.limits, expect_tracked=False
     )
     np.testing.assert_array_equal(lean.start, got.start)
-    assert lean.tracked.all() and list(lean.refined[2]) == [0, 0]
+    assert lean.tracked.all() and np.all(lean.scores[0] == SKIPPED)
+    assert list(lean.refined[2]) == [0, 0]
     np.testing.assert_array_equal(lean.refined[0], previous)
 
 

@@ -383,9 +383,9 @@ class Matcher:
                 self.config,
                 self.limits,
                 use_prefilter=self.use_prefilter,
-                # the refinement in the same submit where tracking held last time: where it fails, every
-                # iteration's passes would be recorded for nothing
-                refine=self._tracking_held,
+                # the refinement in the same submit where tracking held last time, else the search: each
+                # left out where it would do no work
+                expect_tracked=self._tracking_held,
             )
         if fused is not None:
             tracking = {s: (fused.start[s], fused.tracked[s]) for s in search}
@@ -406,7 +406,7 @@ class Matcher:
                 source[s] = "tracking"
                 template_scores[s] = float(sc)
         t2 = time.perf_counter()
-        first = None if fused is None else (fused.jobs, fused.scores)
+        first = None if fused is None or fused.jobs is None else (fused.jobs, fused.scores)
         if one:
             if first is not None:
                 jobs, job_scores = first

@@ -9,7 +9,9 @@ submit: the refinement loop from the previous pose (its first pass scores the
 previous pose: the tracking score; it refines only when every arm is tracked),
 then every view's template search, each arm's candidates skipped on the GPU
 when its tracking score passes. Where every arm is tracked, the refinement is
-the frame's; an arm that is not has its candidates scored already.
+the frame's; an arm that is not has its candidates scored already. Which of the
+two the submit holds follows the frame before: where tracking held, the
+refinement; where it failed, the search.
 """
 
 from __future__ import annotations
@@ -50,8 +52,9 @@ class Tracked:
     """What :func:`track_and_search` found. ``start`` (2,): each arm's tracking score (the previous
     pose's eq.(2), the mean over the views that see the arm); ``tracked`` (2,): it passed;
     ``jobs``: the search's (view, arms, candidates per arm) and ``scores``: their eq.(2) (the
-    tracked arms' not scored); ``refined``: (pose, scores, iterations) of the refinement of the
-    previous pose where every arm is tracked (the frame's), else the previous pose with 0 iterations."""
+    tracked arms' not scored; both None where the search was left out); ``refined``: (pose, scores,
+    iterations) of the refinement of the previous pose where every arm is tracked and the refinement
+    was recorded (the frame's), else the previous pose with 0 iterations."""
 
     start: np.ndarray
     tracked: np.ndarray
@@ -62,15 +65,18 @@ class Tracked:
 
 def track_and_search(
     views: list, scorers: list, previous: np.ndarray, sees: np.ndarray, arms: list, inputs: list, config, limits,
-    *, use_prefilter: bool = True, refine: bool = True,
+    *, use_prefilter: bool = True, expect_tracked: bool = True,
 ) -> Tracked | None:  # fmt: skip
     """Tracking, the template search (its first round: each view's prefilter candidates) and the
     refinement of ``previous`` in one submit (:func:`~armpose_gpu.gpu.refine_loop.run_and_search`).
 
     ``scorers[v]``: view ``v``'s tracking scorer (drawn bones); ``sees`` (V, 2): the views whose input
     of an arm counts; ``arms``: the arms to track (found ones), searched where tracking fails.
-    ``refine`` False: the refinement is left out of the submit (a guess that tracking fails, as it did
-    in the frame before: its iterations would do no work), so that ``refined`` has 0 iterations.
+    ``expect_tracked`` (a guess: tracking held, or failed, in the frame before) decides what else the
+    submit holds: True, the refinement (the search would be skipped); False, the search (the
+    refinement's iterations would do no work), ``refined`` then having 0 iterations. Where the guess
+    is wrong, the part left out runs after it (the results are the same either way). ``jobs`` and
+    ``scores`` are None where the search was left out.
     Returns None where a scorer cannot refine on the GPU (then tracking, search and refinement go
     one after another)."""
     from ..gpu.refine_loop import run_and_search
@@ -83,12 +89,15 @@ def track_and_search(
     gates = np.full(2, -1.0)
     for s in arms:
         gates[s] = float(np.float32(track_threshold(config, sees[:, s].sum())))
-    jobs = prefilter_jobs(views, sees, arms, inputs, config, use_prefilter=use_prefilter)
-    searches = [(views[v].scoring.kernel, np.concatenate(cands)) for v, _, cands in jobs]
+    # a tracked frame leaves the search out: it would skip every arm, and its inputs' 16-pixel copies
+    # (ScoreKernel.prepare_templates) would be uploaded for nothing
+    jobs = None if expect_tracked else prefilter_jobs(views, sees, arms, inputs, config, use_prefilter=use_prefilter)
+    searches = [(views[v].scoring.kernel, np.concatenate(cands)) for v, _, cands in jobs or []]
     visibles = [s.start_visibility(previous) for s in scorers]
     radii = [s.radius for s in scorers]
     got = run_and_search(
-        loops, previous, sees, visibles, config, limits, radii, gates=gates, searches=searches, refine=refine
+        loops, previous, sees, visibles, config, limits, radii, gates=gates, searches=searches, refine=expect_tracked
     )
     tracked = np.array([s in arms and got.start[s] <= gates[s] for s in (0, 1)])
-    return Tracked(got.start, tracked, jobs, got.searched, (got.pose, got.scores, got.iterations))
+    scores = None if jobs is None else got.searched
+    return Tracked(got.start, tracked, jobs, scores, (got.pose, got.scores, got.iterations))
