@@ -46,7 +46,7 @@ from .config import MatchConfig
 from .prefilter import prefilter
 from .refinement import perturbations
 
-__all__ = ["JointScorer", "JointStage", "refine_joint"]
+__all__ = ["JointScorer", "JointStage", "refine_joint", "best_templates", "pair_up"]
 
 
 class JointScorer:
@@ -166,31 +166,13 @@ class JointStage:
         """The best pose of both arms together, from ``pose`` (the per-arm estimate), ``previous`` (or None)
         and the templates; returns (pose, joint score, iterations, milliseconds)."""
         t0 = time.perf_counter()
-        graded = self.view.segmenter.grade([seg.shared])[0]
-        if graded is None:
+        shared = self.set_shared(seg)
+        if shared is None:
             return None
-        shared = ArmInput(side=0, status=Status.MERGED, region=seg.shared, best_effort=True)
-        shared.set_graded(graded)
-        self.scorer.set_input(shared)
-        self.scorer.cut = self.view.segmenter.projected.face_mask  # the shared region leaves the face out
-        lib = self.view.library
-        k = self.config.joint_candidates
-        cands = [prefilter(lib, s, inputs[s].bbox, self.config, enabled=use_prefilter)[0] for s in (0, 1)]
-        scores = self.scorer.scoring.templates(cands, [0, 1])
-        per_arm = []
-        start = 0
-        for s, c in enumerate(cands):
-            sc = scores[start : start + len(c)]
-            start += len(c)
-            rows = [pose[ARM[s]]]
-            if previous is not None:
-                rows.append(previous[ARM[s]])
-            rows += [lib.poses[lib.pose_index[c[i]], ARM[s]] for i in np.argsort(sc, kind="stable")[:k]]
-            per_arm.append(_unique_rows(rows))
-        pairs = np.tile(pose, (len(per_arm[0]) * len(per_arm[1]), 1))
-        for i, (a, b) in enumerate(itertools.product(per_arm[0], per_arm[1])):
-            pairs[i, ARM[0]] = a
-            pairs[i, ARM[1]] = b
+        per_arm = [[pose[ARM[s]]] + ([previous[ARM[s]]] if previous is not None else []) for s in (0, 1)]
+        for s, rows in enumerate(self.shared_candidates(inputs, use_prefilter)):
+            per_arm[s] += rows
+        pairs = pair_up(pose, per_arm)
         sc = self.scorer.score(pairs)
         best = int(np.argmin(sc))
         self.scorer.hold_visibility(pairs[best])
@@ -205,6 +187,25 @@ class JointStage:
         rendered = self.rendered_scores(finalists, shared)
         k = int(np.argmin(rendered))
         return finalists[k], float(rendered[k]), iterations, (time.perf_counter() - t0) * 1e3
+
+    def set_shared(self, seg) -> ArmInput | None:
+        """The shared region of ``seg``, graded as the input is, set as the joint scorer's input (the
+        expected face cut from the bones, as the region leaves it out); None where it grades to nothing."""
+        graded = self.view.segmenter.grade([seg.shared])[0]
+        if graded is None:
+            return None
+        shared = ArmInput(side=0, status=Status.MERGED, region=seg.shared, best_effort=True)
+        shared.set_graded(graded)
+        self.scorer.set_input(shared)
+        self.scorer.cut = self.view.segmenter.projected.face_mask  # the shared region leaves the face out
+        return shared
+
+    def shared_candidates(self, inputs, use_prefilter: bool = True) -> list:
+        """Per arm the ``MatchConfig.joint_candidates`` template poses (arm rows, (5,) each) of this view's
+        library that score best against the shared region (set by :meth:`JointScorer.set_input`), from each
+        arm's prefilter candidates (its part's bounding box); one call for both arms."""
+        job = (self.view, self.scorer.scoring, [0, 1], inputs)
+        return best_templates([job], self.config, self.backend, use_prefilter)[0]
 
     def rendered_scores(self, poses: np.ndarray, shared: ArmInput) -> np.ndarray:
         """eq.(2) of each pose's two arms rendered together (what one arm hides of the other left out), less
@@ -233,6 +234,40 @@ class JointStage:
                 cross = cross_term(shared.graded, shared.bbox, crop.image, crop.bbox)
                 out[i] = eq2(cross, shared.sum_p2, sum_sq(crop.image))
         return out
+
+
+def best_templates(jobs: list, config: MatchConfig, backend=None, use_prefilter: bool = True) -> list:
+    """Per job (view, scoring, arms, inputs) and arm of its ``arms``, the ``config.joint_candidates`` template
+    poses (arm rows, (5,) each) of the view's library that score best on ``scoring``'s input of that arm,
+    from the arm's prefilter candidates (the bounding box of ``inputs[s]``); every job in one submit with
+    ``backend`` (:meth:`~armpose_gpu.backend.Backend.templates_of_views`)."""
+    cands = [
+        [prefilter(view.library, s, inputs[s].bbox, config, enabled=use_prefilter)[0] for s in arms]
+        for view, _, arms, inputs in jobs
+    ]
+    runs = [(scoring, c, arms) for (_, scoring, arms, _), c in zip(jobs, cands)]
+    scores = backend.templates_of_views(runs) if backend is not None else [sc.templates(c, a) for sc, c, a in runs]
+    out = []
+    for (view, _, arms, _), job_cands, job_scores in zip(jobs, cands, scores):
+        lib, rows, start = view.library, [], 0
+        for s, c in zip(arms, job_cands):
+            sc = job_scores[start : start + len(c)]
+            start += len(c)
+            best = np.argsort(sc, kind="stable")[: config.joint_candidates]
+            rows.append([lib.poses[lib.pose_index[c[i]], ARM[s]] for i in best])
+        out.append(rows)
+    return out
+
+
+def pair_up(pose: np.ndarray, per_arm: list) -> np.ndarray:
+    """(N, 10): ``pose`` with every pair of one left and one right arm row of ``per_arm`` (two lists of
+    (5,) rows; duplicates dropped), left-major; the first rows of both lists give the first pair."""
+    per_arm = [_unique_rows(rows) for rows in per_arm]
+    pairs = np.tile(np.asarray(pose, dtype=np.float64), (len(per_arm[0]) * len(per_arm[1]), 1))
+    for i, (a, b) in enumerate(itertools.product(per_arm[0], per_arm[1])):
+        pairs[i, ARM[0]] = a
+        pairs[i, ARM[1]] = b
+    return pairs
 
 
 def _unique_rows(rows: list) -> list:

@@ -25,6 +25,7 @@ from ..model.pose import ARM, JointLimits, arm_mask
 from ..poses.poseset import PoseSet
 from ..segmentation import BackgroundModel, SegmentationConfig
 from .config import MatchConfig
+from .joint_views import improve_views
 from .multiview import CombinedScorer, prefer_hidden, refine_from_starts, search_views, view_scores
 from .result import ArmResult, Estimate, FrameResult, frame_result, views_result
 from .search import best_of, search_templates
@@ -310,12 +311,30 @@ class Matcher:
         return result
 
     def _match_jointly(self, est, segs, inputs, previous) -> None:
-        """One camera, both arms in one region: the two arms matched together on it (matching.joint),
-        in place of the per-arm estimate (whose joint score the result never exceeds)."""
+        """Both arms in one region: the two arms matched together on it (matching.joint), with several
+        views over every view (matching.joint_views), in place of the per-arm estimate (whose joint
+        score the result never exceeds)."""
         view = self.views[0]
-        if len(self.views) != 1 or view.joint is None or not view.joint.applies(segs[0], inputs[0]):
+        if len(self.views) > 1:
+            if view.joint is None:
+                return
+            sees = np.array([[a.usable for a in inp] for inp in inputs])
+            got = improve_views(
+                self.views,
+                segs,
+                inputs,
+                sees,
+                est.pose,
+                previous,
+                self.config,
+                self.limits,
+                self._backend,
+                use_prefilter=self.use_prefilter,
+            )
+        elif view.joint is None or not view.joint.applies(segs[0], inputs[0]):
             return
-        got = view.joint.improve(est.pose, previous, segs[0], inputs[0], use_prefilter=self.use_prefilter)
+        else:
+            got = view.joint.improve(est.pose, previous, segs[0], inputs[0], use_prefilter=self.use_prefilter)
         if got is None:
             return
         pose, score, iterations, ms = got

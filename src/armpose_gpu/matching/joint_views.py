@@ -1,0 +1,166 @@
+"""Both arms matched together over several views, where some view sees them in one region (issue 15, 16).
+
+With several cameras the arms that cross in front of the body are often one
+region in one view and two in another. The per-arm match splits the shared
+region by a guess of the pose (the previous frame's), and scores each arm on
+its half; the split follows the guess, so the truth scores worse there than a
+wrong pose that made the split (on the 68 front + 45-degree frames of the
+accuracy benchmark where a view has a shared region, the true arm's eq.(2) in
+such a view is 0.5-0.7 where the wrong estimate's is 0.1-0.3).
+
+Here a pose of both arms is scored over all the views at once
+(:class:`ViewsJointScorer`): a view whose arms share a region scores both arms'
+drawn bones together against that region (its :class:`~.joint.JointScorer`,
+the face cut), a view that sees an arm alone scores that arm on its own input
+(the view's tracking scorer). The search is the one-view stage's
+(:mod:`.joint`): each arm's candidates (the per-arm estimate, the previous
+frame's arm, and the templates that score best on each shared region) paired
+and scored in one submit, and the best pair refined on both arms. The per-arm
+estimate is one of the pairs, so the result never scores worse than it.
+
+Unlike one view's stage, there is no last word by the rendered union: the
+views that see the arms apart decide what the drawn bones of a shared view
+cannot, and on the front + 45-degree rig the rendered union's last word
+measured no better (clean scene, elbow-angle p90 10.4 / 16.9 degrees against
+10.9 / 16.0 by the bones) at 20 ms a frame more.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..model.pose import ARM
+from .bone import bone_boxes
+from .config import MatchConfig
+from .joint import best_templates, pair_up, refine_joint
+
+__all__ = ["ViewsJointScorer", "shared_views", "improve_views"]
+
+# a view whose arms share a region stands for both arms: its joint score counts twice
+SHARED_WEIGHT = 2.0
+
+
+def shared_views(views: list, segs: list, inputs: list) -> list:
+    """The views whose arms share a region and are both matched on it (each given its part)."""
+    return [
+        v
+        for v, (view, seg) in enumerate(zip(views, segs))
+        if view.joint is not None and view.joint.applies(seg, inputs[v])
+    ]
+
+
+class ViewsJointScorer:
+    """eq.(2) of both arms over several views, one number per pose: the weighted mean of each shared
+    view's joint score (both arms against the shared region, weight :data:`SHARED_WEIGHT`) and each
+    other view's per-arm scores (on its own inputs, weight 1 each).
+
+    ``shared[v]``: view ``v``'s shared region (graded ArmInput) or None; ``sees`` (V, 2): the views whose
+    input of an arm counts where they do not share a region.
+    """
+
+    def __init__(self, views: list, shared: list, sees, backend=None) -> None:
+        self.views = views
+        self.shared = shared
+        self.sees = np.asarray(sees, dtype=bool)
+        self.backend = backend
+        self.alone = [
+            [] if shared[v] is not None else [s for s in (0, 1) if self.sees[v, s]] for v in range(len(views))
+        ]
+        self.weight = sum(SHARED_WEIGHT for s in shared if s is not None) + sum(len(a) for a in self.alone)
+
+    def hold_visibility(self, pose) -> None:
+        for v, view in enumerate(self.views):
+            if self.shared[v] is not None:
+                view.joint.scorer.hold_visibility(pose)
+            elif self.alone[v]:
+                view.track_scorer.hold_visibility(pose)
+
+    def _jobs(self, poses: np.ndarray) -> list:
+        """(weight, job) per view that scores: a job for Backend.bones_of_views, weight per row."""
+        n = len(poses)
+        out = []
+        for v, view in enumerate(self.views):
+            if self.shared[v] is not None:
+                js = view.joint.scorer
+                seg = js.segments(poses)
+                boxes = bone_boxes(seg, js.radius, js.camera.image_size)
+                out.append((v, (js.scoring, seg, boxes, np.zeros(n, np.int64), js.radius)))
+            elif self.alone[v]:
+                arms = self.alone[v]
+                rows = np.concatenate([poses] * len(arms))
+                sides = np.repeat(np.array(arms, np.int64), n)
+                sc = view.track_scorer
+                out.append((v, (sc.scoring, *sc.bones(rows, sides))))
+        return out
+
+    def score(self, poses) -> np.ndarray:
+        """The weighted mean eq.(2) (N,) of each pose (both arms) over the views."""
+        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+        jobs = self._jobs(poses)
+        if self.backend is not None:
+            scores = self.backend.bones_of_views([j for _, j in jobs])
+        else:
+            scores = [j[0].bones(*j[1:]) for _, j in jobs]
+        return self._combine(poses, [v for v, _ in jobs], scores)
+
+    def _combine(self, poses, which: list, scores: list) -> np.ndarray:
+        n = len(poses)
+        total = np.zeros(n)
+        for v, sc in zip(which, scores):
+            sc = np.asarray(sc, dtype=np.float64)
+            if self.shared[v] is not None:
+                total += SHARED_WEIGHT * sc
+            else:
+                total += sc.reshape(len(self.alone[v]), n).sum(axis=0)
+        return total / max(self.weight, 1e-12)
+
+
+def improve_views(
+    views: list,
+    segs: list,
+    inputs: list,
+    sees,
+    pose,
+    previous,
+    config: MatchConfig,
+    limits,
+    backend,
+    use_prefilter: bool = True,
+):
+    """The best pose of both arms together over the views, from ``pose`` (the per-arm estimate),
+    ``previous`` (or None) and each shared region's best templates; None where no view's arms share a
+    region. Returns (pose, score, iterations, milliseconds)."""
+    t0 = time.perf_counter()
+    which = shared_views(views, segs, inputs)
+    if not which:
+        return None
+    shared = [views[v].joint.set_shared(segs[v]) if v in which else None for v in range(len(views))]
+    if all(s is None for s in shared):
+        return None
+    # per arm: the per-arm estimate (the first pair, both arms), the previous frame's, and each view's
+    # best templates of it: on the shared region where the view has one, else on the arm's own region, so
+    # that a pair can fit both (the shared region's best alone can fit it by leaving an arm's own region
+    # in another view: on the front + 45-degree rig's clean scene the right elbow p90 16.0 -> 14.6 degrees)
+    per_arm = [[pose[ARM[s]]] + ([previous[ARM[s]]] if previous is not None else []) for s in (0, 1)]
+    jobs = [
+        (view, view.joint.scorer.scoring, [0, 1], inputs[v])
+        if shared[v] is not None
+        else (view, view.scoring, [s for s in (0, 1) if sees[v, s]], inputs[v])
+        for v, view in enumerate(views)
+    ]
+    jobs = [j for j in jobs if j[2]]
+    for (_, _, arms, _), rows in zip(jobs, best_templates(jobs, config, backend, use_prefilter)):
+        for s, r in zip(arms, rows):
+            per_arm[s] += r
+    pairs = pair_up(pose, per_arm)
+    scorer = ViewsJointScorer(views, shared, sees, backend)
+    sc = scorer.score(pairs)
+    best = int(np.argmin(sc))
+    scorer.hold_visibility(pairs[best])
+    try:
+        out, score, iterations = refine_joint(scorer, pairs[best], float(sc[best]), config, limits)
+    finally:
+        scorer.hold_visibility(None)
+    return out, score, iterations, (time.perf_counter() - t0) * 1e3

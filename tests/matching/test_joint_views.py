@@ -1,0 +1,104 @@
+"""Both arms matched together over several views where one view sees them in one region (joint_views).
+
+The pose is from the held-out motion capture: the forearms cross in front of the body, the 45-degree
+camera sees both arms in one region and the frontal camera sees them apart. Split by a guess and
+matched per arm, the left forearm lands in the other depth branch (a frame of tools/bench_accuracy.py's
+front+45 run, 35 degrees off without tracking).
+"""
+
+import numpy as np
+import pytest
+
+import armpose_gpu as ap
+from armpose_gpu.eval.multiview import MultiViewScene
+from armpose_gpu.eval.rigs import rig
+from armpose_gpu.matching.joint_views import SHARED_WEIGHT, ViewsJointScorer, improve_views, shared_views
+from armpose_gpu.model.pose import ELBOW
+
+BODY = ap.BodyModel()
+TRUTH = np.array([0.6064, -0.3863, -0.3297, 0.6119, 0.9701, -0.2309, -0.0753, -0.0018, 1.935, 1.9272])
+
+
+def _truth():
+    t = TRUTH.copy()
+    t[:4] /= np.linalg.norm(t[:4])
+    t[4:8] /= np.linalg.norm(t[4:8])
+    return t
+
+
+@pytest.fixture(scope="module")
+def crossed(gpu):
+    cams = list(rig("front+45", (640, 480)).cameras)
+    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=11)
+    frames = scene.render(_truth()).frames
+    out = {}
+    for joint in (False, True):
+        m = ap.Matcher(cams, BODY, track=False, config=ap.MatchConfig(joint=joint))
+        m.set_background(scene.backgrounds)
+        out[joint] = (m, m.match_frame(frames))
+    return out
+
+
+def _elbow_errors(result):
+    p = result.pose_array()
+    return np.degrees(np.abs(p[list(ELBOW)] - _truth()[list(ELBOW)]))
+
+
+def test_the_scene_is_the_case(crossed):
+    m, r = crossed[False]
+    segs = [v.last_segmentation for v in m.views]
+    assert segs[0].shared is None and segs[1].shared is not None  # merged in the 45-degree view only
+    assert _elbow_errors(r)[0] > 25  # per arm, the left forearm in the wrong branch
+
+
+def test_matching_both_arms_over_the_views_finds_the_crossed_forearm(crossed):
+    m, r = crossed[True]
+    assert "joint_ms" in r.timings
+    assert _elbow_errors(r).max() < 10
+    assert r.left.found and r.right.found
+
+
+def test_the_joint_score_never_exceeds_the_per_arm_estimates_and_prefers_the_truth(crossed):
+    m, r = crossed[True]
+    _, per_arm = crossed[False]
+    segs = [v.last_segmentation for v in m.views]
+    inputs = [s.arms for s in segs]
+    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    which = shared_views(m.views, segs, inputs)
+    assert which == [1]
+    shared = [m.views[v].joint.set_shared(segs[v]) if v in which else None for v in range(2)]
+    scorer = ViewsJointScorer(m.views, shared, sees, m._backend)
+    est = per_arm.pose_array()
+    truth, mine, theirs = scorer.score(np.stack([_truth(), r.pose_array(), est]))
+    assert truth < theirs and mine <= theirs + 1e-6
+    got = improve_views(m.views, segs, inputs, sees, est, None, m.config, m.limits, m._backend)
+    assert got is not None and got[1] <= theirs + 1e-6
+
+
+def test_the_views_joint_score_is_the_weighted_mean_of_its_terms(crossed):
+    m, _ = crossed[True]
+    segs = [v.last_segmentation for v in m.views]
+    inputs = [s.arms for s in segs]
+    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    shared = [None, m.views[1].joint.set_shared(segs[1])]
+    poses = np.stack([_truth(), m.poses.poses[0]])
+    batched = ViewsJointScorer(m.views, shared, sees, m._backend).score(poses)
+    one_by_one = ViewsJointScorer(m.views, shared, sees, None).score(poses)  # one call per view
+    joint = m.views[1].joint.scorer.score(poses)
+    alone = [m.views[0].track_scorer.score(poses, np.full(2, s)) for s in (0, 1)]
+    expected = (SHARED_WEIGHT * joint + alone[0] + alone[1]) / (SHARED_WEIGHT + 2)
+    np.testing.assert_allclose(batched, expected, atol=1e-6)
+    np.testing.assert_allclose(one_by_one, expected, atol=1e-6)
+    assert np.all(np.isfinite(batched)) and np.all((batched >= 0) & (batched <= 1))
+
+
+def test_frames_with_the_arms_apart_in_every_view_are_left_alone(crossed):
+    m, _ = crossed[True]
+    cams = [v.frame_camera for v in m.views]
+    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=11)
+    m.match_frame(scene.render(m.poses.poses[0]).frames)  # arms down at the sides
+    segs = [v.last_segmentation for v in m.views]
+    inputs = [s.arms for s in segs]
+    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    assert shared_views(m.views, segs, inputs) == []
+    assert improve_views(m.views, segs, inputs, sees, m.poses.poses[0], None, m.config, m.limits, m._backend) is None
