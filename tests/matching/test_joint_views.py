@@ -69,7 +69,10 @@ def test_the_joint_score_never_exceeds_the_per_arm_estimates_and_prefers_the_tru
     shared = [m.views[v].joint.set_shared(segs[v]) if v in which else None for v in range(2)]
     scorer = ViewsJointScorer(m.views, shared, sees, m._backend)
     est = per_arm.pose_array()
-    truth, mine, theirs = scorer.score(np.stack([_truth(), r.pose_array(), est]))
+    poses = np.stack([_truth(), r.pose_array(), est])
+    bones = scorer.score(poses)
+    assert bones[0] < bones[2]  # the drawn bones prefer the truth to the per-arm estimate
+    truth, mine, theirs = scorer.final_scores(poses)  # and so does the last word, the rendered union's
     assert truth < theirs and mine <= theirs + 1e-6
     got = improve_views(m.views, segs, inputs, sees, est, None, m.config, m.limits, m._backend)
     assert got is not None and got[1] <= theirs + 1e-6

@@ -40,7 +40,8 @@ class MatchConfig:
     # last word the rendered union's among joint_finalists + 2 poses. On the 53 held-out contact frames
     # of tools/bench_accuracy.py --touching, with tracking, the wrist 2D median fell in 9 of 10
     # arm-scenes (mesh body: 12.5 / 7.6 -> 8.3 / 4.6 px) at about 2.4x a merged frame's time; frames
-    # with the arms apart are not touched (docs/benchmarks.md, "Joint matching")
+    # with the arms apart are not touched (docs/benchmarks.md, "Joint matching"). With several cameras,
+    # wherever a view has the arms in one region, over every view (matching.joint_views)
     joint: bool = True
     joint_candidates: int = 4
     joint_finalists: int = 1  # pairs after the refined one rendered for the last word (matching.joint)

@@ -14,15 +14,17 @@ drawn bones together against that region (its :class:`~.joint.JointScorer`,
 the face cut), a view that sees an arm alone scores that arm on its own input
 (the view's tracking scorer). The search is the one-view stage's
 (:mod:`.joint`): each arm's candidates (the per-arm estimate, the previous
-frame's arm, and the templates that score best on each shared region) paired
-and scored in one submit, and the best pair refined on both arms. The per-arm
-estimate is one of the pairs, so the result never scores worse than it.
+frame's arm, and each view's best templates of it) paired and scored in one
+submit, the best pair refined on both arms, and the last word among the
+refined pair, the per-arm estimate and the next pair has each shared view's
+union rendered (:meth:`ViewsJointScorer.final_scores`), as with one view. The
+per-arm estimate is a finalist, so the result never scores worse than it.
 
-Unlike one view's stage, there is no last word by the rendered union: the
-views that see the arms apart decide what the drawn bones of a shared view
-cannot, and on the front + 45-degree rig the rendered union's last word
-measured no better (clean scene, elbow-angle p90 10.4 / 16.9 degrees against
-10.9 / 16.0 by the bones) at 20 ms a frame more.
+The rendered last word is for the hands together: on the 53 front +
+45-degree frames where the arms touch, with tracking, it took the left wrist's
+median in view 0 from 8.4 to 5.1 px (clean scene; 5.7 per arm) and 5.7 to 4.4
+px (mesh body; 5.7 per arm), while on all 192 frames the figures moved within
+0.6 degrees either way.
 """
 
 from __future__ import annotations
@@ -116,6 +118,23 @@ class ViewsJointScorer:
                 total += sc.reshape(len(self.alone[v]), n).sum(axis=0)
         return total / max(self.weight, 1e-12)
 
+    def final_scores(self, poses) -> np.ndarray:
+        """The last word (N,): as :meth:`score`, but each shared view's term is the rendered union's
+        (:meth:`~.joint.JointStage.rendered_scores`: both arms rendered, what one hides of the other left
+        out, less the expected face, thinned and graded as the input is), the model the bones stand for."""
+        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+        jobs = [(v, j) for v, j in self._jobs(poses) if self.shared[v] is None]
+        if self.backend is not None:
+            scores = self.backend.bones_of_views([j for _, j in jobs])
+        else:
+            scores = [j[0].bones(*j[1:]) for _, j in jobs]
+        which = [v for v, _ in jobs]
+        for v, view in enumerate(self.views):
+            if self.shared[v] is not None:
+                which.append(v)
+                scores.append(view.joint.rendered_scores(poses, self.shared[v]))
+        return self._combine(poses, which, scores)
+
 
 def improve_views(
     views: list,
@@ -160,7 +179,16 @@ def improve_views(
     best = int(np.argmin(sc))
     scorer.hold_visibility(pairs[best])
     try:
-        out, score, iterations = refine_joint(scorer, pairs[best], float(sc[best]), config, limits)
+        out, _, iterations = refine_joint(scorer, pairs[best], float(sc[best]), config, limits)
     finally:
         scorer.hold_visibility(None)
+    # the last word: the refined pair, the per-arm estimate and the next best pairs, with each shared
+    # view's union rendered
+    order = np.argsort(sc, kind="stable")
+    finalists = np.concatenate(
+        [out[None], np.asarray(pose, np.float64)[None], pairs[order[1 : 1 + config.joint_finalists]]]
+    )
+    final = scorer.final_scores(finalists)
+    k = int(np.argmin(final))
+    out, score = finalists[k], float(final[k])
     return out, score, iterations, (time.perf_counter() - t0) * 1e3
