@@ -105,3 +105,14 @@ def test_frames_with_the_arms_apart_in_every_view_are_left_alone(crossed):
     sees = np.array([[a.usable for a in inp] for inp in inputs])
     assert shared_views(m.views, segs, inputs) == []
     assert improve_views(m.views, segs, inputs, sees, m.poses.poses[0], None, m.config, m.limits, m._backend) is None
+
+
+def test_the_numpy_backend_gives_the_same_pose(crossed):
+    m, r = crossed[True]
+    cams = [v.frame_camera for v in m.views]
+    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=11)
+    ref = ap.Matcher(cams, BODY, track=False, backend="numpy")
+    ref.set_background(scene.backgrounds)
+    got = ref.match_frame(scene.render(_truth()).frames)
+    assert "joint_ms" in got.timings
+    np.testing.assert_allclose(got.pose_array(), r.pose_array(), atol=1e-3)
