@@ -116,3 +116,21 @@ def test_the_numpy_backend_gives_the_same_pose(crossed):
     got = ref.match_frame(scene.render(_truth()).frames)
     assert "joint_ms" in got.timings
     np.testing.assert_allclose(got.pose_array(), r.pose_array(), atol=1e-3)
+
+
+def test_a_view_that_misses_an_arm_counts_against_a_pose_that_shows_it_there(crossed):
+    from armpose_gpu.matching.multiview import HIDDEN_WEIGHT
+
+    m, _ = crossed[True]
+    segs = [v.last_segmentation for v in m.views]
+    inputs = [s.arms for s in segs]
+    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    shared = [None, m.views[1].joint.set_shared(segs[1])]
+    poses = np.stack([_truth(), m.poses.poses[0]])
+    base = ViewsJointScorer(m.views, shared, sees, m._backend).score(poses)
+    # as if the frontal view had found no left arm: each pose pays for the left bone it shows there
+    missed = ViewsJointScorer(m.views, shared, sees, m._backend, missing=[[0], []]).score(poses)
+    shown = np.array([m.views[0].visible_fraction(p)[0] for p in poses])
+    assert shown[0] > 0.25
+    np.testing.assert_allclose(missed, base + HIDDEN_WEIGHT / 2 * shown, atol=1e-9)
+    np.testing.assert_allclose(m.views[0].visible_fractions(poses, 0), shown, atol=1e-12)

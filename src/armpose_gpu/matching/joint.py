@@ -27,7 +27,9 @@ The stage runs after the per-arm estimate (:meth:`JointStage.improve`):
    bones and in all 41 rendered.
 
 The per-arm estimate is a finalist, so the result's rendered score is never
-worse than the per-arm estimate's; it is the score both arms report.
+worse than the per-arm estimate's; it is the score both arms report. With
+several cameras the same search runs over every view
+(:func:`~.joint_views.improve_views`).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from .config import MatchConfig
 from .prefilter import prefilter
 from .refinement import perturbations
 
-__all__ = ["JointScorer", "JointStage", "refine_joint", "best_templates", "pair_up"]
+__all__ = ["JointScorer", "JointStage", "refine_joint", "best_templates", "first_rows", "pair_up", "search_pairs"]
 
 
 class JointScorer:
@@ -169,24 +171,19 @@ class JointStage:
         shared = self.set_shared(seg)
         if shared is None:
             return None
-        per_arm = [[pose[ARM[s]]] + ([previous[ARM[s]]] if previous is not None else []) for s in (0, 1)]
+        per_arm = first_rows(pose, previous)
         for s, rows in enumerate(self.shared_candidates(inputs, use_prefilter)):
             per_arm[s] += rows
-        pairs = pair_up(pose, per_arm)
-        sc = self.scorer.score(pairs)
-        best = int(np.argmin(sc))
-        self.scorer.hold_visibility(pairs[best])
-        try:
-            out, _, iterations = refine_joint(self.scorer, pairs[best], float(sc[best]), self.config, self.limits)
-        finally:
-            self.scorer.hold_visibility(None)
-        # the last word is the rendered union's, the model the bones stand for: the refined pair, the per-arm
-        # estimate and the next best pairs, rendered, thinned and graded as the input is
-        order = np.argsort(sc, kind="stable")
-        finalists = np.concatenate([out[None], pose[None], pairs[order[1 : 1 + self.config.joint_finalists]]])
-        rendered = self.rendered_scores(finalists, shared)
-        k = int(np.argmin(rendered))
-        return finalists[k], float(rendered[k]), iterations, (time.perf_counter() - t0) * 1e3
+        # the last word is the rendered union's, the model the bones stand for
+        out, score, iterations = search_pairs(
+            self.scorer,
+            pair_up(pose, per_arm),
+            pose,
+            lambda p: self.rendered_scores(p, shared),
+            self.config,
+            self.limits,
+        )
+        return out, score, iterations, (time.perf_counter() - t0) * 1e3
 
     def set_shared(self, seg) -> ArmInput | None:
         """The shared region of ``seg``, graded as the input is, set as the joint scorer's input (the
@@ -202,7 +199,7 @@ class JointStage:
 
     def shared_candidates(self, inputs, use_prefilter: bool = True) -> list:
         """Per arm the ``MatchConfig.joint_candidates`` template poses (arm rows, (5,) each) of this view's
-        library that score best against the shared region (set by :meth:`JointScorer.set_input`), from each
+        library that score best against the shared region (set by :meth:`set_shared`), from each
         arm's prefilter candidates (its part's bounding box); one call for both arms."""
         job = (self.view, self.scorer.scoring, [0, 1], inputs)
         return best_templates([job], self.config, self.backend, use_prefilter)[0]
@@ -257,6 +254,33 @@ def best_templates(jobs: list, config: MatchConfig, backend=None, use_prefilter:
             rows.append([lib.poses[lib.pose_index[c[i]], ARM[s]] for i in best])
         out.append(rows)
     return out
+
+
+def first_rows(pose: np.ndarray, previous) -> list:
+    """Per arm the first candidate rows of a pair search: the per-arm estimate ``pose``'s arm, then the
+    previous frame's (``previous``, or None)."""
+    return [[pose[ARM[s]]] + ([previous[ARM[s]]] if previous is not None else []) for s in (0, 1)]
+
+
+def search_pairs(scorer, pairs: np.ndarray, pose: np.ndarray, last_word, config: MatchConfig, limits):
+    """The pairs' search: ``pairs`` (from :func:`pair_up`, the first being the per-arm estimate ``pose``)
+    scored by ``scorer`` in one call, the best refined on both arms (:func:`refine_joint`, its occlusion
+    held), and the last word ``last_word(poses)`` (N,) among the refined pair, ``pose`` and the next
+    ``config.joint_finalists`` pairs. Returns (pose, its last-word score, iterations)."""
+    sc = scorer.score(pairs)
+    best = int(np.argmin(sc))
+    scorer.hold_visibility(pairs[best])
+    try:
+        out, _, iterations = refine_joint(scorer, pairs[best], float(sc[best]), config, limits)
+    finally:
+        scorer.hold_visibility(None)
+    order = np.argsort(sc, kind="stable")
+    finalists = np.concatenate(
+        [out[None], np.asarray(pose, np.float64)[None], pairs[order[1 : 1 + config.joint_finalists]]]
+    )
+    final = last_word(finalists)
+    k = int(np.argmin(final))
+    return finalists[k], float(final[k]), iterations
 
 
 def pair_up(pose: np.ndarray, per_arm: list) -> np.ndarray:

@@ -33,10 +33,11 @@ import time
 
 import numpy as np
 
-from ..model.pose import ARM
+from ..segmentation.config import Status
 from .bone import bone_boxes
 from .config import MatchConfig
-from .joint import best_templates, pair_up, refine_joint
+from .joint import best_templates, first_rows, pair_up, search_pairs
+from .multiview import HIDDEN_WEIGHT, _in_image
 
 __all__ = ["ViewsJointScorer", "shared_views", "improve_views"]
 
@@ -59,14 +60,18 @@ class ViewsJointScorer:
     other view's per-arm scores (on its own inputs, weight 1 each).
 
     ``shared[v]``: view ``v``'s shared region (graded ArmInput) or None; ``sees`` (V, 2): the views whose
-    input of an arm counts where they do not share a region.
+    input of an arm counts where they do not share a region (their scorings hold those inputs already);
+    ``missing[s]``: the views that found no region of arm ``s`` where its joints fall in their image,
+    which count against a pose that shows them the arm as :func:`~.multiview.prefer_hidden` counts
+    them (``HIDDEN_WEIGHT`` x the bone fraction they would see, halved: the mean over the two arms).
     """
 
-    def __init__(self, views: list, shared: list, sees, backend=None) -> None:
+    def __init__(self, views: list, shared: list, sees, backend=None, missing=None) -> None:
         self.views = views
         self.shared = shared
         self.sees = np.asarray(sees, dtype=bool)
         self.backend = backend
+        self.missing = missing if missing is not None else [[], []]
         self.alone = [
             [] if shared[v] is not None else [s for s in (0, 1) if self.sees[v, s]] for v in range(len(views))
         ]
@@ -79,11 +84,14 @@ class ViewsJointScorer:
             elif self.alone[v]:
                 view.track_scorer.hold_visibility(pose)
 
-    def _jobs(self, poses: np.ndarray) -> list:
-        """(weight, job) per view that scores: a job for Backend.bones_of_views, weight per row."""
+    def _jobs(self, poses: np.ndarray, shared: bool = True) -> list:
+        """(view, job) per view that scores, a job for Backend.bones_of_views (``shared`` False: the views
+        without a shared region only)."""
         n = len(poses)
         out = []
         for v, view in enumerate(self.views):
+            if self.shared[v] is not None and not shared:
+                continue
             if self.shared[v] is not None:
                 js = view.joint.scorer
                 seg = js.segments(poses)
@@ -101,11 +109,12 @@ class ViewsJointScorer:
         """The weighted mean eq.(2) (N,) of each pose (both arms) over the views."""
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
         jobs = self._jobs(poses)
+        return self._combine(poses, [v for v, _ in jobs], self._bones(jobs))
+
+    def _bones(self, jobs: list) -> list:
         if self.backend is not None:
-            scores = self.backend.bones_of_views([j for _, j in jobs])
-        else:
-            scores = [j[0].bones(*j[1:]) for _, j in jobs]
-        return self._combine(poses, [v for v, _ in jobs], scores)
+            return self.backend.bones_of_views([j for _, j in jobs])  # every view in one submit
+        return [j[0].bones(*j[1:]) for _, j in jobs]
 
     def _combine(self, poses, which: list, scores: list) -> np.ndarray:
         n = len(poses)
@@ -116,18 +125,19 @@ class ViewsJointScorer:
                 total += SHARED_WEIGHT * sc
             else:
                 total += sc.reshape(len(self.alone[v]), n).sum(axis=0)
-        return total / max(self.weight, 1e-12)
+        total /= max(self.weight, 1e-12)
+        for s, views in enumerate(self.missing):
+            for v in views:
+                total += HIDDEN_WEIGHT / 2 * self.views[v].visible_fractions(poses, s)
+        return total
 
     def final_scores(self, poses) -> np.ndarray:
         """The last word (N,): as :meth:`score`, but each shared view's term is the rendered union's
         (:meth:`~.joint.JointStage.rendered_scores`: both arms rendered, what one hides of the other left
         out, less the expected face, thinned and graded as the input is), the model the bones stand for."""
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        jobs = [(v, j) for v, j in self._jobs(poses) if self.shared[v] is None]
-        if self.backend is not None:
-            scores = self.backend.bones_of_views([j for _, j in jobs])
-        else:
-            scores = [j[0].bones(*j[1:]) for _, j in jobs]
+        jobs = self._jobs(poses, shared=False)
+        scores = self._bones(jobs)
         which = [v for v, _ in jobs]
         for v, view in enumerate(self.views):
             if self.shared[v] is not None:
@@ -149,9 +159,12 @@ def improve_views(
     use_prefilter: bool = True,
 ):
     """The best pose of both arms together over the views, from ``pose`` (the per-arm estimate),
-    ``previous`` (or None) and each shared region's best templates; None where no view's arms share a
-    region. Returns (pose, score, iterations, milliseconds)."""
+    ``previous`` (or None) and each view's best templates; None where no view's arms share a region.
+    ``inputs[v]``: view ``v``'s arm inputs, already set in its scorings (as the matcher's estimate
+    leaves them); ``sees`` (V, 2): the views whose input of an arm counts. Returns (pose, score,
+    iterations, milliseconds)."""
     t0 = time.perf_counter()
+    sees = np.asarray(sees, dtype=bool)
     which = shared_views(views, segs, inputs)
     if not which:
         return None
@@ -162,7 +175,7 @@ def improve_views(
     # best templates of it: on the shared region where the view has one, else on the arm's own region, so
     # that a pair can fit both (the shared region's best alone can fit it by leaving an arm's own region
     # in another view: on the front + 45-degree rig's clean scene the right elbow p90 16.0 -> 14.6 degrees)
-    per_arm = [[pose[ARM[s]]] + ([previous[ARM[s]]] if previous is not None else []) for s in (0, 1)]
+    per_arm = first_rows(pose, previous)
     jobs = [
         (view, view.joint.scorer.scoring, [0, 1], inputs[v])
         if shared[v] is not None
@@ -173,22 +186,12 @@ def improve_views(
     for (_, _, arms, _), rows in zip(jobs, best_templates(jobs, config, backend, use_prefilter)):
         for s, r in zip(arms, rows):
             per_arm[s] += r
-    pairs = pair_up(pose, per_arm)
-    scorer = ViewsJointScorer(views, shared, sees, backend)
-    sc = scorer.score(pairs)
-    best = int(np.argmin(sc))
-    scorer.hold_visibility(pairs[best])
-    try:
-        out, _, iterations = refine_joint(scorer, pairs[best], float(sc[best]), config, limits)
-    finally:
-        scorer.hold_visibility(None)
-    # the last word: the refined pair, the per-arm estimate and the next best pairs, with each shared
-    # view's union rendered
-    order = np.argsort(sc, kind="stable")
-    finalists = np.concatenate(
-        [out[None], np.asarray(pose, np.float64)[None], pairs[order[1 : 1 + config.joint_finalists]]]
-    )
-    final = scorer.final_scores(finalists)
-    k = int(np.argmin(final))
-    out, score = finalists[k], float(final[k])
+    # a view that misses an arm counts against a pose that shows it the arm, as in prefer_hidden (which
+    # ran before, on the per-arm estimate: the pairs must not bring back what it left)
+    missing = [
+        [v for v, inp in enumerate(inputs) if inp[s].status == Status.MISSING and _in_image(views[v], pose, s)]
+        for s in (0, 1)
+    ]
+    scorer = ViewsJointScorer(views, shared, sees, backend, missing)
+    out, score, iterations = search_pairs(scorer, pair_up(pose, per_arm), pose, scorer.final_scores, config, limits)
     return out, score, iterations, (time.perf_counter() - t0) * 1e3

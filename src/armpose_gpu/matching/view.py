@@ -137,6 +137,16 @@ class View:
         w = link_weights(self.body)
         return seen @ w / w.sum()
 
+    def visible_fractions(self, poses: np.ndarray, side: int) -> np.ndarray:
+        """(N,) :meth:`visible_fraction` of arm ``side`` in each of ``poses`` (N, 10), in one cast."""
+        from .bone import link_visibility, link_weights
+
+        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+        stretch = link_visibility(self.work_camera, self.body, poses, np.full(len(poses), int(side)))
+        seen = np.nan_to_num(stretch[..., 1] - stretch[..., 0], nan=0.0)  # (N, 3)
+        w = link_weights(self.body)
+        return seen @ w / w.sum()
+
     def project(self, pose: np.ndarray) -> np.ndarray:
         """(2, 4, 2) joints of ``pose`` in this view's working pixels."""
         return self.work_camera.project(forward_kinematics(self.body, pose)[0])
