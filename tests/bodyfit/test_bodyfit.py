@@ -131,3 +131,26 @@ def test_fit_refuses_a_still_subject(gpu, subject):
     still = [scene.render(ap.Pose.rest().to_array()).frame] * 24
     with pytest.raises(ValueError, match="not enough motion to fit the body: no frame with a straight arm raised"):
         ap.fit_body(camera, still, scene.background)
+
+
+def test_the_reach_bound_of_several_views_is_the_largest_of_theirs(gpu):
+    """Each view's straight-arm silhouette end bounds the reach from below in its own camera; with two
+    views the bound is the largest over both, and no longer than the arm (measure.reach_from_lines)."""
+    from armpose_gpu.bodyfit.fitter import _shoulder_joints
+    from armpose_gpu.bodyfit.measure import reach_from_lines
+    from armpose_gpu.eval.multiview import MultiViewScene
+    from armpose_gpu.eval.rigs import rig
+
+    body = ap.BodyModel()
+    cams = list(rig("front+45", (640, 480)).cameras)
+    scene = MultiViewScene.capsules(cams, body, noise_sigma=2.0, seed=3)
+    frames = [scene.render(p).frames for p in guided_sequence()[::6]]
+    fitter = BodyFitter(cams, scene.backgrounds, stride=1)
+    candidates, _ = fitter._match(frames)
+    views = [v.work_camera for v in fitter.matcher.views]
+    shoulders = _shoulder_joints(body)
+    one = reach_from_lines(views[0], candidates, shoulders)
+    both = reach_from_lines(views, candidates, shoulders)
+    assert one is not None and both is not None
+    assert one[0] <= both[0] < body.arm_length + 0.005
+    assert sum(both[2].values()) > sum(one[2].values())  # the second view's straight arms count too

@@ -302,7 +302,7 @@ class BodyFitter:
         reach = None
         if shoulders:
             at = _shoulder_joints(_apply(self.initial, shoulders) or self.initial)
-            reach = reach_from_lines(camera, candidates, at)
+            reach = reach_from_lines([v.work_camera for v in self.matcher.views], candidates, at)
             if reach is not None and not abs(reach[0] / self.initial.arm_length - 1) < MAX_CHANGE:
                 reach = None  # not this subject's arms (a blob, a sleeve taken for skin)
         self._scored_reach = reach is None

@@ -335,10 +335,11 @@ REACH_OUTLIER = 0.015  # a farthest end this far beyond the next one is a blob o
 MIN_REACH_LINES = 3  # straight arms a side needs
 
 
-def reach_from_lines(camera, frames: list, shoulders: dict):
+def reach_from_lines(cameras, frames: list, shoulders: dict):
     """The arms' reach, shoulder joint to the hand's end (metres), from the straight arms of ``frames``
-    (FitFrames, view 0) and the shoulders' world points ``shoulders`` ({side: (3,)}): ``(reach, its
-    standard error, {side: lines})``, or None where a side has fewer than MIN_REACH_LINES straight arms.
+    (FitFrames) in each view of ``cameras`` (a working camera per view, or one camera for view 0) and the
+    shoulders' world points ``shoulders`` ({side: (3,)}): ``(reach, its standard error, {side: lines})``,
+    or None where a side has fewer than MIN_REACH_LINES straight arms.
 
     A straight arm's silhouette ends at its fingertips. The ray through that end passes the shoulder at
     no less than the reach projected across the ray: the arm tilted toward or away from the camera
@@ -346,26 +347,31 @@ def reach_from_lines(camera, frames: list, shoulders: dict):
     holds them in the frontal plane) the largest of these distances is the reach. The bone score
     cannot tell it: a longer arm tilted a little in depth draws the same skeleton (one view: the fit
     of the lengths by the score alone came out 1-4 cm long). A slightly bent elbow or an arm a few
-    degrees out of plane makes the measure a little short (0.5-0.8 cm in the benchmark's sequence)."""
+    degrees out of plane makes the measure a little short (0.5-0.8 cm in the benchmark's sequence).
+    Each view's silhouette end bounds the reach in its own camera, so with several views the largest
+    bound is taken over the views too: an arm tilted toward one camera is less so toward another."""
+    cameras = list(cameras) if isinstance(cameras, (list, tuple)) else [cameras]
+    camera = cameras[0]
     per_side = {}
     for s, shoulder in shoulders.items():
         sh = np.asarray(shoulder, dtype=np.float64)
-        sh_px = camera.project(sh[None])[0]
         got = []
-        for frame in frames:
-            if not frame.sees[0, s] or frame.arms[0][s].region is None:
-                continue
-            region = frame.arms[0][s].region
-            line = _arm_line(region)
-            if line is None:
-                continue
-            centre, axis, _ = line
-            if (centre - sh_px) @ axis < 0:
-                axis = -axis  # from the shoulder toward the hand
-            pts = region.points()
-            # the last pixel's centre lies half a pixel inside the silhouette's edge
-            end = camera.undistort_points(pts[np.argmax((pts - centre) @ axis)] + 0.5 * axis)
-            got.append(_ray_distance(camera, end, sh))
+        for v, cam in enumerate(cameras):
+            sh_px = cam.project(sh[None])[0]
+            for frame in frames:
+                if not frame.sees[v, s] or frame.arms[v][s].region is None:
+                    continue
+                region = frame.arms[v][s].region
+                line = _arm_line(region)
+                if line is None:
+                    continue
+                centre, axis, _ = line
+                if (centre - sh_px) @ axis < 0:
+                    axis = -axis  # from the shoulder toward the hand
+                pts = region.points()
+                # the last pixel's centre lies half a pixel inside the silhouette's edge
+                end = cam.undistort_points(pts[np.argmax((pts - centre) @ axis)] + 0.5 * axis)
+                got.append(_ray_distance(cam, end, sh))
         if len(got) >= MIN_REACH_LINES:
             per_side[s] = got
     if not per_side or len(per_side) < len(shoulders):
