@@ -134,3 +134,18 @@ def test_a_view_that_misses_an_arm_counts_against_a_pose_that_shows_it_there(cro
     assert shown[0] > 0.25
     np.testing.assert_allclose(missed, base + HIDDEN_WEIGHT / 2 * shown, atol=1e-9)
     np.testing.assert_allclose(m.views[0].visible_fractions(poses, 0), shown, atol=1e-12)
+
+
+def test_the_shared_view_reports_the_joint_score_for_both_arms(crossed):
+    m, _ = crossed[True]
+    _, per_arm = crossed[False]
+    scene = MultiViewScene.capsules([v.frame_camera for v in m.views], BODY, noise_sigma=2.0, seed=11)
+    r = m.match_frame(scene.render(_truth()).frames)  # again: another test may have matched since
+    # the shared view's score is both arms' rendered union on its region, not each arm on a half of it
+    assert r.left.view_scores[1] == r.right.view_scores[1]
+    assert per_arm.left.view_scores[1] != per_arm.right.view_scores[1]
+    segs = [v.last_segmentation for v in m.views]
+    shared = m.views[1].joint.set_shared(segs[1])
+    rendered = m.views[1].joint.rendered_scores(r.pose_array()[None], shared)[0]
+    assert r.left.view_scores[1] == pytest.approx(rendered, abs=1e-6)
+    assert 0 <= rendered < 0.5

@@ -143,7 +143,16 @@ class ViewsJointScorer:
             if self.shared[v] is not None:
                 which.append(v)
                 scores.append(view.joint.rendered_scores(poses, self.shared[v]))
+        # each shared view's rendered score, kept for the result's per-view scores
+        self.last_shared = (poses, {v: sc for v, sc in zip(which, scores) if self.shared[v] is not None})
         return self._combine(poses, which, scores)
+
+    def shared_scores(self, pose) -> dict:
+        """{view: eq.(2)} of ``pose``'s rendered union in each shared view, where the last
+        :meth:`final_scores` scored it."""
+        poses, per_view = getattr(self, "last_shared", (np.zeros((0, 10)), {}))
+        rows = np.flatnonzero(np.all(poses == np.asarray(pose, dtype=np.float64), axis=1))
+        return {v: float(sc[rows[0]]) for v, sc in per_view.items()} if len(rows) else {}
 
 
 def improve_views(
@@ -162,7 +171,7 @@ def improve_views(
     ``previous`` (or None) and each view's best templates; None where no view's arms share a region.
     ``inputs[v]``: view ``v``'s arm inputs, already set in its scorings (as the matcher's estimate
     leaves them); ``sees`` (V, 2): the views whose input of an arm counts. Returns (pose, score,
-    iterations, milliseconds)."""
+    iterations, milliseconds, {shared view: the result's joint eq.(2) there})."""
     t0 = time.perf_counter()
     sees = np.asarray(sees, dtype=bool)
     which = shared_views(views, segs, inputs)
@@ -194,4 +203,4 @@ def improve_views(
     ]
     scorer = ViewsJointScorer(views, shared, sees, backend, missing)
     out, score, iterations = search_pairs(scorer, pair_up(pose, per_arm), pose, scorer.final_scores, config, limits)
-    return out, score, iterations, (time.perf_counter() - t0) * 1e3
+    return out, score, iterations, (time.perf_counter() - t0) * 1e3, scorer.shared_scores(out)

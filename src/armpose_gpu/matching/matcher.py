@@ -290,6 +290,8 @@ class Matcher:
             result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera, visible)
         else:
             scores = view_scores(self.views, est.pose, inputs, backend=self._backend)
+            for v, sc in est.shared_scores.items():  # both arms matched together on that view's region
+                scores[v] = [sc, sc]
             result = views_result(est, inputs, self.body, self.frame_cameras, scores, visible)
         found = [any(inp[s].usable for inp in inputs) for s in (0, 1)]
         if any(found):
@@ -337,7 +339,9 @@ class Matcher:
             got = view.joint.improve(est.pose, previous, segs[0], inputs[0], use_prefilter=self.use_prefilter)
         if got is None:
             return
-        pose, score, iterations, ms = got
+        pose, score, iterations, ms = got[:4]
+        if len(got) > 4:
+            est.shared_scores = got[4]
         est.pose = pose
         est.scores = np.array([score, score])
         est.iterations = est.iterations + iterations

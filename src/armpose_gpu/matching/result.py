@@ -40,7 +40,8 @@ class ArmResult:
     iterations: int = 0
     # several views: the joints in pixels of each view's frame (one camera: [joints2d]), and the
     # eq.(2) of the final pose in each view (None where the view did not find the arm): how well
-    # every view agrees with the one estimate
+    # every view agrees with the one estimate. Where a view saw both arms in one region and they were
+    # matched together on it, that view's score is their joint one, the same for both arms
     joints2d_views: list = field(default_factory=list)
     view_scores: list | None = None
     # how far to trust the estimate, 0..1: CONFIDENCE_FIT of its eq.(2) score times the fraction of the
@@ -114,6 +115,9 @@ class Estimate:
     # the previous pose share one submit (tracking.track_and_search), tracking_ms holds all three
     timings: dict
     total_ms: float
+    # several views: {view: eq.(2)} where a view's arms shared a region and were matched together on
+    # it (matching.joint_views), the joint score there, for both arms' view_scores
+    shared_scores: dict = field(default_factory=dict)
 
 
 def frame_result(est: Estimate, inputs, body: BodyModel, camera: Camera, visible=None) -> FrameResult:
