@@ -39,6 +39,16 @@ def crossed(gpu):
     return out
 
 
+def _matched(m, pose):
+    """``m`` matches ``pose`` rendered in its views (again, where another test matched since): the result,
+    each view's segmentation, their arm inputs, and (V, 2) which views' inputs of an arm count."""
+    scene = MultiViewScene.capsules([v.frame_camera for v in m.views], BODY, noise_sigma=2.0, seed=11)
+    r = m.match_frame(scene.render(pose).frames)
+    segs = [v.last_segmentation for v in m.views]
+    inputs = [s.arms for s in segs]
+    return r, segs, inputs, np.array([[a.usable for a in inp] for inp in inputs])
+
+
 def _elbow_errors(result):
     p = result.pose_array()
     return np.degrees(np.abs(p[list(ELBOW)] - _truth()[list(ELBOW)]))
@@ -59,11 +69,9 @@ def test_matching_both_arms_over_the_views_finds_the_crossed_forearm(crossed):
 
 
 def test_the_joint_score_never_exceeds_the_per_arm_estimates_and_prefers_the_truth(crossed):
-    m, r = crossed[True]
+    m, _ = crossed[True]
     _, per_arm = crossed[False]
-    segs = [v.last_segmentation for v in m.views]
-    inputs = [s.arms for s in segs]
-    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    r, segs, inputs, sees = _matched(m, _truth())
     which = shared_views(m.views, segs, inputs)
     assert which == [1]
     shared = [m.views[v].joint.set_shared(segs[v]) if v in which else None for v in range(2)]
@@ -80,9 +88,7 @@ def test_the_joint_score_never_exceeds_the_per_arm_estimates_and_prefers_the_tru
 
 def test_the_views_joint_score_is_the_weighted_mean_of_its_terms(crossed):
     m, _ = crossed[True]
-    segs = [v.last_segmentation for v in m.views]
-    inputs = [s.arms for s in segs]
-    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    _, segs, _, sees = _matched(m, _truth())
     shared = [None, m.views[1].joint.set_shared(segs[1])]
     poses = np.stack([_truth(), m.poses.poses[0]])
     batched = ViewsJointScorer(m.views, shared, sees, m._backend).score(poses)
@@ -97,12 +103,7 @@ def test_the_views_joint_score_is_the_weighted_mean_of_its_terms(crossed):
 
 def test_frames_with_the_arms_apart_in_every_view_are_left_alone(crossed):
     m, _ = crossed[True]
-    cams = [v.frame_camera for v in m.views]
-    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=11)
-    m.match_frame(scene.render(m.poses.poses[0]).frames)  # arms down at the sides
-    segs = [v.last_segmentation for v in m.views]
-    inputs = [s.arms for s in segs]
-    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    _, segs, inputs, sees = _matched(m, m.poses.poses[0])  # arms down at the sides
     assert shared_views(m.views, segs, inputs) == []
     assert improve_views(m.views, segs, inputs, sees, m.poses.poses[0], None, m.config, m.limits, m._backend) is None
 
@@ -122,9 +123,7 @@ def test_a_view_that_misses_an_arm_counts_against_a_pose_that_shows_it_there(cro
     from armpose_gpu.matching.multiview import HIDDEN_WEIGHT
 
     m, _ = crossed[True]
-    segs = [v.last_segmentation for v in m.views]
-    inputs = [s.arms for s in segs]
-    sees = np.array([[a.usable for a in inp] for inp in inputs])
+    _, segs, _, sees = _matched(m, _truth())
     shared = [None, m.views[1].joint.set_shared(segs[1])]
     poses = np.stack([_truth(), m.poses.poses[0]])
     base = ViewsJointScorer(m.views, shared, sees, m._backend).score(poses)
@@ -139,12 +138,10 @@ def test_a_view_that_misses_an_arm_counts_against_a_pose_that_shows_it_there(cro
 def test_the_shared_view_reports_the_joint_score_for_both_arms(crossed):
     m, _ = crossed[True]
     _, per_arm = crossed[False]
-    scene = MultiViewScene.capsules([v.frame_camera for v in m.views], BODY, noise_sigma=2.0, seed=11)
-    r = m.match_frame(scene.render(_truth()).frames)  # again: another test may have matched since
+    r, segs, _, _ = _matched(m, _truth())
     # the shared view's score is both arms' rendered union on its region, not each arm on a half of it
     assert r.left.view_scores[1] == r.right.view_scores[1]
     assert per_arm.left.view_scores[1] != per_arm.right.view_scores[1]
-    segs = [v.last_segmentation for v in m.views]
     shared = m.views[1].joint.set_shared(segs[1])
     rendered = m.views[1].joint.rendered_scores(r.pose_array()[None], shared)[0]
     assert r.left.view_scores[1] == pytest.approx(rendered, abs=1e-6)

@@ -33,11 +33,10 @@ import time
 
 import numpy as np
 
-from ..segmentation.config import Status
 from .bone import bone_boxes
 from .config import MatchConfig
 from .joint import best_templates, first_rows, pair_up, search_pairs
-from .multiview import HIDDEN_WEIGHT, _in_image
+from .multiview import HIDDEN_WEIGHT, missing_views
 
 __all__ = ["ViewsJointScorer", "shared_views", "improve_views"]
 
@@ -197,10 +196,7 @@ def improve_views(
             per_arm[s] += r
     # a view that misses an arm counts against a pose that shows it the arm, as in prefer_hidden (which
     # ran before, on the per-arm estimate: the pairs must not bring back what it left)
-    missing = [
-        [v for v, inp in enumerate(inputs) if inp[s].status == Status.MISSING and _in_image(views[v], pose, s)]
-        for s in (0, 1)
-    ]
+    missing = [missing_views(views, inputs, pose, s) for s in (0, 1)]
     scorer = ViewsJointScorer(views, shared, sees, backend, missing)
     out, score, iterations = search_pairs(scorer, pair_up(pose, per_arm), pose, scorer.final_scores, config, limits)
     return out, score, iterations, (time.perf_counter() - t0) * 1e3, scorer.shared_scores(out)

@@ -34,6 +34,7 @@ __all__ = [
     "refine_from_starts",
     "view_scores",
     "prefer_hidden",
+    "missing_views",
     "DISAGREE",
 ]
 
@@ -284,7 +285,6 @@ def prefer_hidden(views, sees, pose, scores, inputs, config, backend):
     depth branches in each seeing view's camera are scored with the penalty HIDDEN_WEIGHT x the bone
     fraction the missing views would see; the best is refined over the seeing views and replaces the
     estimate where its score plus its penalty is lower. Returns (pose, scores, extra iterations)."""
-    from ..segmentation.config import Status
     from .branches import depth_branches
     from .refinement import refine_views
 
@@ -295,9 +295,7 @@ def prefer_hidden(views, sees, pose, scores, inputs, config, backend):
     for s in (0, 1):
         if not sees[:, s].any():
             continue
-        missing = [
-            v for v, inp in enumerate(inputs) if inp[s].status == Status.MISSING and _in_image(views[v], pose, s)
-        ]
+        missing = missing_views(views, inputs, pose, s)
         if not missing:
             continue
 
@@ -328,6 +326,14 @@ def prefer_hidden(views, sees, pose, scores, inputs, config, backend):
             pose[ARM[s]] = alt_pose[ARM[s]]
             scores[s] = alt_scores[s]
     return pose, scores, extra
+
+
+def missing_views(views: list, inputs: list, pose, s: int) -> list:
+    """The views that found no region of arm ``s`` (``inputs[v][s]`` MISSING) where ``pose`` puts its elbow
+    and wrist inside their image: a miss that can count against a pose showing them the arm."""
+    from ..segmentation.config import Status
+
+    return [v for v, inp in enumerate(inputs) if inp[s].status == Status.MISSING and _in_image(views[v], pose, s)]
 
 
 def _in_image(view, pose, s) -> bool:

@@ -129,20 +129,18 @@ class View:
     def visible_fraction(self, pose: np.ndarray) -> np.ndarray:
         """(2,) per arm the fraction of its bone (upper arm's skin, forearm, hand; by their lengths in the
         world) that the model shows in this view, unhidden by the torso, the head or the other arm."""
-        from .bone import link_visibility, link_weights
-
-        row = np.repeat(np.asarray(pose, dtype=np.float64)[None], 2, axis=0)
-        stretch = link_visibility(self.work_camera, self.body, row, np.array([0, 1]))  # (2, 3, 2)
-        seen = np.nan_to_num(stretch[..., 1] - stretch[..., 0], nan=0.0)  # (2, 3)
-        w = link_weights(self.body)
-        return seen @ w / w.sum()
+        return self._fractions(np.repeat(np.asarray(pose, dtype=np.float64)[None], 2, axis=0), np.array([0, 1]))
 
     def visible_fractions(self, poses: np.ndarray, side: int) -> np.ndarray:
         """(N,) :meth:`visible_fraction` of arm ``side`` in each of ``poses`` (N, 10), in one cast."""
+        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+        return self._fractions(poses, np.full(len(poses), int(side)))
+
+    def _fractions(self, rows: np.ndarray, sides: np.ndarray) -> np.ndarray:
+        """(N,) the visible fraction of arm ``sides[i]``'s bone in ``rows[i]``."""
         from .bone import link_visibility, link_weights
 
-        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        stretch = link_visibility(self.work_camera, self.body, poses, np.full(len(poses), int(side)))
+        stretch = link_visibility(self.work_camera, self.body, rows, sides)  # (N, 3, 2)
         seen = np.nan_to_num(stretch[..., 1] - stretch[..., 0], nan=0.0)  # (N, 3)
         w = link_weights(self.body)
         return seen @ w / w.sum()
