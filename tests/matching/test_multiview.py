@@ -82,3 +82,50 @@ def test_the_45_degree_view_resolves_the_depth_the_front_view_cannot_see(front45
     assert one is not None and two is not None
     assert one[2] > 25.0, one  # one view: the elbow far off (the depth branch)
     assert two[2] < 10.0 and two[1] < 5.0 and max(two[0]) < WRIST_2D_PX, two
+
+
+# -- the search's runners-up as second starts (matching.multiview.RUNNERS_UP)
+
+# held-out poses (frames of tools/bench_accuracy.py's front+45 run, clean capsules) whose best template by
+# the mean over the views refines into the wrong depth branch, in both views scoring about twice the
+# truth's eq.(2), while a runner-up of the search refines into the truth: (pose, arm)
+RUNNER_UP_CASES = [
+    ([0.9927, -0.07232, -0.07189, -0.06443, 0.98427, -0.15497, 0.07778, -0.03398, 1.04012, 1.10654], 0),
+    ([0.90888, -0.03433, 0.26255, 0.32222, 0.96913, 0.02162, 0.01957, -0.24483, 0.91222, 1.25668], 0),
+]
+
+
+@pytest.fixture(scope="module")
+def front45_full(gpu):
+    """The front+45 rig at 640x480 with the whole pose set (no tracking), and its clean capsule scene."""
+    cameras = list(rig("front+45", (640, 480)).cameras)
+    m = ap.Matcher(cameras, ap.BodyModel(), track=False)
+    scene = MultiViewScene.capsules(cameras, ap.BodyModel(), noise_sigma=2.0, seed=11)
+    m.set_background(scene.backgrounds)
+    return m, scene
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", range(len(RUNNER_UP_CASES)))
+def test_a_runner_up_of_the_search_refines_into_the_branch_the_best_template_misses(front45_full, case, monkeypatch):
+    import armpose_gpu.matching.multiview as multiview
+
+    m, scene = front45_full
+    pose, s = RUNNER_UP_CASES[case]
+    truth = np.array(pose)
+    truth[:4] /= np.linalg.norm(truth[:4])
+    truth[4:8] /= np.linalg.norm(truth[4:8])
+    mv = scene.render(truth)
+
+    def elbow_error():
+        r = m.match_frame(mv.frames)
+        assert r.arms[s].found
+        return float(np.degrees(abs(r.arms[s].elbow_angle - truth[ELBOW[s]])))
+
+    with_runners_up = elbow_error()
+    # the arms apart in both views: the per-arm refinement decides (not the joint stage)
+    assert all(v.last_segmentation.shared is None for v in m.views)
+    monkeypatch.setattr(multiview, "RUNNERS_UP", 0)
+    without = elbow_error()  # each view's own best and the best by the mean: the other branch
+    assert without > 12.0, without
+    assert with_runners_up < 6.0, with_runners_up

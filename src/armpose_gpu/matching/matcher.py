@@ -442,7 +442,7 @@ class Matcher:
                 )
             best_pose = [None if b is None else (int(view.library.pose_index[b[0]]), b[1]) for b in best]
         else:
-            best_pose, counts, own_best = search_views(
+            best_pose, counts, starts = search_views(
                 self.views,
                 sees,
                 search,
@@ -484,19 +484,8 @@ class Matcher:
                 else:
                     pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
             else:
-                chosen = [None if b is None else b[0] for b in best_pose]
                 pose, scores, iterations = refine_from_starts(
-                    self.views,
-                    sees,
-                    pose,
-                    scores,
-                    inputs,
-                    self.config,
-                    self._backend,
-                    own_best,
-                    source,
-                    chosen,
-                    refined=refined,
+                    self.views, sees, pose, scores, inputs, self.config, self._backend, starts, source, refined=refined
                 )
                 if self.config.refine_model == "bone":
                     pose, scores, extra = prefer_hidden(

@@ -36,6 +36,7 @@ __all__ = [
     "prefer_hidden",
     "missing_views",
     "DISAGREE",
+    "RUNNERS_UP",
 ]
 
 # a refined arm whose eq.(2) in some view is above this is refined again, alone, from each view's
@@ -43,6 +44,14 @@ __all__ = [
 # two-view frames (elbow error median / p90): no second start 5.3 / 14.3 degrees; 0.2: 5.0 / 14.4;
 # 0.1: 4.6 / 13.6, at 1.2x the frame time of no second start; every arm: 4.7 / 13.7, at 2.5x
 DISAGREE = 0.1
+# ... and from the search's RUNNERS_UP next best poses by the mean over the views. A template's eq.(2)
+# is a poor guide to where its refinement ends: on the front+45 pair's worst frames the truth scored
+# half the estimate's eq.(2) in both views, and the start that refined into it ranked 2nd-12th.
+# Measured (tools/bench_accuracy.py --rig front+45, tracking, elbow-angle p90 left / right, 192
+# frames): none 10.4 / 15.2 (clean), 8.9 / 17.4 (mesh); 3: 8.5 / 14.4, 8.2 / 12.8; runners-up for
+# every searched arm, not only where a view disagrees: about the same, at 0.65x the frame rate of
+# `armpose-gpu bench --views 2` (where a view disagrees: the median frame unchanged)
+RUNNERS_UP = 3
 
 
 class CombinedScorer:
@@ -108,7 +117,9 @@ def search_views(
     backend=None,
     first=None,
 ):
-    """Best (pose index, score) per arm of ``arms`` over all views, and the poses scored per arm.
+    """Best (pose index, score) per arm of ``arms`` over all views, the poses scored per arm, and
+    per arm the pose indices :func:`refine_from_starts` may start again from: each view's own best
+    and the RUNNERS_UP next best by the mean over the views.
 
     ``inputs[v]`` are view ``v``'s arm inputs, already set in its scoring. Each
     view first scores its own prefilter's candidates (one call per view for
@@ -124,7 +135,7 @@ def search_views(
     best: list = [None, None]
     counts = [0, 0]
     if not arms:
-        return best, counts, [[None, None] for _ in views]
+        return best, counts, [[], []]
     scored = [dict() for _ in views]  # per view: {arm: {pose index: eq.(2)}}
     if first is None:
         jobs = prefilter_jobs(views, sees, arms, inputs, config, use_prefilter=use_prefilter)
@@ -162,14 +173,18 @@ def search_views(
             sc[h] = scores[start : start + int(h.sum())]
             start += int(h.sum())
             scored[v].setdefault(s, {}).update(zip(missing[s], sc.tolist()))
+    starts: list = [[], []]
+    own = _own_best(scored, arms)
     for s in arms:
         if not len(short[s]):
             continue
         views_seeing = [v for v in range(len(views)) if sees[v, s]]
         mean = np.mean([[scored[v][s][k] for k in short[s].tolist()] for v in views_seeing], axis=0)
-        k = int(np.argmin(mean))
-        best[s] = (int(short[s][k]), float(mean[k]))
-    return best, counts, _own_best(scored, arms)
+        order = np.argsort(mean, kind="stable")
+        best[s] = (int(short[s][order[0]]), float(mean[order[0]]))
+        others = {row[s] for row in own if row[s] is not None} | set(short[s][order[1 : 1 + RUNNERS_UP]].tolist())
+        starts[s] = sorted(others - {best[s][0]})
+    return best, counts, starts
 
 
 def prefilter_jobs(views: list, sees: np.ndarray, arms: list, inputs: list, config, *, use_prefilter=True) -> list:
@@ -237,13 +252,14 @@ def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=
     return out
 
 
-def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_best, source, chosen, refined=None):
+def refine_from_starts(views, sees, pose, scores, inputs, config, backend, starts, source, refined=None):
     """Refinement over the views, from the search's pose and, for an arm the search chose
-    (``source[s] == "template"``, pose index ``chosen[s]``) that some view disagrees with, also
-    from each view's own best template (``own_best[v][s]``): the views' silhouettes can favour
-    different depth branches, and a start that fits one view badly can hold the refinement in the
-    wrong one. The best final score per arm is kept (see DISAGREE). ``refined``: the refinement of
-    ``pose`` already run (pose, scores, iterations). Returns (pose, scores, iterations)."""
+    (``source[s] == "template"``) that some view disagrees with, also from the search's other
+    starts of the arm (``starts[s]``, pose indices: each view's own best template and the runners-up
+    of :func:`search_views`): the views' silhouettes can favour different depth branches, and a
+    start that fits one view badly can hold the refinement in the wrong one. The best final score
+    per arm is kept (see DISAGREE, RUNNERS_UP). ``refined``: the refinement of ``pose`` already run
+    (pose, scores, iterations). Returns (pose, scores, iterations)."""
     from .refinement import refine_views
 
     found = np.asarray(sees).any(axis=0)
@@ -257,9 +273,8 @@ def refine_from_starts(views, sees, pose, scores, inputs, config, backend, own_b
             continue
         if not any(row[s] is not None and row[s] > DISAGREE for row in per_view):
             continue
-        starts = sorted({row[s] for row in own_best if row[s] is not None and row[s] != chosen[s]})
         only = sees & (np.arange(2) == s)  # refine this arm alone
-        for k in starts:
+        for k in starts[s]:
             start = pose.copy()
             start[ARM[s]] = library_poses[k, ARM[s]]
             alt_pose, alt_scores, alt_iterations = refine_views(views, only, start, np.ones(2), inputs, config, backend)
