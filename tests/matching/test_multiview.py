@@ -8,7 +8,8 @@ import pytest
 import armpose_gpu as ap
 from armpose_gpu.eval.multiview import MultiViewScene
 from armpose_gpu.eval.rigs import rig
-from armpose_gpu.model.pose import ELBOW
+from armpose_gpu.model import quaternion as quat
+from armpose_gpu.model.pose import ELBOW, SHOULDER
 from armpose_gpu.poses.mocap import read_bvh, retarget
 
 # -- poses rendered in the front+45 rig (eval/rigs.py, eval/multiview.py), recovered through the public API
@@ -86,9 +87,9 @@ def test_the_45_degree_view_resolves_the_depth_the_front_view_cannot_see(front45
 
 # -- the search's runners-up as second starts (matching.multiview.RUNNERS_UP)
 
-# held-out poses (frames of tools/bench_accuracy.py's front+45 run, clean capsules) whose best template by
-# the mean over the views refines into the wrong depth branch, in both views scoring about twice the
-# truth's eq.(2), while a runner-up of the search refines into the truth: (pose, arm)
+# held-out poses (frames of tools/bench_accuracy.py's front+45 run, clean capsules) where the refinement
+# from the best template by the mean over the views, and from each view's own best, ends more than 12
+# degrees off in the elbow, and one from a runner-up of the search ends within 6: (pose, arm)
 RUNNER_UP_CASES = [
     ([0.9927, -0.07232, -0.07189, -0.06443, 0.98427, -0.15497, 0.07778, -0.03398, 1.04012, 1.10654], 0),
     ([0.90888, -0.03433, 0.26255, 0.32222, 0.96913, 0.02162, 0.01957, -0.24483, 0.91222, 1.25668], 0),
@@ -113,8 +114,8 @@ def test_a_runner_up_of_the_search_refines_into_the_branch_the_best_template_mis
     m, scene = front45_full
     pose, s = RUNNER_UP_CASES[case]
     truth = np.array(pose)
-    truth[:4] /= np.linalg.norm(truth[:4])
-    truth[4:8] /= np.linalg.norm(truth[4:8])
+    for sh in SHOULDER:
+        truth[sh] = quat.normalize(truth[sh])
     mv = scene.render(truth)
 
     def elbow_error():
