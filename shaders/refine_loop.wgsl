@@ -41,7 +41,7 @@ struct LoopParams {
     shoulder1: vec4<f32>,   // the right
     lengths: vec4<f32>,     // upper arm, forearm, hand, 0
     bone: vec4<f32>,        // where the bone starts along the upper arm, how far short of the tips it ends
-    steps: vec4<f32>,       // step_shrink, the smallest shoulder step, 0, 0
+    steps: vec4<f32>,       // step_shrink, 0, 0, 0
     limits: vec4<f32>,      // elbow min, elbow max, 0, 0
     image: vec4<i32>,       // width, height, grade radius R, 0
     views: vec4<i32>,       // views, a bit per view that sees arm 0, the same for arm 1, 0
@@ -54,7 +54,8 @@ struct Arm {
     flags: vec4<i32>,       // active, iterations done, rescore (the first iteration), moved (a step taken)
     start: vec4<f32>,       // the start's score (the tracking score), the gate (< 0: none): at most it the
                             // arm is tracked and a template search recorded after the loop skips it
-                            // (score.wgsl main), above it no arm is refined; 0, 0
+                            // (score.wgsl main), above it no arm is refined; the smallest shoulder
+                            // step (below it the arm stops: a fraction of its first), 0
 };
 
 @group(0) @binding(0) var<uniform> lp: LoopParams;
@@ -236,7 +237,7 @@ fn choose(s: u32, state: Arm) -> Arm {
     } else {
         arm.e.y = arm.e.y * lp.steps.x;
         arm.e.z = arm.e.z * lp.steps.x;
-        if (arm.e.y < lp.steps.y) {
+        if (arm.e.y < arm.start.z) {
             arm.flags.x = 0;
         }
     }

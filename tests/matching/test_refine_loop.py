@@ -34,19 +34,51 @@ def test_the_gpu_loop_takes_the_host_loops_steps(gpu, scene_frames):
     assert isinstance(bones, BoneScorer) and bones.gpu_refine_loop() is not None
     cfg, limits = MatchConfig(), JointLimits()
     rng = np.random.default_rng(3)
-    for fr in frames:
+    for i, fr in enumerate(frames):
         r = m.match_frame(fr.frame)  # the inputs of this frame are set in the scorer
         found = [a.found for a in r.arms]
         start = np.array(fr.pose, dtype=float)
         start[8:10] += rng.uniform(-0.2, 0.2, 2)  # off the truth: the loop has work to do
-        want = refine_bones(bones, start, found, cfg, limits)
+        tracked = (i % 2 == 1, i % 3 == 2)  # an arm from the previous pose: finer first steps
+        want = refine_bones(bones, start, found, cfg, limits, tracked)
         n0 = submits()
-        got = bones.refine_on_gpu(start, found, cfg, limits)
+        got = bones.refine_on_gpu(start, found, cfg, limits, tracked)
         assert submits() - n0 == 1  # every iteration in one submit
         np.testing.assert_array_equal(got[2], want[2])  # the same iterations per arm
         np.testing.assert_allclose(got[1], want[1], atol=2e-6)
         for s in (0, 1):
             np.testing.assert_allclose(got[0][ARM[s]], want[0][ARM[s]], atol=1e-5)
+
+
+def test_an_arm_tracked_from_the_previous_frame_refines_with_the_finer_steps(gpu, scene_frames, monkeypatch):
+    from armpose_gpu.gpu import refine_loop
+
+    scene, frames = scene_frames
+    m = ap.Matcher(CAMERA, BODY)
+    m.set_background(scene.background)
+    calls = []
+    real = refine_loop.run_and_search
+
+    def spy(*args, tracked=(False, False), **kw):
+        calls.append(tuple(tracked))
+        return real(*args, tracked=tracked, **kw)
+
+    monkeypatch.setattr(refine_loop, "run_and_search", spy)
+    both_tracked = 0
+    for i, fr in enumerate(frames):
+        calls.clear()
+        r = m.match_frame(fr.frame)
+        sources = [a.source for a in r.arms]
+        assert calls  # every frame refines on the GPU
+        if i == 0:  # nothing to track from: templates, the coarse first steps
+            assert all(c == (False, False) for c in calls)
+        elif sources == ["tracking", "tracking"]:
+            both_tracked += 1
+            assert calls[-1] == (True, True)  # the refinement from the previous pose
+        for s, src in enumerate(sources):
+            if src == "template":  # a template start takes the coarse first step
+                assert calls[-1][s] is False
+    assert both_tracked >= 3
 
 
 def test_an_arm_not_refined_is_left_as_it_was(gpu, scene_frames):

@@ -79,6 +79,34 @@ def test_refine_leaves_an_inactive_arm_and_stops_when_nothing_improves():
     assert steps[0, 0] < MatchConfig().shoulder_step  # the step shrank before it stopped
 
 
+def test_a_tracked_arm_starts_with_the_finer_shoulder_step_and_stops_at_a_fifth_of_it():
+    target = random_poses(1, seed=7)[0]
+    cfg = MatchConfig()
+    assert cfg.track_shoulder_step < cfg.shoulder_step
+    seen = []
+
+    class Recording(DistanceScorer):
+        def score(self, poses, sides):
+            seen.append((np.array(poses), np.array(sides)))
+            return super().score(poses, sides)
+
+    scorer = Recording(target)
+    s0 = scorer.score(np.stack([target, target]), np.array([0, 1]))
+    seen.clear()
+    # the start is the optimum: every iteration shrinks both arms' steps until each stops
+    _, _, done, _, steps, active = refine(scorer, target, s0, [True, True], cfg, tracked=(True, False))
+    poses, sides = seen[0]
+    for s, first in ((0, cfg.track_shoulder_step), (1, cfg.shoulder_step)):
+        rows = poses[sides == s][:8]  # the arm's 8 shoulder perturbations
+        rel = quat.multiply(quat.conjugate(target[SHOULDER[s]]), rows[:, SHOULDER[s]])
+        np.testing.assert_allclose(2 * np.arccos(np.clip(np.abs(rel[:, 0]), 0, 1)), first * np.sqrt(3), atol=1e-9)
+    # each arm stops once its step is below min_step_fraction of its own first: after as many halvings
+    assert done[0] == done[1] == 3 and not active.any()
+    np.testing.assert_allclose(steps[:, 0], [cfg.track_shoulder_step / 8, cfg.shoulder_step / 8])
+    np.testing.assert_allclose(steps[:, 1], cfg.elbow_step / 8)
+    np.testing.assert_allclose(cfg.first_steps((False, True)), [[0.10, 0.05], [0.05, 0.05]])
+
+
 @pytest.mark.parametrize("iterations", [1, 3])
 def test_refine_obeys_the_iteration_budget(iterations):
     target = random_poses(1, seed=8)[0]

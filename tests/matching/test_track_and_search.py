@@ -82,7 +82,8 @@ def test_every_arm_tracked_skips_the_whole_search(gpu, scene_frames):
     got = track_and_search([view], [view.track_scorer], previous, sees, [0, 1], [inputs], config, m.limits)
     assert got.tracked.all() and got.jobs is None and got.scores is None  # tracking expected: no search
     # every arm tracked: the refinement of the previous pose, step for step that of the ungated loop
-    want = view.track_scorer.refine_on_gpu(previous, [True, True], config, m.limits)
+    # from it (with the tracked arms' finer first steps)
+    want = view.track_scorer.refine_on_gpu(previous, [True, True], config, m.limits, (True, True))
     np.testing.assert_array_equal(got.refined[0], want[0])
     np.testing.assert_array_equal(got.refined[1], want[1])
     np.testing.assert_array_equal(got.refined[2], want[2])

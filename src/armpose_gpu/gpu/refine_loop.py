@@ -79,25 +79,24 @@ class RefineLoop(Kernel):
     def warm_up(self) -> None:
         """Dispatch every entry point once (lavapipe compiles a pipeline on its first dispatch): the
         rest pose with no arm to refine, for one iteration."""
-        from types import SimpleNamespace
-
+        from ..matching.config import MatchConfig
         from ..model.pose import JointLimits, Pose
 
-        cfg = SimpleNamespace(
-            step_shrink=0.5, min_step_fraction=0.2, shoulder_step=0.1, elbow_step=0.05, refine_iterations=1
-        )
-        self.run(Pose.rest().to_array(), [False, False], None, cfg, JointLimits(), 1)
+        self.run(Pose.rest().to_array(), [False, False], None, MatchConfig(refine_iterations=1), JointLimits(), 1)
 
-    def run(self, pose: np.ndarray, found, visible: np.ndarray | None, config, limits, radius: int):
+    def run(
+        self, pose: np.ndarray, found, visible: np.ndarray | None, config, limits, radius: int, tracked=(False, False)
+    ):
         """Refine the ``found`` arms of ``pose`` (10,) from scratch (their scores taken in the first
-        iteration), ``visible`` (2, 3, 2) each arm's visible stretches (None: all of every link).
+        iteration), ``visible`` (2, 3, 2) each arm's visible stretches (None: all of every link);
+        ``tracked``: the arms that start from the previous frame's pose (MatchConfig.first_steps).
         Returns (pose, scores (2,) with inf for an arm not refined, iterations per arm), as ``refine``."""
         sees = np.array([found], dtype=bool)
-        return run_views([self], pose, sees, [visible], config, limits, [radius])
+        return run_views([self], pose, sees, [visible], config, limits, [radius], tracked=tracked)
 
     def _write_params(self, sees: np.ndarray, visible, config, limits, radius: int) -> None:
         p = self._base.copy()
-        p["steps"][:2] = (config.step_shrink, config.min_step_fraction * config.shoulder_step)
+        p["steps"][:2] = (config.step_shrink, 0.0)  # each arm's smallest step is in its state
         p["limits"][:2] = (limits.elbow_min, limits.elbow_max)
         p["image"][:3] = (*self.camera.image_size, int(radius))
         bits = [int(sum(1 << u for u in range(len(sees)) if sees[u, s])) for s in (0, 1)]
@@ -109,11 +108,12 @@ class RefineLoop(Kernel):
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
 
 
-def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limits, radii: list):
+def run_views(loops: list, pose: np.ndarray, sees, visibles: list, config, limits, radii: list, tracked=(False, False)):
     """The refinement of ``pose`` over views (one :class:`RefineLoop` each, on one device), all its
     iterations in one submit: per iteration every view's perturbations and bones, then the choice by
-    the mean over the views that see the arm (``sees`` (V, 2)). Returns (pose, scores, iterations)."""
-    got = run_and_search(loops, pose, sees, visibles, config, limits, radii)
+    the mean over the views that see the arm (``sees`` (V, 2)); ``tracked``: the arms that start from
+    the previous frame's pose. Returns (pose, scores, iterations)."""
+    got = run_and_search(loops, pose, sees, visibles, config, limits, radii, tracked=tracked)
     return got.pose, got.scores, got.iterations
 
 
@@ -143,6 +143,7 @@ def run_and_search(
     gates=None,
     searches=(),
     refine: bool = True,
+    tracked=(False, False),
 ) -> LoopRun:
     """:func:`run_views`, and after the loop, in the same submit, the template search of ``searches``
     (one (ScoreKernel, candidates) per view whose templates are to be scored, each against its own
@@ -155,18 +156,24 @@ def run_and_search(
     which the other arm's occlusion depends). None, or negative gates: the ungated run.
 
     ``refine`` False (with gates): only the starts' pass is recorded (every arm 0 iterations): where
-    tracking is expected to fail, the iterations would do no work and cost their passes."""
+    tracking is expected to fail, the iterations would do no work and cost their passes.
+
+    ``tracked[s]``: arm ``s`` starts from the previous frame's pose, with MatchConfig.first_steps's
+    finer first steps; each arm stops once its shoulder step falls below min_step_fraction of its
+    first."""
     from ..model.pose import ELBOW, SHOULDER
 
     lead = loops[0]
     sees = np.asarray(sees, dtype=bool)
     found = sees.any(axis=0)
     state = np.zeros(2, ARM_STATE)
+    first = config.first_steps(tracked)
     for s in (0, 1):
         state["q"][s] = pose[SHOULDER[s]]
-        state["e"][s] = (pose[ELBOW[s]], config.shoulder_step, config.elbow_step, np.inf)
+        state["e"][s] = (pose[ELBOW[s]], first[s, 0], first[s, 1], np.inf)
         state["flags"][s] = (int(found[s]), 0, 1, 0)
-        state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], 0.0, 0.0)
+        floor = config.min_step_fraction * first[s, 0]  # the arm stops when its shoulder step is below
+        state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], floor, 0.0)
     lead.state.write(state)
     lead.scores.ensure(4 * CANDIDATES * len(loops))
     searches = [(kernel, np.ascontiguousarray(c, dtype=np.uint32)) for kernel, c in searches]

@@ -29,6 +29,10 @@ class MatchConfig:
     refine_model: str = "bone"
     coarse_iterations: int = 4  # "silhouette" only (at most refine_iterations of them)
     shoulder_step: float = 0.10  # radians about each axis
+    # an arm refined from the previous frame's pose (tracking) starts with this shoulder step instead:
+    # it lies within a frame's motion of the truth, where the first step of 0.10 (an arm turned by
+    # sqrt(3) x 0.10, 10 degrees, about a diagonal axis) overshoots (docs/benchmarks.md, session 15)
+    track_shoulder_step: float = 0.05
     elbow_step: float = 0.05  # radians; the 8 elbow steps are +-1..4 of it
     step_shrink: float = 0.5
     min_step_fraction: float = 0.2  # an arm stops when its step is below this fraction of the first
@@ -49,7 +53,15 @@ class MatchConfig:
     def __post_init__(self) -> None:
         if self.refine_model not in ("bone", "silhouette"):
             raise ValueError(f"MatchConfig.refine_model must be 'bone' or 'silhouette', got {self.refine_model!r}")
-        for name in ("min_iou", "max_aspect_diff", "max_centre_dist", "shoulder_step", "elbow_step", "track_score"):
+        for name in (
+            "min_iou",
+            "max_aspect_diff",
+            "max_centre_dist",
+            "shoulder_step",
+            "track_shoulder_step",
+            "elbow_step",
+            "track_score",
+        ):
             v = getattr(self, name)
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"MatchConfig.{name} must be a finite number >= 0, got {v}")
@@ -63,3 +75,9 @@ class MatchConfig:
             raise ValueError("MatchConfig.joint_candidates must be >= 0")
         if self.coarse_iterations < 0:
             raise ValueError("MatchConfig.coarse_iterations must be >= 0")
+
+    def first_steps(self, tracked=(False, False)) -> np.ndarray:
+        """(2, 2): each arm's first (shoulder, elbow) step; ``tracked[s]``: arm ``s`` is refined from
+        the previous frame's pose (track_shoulder_step), else from a template (shoulder_step)."""
+        shoulder = [self.track_shoulder_step if t else self.shoulder_step for t in tracked]
+        return np.array([[sh, self.elbow_step] for sh in shoulder], dtype=np.float64)

@@ -482,7 +482,8 @@ class Matcher:
                 if refined is not None:
                     pose, scores, iterations = refined
                 else:
-                    pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0])
+                    tracked = [src == "tracking" for src in source]
+                    pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0], tracked)
             else:
                 pose, scores, iterations = refine_from_starts(
                     self.views, sees, pose, scores, inputs, self.config, self._backend, starts, source, refined=refined

@@ -92,7 +92,7 @@ class CombinedScorer:
         for scorer in self.scorers:
             scorer.hold_visibility(pose)
 
-    def refine_on_gpu(self, pose, found, config, limits):
+    def refine_on_gpu(self, pose, found, config, limits, tracked=(False, False)):
         """Bones of every view on the GPU: the whole refinement in one submit
         (:func:`~armpose_gpu.gpu.refine_loop.run_views`, each step's score the mean over the views
         that see the arm, as :meth:`score`); None where a view's scorer cannot (then the host refines)."""
@@ -102,7 +102,8 @@ class CombinedScorer:
         if loops is None:
             return None
         visibles = [s.start_visibility(pose) for s in self.scorers]
-        return run_views(loops, pose, self.sees, visibles, config, limits, [s.radius for s in self.scorers])
+        radii = [s.radius for s in self.scorers]
+        return run_views(loops, pose, self.sees, visibles, config, limits, radii, tracked=tracked)
 
 
 def search_views(
@@ -259,13 +260,15 @@ def refine_from_starts(views, sees, pose, scores, inputs, config, backend, start
     of :func:`search_views`): the views' silhouettes can favour different depth branches, and a
     start that fits one view badly can hold the refinement in the wrong one. The best final score
     per arm is kept (see DISAGREE, RUNNERS_UP). ``refined``: the refinement of ``pose`` already run
-    (pose, scores, iterations). Returns (pose, scores, iterations)."""
+    (pose, scores, iterations). An arm whose source is "tracking" is refined from the previous frame's
+    pose, with the finer first steps (MatchConfig.first_steps). Returns (pose, scores, iterations)."""
     from .refinement import refine_views
 
     found = np.asarray(sees).any(axis=0)
     library_poses = views[0].library.poses
     if refined is None:
-        refined = refine_views(views, sees, pose, scores, inputs, config, backend)
+        tracked = [src == "tracking" for src in source]
+        refined = refine_views(views, sees, pose, scores, inputs, config, backend, tracked)
     pose, scores, iterations = (np.array(x) for x in refined)
     per_view = view_scores(views, pose, inputs, sees, backend)
     for s in (0, 1):

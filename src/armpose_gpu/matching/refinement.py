@@ -69,23 +69,25 @@ def refine(
     *,
     iterations: int | None = None,
     steps: np.ndarray | None = None,
+    tracked=(False, False),
 ):
     """Refine both arms of ``start`` (10,) from their current ``scores`` (2,).
 
     ``active[s]`` says which arms to refine. ``scores`` None: the current pose
-    is scored in the first batch (the scorer changed resolution). ``steps``
-    (2, 2) continues a schedule (shoulder, elbow step per arm). Returns (pose,
-    scores, iterations per arm, evaluations, steps, still active).
+    is scored in the first batch (the scorer changed resolution). ``tracked[s]``:
+    arm ``s`` starts from the previous frame's pose, so its first steps are
+    MatchConfig.first_steps's finer ones; an arm stops once its shoulder step
+    falls below min_step_fraction of its first. ``steps`` (2, 2) continues a
+    schedule (shoulder, elbow step per arm). Returns (pose, scores, iterations
+    per arm, evaluations, steps, still active).
     """
     limits = limits or JointLimits()
     pose = np.array(start, dtype=np.float64)
     best = np.full(2, np.inf) if scores is None else np.array(scores, dtype=np.float64)
     active = np.array(active, dtype=bool)
-    steps = (
-        np.array([[config.shoulder_step, config.elbow_step]] * 2)
-        if steps is None
-        else np.array(steps, dtype=np.float64)
-    )
+    first = config.first_steps(tracked)
+    floor = config.min_step_fraction * first[:, 0]
+    steps = first if steps is None else np.array(steps, dtype=np.float64)
     done = np.zeros(2, dtype=int)
     evaluations = 0
     rescore = scores is None
@@ -115,7 +117,7 @@ def refine(
                 pose[ARM[s]] = row[ARM[s]]
             else:
                 steps[s] *= config.step_shrink
-                if steps[s, 0] < config.min_step_fraction * config.shoulder_step:
+                if steps[s, 0] < floor[s]:
                     active[s] = False
         rescore = False
     return pose, best, done, evaluations, steps, active
@@ -161,9 +163,10 @@ class Refiner:
             renderer = ModelImageRenderer(self.coarse_camera, body, self.coarse_params, backend=backend)
             self.coarse = PoseScorer(renderer, backend.scoring())
 
-    def refine(self, pose: np.ndarray, scores: np.ndarray, found, inputs):
+    def refine(self, pose: np.ndarray, scores: np.ndarray, found, inputs, tracked=(False, False)):
         """Refine the ``found`` arms of ``pose`` (10,) from their ``scores`` (2,) against ``inputs``
-        (the working resolution's, already set in the scorer): (pose, scores, iterations per arm)."""
+        (the working resolution's, already set in the scorer); ``tracked[s]``: arm ``s`` starts from
+        the previous frame's pose (finer first steps). Returns (pose, scores, iterations per arm)."""
 
         def coarse_inputs():
             self.coarse.set_inputs(self._coarse_inputs(found, inputs))
@@ -178,6 +181,7 @@ class Refiner:
             coarse=self.coarse,
             set_coarse_inputs=coarse_inputs,
             fine=self.fine,
+            tracked=tracked,
         )
 
     def _coarse_inputs(self, found, inputs) -> list:
@@ -187,42 +191,48 @@ class Refiner:
         return [_Input(*g, sum_sq(g[0])) if g is not None else _Input(None, None, 0.0) for g in graded]
 
 
-def refine_bones(bones, pose, found, config, limits):
+def refine_bones(bones, pose, found, config, limits, tracked=(False, False)):
     """:func:`refine` with drawn bones from scratch: the start is rescored with bones, and what hides
     each arm is found once, for the start, and held. The host's loop, and the reference of the GPU's
     (:mod:`armpose_gpu.gpu.refine_loop`). Returns (pose, scores, iterations per arm)."""
     bones.hold_visibility(pose)
     try:
-        pose, scores, iterations, _, _, _ = refine(bones, pose, None, found, config, limits)
+        pose, scores, iterations, _, _, _ = refine(bones, pose, None, found, config, limits, tracked=tracked)
     finally:
         bones.hold_visibility(None)
     return pose, scores, iterations
 
 
-def run_schedule(config, limits, pose, scores, found, *, bones, coarse, set_coarse_inputs, fine):
+def run_schedule(
+    config, limits, pose, scores, found, *, bones, coarse, set_coarse_inputs, fine, tracked=(False, False)
+):
     """Section 2.6's schedule: with ``bones`` (a scorer of drawn bones) every iteration at the working
     resolution; otherwise the first iterations on ``coarse`` (after ``set_coarse_inputs()``), the rest
-    on ``fine``. Returns (pose, scores, iterations per arm)."""
+    on ``fine``. ``tracked``: the arms that start from the previous frame's pose (see :func:`refine`).
+    Returns (pose, scores, iterations per arm)."""
     cfg = config
     if bones is not None:
         # bones: every iteration at the working resolution, on the GPU in one submit where the
         # scorer can (gpu.refine_loop, one view or several), else refine_bones from the host
         on_gpu = getattr(bones, "refine_on_gpu", None)
-        got = on_gpu(pose, found, cfg, limits) if on_gpu is not None else None
-        return got if got is not None else refine_bones(bones, pose, found, cfg, limits)
+        got = on_gpu(pose, found, cfg, limits, tracked) if on_gpu is not None else None
+        return got if got is not None else refine_bones(bones, pose, found, cfg, limits, tracked)
     n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if coarse is not None else 0
     iterations = np.zeros(2, dtype=int)
     steps = None
     if n_coarse:
         set_coarse_inputs()
-        pose, _, done, _, steps, _ = refine(coarse, pose, None, found, cfg, limits, iterations=n_coarse)
+        pose, _, done, _, steps, _ = refine(
+            coarse, pose, None, found, cfg, limits, iterations=n_coarse, tracked=tracked
+        )
         iterations += done
         scores = None  # the fine stage scores the coarse result first
-        floor = cfg.min_step_fraction * np.array([cfg.shoulder_step, cfg.elbow_step]) * 2
-        steps = np.maximum(steps, floor)
+        steps = np.maximum(steps, cfg.min_step_fraction * cfg.first_steps(tracked) * 2)
     n_fine = cfg.refine_iterations - n_coarse
     if n_fine > 0:
-        pose, scores, done, _, _, _ = refine(fine, pose, scores, found, cfg, limits, iterations=n_fine, steps=steps)
+        pose, scores, done, _, _, _ = refine(
+            fine, pose, scores, found, cfg, limits, iterations=n_fine, steps=steps, tracked=tracked
+        )
         iterations += done
     elif scores is None:
         arms = [s for s in (0, 1) if found[s]]
@@ -233,11 +243,19 @@ def run_schedule(config, limits, pose, scores, found, *, bones, coarse, set_coar
 
 
 def refine_views(
-    views: list, sees: np.ndarray, pose: np.ndarray, scores: np.ndarray, inputs: list, config, backend=None
+    views: list,
+    sees: np.ndarray,
+    pose: np.ndarray,
+    scores: np.ndarray,
+    inputs: list,
+    config,
+    backend=None,
+    tracked=(False, False),
 ):
     """The schedule over several views (each view's :class:`Refiner`): every step's poses are scored
     in each view that sees the arm, and the mean decides (matching.multiview). ``sees[v][s]``: view
-    ``v`` found arm ``s``; ``inputs[v]``: its arm inputs, already set in its scoring."""
+    ``v`` found arm ``s``; ``inputs[v]``: its arm inputs, already set in its scoring; ``tracked``: the
+    arms that start from the previous frame's pose (see :func:`refine`)."""
     from .multiview import CombinedScorer
 
     refiners = [v.refiner for v in views]
@@ -258,6 +276,7 @@ def refine_views(
         coarse=CombinedScorer([r.coarse for r in refiners], sees) if with_coarse else None,
         set_coarse_inputs=coarse_inputs,
         fine=CombinedScorer([r.fine for r in refiners], sees),
+        tracked=tracked,
     )
 
 

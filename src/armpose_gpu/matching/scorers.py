@@ -87,14 +87,14 @@ class BoneScorer:
     # False: every iteration from the host (refinement.refine), the loop's reference
     gpu_loop = True
 
-    def refine_on_gpu(self, pose, found, config, limits):
+    def refine_on_gpu(self, pose, found, config, limits, tracked=(False, False)):
         """``refinement.refine`` of the ``found`` arms of ``pose`` from scratch, every iteration on the
         GPU in one submit (:class:`~armpose_gpu.gpu.refine_loop.RefineLoop`); None where the scoring is
         not a GPU kernel's (then the host refines)."""
         loop = self.gpu_refine_loop() if self.gpu_loop else None
         if loop is None:
             return None
-        return loop.run(pose, found, self.start_visibility(pose), config, limits, self.radius)
+        return loop.run(pose, found, self.start_visibility(pose), config, limits, self.radius, tracked)
 
     def start_visibility(self, pose) -> np.ndarray | None:
         """(2, 3, 2) what hides each arm of ``pose`` (10,), as :meth:`hold_visibility` holds it; None

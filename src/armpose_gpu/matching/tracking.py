@@ -96,7 +96,17 @@ def track_and_search(
     visibles = [s.start_visibility(previous) for s in scorers]
     radii = [s.radius for s in scorers]
     got = run_and_search(
-        loops, previous, sees, visibles, config, limits, radii, gates=gates, searches=searches, refine=expect_tracked
+        loops,
+        previous,
+        sees,
+        visibles,
+        config,
+        limits,
+        radii,
+        gates=gates,
+        searches=searches,
+        refine=expect_tracked,
+        tracked=(True, True),  # the refinement starts from the previous pose
     )
     tracked = np.array([s in arms and got.start[s] <= gates[s] for s in (0, 1)])
     scores = None if jobs is None else got.searched
