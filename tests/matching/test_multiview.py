@@ -51,6 +51,37 @@ def _errors(r, mv, truth):
     return out
 
 
+def test_an_arm_tracked_over_the_views_refines_with_the_finer_first_steps(front45, monkeypatch):
+    from armpose_gpu.gpu import refine_loop
+
+    m0, scene = front45
+    m = _reduced_matcher(m0.cameras, m0.cache_dir)  # tracking on; the library from the fixture's cache
+    m.set_background(scene.backgrounds)
+    calls = []
+    real = refine_loop.run_and_search
+
+    def spy(*args, tracked=(False, False), **kw):
+        calls.append(tuple(tracked))
+        return real(*args, tracked=tracked, **kw)
+
+    monkeypatch.setattr(refine_loop, "run_and_search", spy)
+    held_out = retarget(read_bvh(HELD_OUT))
+    both_tracked = mixed = 0
+    for i, truth in enumerate(held_out[10:19]):
+        calls.clear()
+        r = m.match_frame(scene.render(truth).frames)
+        sources = [a.source for a in r.arms]
+        if i == 0:  # nothing to track from: every refinement from templates, the coarse first steps
+            assert calls and all(c == (False, False) for c in calls)
+        elif sources == ["tracking", "tracking"]:
+            both_tracked += 1
+            assert (True, True) in calls  # the refinement of the previous pose over both views
+        elif sorted(sources) == ["template", "tracking"]:
+            mixed += 1  # refine_from_starts: the tracked arm fine, the searched arm coarse, in one run
+            assert tuple(src == "tracking" for src in sources) in calls, (sources, calls)
+    assert both_tracked >= 1 and mixed >= 1, (both_tracked, mixed)
+
+
 @pytest.mark.slow
 def test_a_pose_rendered_in_the_front_and_45_degree_views_is_recovered(front45):
     m, scene = front45
