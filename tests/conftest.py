@@ -87,6 +87,23 @@ def pytest_report_header(config):
         return f"wgpu adapter: none ({exc})"
 
 
+@pytest.fixture
+def refine_calls(monkeypatch) -> list:
+    """The ``tracked`` flags of every GPU refinement run (``gpu.refine_loop.run_and_search``) while the
+    test runs, in order: a list the test may clear between frames."""
+    from armpose_gpu.gpu import refine_loop
+
+    calls = []
+    real = refine_loop.run_and_search
+
+    def spy(*args, tracked=(False, False), **kw):
+        calls.append(tuple(tracked))
+        return real(*args, tracked=tracked, **kw)
+
+    monkeypatch.setattr(refine_loop, "run_and_search", spy)
+    return calls
+
+
 def random_poses(n: int, seed: int = 0, *, max_elbow: float = 2.4) -> np.ndarray:
     """(n, 10) random poses: uniform shoulder rotations, elbows in [0, max_elbow]."""
     rng = np.random.default_rng(seed)

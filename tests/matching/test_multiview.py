@@ -51,20 +51,11 @@ def _errors(r, mv, truth):
     return out
 
 
-def test_an_arm_tracked_over_the_views_refines_with_the_finer_first_steps(front45, monkeypatch):
-    from armpose_gpu.gpu import refine_loop
-
+def test_an_arm_tracked_over_the_views_refines_with_the_finer_first_steps(front45, refine_calls):
     m0, scene = front45
     m = _reduced_matcher(m0.cameras, m0.cache_dir)  # tracking on; the library from the fixture's cache
     m.set_background(scene.backgrounds)
-    calls = []
-    real = refine_loop.run_and_search
-
-    def spy(*args, tracked=(False, False), **kw):
-        calls.append(tuple(tracked))
-        return real(*args, tracked=tracked, **kw)
-
-    monkeypatch.setattr(refine_loop, "run_and_search", spy)
+    calls = refine_calls
     held_out = retarget(read_bvh(HELD_OUT))
     both_tracked = mixed = 0
     for i, truth in enumerate(held_out[10:19]):

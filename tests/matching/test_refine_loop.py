@@ -50,20 +50,11 @@ def test_the_gpu_loop_takes_the_host_loops_steps(gpu, scene_frames):
             np.testing.assert_allclose(got[0][ARM[s]], want[0][ARM[s]], atol=1e-5)
 
 
-def test_an_arm_tracked_from_the_previous_frame_refines_with_the_finer_steps(gpu, scene_frames, monkeypatch):
-    from armpose_gpu.gpu import refine_loop
-
+def test_an_arm_tracked_from_the_previous_frame_refines_with_the_finer_steps(gpu, scene_frames, refine_calls):
     scene, frames = scene_frames
     m = ap.Matcher(CAMERA, BODY)
     m.set_background(scene.background)
-    calls = []
-    real = refine_loop.run_and_search
-
-    def spy(*args, tracked=(False, False), **kw):
-        calls.append(tuple(tracked))
-        return real(*args, tracked=tracked, **kw)
-
-    monkeypatch.setattr(refine_loop, "run_and_search", spy)
+    calls = refine_calls
     both_tracked = 0
     for i, fr in enumerate(frames):
         calls.clear()

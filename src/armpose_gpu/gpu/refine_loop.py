@@ -167,13 +167,13 @@ def run_and_search(
     sees = np.asarray(sees, dtype=bool)
     found = sees.any(axis=0)
     state = np.zeros(2, ARM_STATE)
-    first = config.first_steps(tracked)
+    first, stop = config.first_steps(tracked), config.stop_steps(tracked)
     for s in (0, 1):
         state["q"][s] = pose[SHOULDER[s]]
         state["e"][s] = (pose[ELBOW[s]], first[s, 0], first[s, 1], np.inf)
         state["flags"][s] = (int(found[s]), 0, 1, 0)
-        floor = config.min_step_fraction * first[s, 0]  # the arm stops when its shoulder step is below
-        state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], floor, 0.0)
+        # the arm stops when its shoulder step is below stop[s, 0]
+        state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], stop[s, 0], 0.0)
     lead.state.write(state)
     lead.scores.ensure(4 * CANDIDATES * len(loops))
     searches = [(kernel, np.ascontiguousarray(c, dtype=np.uint32)) for kernel, c in searches]

@@ -81,3 +81,8 @@ class MatchConfig:
         the previous frame's pose (track_shoulder_step), else from a template (shoulder_step)."""
         shoulder = [self.track_shoulder_step if t else self.shoulder_step for t in tracked]
         return np.array([[sh, self.elbow_step] for sh in shoulder], dtype=np.float64)
+
+    def stop_steps(self, tracked=(False, False)) -> np.ndarray:
+        """(2, 2): ``min_step_fraction`` of each arm's first steps; an arm stops once its shoulder step
+        falls below its row's first entry."""
+        return self.min_step_fraction * self.first_steps(tracked)

@@ -85,9 +85,8 @@ def refine(
     pose = np.array(start, dtype=np.float64)
     best = np.full(2, np.inf) if scores is None else np.array(scores, dtype=np.float64)
     active = np.array(active, dtype=bool)
-    first = config.first_steps(tracked)
-    floor = config.min_step_fraction * first[:, 0]
-    steps = first if steps is None else np.array(steps, dtype=np.float64)
+    floor = config.stop_steps(tracked)[:, 0]
+    steps = config.first_steps(tracked) if steps is None else np.array(steps, dtype=np.float64)
     done = np.zeros(2, dtype=int)
     evaluations = 0
     rescore = scores is None
@@ -227,7 +226,7 @@ def run_schedule(
         )
         iterations += done
         scores = None  # the fine stage scores the coarse result first
-        steps = np.maximum(steps, cfg.min_step_fraction * cfg.first_steps(tracked) * 2)
+        steps = np.maximum(steps, cfg.stop_steps(tracked) * 2)
     n_fine = cfg.refine_iterations - n_coarse
     if n_fine > 0:
         pose, scores, done, _, _, _ = refine(
