@@ -12,20 +12,24 @@
 //   1  read-only storage  src    : array<u32>   n windows of h * words bitmask words
 //   2  storage            dst    : array<u32>   n windows of h * qwords u32, 4 u8 values each
 //                                                (pixel x in byte x % 4 of word x / 4)
-// Workgroup: 8 x 32 x 1 covers a strip of 32 pixels (one bitmask word) and 32 rows:
+//   3  read-only storage  tiles  : array<vec4<u32>>  the tiles to run, (window, word, row block, 0);
+//                                                extra.z of them. The host lists every tile, or (after
+//                                                clearing dst) those that can hold a nonzero value
+// Workgroup: 8 x 32 x 1 covers a tile, a strip of 32 pixels (one bitmask word) and 32 rows:
 // first each row's horizontal distance (rows y - R .. y + 31 + R) goes to workgroup
 // memory, then each invocation takes the vertical minimum for 4 rows of one column.
-// Dispatch:  (words, ceil(h / 32), n); qwords = ceil(width / 4).
+// Dispatch:  (x, y, 1) with x * y >= tiles, x <= 65535; qwords = ceil(width / 4).
 
 struct Params {
     dims: vec4<u32>,          // words, h, n, radius R (1..31)
-    extra: vec4<u32>,         // width, qwords, 0, 0
+    extra: vec4<u32>,         // width, qwords, tiles, 0
     table: array<vec4<u32>, 256>,  // u8 value of d^2 = i, packed 16 per vec4 (4 per u32)
 };
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> src: array<u32>;
 @group(0) @binding(2) var<storage, read_write> dst: array<u32>;
+@group(0) @binding(3) var<storage, read> tiles: array<vec4<u32>>;
 
 fn value_of(d2: u32) -> u32 {
     let word = params.table[d2 / 16u][(d2 / 4u) % 4u];
@@ -62,15 +66,24 @@ var<workgroup> words3: array<vec3<u32>, 94>;  // per row: the words left of, at 
 var<workgroup> tile_any: atomic<u32>;  // does any skeleton pixel reach this tile?
 
 @compute @workgroup_size(8, 32, 1)
-fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+fn main(
+    @builtin(local_invocation_id) lid: vec3<u32>,
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+) {
+    let index = wid.y * nwg.x + wid.x;
+    if (index >= params.extra.z) {
+        return;
+    }
+    let tile = tiles[index];
     let words = params.dims.x;
     let h = params.dims.y;
     let r = params.dims.w;
     let width = params.extra.x;
     let qwords = params.extra.y;
-    let w = wid.x;              // the strip: pixels 32 w .. 32 w + 31
-    let y_top = wid.y * TILE_H;
-    let win = wid.z;
+    let w = tile.y;             // the strip: pixels 32 w .. 32 w + 31
+    let y_top = tile.z * TILE_H;
+    let win = tile.x;
     let base = win * h * words;
     let lane = lid.y * 8u + lid.x;
     // pass 1: horizontal distances (capped at 255) for every row the tile can reach

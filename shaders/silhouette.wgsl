@@ -23,12 +23,16 @@
 //         one invocation per word (4 pixels), words_per_row = ceil(win_w / 4).
 //   mask  a bitmask of the pixels whose label is poses[15].x (1 = left or 2 = right
 //         arm): pixel x = 32 * word + k in bit k, words_per_row = ceil(win_w / 32).
-//         One invocation per pixel, a workgroup of 32 x 8 is one word on 8 rows; the
-//         pose's data is read once into workgroup memory and bits are packed with
-//         atomicOr. A 2D stadium test first skips pixels the arm cannot reach.
-// Workgroup: main 8 x 8 x 1; mask 32 x 8 x 1.
+//         Only the tiles (one word on 8 rows) listed after the poses run: the host lists
+//         those that the wanted arm's 2D stadiums can reach, and clears the output
+//         before, so unlisted tiles are 0. Tile t is poses[image.z + t] read as u32
+//         (pose, word, row block, solids), image.w tiles in all; `solids` has bit c for
+//         capsule c, SOLID_HEAD and SOLID_BOX for the solids whose image can reach the
+//         tile (host-made, conservative), the only ones its pixels test. One invocation
+//         per row of a tile; a 2D stadium test per pixel skips pixels the arm cannot reach.
+// Workgroup: main 8 x 8 x 1; mask 8 x MASK_TILES x 1.
 // Dispatch:  main (ceil(words_per_row / 8), ceil(win_h / 8), n_poses);
-//            mask (words_per_row, ceil(win_h / 8), n_poses).
+//            mask (x, y, 1) with x * y >= ceil(tiles / MASK_TILES), x <= 65535.
 
 struct Params {
     minv0: vec4<f32>,   // rows of the inverse of C[:, :3]
@@ -40,7 +44,7 @@ struct Params {
     head_c: vec4<f32>,  // head ellipsoid centre
     head_r: vec4<f32>,  // head ellipsoid semi-axes
     dims: vec4<u32>,    // win_w, win_h, words_per_row, n_poses
-    image: vec4<u32>,   // image width, height (pixels outside are background), 0, 0
+    image: vec4<u32>,   // image width, height (pixels outside are background), mask: tile list start, tiles
 };
 
 const POSE_VEC4: u32 = 20u;
@@ -52,6 +56,11 @@ const LABEL_LEFT: u32 = 1u;
 const LABEL_RIGHT: u32 = 2u;
 const LABEL_FACE: u32 = 3u;
 const LABEL_SHIRT: u32 = 4u;
+// the mask entry point's tile bits for the head and the torso box (bits 0..6 are the capsules)
+const SOLID_HEAD: u32 = 128u;
+const SOLID_BOX: u32 = 256u;
+const ALL_SOLIDS: u32 = 511u;
+const MASK_TILES: u32 = 8u;  // tiles per workgroup of the mask entry point
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> poses: array<vec4<f32>>;
@@ -139,7 +148,11 @@ fn cap_label(k: u32) -> u32 {
     return LABEL_RIGHT;
 }
 
-fn label_at(base: u32, px: f32, py: f32) -> u32 {
+// the label of pixel (px, py) of the pose at poses[base]: the nearest hit among the solids
+// in `solids` (bit c capsule c, SOLID_HEAD, SOLID_BOX). A solid left out must be one whose
+// image misses the pixel (the mask entry point's tiles say which), so the label is the same
+// as with every solid tested.
+fn label_at(base: u32, px: f32, py: f32, solids: u32) -> u32 {
     if (px < 0.0 || py < 0.0 || px >= f32(params.image.x) || py >= f32(params.image.y)) {
         return LABEL_BACKGROUND;
     }
@@ -147,17 +160,25 @@ fn label_at(base: u32, px: f32, py: f32) -> u32 {
     let hom = vec3<f32>(px, py, 1.0);
     let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
     let rd = normalize(dir);
-    var best = box_t(ro, rd);
-    var label = LABEL_SHIRT;
-    if (best >= FAR) {
-        label = LABEL_BACKGROUND;
+    var best = FAR;
+    var label = LABEL_BACKGROUND;
+    if ((solids & SOLID_BOX) != 0u) {
+        best = box_t(ro, rd);
+        if (best < FAR) {
+            label = LABEL_SHIRT;
+        }
     }
-    let th = head_t(ro, rd);
-    if (th < best) {
-        best = th;
-        label = LABEL_FACE;
+    if ((solids & SOLID_HEAD) != 0u) {
+        let th = head_t(ro, rd);
+        if (th < best) {
+            best = th;
+            label = LABEL_FACE;
+        }
     }
     for (var c = 0u; c < N_CAPS; c = c + 1u) {
+        if ((solids & (1u << c)) == 0u) {
+            continue;
+        }
         let a = poses[base + 2u * c];
         let b = poses[base + 2u * c + 1u];
         let t = capsule_t(ro, rd, a.xyz, b.xyz, a.w);
@@ -194,62 +215,26 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (col >= win_w) {
             break;
         }
-        packed = packed | (label_at(base, off.x + f32(col), py) << (8u * k));
+        packed = packed | (label_at(base, off.x + f32(col), py, ALL_SOLIDS) << (8u * k));
     }
     out[(pose * win_h + row) * words + word] = packed;
 }
 
-// The mask entry point's copy of label_at reads the pose from workgroup memory. WGSL
-// cannot pass pointers to storage and workgroup memory interchangeably, and a shared
-// version taking a function-space copy of the capsules measured 3x slower on
-// lavapipe (the per-pixel copy spills), so the nearest-hit loop is written twice.
-
-// the wanted arm's stadiums, capsules and all solids of the workgroup's pose, loaded once
-var<workgroup> wg_pose: array<vec4<f32>, 20>;
-var<workgroup> wg_bits: array<atomic<u32>, 8>;
-
-fn wg_label(px: f32, py: f32) -> u32 {
-    let ro = params.origin.xyz;
-    let hom = vec3<f32>(px, py, 1.0);
-    let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
-    let rd = normalize(dir);
-    var best = box_t(ro, rd);
-    var label = LABEL_SHIRT;
-    if (best >= FAR) {
-        label = LABEL_BACKGROUND;
-    }
-    let th = head_t(ro, rd);
-    if (th < best) {
-        best = th;
-        label = LABEL_FACE;
-    }
-    for (var c = 0u; c < N_CAPS; c = c + 1u) {
-        let a = wg_pose[2u * c];
-        let b = wg_pose[2u * c + 1u];
-        let t = capsule_t(ro, rd, a.xyz, b.xyz, a.w);
-        if (t < best) {
-            best = t;
-            label = cap_label(c);
-            let axis = normalize(b.xyz - a.xyz);
-            if (dot(ro + t * rd - a.xyz, axis) < b.w) {
-                label = LABEL_SHIRT;
-            }
-        }
-    }
-    return label;
-}
-
-// is the pixel's label the wanted arm? Pixels outside the arm's three 2D stadiums
-// (host-made, conservative) cannot be, nor can rays that miss its three capsules;
-// only the rest run the full nearest-hit test (the same result as label_at).
-fn wg_is_label(px: f32, py: f32, want: u32) -> bool {
+// is the pixel's label the wanted arm? Pixels outside the 2D stadiums of the arm's
+// capsules in `solids` (host-made, conservative) cannot be, nor can rays that miss
+// those capsules; only the rest run the full nearest-hit test.
+fn is_label(base: u32, px: f32, py: f32, want: u32, solids: u32) -> bool {
     if (px < 0.0 || py < 0.0 || px >= f32(params.image.x) || py >= f32(params.image.y)) {
         return false;
     }
-    let radii = wg_pose[19];
+    let radii = poses[base + 19u];
+    let first = 1u + 3u * (want - 1u);
     var inside = false;
     for (var k = 0u; k < 3u; k = k + 1u) {
-        let seg = wg_pose[16u + k];
+        if ((solids & (1u << (first + k))) == 0u) {
+            continue;
+        }
+        let seg = poses[base + 16u + k];
         let pa = vec2<f32>(px, py) - seg.xy;
         let ba = seg.zw - seg.xy;
         let t = clamp(dot(pa, ba) / max(dot(ba, ba), 1e-6), 0.0, 1.0);
@@ -265,47 +250,57 @@ fn wg_is_label(px: f32, py: f32, want: u32) -> bool {
     let hom = vec3<f32>(px, py, 1.0);
     let dir = vec3<f32>(dot(params.minv0.xyz, hom), dot(params.minv1.xyz, hom), dot(params.minv2.xyz, hom));
     let rd = normalize(dir);
-    let first = 1u + 3u * (want - 1u);
     var arm = FAR;
     for (var c = first; c < first + 3u; c = c + 1u) {
-        let a = wg_pose[2u * c];
-        let b = wg_pose[2u * c + 1u];
+        if ((solids & (1u << c)) == 0u) {
+            continue;
+        }
+        let a = poses[base + 2u * c];
+        let b = poses[base + 2u * c + 1u];
         arm = min(arm, capsule_t(ro, rd, a.xyz, b.xyz, a.w));
     }
     if (arm >= FAR) {
         return false;
     }
-    return wg_label(px, py) == want;
+    return label_at(base, px, py, solids) == want;
 }
 
-// one invocation per pixel: a workgroup is one 32-pixel word on each of 8 rows
-@compute @workgroup_size(32, 8, 1)
-fn mask(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+// Each invocation is one row of a listed tile and tests its 32 pixels in turn, building
+// the row's word in a register: no workgroup memory, barriers or atomics (on lavapipe
+// those cost more than the pixels of a sparse tile). A workgroup is MASK_TILES tiles of
+// 8 rows; the 8 lanes of a tile read the same pose, the addresses of a SIMD group alike.
+@compute @workgroup_size(8, 8, 1)  // (tile rows, MASK_TILES)
+fn mask(
+    @builtin(local_invocation_id) lid: vec3<u32>,
+    @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+) {
+    let index = (wid.y * nwg.x + wid.x) * MASK_TILES + lid.y;
+    if (index >= params.image.w) {
+        return;
+    }
+    let tile = bitcast<vec4<u32>>(poses[params.image.z + index]);
     let win_w = params.dims.x;
     let win_h = params.dims.y;
-    let words = params.dims.z;
-    let pose = wid.z;
-    let lane = lid.y * 32u + lid.x;
+    let pose = tile.x;
+    let word = tile.y;
+    let row = tile.z * 8u + lid.x;
+    if (row >= win_h || pose >= params.dims.w || word >= params.dims.z) {
+        return;
+    }
     let base = pose * POSE_VEC4;
-    if (lane < POSE_VEC4) {
-        wg_pose[lane] = poses[base + lane];
-    }
-    if (lane < 8u) {
-        atomicStore(&wg_bits[lane], 0u);
-    }
-    workgroupBarrier();
-    let word = wid.x;
-    let row = wid.y * 8u + lid.y;
-    let col = word * 32u + lid.x;
-    let off = wg_pose[14];
-    let want = u32(wg_pose[15].x);
-    if (col < win_w && row < win_h && pose < params.dims.w) {
-        if (wg_is_label(off.x + f32(col), off.y + f32(row), want)) {
-            atomicOr(&wg_bits[lid.y], 1u << lid.x);
+    let off = poses[base + 14u];
+    let want = u32(poses[base + 15u].x);
+    let py = off.y + f32(row);
+    var bits = 0u;
+    for (var k = 0u; k < 32u; k = k + 1u) {
+        let col = word * 32u + k;
+        if (col >= win_w) {
+            break;
+        }
+        if (is_label(base, off.x + f32(col), py, want, tile.w)) {
+            bits = bits | (1u << k);
         }
     }
-    workgroupBarrier();
-    if (lid.x == 0u && row < win_h && word < words && pose < params.dims.w) {
-        out[(pose * win_h + row) * words + word] = atomicLoad(&wg_bits[lid.y]);
-    }
+    out[(pose * win_h + row) * params.dims.z + word] = bits;
 }

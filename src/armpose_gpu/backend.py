@@ -215,6 +215,7 @@ class WgpuBackend(Backend):
             n=n,
             dilate_radius=params.dilate_radius,
             grade_radius=params.grade_radius,
+            near=self.silhouette.last_tiles[:, :3],  # the arm's pixels lie in these tiles, the rest is 0
         )
         return n, buf, nbytes, stride
 

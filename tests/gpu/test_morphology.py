@@ -124,3 +124,40 @@ def test_too_large_window_gives_clear_error(chain):
         chain.run(np.zeros((1, 500, 400), bool), dilate_radius=5, grade_radius=10)
     with pytest.raises(ValueError, match="radius"):
         chain.run(np.zeros((1, 10, 10), bool), dilate_radius=40, grade_radius=10)
+
+
+def _tiles_holding(masks):
+    """(K, 3) (window, word, row block of 8) of the 32 x 8 tiles that hold a set pixel."""
+    n, h, w = masks.shape
+    pad = np.zeros((n, -(-h // 8) * 8, -(-w // 32) * 32), bool)
+    pad[:, :h, :w] = masks
+    held = pad.reshape(n, pad.shape[1] // 8, 8, pad.shape[2] // 32, 32).any(axis=(2, 4))
+    win, block, word = np.nonzero(held)
+    return np.stack([win, word, block], axis=1)
+
+
+@pytest.mark.parametrize("radii", [(5, 10), (2, 3), (12, 31)])
+def test_grade_run_only_near_the_input_gives_the_same_image(chain, radii):
+    """The template build grades only the tiles within reach of the silhouette's tiles; a large
+    sparse window shows it leaves out most of them and changes no value."""
+    from armpose_gpu.gpu.morphology import grade_tiles
+
+    dr, gr = radii
+    masks = np.zeros((3, 150, 200), bool)
+    masks[:, 60:90, 100:115] = random_masks(3, 30, 15, seed=5)
+    masks[1, 5:12, 3:9] = True  # near the window's corner
+    near = _tiles_holding(masks)
+    full = chain.run(masks, dilate_radius=dr, grade_radius=gr)
+    np.testing.assert_array_equal(chain.run(masks, dilate_radius=dr, grade_radius=gr, near=near), full)
+    listed = grade_tiles(3, 200, 150, near, dr + gr + 1)
+    assert len(listed) < len(grade_tiles(3, 200, 150))
+    # a run before with every tile set leaves nothing behind: the tiles not run are cleared
+    chain.run(np.ones_like(masks), dilate_radius=dr, grade_radius=gr)
+    np.testing.assert_array_equal(chain.run(masks, dilate_radius=dr, grade_radius=gr, near=near), full)
+
+
+def test_grade_with_no_tile_near_any_input_is_all_zero(chain):
+    empty = np.zeros((2, 40, 70), bool)
+    chain.run(np.ones_like(empty), dilate_radius=2, grade_radius=3)  # leaves values in the buffers
+    got = chain.run(empty, dilate_radius=2, grade_radius=3, near=np.zeros((0, 3), int))
+    assert got.shape == empty.shape and got.max() == 0

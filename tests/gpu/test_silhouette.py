@@ -158,3 +158,66 @@ def test_mask_entry_point_equals_reference_labels(kernel):
     ref = render_labels(CAMERA, BODY, p, size=size, offsets=offsets) == want[:, None, None]
     for i in range(len(p)):
         assert iou(masks[i], ref[i]) >= 0.999
+
+
+def _every_tile(camera, body, rows, size, image):
+    """The unculled mask entry point: every tile, every solid tested."""
+    from armpose_gpu.gpu import silhouette
+
+    n = len(rows)
+    words, blocks = -(-size[0] // 32), -(-size[1] // 8)
+    pose, block, word = np.indices((n, blocks, words)).reshape(3, -1)
+    all_solids = (1 << 7) - 1 | silhouette.SOLID_HEAD | silhouette.SOLID_BOX
+    return np.stack([pose, word, block, np.full_like(pose, all_solids)], axis=1).astype(np.uint32)
+
+
+@pytest.mark.parametrize("eye", [(0.0, 0.4, 2.6), (1.6, 0.9, 2.0), (-0.6, -0.2, 1.6)], ids=["front", "45", "low"])
+def test_the_mask_entry_point_culls_tiles_and_solids_without_changing_a_pixel(kernel, monkeypatch, eye):
+    """mask_tiles lists only the tiles the wanted arm can reach and, per tile, the solids that can
+    reach it; the masks equal those of testing every solid on every tile, bit for bit."""
+    from armpose_gpu.camera.camera import Camera
+    from armpose_gpu.gpu import silhouette
+
+    size = (640, 480)
+    cam = Camera.look_at(eye=eye, target=(0.0, 0.25, 0.0), image_size=size)
+    p = np.concatenate([SPECIAL, random_poses(27, seed=21)])
+    labels = np.where(np.arange(len(p)) % 2 == 0, Label.LEFT, Label.RIGHT)
+    offsets = np.array([[60 + 7 * i, 20 + 3 * i] for i in range(len(p))])
+    wsize = (300, 260)
+    culled = kernel.render_masks(cam, BODY, p, labels, size=wsize, offsets=offsets)
+    listed = len(kernel.last_tiles)
+    partial = (kernel.last_tiles[:, 3] != 511).mean()  # 511: every capsule, the head and the box
+    monkeypatch.setattr(silhouette, "mask_tiles", _every_tile)
+    every = kernel.render_masks(cam, BODY, p, labels, size=wsize, offsets=offsets)
+    np.testing.assert_array_equal(culled, every)
+    assert every.any() and listed < 0.6 * len(kernel.last_tiles)  # the culling culls
+    assert partial > 0.5  # most listed tiles test only some of the solids
+
+
+def test_capsule_radius_bounds_every_capsule_image_and_is_tighter_than_the_sphere_bound():
+    from armpose_gpu.camera.camera import Camera
+
+    rng = np.random.default_rng(4)
+    ratios = []
+    for eye in [(0.0, 0.4, 2.5), (1.8, 1.0, 1.2), (-0.5, -0.3, 1.0)]:
+        cam = Camera.look_at(eye=eye, target=(0.0, 0.3, 0.0), image_size=(640, 480))
+        for _ in range(40):
+            a = rng.uniform([-0.6, -0.3, -0.4], [0.6, 1.2, 0.4])
+            b = a + rng.normal(size=3) * 0.2
+            r = rng.uniform(0.02, 0.08)
+            bound = float(cam.capsule_radius_px(a, b, r))
+            # points on the capsule's surface: its spheres along the axis, in every direction
+            t = rng.uniform(0, 1, 4000)[:, None]
+            u = rng.normal(size=(4000, 3))
+            pts = a + t * (b - a) + r * u / np.linalg.norm(u, axis=1, keepdims=True)
+            px = cam.project(pts)
+            pa, pb = cam.project(np.stack([a, b]))
+            ba = pb - pa
+            s = np.clip(((px - pa) @ ba) / max(ba @ ba, 1e-12), 0, 1)
+            dist = np.linalg.norm(px - (pa + s[:, None] * ba), axis=1)
+            assert dist.max() <= bound, (eye, dist.max(), bound)
+            ratios.append(bound / cam.sphere_radius_px(np.stack([a, b]), np.array([r, r])).max())
+    assert np.median(ratios) < 0.75, np.median(ratios)
+    # a capsule that reaches the camera plane has no 2D bound
+    cam = Camera.look_at(eye=(0.0, 0.4, 2.5), image_size=(640, 480))
+    assert np.isinf(cam.capsule_radius_px(np.array([0.0, 0.4, 2.45]), np.array([0.0, 0.4, 2.0]), 0.1))

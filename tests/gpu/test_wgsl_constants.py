@@ -43,6 +43,10 @@ CONSTANTS = {
     ("silhouette", "LABEL_RIGHT"): int(Label.RIGHT),
     ("silhouette", "LABEL_FACE"): int(Label.FACE),
     ("silhouette", "LABEL_SHIRT"): int(Label.SHIRT),
+    ("silhouette", "SOLID_HEAD"): silhouette.SOLID_HEAD,  # a tile's solids bits that mask_tiles sets
+    ("silhouette", "SOLID_BOX"): silhouette.SOLID_BOX,
+    ("silhouette", "ALL_SOLIDS"): (1 << N_CAPSULES) - 1 | silhouette.SOLID_HEAD | silhouette.SOLID_BOX,
+    ("silhouette", "MASK_TILES"): silhouette.MASK_TILES,  # tiles per workgroup of mask: the dispatch's count
     ("score", "PAIR_SEGMENTS"): PAIR_SEGMENTS,  # segments of a pair (both arms' bones) that encode_bones packs
     ("score", "PAIR_STRIDE"): PAIR_STRIDE,  # table rows per pair
     ("score", "MAIN_PER_GROUP"): MAIN_PER_GROUP,  # candidates per workgroup of main: the dispatch's count
@@ -73,9 +77,9 @@ def test_gate_layout_is_the_loop_state():
 # (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume
 WORKGROUPS = {
     ("silhouette", "main"): (8, 8, 1),  # (ceil(words / 8), ceil(h / 8), n): 4 pixels a lane
-    ("silhouette", "mask"): (32, 8, 1),  # (words, ceil(h / 8), n): one 32-pixel word on 8 rows
+    ("silhouette", "mask"): (8, silhouette.MASK_TILES, 1),  # ceil(tiles / MASK_TILES) groups: a lane a tile row
     ("thin", "main"): (64, 1, 1),  # one workgroup per window: (1, 1, n)
-    ("grade", "main"): (8, morphology.GRADE_TILE_H, 1),  # (words, ceil(h / GRADE_TILE_H), n)
+    ("grade", "main"): (8, morphology.GRADE_TILE_H, 1),  # one listed tile (grade_tiles) per workgroup
     ("score", "main"): (8, 8, 1),  # one workgroup per candidate, 64 lanes summed in workgroup memory
     ("score", "windows_main"): (8, 8, 1),
     ("score", "bones_main"): (8, 8, 1),
@@ -161,7 +165,7 @@ def test_thin_lanes_are_its_workgroup():
 def test_the_silhouette_shader_writes_labels_only_through_its_named_constants():
     # the ids are consts checked above; the functions that choose a label use only those names
     src = load_source("silhouette")
-    for fn in ("fn cap_label", "fn label_at", "fn wg_label"):
+    for fn in ("fn cap_label", "fn label_at"):
         body = src[src.index(fn) : src.index("\n}\n", src.index(fn))]
         assert not re.search(r"(return|label =) \d+u;", body), f"{fn} writes a label id as a number literal"
     # capsule 0 (neck) is face, 1..3 the left arm, 4..6 the right (model.solids.CAPSULE_LABELS)

@@ -62,6 +62,7 @@ class Camera:
         self._C.setflags(write=False)
         self._Minv = np.linalg.inv(C[:, :3])
         self._focal: float | None = None  # of decompose(), for sphere_radius_px
+        self._sigma = None  # (K's largest singular value, optical axis), for capsule_radius_px
         if image_size is not None:
             bad = ValueError(
                 f"image_size must be two positive integers [width, height] such as [640, 480], got {image_size!r}"
@@ -299,6 +300,47 @@ class Camera:
             self._focal = float(max(K[0, 0], K[1, 1]))
         depth = np.maximum(self.depth(centres), 1e-3)
         return self._focal * np.asarray(radii, dtype=np.float64) / depth * 1.6 + 1.5
+
+    def capsule_radius_px(self, a, b, radii) -> np.ndarray:
+        """A tight conservative bound (pixels) on how far the image of a capsule (segment ``a``-``b``
+        (..., 3), radius ``radii`` (...)) reaches from the projected segment a'b'.
+
+        A sphere at distance d from the camera centre and angle theta off the optical axis images
+        within tan(theta + alpha) - tan(theta) of its projected centre in normalised coordinates,
+        sin(alpha) = r / d (the far end of its image ellipse's major axis), times the largest
+        singular value of K's 2x2 block in pixels. Along the segment, d is at least the segment's
+        distance to the camera centre and theta at most the larger of its ends' (the angle to an
+        axis is quasi-convex along a line), so the bound holds for every sphere of the capsule;
+        0.25 px covers float32 rounding. Where theta + alpha passes 80 degrees, the looser
+        :meth:`sphere_radius_px` of the nearer end is returned; a capsule that reaches the camera
+        plane has no bound (inf).
+        """
+        a = np.asarray(a, dtype=np.float64)
+        b = np.asarray(b, dtype=np.float64)
+        r = np.asarray(radii, dtype=np.float64)
+        if self._sigma is None:
+            K, R, _ = self.decompose()
+            self._sigma = (float(np.linalg.svd(K[:2, :2], compute_uv=False).max()), R[2].copy())
+        sigma, axis = self._sigma
+        o = self.center
+        ab = b - a
+        t = np.clip(((o - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18), 0.0, 1.0)
+        d_min = np.linalg.norm(a + t[..., None] * ab - o, axis=-1)
+        alpha = np.arcsin(np.clip(r / np.maximum(d_min, 1e-9), 0.0, 1.0))
+
+        def angle(p):
+            v = p - o
+            return np.arccos(np.clip((v @ axis) / np.maximum(np.linalg.norm(v, axis=-1), 1e-18), -1.0, 1.0))
+
+        theta = np.maximum(angle(a), angle(b))
+        edge = np.minimum(theta + alpha, np.radians(80.0))
+        tight = sigma * (np.tan(edge) - np.tan(np.minimum(theta, edge))) + 0.25
+        wide = theta + alpha > np.radians(80.0)
+        if np.any(wide):
+            near = np.where((self.depth(a) < self.depth(b))[..., None], a, b)
+            tight = np.where(wide, self.sphere_radius_px(near, r), tight)
+        reaches = np.minimum(self.depth(a), self.depth(b)) <= r + 1e-3
+        return np.where(reaches, np.inf, tight)
 
     def decompose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``K, R, t`` with ``C ~ K [R | t]``, K upper triangular with positive diagonal and K[2,2] = 1."""

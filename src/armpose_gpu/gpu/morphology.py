@@ -15,7 +15,7 @@ from ..reference.morphology import grade_value_table
 from . import bitmask
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["ThinKernel", "GradeKernel", "GradedChain", "MAX_WINDOW_WORDS", "THIN_PARAMS", "GRADE_PARAMS"]
+__all__ = ["ThinKernel", "GradeKernel", "grade_tiles", "GradedChain", "MAX_WINDOW_WORDS", "THIN_PARAMS", "GRADE_PARAMS"]
 
 MAX_WINDOW_WORDS = 2000  # thin.wgsl's workgroup memory (MAX_WORDS): words * h per window
 MAX_RADIUS = 31
@@ -86,21 +86,61 @@ class ThinKernel(_WindowKernel):
         self._dispatch(encoder, self._bind(("main", id(src)), [self.params, src, dst]), 1, 1, n)
 
 
+def grade_tiles(n: int, width: int, height: int, near=None, reach: int = 0) -> np.ndarray:
+    """(T, 4) uint32 (window, word, row block, 0): the grade kernel's tiles (32 pixels x GRADE_TILE_H rows).
+
+    Without ``near``, every tile of the n windows. With it, (K, 3) (window, word, row block of 8) of
+    the only 32 x 8 bitmask tiles whose input can be set, the grade tiles within ``reach`` pixels of
+    one (the dilation and grade radii: the graded value is 0 farther from every input pixel).
+    """
+    words, blocks = bitmask.words_for(width), -(-int(height) // GRADE_TILE_H)
+    if near is None:
+        win, block, word = np.indices((n, blocks, words)).reshape(3, -1)
+    else:
+        near = np.asarray(near, dtype=np.int64).reshape(-1, 3)
+        need = np.zeros((n, blocks, words), bool)
+        win, w, b = near[:, 0], near[:, 1], near[:, 2]
+        w0, w1 = np.floor_divide(32 * w - reach, 32), (32 * w + 31 + reach) // 32
+        b0 = np.floor_divide(8 * b - reach, GRADE_TILE_H)
+        b1 = (8 * b + 7 + reach) // GRADE_TILE_H
+        for dw in range(int((w1 - w0).max(initial=0)) + 1):
+            for db in range(int((b1 - b0).max(initial=0)) + 1):
+                ww, bb = w0 + dw, b0 + db
+                ok = (ww <= w1) & (bb <= b1) & (ww >= 0) & (ww < words) & (bb >= 0) & (bb < blocks)
+                need[win[ok], bb[ok], ww[ok]] = True
+        win, block, word = np.nonzero(need)
+    tiles = np.zeros((len(win), 4), np.uint32)
+    tiles[:, 0], tiles[:, 1], tiles[:, 2] = win, word, block
+    return tiles
+
+
 class GradeKernel(_WindowKernel):
     """Graded values around a skeleton, u8 (reference: ``morphology.grade``)."""
 
     shader = "grade"
+    bindings = (UNIFORM, STORAGE_RO, STORAGE_RW, STORAGE_RO)
     params_dtype = GRADE_PARAMS
     _last = None
 
-    def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int, radius: int) -> int:
-        """Record the dispatch; returns the output row stride in u32 words."""
+    def __init__(self, gpu=None) -> None:
+        super().__init__(gpu)
+        self.tiles = GrowBuffer(self.device, _STORAGE, label="grade.tiles")
+
+    def encode(self, encoder, src, dst: GrowBuffer, *, width: int, height: int, n: int, radius: int, tiles=None) -> int:
+        """Record the dispatch; returns the output row stride in u32 words.
+
+        ``tiles`` (:func:`grade_tiles`): the tiles to run, the others cleared to 0; default every tile."""
         r = _check_radius("grade radius", radius)
         if r < 1:
             raise ValueError("grade radius must be at least 1 pixel")
         words = bitmask.words_for(width)
         qwords = -(-width // 4)
-        dst.ensure(n * height * qwords * 4)
+        nbytes = n * height * qwords * 4
+        dst.ensure(nbytes)
+        if tiles is None:
+            tiles = grade_tiles(n, width, height)
+        else:
+            encoder.clear_buffer(dst.buffer, 0, nbytes)  # the tiles not run stay 0
         key = (words, height, n, r, width)
         if key != self._last:  # the 4 KiB of parameters change rarely (a frame's windows, a radius)
             p = np.zeros((), self.params_dtype)
@@ -112,7 +152,14 @@ class GradeKernel(_WindowKernel):
             p["table"] = table.view("<u4").reshape(256, 4)
             self._write_params(p)
             self._last = key
-        self._dispatch(encoder, self._bind("main", [self.params, src, dst]), words, -(-height // GRADE_TILE_H), n)
+        extra = np.array([width, qwords, len(tiles), 0], "<u4")
+        self.device.queue.write_buffer(self.params, GRADE_PARAMS.fields["extra"][1], extra.tobytes())
+        if len(tiles):
+            self.tiles.write(tiles)
+            limit = self.device.limits["max-compute-workgroups-per-dimension"]
+            x = min(len(tiles), limit)
+            group = self._bind("main", [self.params, src, dst, self.tiles])
+            self._dispatch(encoder, group, x, -(-len(tiles) // x), 1)
         return qwords
 
 
@@ -146,8 +193,13 @@ class GradedChain:
         dilate_radius: int,
         grade_radius: int,
         stop_after: str = "grade",
+        near=None,
     ):
-        """Record the chain on bitmasks in ``src``; returns (buffer, nbytes, row stride in u32)."""
+        """Record the chain on bitmasks in ``src``; returns (buffer, nbytes, row stride in u32).
+
+        ``near`` (K, 3) (window, word, row block of 8): the only 32 x 8 tiles of ``src`` that can
+        hold set pixels, when the caller knows them (the silhouette kernel's tiles); the grade
+        kernel then runs only near them."""
         words = bitmask.words_for(width)
         if stop_after == "dilate":
             self.thin.encode(
@@ -164,13 +216,17 @@ class GradedChain:
         self.thin.encode(encoder, src, self.skeleton, width=width, height=height, n=n, dilate_radius=dilate_radius)
         if stop_after == "thin":
             return self.skeleton, n * height * words * 4, words
+        tiles = None if near is None else grade_tiles(n, width, height, near, dilate_radius + grade_radius + 1)
         qwords = self.grade.encode(
-            encoder, self.skeleton, self.graded, width=width, height=height, n=n, radius=grade_radius
+            encoder, self.skeleton, self.graded, width=width, height=height, n=n, radius=grade_radius, tiles=tiles
         )
         return self.graded, n * height * qwords * 4, qwords
 
-    def run(self, masks: np.ndarray, *, dilate_radius: int, grade_radius: int, stop_after: str = "grade") -> np.ndarray:
-        """Masks (n, h, w) -> graded u8 (n, h, w) (or bool after ``dilate`` / ``thin``)."""
+    def run(
+        self, masks: np.ndarray, *, dilate_radius: int, grade_radius: int, stop_after: str = "grade", near=None
+    ) -> np.ndarray:
+        """Masks (n, h, w) -> graded u8 (n, h, w) (or bool after ``dilate`` / ``thin``); ``near`` as in
+        :meth:`encode` (the 32 x 8 tiles that hold every set pixel of the masks)."""
         m = np.asarray(masks).astype(bool)
         if m.ndim == 2:
             m = m[None]
@@ -188,6 +244,7 @@ class GradedChain:
             dilate_radius=dilate_radius,
             grade_radius=grade_radius,
             stop_after=stop_after,
+            near=near,
         )
         data = self.readback.submit_and_read(encoder, buf, nbytes)
         if stop_after == "grade":

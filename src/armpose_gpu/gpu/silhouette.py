@@ -10,7 +10,7 @@ from ..model.body import BodyModel
 from ..model.solids import N_CAPSULES, capsules, static_solids
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["SilhouetteKernel", "PARAMS_DTYPE"]
+__all__ = ["SilhouetteKernel", "PARAMS_DTYPE", "mask_tiles"]
 
 POSE_VEC4 = 20
 
@@ -37,24 +37,101 @@ def _image_size(camera: Camera, size) -> tuple[int, int]:
     return camera.image_size
 
 
-def _stadiums(camera: Camera, caps: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """(N, 4, 4): projected ends of the wanted arm's 3 capsules and conservative 2D radii.
-
-    The radius is :meth:`Camera.sphere_radius_px` of the nearer end sphere. A
-    capsule's image lies in the stadium of its end spheres' largest radius.
-    """
+def capsule_stadiums(camera: Camera, caps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """2D stadiums that hold each capsule's image: projected ends (N, 7, 4) a'.xy, b'.xy and radii
+    (N, 7) in pixels (:meth:`Camera.capsule_radius_px`; inf for a capsule that reaches the camera)."""
+    caps = np.asarray(caps, dtype=np.float64)
     n = len(caps)
+    ends = camera.project(np.stack([caps[..., 0:3], caps[..., 4:7]], axis=-2)).reshape(n, N_CAPSULES, 4)
+    return ends, camera.capsule_radius_px(caps[..., 0:3], caps[..., 4:7], caps[..., 3])
+
+
+def _stadiums(camera: Camera, caps: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(N, 4, 4): the wanted arm's 3 capsule stadiums (rows a'.xy, b'.xy) and their radii (last row)."""
+    n = len(caps)
+    ends, radii = capsule_stadiums(camera, caps)
     first = np.where(labels == 2, 4, 1)
     idx = first[:, None] + np.arange(3)[None]
-    c = caps[np.arange(n)[:, None], idx]  # (N, 3, 8)
-    ends = np.stack([c[..., 0:3], c[..., 4:7]], axis=2)  # (N, 3, 2, 3)
-    px = camera.project(ends)
-    r_px = camera.sphere_radius_px(ends, np.repeat(c[..., 3:4], 2, axis=2)).max(axis=2)
     out = np.zeros((n, 4, 4), np.float32)
-    out[:, :3, :2] = px[:, :, 0]
-    out[:, :3, 2:] = px[:, :, 1]
-    out[:, 3, :3] = r_px
+    out[:, :3] = ends[np.arange(n)[:, None], idx]
+    out[:, 3, :3] = np.minimum(radii[np.arange(n)[:, None], idx], 1e18)  # squared, still a float32
     return out
+
+
+TILE_W, TILE_H = 32, 8  # the mask entry point's workgroup: one word on 8 rows
+SOLID_HEAD, SOLID_BOX = 1 << 7, 1 << 8  # a tile's solids bits beside capsule c's bit 1 << c
+MASK_TILES = 8  # tiles per workgroup of the mask entry point
+
+
+def _near_segments(px, py, reach, ends: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(n, blocks, words, k): tile centres (px, py) within ``reach`` of each of k 2D stadiums.
+
+    ``ends`` (n, k, 4) holds each stadium's a.xy, b.xy and ``radii`` (n, k) its radius in pixels."""
+    ax, ay = ends[:, None, None, :, 0], ends[:, None, None, :, 1]
+    bx, by = ends[:, None, None, :, 2] - ax, ends[:, None, None, :, 3] - ay
+    qx, qy = px[..., None] - ax, py[..., None] - ay
+    t = np.clip((qx * bx + qy * by) / np.maximum(bx * bx + by * by, 1e-6), 0.0, 1.0)
+    return np.hypot(qx - t * bx, qy - t * by) <= radii[:, None, None, :] + reach[..., None]
+
+
+def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -> np.ndarray:
+    """(T, 4) uint32 (pose, word, row block, solids): the mask entry point's tiles that can hold a
+    pixel of the wanted arm, and for each the solids whose image can reach it.
+
+    A tile is listed when it lies within ``image`` and the 2D stadium of one of the wanted arm's
+    capsules (:func:`capsule_stadiums`) reaches it; ``solids`` has bit c for each capsule whose stadium reaches it,
+    SOLID_HEAD and SOLID_BOX for the head's and the torso's bounds. "Reaches" is conservative: the
+    tile's centre within the bound's radius plus the tile's half-diagonal and half a pixel (float32),
+    so a tile or solid left out is one that the kernel would test and find missed by every pixel,
+    and the output is the same as testing every solid on every tile.
+    """
+    w, h = int(size[0]), int(size[1])
+    n = len(rows)
+    words, blocks = -(-w // TILE_W), -(-h // TILE_H)
+    off = rows[:, 14, :2].astype(np.float64)  # (n, 2)
+    x0 = off[:, 0, None] + TILE_W * np.arange(words)[None]  # (n, words) first pixel of each tile
+    y0 = off[:, 1, None] + TILE_H * np.arange(blocks)[None]
+    x1 = np.minimum(x0 + TILE_W, off[:, 0, None] + w) - 1  # last pixel, the window's edge included
+    y1 = np.minimum(y0 + TILE_H, off[:, 1, None] + h) - 1
+    # pixels outside the image are background: clip each tile to it (empty when it lies outside)
+    x0, x1 = np.maximum(x0, 0), np.minimum(x1, image[0] - 1)
+    y0, y1 = np.maximum(y0, 0), np.minimum(y1, image[1] - 1)
+    hx, hy = np.maximum(x1 - x0, 0) / 2, np.maximum(y1 - y0, 0) / 2
+    shape = (n, blocks, words)
+    px = np.broadcast_to(((x0 + x1) / 2)[:, None, :], shape)
+    py = np.broadcast_to(((y0 + y1) / 2)[:, :, None], shape)
+    reach = np.sqrt(hx[:, None, :] ** 2 + hy[:, :, None] ** 2) + 0.5
+    inside = ((x1 >= x0)[:, None, :]) & ((y1 >= y0)[:, :, None])
+    caps = rows[:, : 2 * N_CAPSULES].astype(np.float64).reshape(n, N_CAPSULES, 8)
+    ends, radii = capsule_stadiums(camera, caps)
+    near = _near_segments(px, py, reach, ends, np.minimum(radii, 1e18))  # (n, blocks, words, 7)
+    solids = (near.astype(np.uint32) << np.arange(N_CAPSULES, dtype=np.uint32)).sum(axis=-1, dtype=np.uint32)
+    first = np.where(rows[:, 15, 0] == 2, 4, 1)
+    arm = near[np.arange(n), ..., first] | near[np.arange(n), ..., first + 1] | near[np.arange(n), ..., first + 2]
+    st = static_solids(body)
+    head_c = np.asarray(st.head_centre, np.float64)[None]
+    head_r = float(np.max(st.head_radii))
+    if camera.depth(head_c)[0] - head_r <= 1e-2:
+        solids |= SOLID_HEAD
+    else:
+        hp = camera.project(head_c)[0]
+        hr = float(camera.sphere_radius_px(head_c, head_r)[0])
+        solids |= np.where(np.hypot(px - hp[0], py - hp[1]) <= hr + reach, SOLID_HEAD, 0).astype(np.uint32)
+    corners = np.array(np.meshgrid(*zip(st.box_min, st.box_max), indexing="ij")).reshape(3, -1).T
+    if camera.depth(corners).min() <= 1e-2:
+        solids |= SOLID_BOX
+    else:
+        c = camera.project(corners)
+        bx0, by0 = c.min(axis=0) - 0.5
+        bx1, by1 = c.max(axis=0) + 0.5
+        over = (x1 >= bx0) & (x0 <= bx1)  # (n, words)
+        under = (y1 >= by0) & (y0 <= by1)  # (n, blocks)
+        solids |= np.where(over[:, None, :] & under[:, :, None], SOLID_BOX, 0).astype(np.uint32)
+    pose, block, word = np.nonzero(arm & inside)
+    tiles = np.zeros((len(pose), 4), np.uint32)
+    tiles[:, 0], tiles[:, 1], tiles[:, 2] = pose, word, block
+    tiles[:, 3] = solids[pose, block, word]
+    return tiles
 
 
 class SilhouetteKernel(Kernel):
@@ -62,6 +139,8 @@ class SilhouetteKernel(Kernel):
 
     Buffers, bind groups and the pipeline are kept between calls; a call
     uploads the pose rows, records one dispatch and reads the packed labels back.
+    The ``mask`` entry point runs only the tiles that :func:`mask_tiles` lists
+    (``last_tiles`` after a call), which the graded chain's grade step reuses.
     """
 
     shader = "silhouette"
@@ -77,8 +156,10 @@ class SilhouetteKernel(Kernel):
             usage=wgpu.BufferUsage.UNIFORM | wgpu.BufferUsage.COPY_DST,
         )
         self.poses = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_DST, label="silhouette.poses")
-        self.labels = GrowBuffer(d, wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC, label="silhouette.labels")
+        usage = wgpu.BufferUsage.STORAGE | wgpu.BufferUsage.COPY_SRC | wgpu.BufferUsage.COPY_DST  # cleared
+        self.labels = GrowBuffer(d, usage, label="silhouette.labels")
         self.readback = Readback(d, label="silhouette.readback")
+        self.last_tiles = np.zeros((0, 4), np.uint32)  # the mask entry point's tiles of the last call
         self.warm_up()
 
     def warm_up(self) -> None:
@@ -136,12 +217,24 @@ class SilhouetteKernel(Kernel):
         n = len(rows)
         words = -(-w // 32) if mask_labels is not None else -(-w // 4)
         nbytes = n * h * words * 4
-        self.device.queue.write_buffer(self.params, 0, self.pack_params(camera, body, (w, h), n, words).tobytes())
-        self.poses.write(rows)
+        params = self.pack_params(camera, body, (w, h), n, words)
+        data = rows.reshape(-1, 4)
+        if mask_labels is not None:
+            tiles = mask_tiles(camera, body, rows, (w, h), _image_size(camera, size))
+            self.last_tiles = tiles
+            params["image"][2:] = (len(data), len(tiles))
+            data = np.concatenate([data, tiles.view(np.float32)])
+        self.device.queue.write_buffer(self.params, 0, params.tobytes())
+        self.poses.write(data)
         self.labels.ensure(nbytes)
         group = self._bind("main", [self.params, self.poses, self.labels])
         if mask_labels is not None:
-            self._dispatch(encoder, group, words, -(-h // 8), n, entry="mask")
+            encoder.clear_buffer(self.labels.buffer, 0, -(-nbytes // 4) * 4)  # the tiles not listed stay 0
+            if len(tiles):
+                limit = self.device.limits["max-compute-workgroups-per-dimension"]
+                groups = -(-len(tiles) // MASK_TILES)
+                x = min(groups, limit)
+                self._dispatch(encoder, group, x, -(-groups // x), 1, entry="mask")
         else:
             self._dispatch(encoder, group, -(-words // 8), -(-h // 8), n, entry="main")
         return n, nbytes
