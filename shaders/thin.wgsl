@@ -29,7 +29,8 @@ struct Params {
 };
 
 // two arrays of 2000 words (16 000 bytes) keep workgroup memory under WebGPU's
-// 16 KiB minimum (deletions held in registers instead measured 1.7x slower on lavapipe)
+// 16 KiB minimum with the small arrays below (16 292 bytes in all; deletions held in
+// registers instead measured 1.7x slower on lavapipe)
 const MAX_WORDS: u32 = 2000u;
 const WG: u32 = 64u;
 
@@ -45,6 +46,28 @@ var<workgroup> flag: u32;
 // row min, row max, word min, word max
 var<workgroup> box: array<atomic<u32>, 4>;
 var<workgroup> box_u: vec4<u32>;  // the same, read uniformly by every invocation
+// bit w * h + y: word (y, w) of the input is nonzero (words * h <= MAX_WORDS bits); the
+// dilation skips every word with no nonzero input word within r rows and one word of it
+var<workgroup> nonzero: array<atomic<u32>, 63>;  // ceil(MAX_WORDS / 32)
+
+// is any bit lo..hi (inclusive, hi - lo < 64) of `nonzero` set?
+fn any_nonzero(lo: u32, hi: u32) -> bool {
+    let first = lo / 32u;
+    let last = hi / 32u;
+    for (var q = first; q <= last; q = q + 1u) {
+        var m = atomicLoad(&nonzero[q]);
+        if (q == first) {
+            m = m & (0xffffffffu << (lo % 32u));
+        }
+        if (q == last) {
+            m = m & (0xffffffffu >> (31u - hi % 32u));
+        }
+        if (m != 0u) {
+            return true;
+        }
+    }
+    return false;
+}
 
 fn word_at(y: i32, w: i32, words: i32, h: i32) -> u32 {
     if (y < 0 || y >= h || w < 0 || w >= words) {
@@ -118,8 +141,17 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
         atomicStore(&box[2], 0xffffffffu);
         atomicStore(&box[3], 0u);
     }
+    for (var i = lid; i < 63u; i = i + WG) {
+        atomicStore(&nonzero[i], 0u);
+    }
+    workgroupBarrier();
     for (var i = lid; i < total; i = i + WG) {
-        del[i] = src[base + i];
+        let v = src[base + i];
+        del[i] = v;
+        if (v != 0u) {
+            let bit = (i % words) * h + i / words;
+            atomicOr(&nonzero[bit / 32u], 1u << (bit % 32u));
+        }
     }
     workgroupBarrier();
     var y_lo = 0xffffffffu;
@@ -132,7 +164,17 @@ fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: v
         let y = i32(i / words);
         let w = i32(i % words);
         var acc = 0u;
-        for (var dy = -r; dy <= r; dy = dy + 1) {
+        // rows y - r .. y + r of word columns w - 1 .. w + 1: the only input the disk can reach
+        let lo = u32(max(y - r, 0));
+        let hi = u32(min(y + r, i32(h) - 1));
+        var near = any_nonzero(u32(w) * h + lo, u32(w) * h + hi);
+        if (w > 0) {
+            near = near || any_nonzero(u32(w - 1) * h + lo, u32(w - 1) * h + hi);
+        }
+        if (u32(w) + 1u < words) {
+            near = near || any_nonzero(u32(w + 1) * h + lo, u32(w + 1) * h + hi);
+        }
+        for (var dy = -r; dy <= r && near; dy = dy + 1) {
             let yy = y + dy;
             if (yy < 0 || yy >= i32(h)) {
                 continue;

@@ -79,7 +79,7 @@ WORKGROUPS = {
     ("silhouette", "main"): (8, 8, 1),  # (ceil(words / 8), ceil(h / 8), n): 4 pixels a lane
     ("silhouette", "mask"): (8, silhouette.MASK_TILES, 1),  # ceil(tiles / MASK_TILES) groups: a lane a tile row
     ("thin", "main"): (64, 1, 1),  # one workgroup per window: (1, 1, n)
-    ("grade", "main"): (8, morphology.GRADE_TILE_H, 1),  # one listed tile (grade_tiles) per workgroup
+    ("grade", "main"): (8, 8, 1),  # one listed tile (grade_tiles) per workgroup: 32 columns x 2 halves of 16 rows
     ("score", "main"): (8, 8, 1),  # one workgroup per candidate, 64 lanes summed in workgroup memory
     ("score", "windows_main"): (8, 8, 1),
     ("score", "bones_main"): (8, 8, 1),
