@@ -265,6 +265,33 @@ fn is_label(base: u32, px: f32, py: f32, want: u32, solids: u32) -> bool {
     return label_at(base, px, py, solids) == want;
 }
 
+// the columns x of row py (image pixels) that the 2D stadium of segment seg (a.xy, b.xy)
+// with radius rad can reach: the segment clipped to the band |y - py| <= rad, widened by
+// rad (and half a pixel for float32); x > y when it reaches none
+fn row_span(seg: vec4<f32>, rad: f32, py: f32) -> vec2<f32> {
+    let a = seg.xy;
+    let b = seg.zw;
+    let dy = b.y - a.y;
+    var t0 = 0.0;
+    var t1 = 1.0;
+    if (abs(dy) < 1e-6) {
+        if (abs(a.y - py) > rad + 0.5) {
+            return vec2<f32>(1.0, 0.0);
+        }
+    } else {
+        let ta = (py - rad - 0.5 - a.y) / dy;
+        let tb = (py + rad + 0.5 - a.y) / dy;
+        t0 = max(0.0, min(ta, tb));
+        t1 = min(1.0, max(ta, tb));
+        if (t0 > t1) {
+            return vec2<f32>(1.0, 0.0);
+        }
+    }
+    let x0 = a.x + t0 * (b.x - a.x);
+    let x1 = a.x + t1 * (b.x - a.x);
+    return vec2<f32>(min(x0, x1) - rad - 0.5, max(x0, x1) + rad + 0.5);
+}
+
 // Each invocation is one row of a listed tile and tests its 32 pixels in turn, building
 // the row's word in a register: no workgroup memory, barriers or atomics (on lavapipe
 // those cost more than the pixels of a sparse tile). A workgroup is MASK_TILES tiles of
@@ -292,8 +319,25 @@ fn mask(
     let off = poses[base + 14u];
     let want = u32(poses[base + 15u].x);
     let py = off.y + f32(row);
+    // only the row's pixels that one of the arm's stadiums can reach run the pixel test
+    let radii = poses[base + 19u];
+    let first = 1u + 3u * (want - 1u);
+    var lo = 3.0e38;
+    var hi = -3.0e38;
+    for (var k = 0u; k < 3u; k = k + 1u) {
+        if ((tile.w & (1u << (first + k))) != 0u) {
+            let span = row_span(poses[base + 16u + k], radii[k], py);
+            if (span.x <= span.y) {
+                lo = min(lo, span.x);
+                hi = max(hi, span.y);
+            }
+        }
+    }
+    let x0 = off.x + f32(word * 32u);  // the image column of the word's bit 0
+    let k0 = u32(clamp(floor(lo - x0), 0.0, 32.0));
+    let k1 = u32(clamp(ceil(hi - x0) + 1.0, 0.0, 32.0));  // exclusive
     var bits = 0u;
-    for (var k = 0u; k < 32u; k = k + 1u) {
+    for (var k = k0; k < k1; k = k + 1u) {
         let col = word * 32u + k;
         if (col >= win_w) {
             break;

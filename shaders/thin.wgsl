@@ -19,8 +19,9 @@
 //   0  uniform            params : Params
 //   1  read-only storage  src    : array<u32>   n windows of h * words
 //   2  storage            dst    : array<u32>   same layout
-// Workgroup: 64 x 1 x 1, one workgroup per window; words * h <= MAX_WORDS (64 lanes measured
-// 1.35x faster than 256 on lavapipe: fewer invocations to step through each barrier).
+// Workgroup: 32 x 1 x 1, one workgroup per window; words * h <= MAX_WORDS (on lavapipe 32
+// lanes measured 1.2x faster than 64 on the template build's batches, and 64 1.35x faster
+// than 256: fewer invocations to step through each barrier).
 // Dispatch:  (1, 1, n).
 
 struct Params {
@@ -32,7 +33,7 @@ struct Params {
 // 16 KiB minimum with the small arrays below (16 292 bytes in all; deletions held in
 // registers instead measured 1.7x slower on lavapipe)
 const MAX_WORDS: u32 = 2000u;
-const WG: u32 = 64u;
+const WG: u32 = 32u;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> src: array<u32>;
@@ -128,7 +129,7 @@ fn decide(up_p: u32, up_c: u32, up_n: u32, md_p: u32, p1: u32, md_n: u32, dn_p: 
     return p1 & b_ok & a_ok & c_ok;
 }
 
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(32, 1, 1)
 fn main(@builtin(local_invocation_index) lid: u32, @builtin(workgroup_id) wid: vec3<u32>) {
     let words = params.dims.x;
     let h = params.dims.y;

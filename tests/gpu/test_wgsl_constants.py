@@ -78,7 +78,7 @@ def test_gate_layout_is_the_loop_state():
 WORKGROUPS = {
     ("silhouette", "main"): (8, 8, 1),  # (ceil(words / 8), ceil(h / 8), n): 4 pixels a lane
     ("silhouette", "mask"): (8, silhouette.MASK_TILES, 1),  # ceil(tiles / MASK_TILES) groups: a lane a tile row
-    ("thin", "main"): (64, 1, 1),  # one workgroup per window: (1, 1, n)
+    ("thin", "main"): (32, 1, 1),  # one workgroup per window: (1, 1, n)
     ("grade", "main"): (8, 8, 1),  # one listed tile (grade_tiles) per workgroup: 32 columns x 2 halves of 16 rows
     ("score", "main"): (8, 8, 1),  # one workgroup per candidate, 64 lanes summed in workgroup memory
     ("score", "windows_main"): (8, 8, 1),
