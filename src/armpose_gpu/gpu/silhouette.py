@@ -111,11 +111,11 @@ def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -
     st = static_solids(body)
     head_c = np.asarray(st.head_centre, np.float64)[None]
     head_r = float(np.max(st.head_radii))
-    if camera.depth(head_c)[0] - head_r <= 1e-2:
+    hr = float(camera.capsule_radius_px(head_c, head_c, head_r)[0])  # its bounding sphere (inf: behind)
+    if not np.isfinite(hr):
         solids |= SOLID_HEAD
     else:
         hp = camera.project(head_c)[0]
-        hr = float(camera.sphere_radius_px(head_c, head_r)[0])
         solids |= np.where(np.hypot(px - hp[0], py - hp[1]) <= hr + reach, SOLID_HEAD, 0).astype(np.uint32)
     corners = np.array(np.meshgrid(*zip(st.box_min, st.box_max), indexing="ij")).reshape(3, -1).T
     if camera.depth(corners).min() <= 1e-2:
