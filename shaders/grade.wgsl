@@ -126,8 +126,10 @@ fn main(
     // pass 2: d^2 = min over dy of hd^2 + dy^2. Each invocation takes one column and 16
     // consecutive rows, so a loaded hd serves up to 16 outputs (2r + 16 loads for 16 rows);
     // the values go back into hd (free after the barrier) and are packed 4 per u32 below.
-    // 64 lanes x 16 rows measured 1.9x faster on lavapipe than 256 lanes x 4 rows: fewer
-    // invocations to step through each barrier, fewer loads per output
+    // 64 lanes x 16 rows measured 1.4x faster on the template build's batches (lavapipe) than
+    // 256 lanes x 4 rows: fewer invocations to step through each barrier, fewer loads per output.
+    // The 16 minima are scalars, not an array: a function-space array lives in memory on
+    // lavapipe (one in silhouette.wgsl's nearest-hit test measured 1.3x slower)
     let col = lane % 32u;
     let yy0 = (lane / 32u) * 16u;
     var b0 = 0xffffffffu;

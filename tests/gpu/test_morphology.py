@@ -127,11 +127,14 @@ def test_too_large_window_gives_clear_error(chain):
 
 
 def _tiles_holding(masks):
-    """(K, 3) (window, word, row block of 8) of the 32 x 8 tiles that hold a set pixel."""
+    """(K, 3) (window, word, row block) of the bitmask tiles that hold a set pixel."""
+    from armpose_gpu.gpu.bitmask import TILE_ROWS, WORD_BITS
+
     n, h, w = masks.shape
-    pad = np.zeros((n, -(-h // 8) * 8, -(-w // 32) * 32), bool)
+    th, tw = TILE_ROWS, WORD_BITS
+    pad = np.zeros((n, -(-h // th) * th, -(-w // tw) * tw), bool)
     pad[:, :h, :w] = masks
-    held = pad.reshape(n, pad.shape[1] // 8, 8, pad.shape[2] // 32, 32).any(axis=(2, 4))
+    held = pad.reshape(n, pad.shape[1] // th, th, pad.shape[2] // tw, tw).any(axis=(2, 4))
     win, block, word = np.nonzero(held)
     return np.stack([win, word, block], axis=1)
 

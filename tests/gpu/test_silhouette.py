@@ -163,12 +163,12 @@ def test_mask_entry_point_equals_reference_labels(kernel):
 def _every_tile(camera, body, rows, size, image):
     """The unculled mask entry point: every tile, every solid tested."""
     from armpose_gpu.gpu import silhouette
+    from armpose_gpu.gpu.bitmask import TILE_ROWS, words_for
 
     n = len(rows)
-    words, blocks = -(-size[0] // 32), -(-size[1] // 8)
+    words, blocks = words_for(size[0]), -(-size[1] // TILE_ROWS)
     pose, block, word = np.indices((n, blocks, words)).reshape(3, -1)
-    all_solids = (1 << 7) - 1 | silhouette.SOLID_HEAD | silhouette.SOLID_BOX
-    return np.stack([pose, word, block, np.full_like(pose, all_solids)], axis=1).astype(np.uint32)
+    return np.stack([pose, word, block, np.full_like(pose, silhouette.ALL_SOLIDS)], axis=1).astype(np.uint32)
 
 
 @pytest.mark.parametrize("eye", [(0.0, 0.4, 2.6), (1.6, 0.9, 2.0), (-0.6, -0.2, 1.6)], ids=["front", "45", "low"])
@@ -186,7 +186,7 @@ def test_the_mask_entry_point_culls_tiles_and_solids_without_changing_a_pixel(ke
     wsize = (300, 260)
     culled = kernel.render_masks(cam, BODY, p, labels, size=wsize, offsets=offsets)
     listed = len(kernel.last_tiles)
-    partial = (kernel.last_tiles[:, 3] != 511).mean()  # 511: every capsule, the head and the box
+    partial = (kernel.last_tiles[:, 3] != silhouette.ALL_SOLIDS).mean()
     monkeypatch.setattr(silhouette, "mask_tiles", _every_tile)
     every = kernel.render_masks(cam, BODY, p, labels, size=wsize, offsets=offsets)
     np.testing.assert_array_equal(culled, every)

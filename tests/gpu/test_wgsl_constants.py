@@ -12,6 +12,7 @@ from importlib import resources
 import pytest
 
 from armpose_gpu.gpu import morphology, refine_loop, silhouette
+from armpose_gpu.gpu.bitmask import TILE_ROWS
 from armpose_gpu.gpu.ceiling import CopyKernel, FlopsKernel
 from armpose_gpu.gpu.score import (
     BONES_LANES,
@@ -45,7 +46,7 @@ CONSTANTS = {
     ("silhouette", "LABEL_SHIRT"): int(Label.SHIRT),
     ("silhouette", "SOLID_HEAD"): silhouette.SOLID_HEAD,  # a tile's solids bits that mask_tiles sets
     ("silhouette", "SOLID_BOX"): silhouette.SOLID_BOX,
-    ("silhouette", "ALL_SOLIDS"): (1 << N_CAPSULES) - 1 | silhouette.SOLID_HEAD | silhouette.SOLID_BOX,
+    ("silhouette", "ALL_SOLIDS"): silhouette.ALL_SOLIDS,  # every capsule, the head and the box
     ("silhouette", "MASK_TILES"): silhouette.MASK_TILES,  # tiles per workgroup of mask: the dispatch's count
     ("score", "PAIR_SEGMENTS"): PAIR_SEGMENTS,  # segments of a pair (both arms' bones) that encode_bones packs
     ("score", "PAIR_STRIDE"): PAIR_STRIDE,  # table rows per pair
@@ -77,7 +78,7 @@ def test_gate_layout_is_the_loop_state():
 # (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume
 WORKGROUPS = {
     ("silhouette", "main"): (8, 8, 1),  # (ceil(words / 8), ceil(h / 8), n): 4 pixels a lane
-    ("silhouette", "mask"): (8, silhouette.MASK_TILES, 1),  # ceil(tiles / MASK_TILES) groups: a lane a tile row
+    ("silhouette", "mask"): (TILE_ROWS, silhouette.MASK_TILES, 1),  # ceil(tiles / MASK_TILES) groups: a lane a row
     ("thin", "main"): (32, 1, 1),  # one workgroup per window: (1, 1, n)
     ("grade", "main"): (8, 8, 1),  # one listed tile (grade_tiles) per workgroup: 32 columns x 2 halves of 16 rows
     ("score", "main"): (8, 8, 1),  # one workgroup per candidate, 64 lanes summed in workgroup memory

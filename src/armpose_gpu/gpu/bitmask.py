@@ -3,17 +3,24 @@
 A window of ``w x h`` pixels is ``h`` rows of ``ceil(w / 32)`` uint32 words;
 pixel ``x`` of a row is bit ``x % 32`` of word ``x // 32`` (little-endian bit
 order), and the bits past ``w`` are 0.
+
+A tile is one word on ``TILE_ROWS`` rows (32 x 8 pixels): the silhouette mask runs
+and lists its work by tiles, and tells the graded chain's grade step by them where
+its output can be set.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pack", "unpack", "words_for"]
+__all__ = ["pack", "unpack", "words_for", "WORD_BITS", "TILE_ROWS"]
+
+WORD_BITS = 32  # pixels per word
+TILE_ROWS = 8  # rows per tile
 
 
 def words_for(width: int) -> int:
-    return -(-int(width) // 32)
+    return -(-int(width) // WORD_BITS)
 
 
 def pack(mask: np.ndarray) -> np.ndarray:

@@ -89,20 +89,22 @@ class ThinKernel(_WindowKernel):
 def grade_tiles(n: int, width: int, height: int, near=None, reach: int = 0) -> np.ndarray:
     """(T, 4) uint32 (window, word, row block, 0): the grade kernel's tiles (32 pixels x GRADE_TILE_H rows).
 
-    Without ``near``, every tile of the n windows. With it, (K, 3) (window, word, row block of 8) of
-    the only 32 x 8 bitmask tiles whose input can be set, the grade tiles within ``reach`` pixels of
-    one (the dilation and grade radii: the graded value is 0 farther from every input pixel).
+    Without ``near``, every tile of the n windows. With it, (K, 3) (window, word, row block) of the
+    only bitmask tiles (:mod:`~armpose_gpu.gpu.bitmask`, one word on TILE_ROWS rows) whose input can be
+    set, the grade tiles within ``reach`` pixels of one (the dilation and grade radii: the graded value
+    is 0 farther from every input pixel).
     """
     words, blocks = bitmask.words_for(width), -(-int(height) // GRADE_TILE_H)
+    tw, th = bitmask.WORD_BITS, bitmask.TILE_ROWS
     if near is None:
         win, block, word = np.indices((n, blocks, words)).reshape(3, -1)
     else:
         near = np.asarray(near, dtype=np.int64).reshape(-1, 3)
         need = np.zeros((n, blocks, words), bool)
         win, w, b = near[:, 0], near[:, 1], near[:, 2]
-        w0, w1 = np.floor_divide(32 * w - reach, 32), (32 * w + 31 + reach) // 32
-        b0 = np.floor_divide(8 * b - reach, GRADE_TILE_H)
-        b1 = (8 * b + 7 + reach) // GRADE_TILE_H
+        w0, w1 = np.floor_divide(tw * w - reach, tw), (tw * w + tw - 1 + reach) // tw
+        b0 = np.floor_divide(th * b - reach, GRADE_TILE_H)
+        b1 = (th * b + th - 1 + reach) // GRADE_TILE_H
         for dw in range(int((w1 - w0).max(initial=0)) + 1):
             for db in range(int((b1 - b0).max(initial=0)) + 1):
                 ww, bb = w0 + dw, b0 + db
@@ -197,7 +199,7 @@ class GradedChain:
     ):
         """Record the chain on bitmasks in ``src``; returns (buffer, nbytes, row stride in u32).
 
-        ``near`` (K, 3) (window, word, row block of 8): the only 32 x 8 tiles of ``src`` that can
+        ``near`` (K, 3) (window, word, row block): the only bitmask tiles of ``src`` that can
         hold set pixels, when the caller knows them (the silhouette kernel's tiles); the grade
         kernel then runs only near them."""
         words = bitmask.words_for(width)
@@ -226,7 +228,7 @@ class GradedChain:
         self, masks: np.ndarray, *, dilate_radius: int, grade_radius: int, stop_after: str = "grade", near=None
     ) -> np.ndarray:
         """Masks (n, h, w) -> graded u8 (n, h, w) (or bool after ``dilate`` / ``thin``); ``near`` as in
-        :meth:`encode` (the 32 x 8 tiles that hold every set pixel of the masks)."""
+        :meth:`encode` (the bitmask tiles that hold every set pixel of the masks)."""
         m = np.asarray(masks).astype(bool)
         if m.ndim == 2:
             m = m[None]

@@ -8,9 +8,10 @@ import wgpu
 from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.solids import N_CAPSULES, capsules, static_solids
+from .bitmask import TILE_ROWS, WORD_BITS
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
-__all__ = ["SilhouetteKernel", "PARAMS_DTYPE", "mask_tiles"]
+__all__ = ["SilhouetteKernel", "PARAMS_DTYPE", "mask_tiles", "capsule_stadiums", "ALL_SOLIDS"]
 
 POSE_VEC4 = 20
 
@@ -58,20 +59,22 @@ def _stadiums(camera: Camera, caps: np.ndarray, labels: np.ndarray) -> np.ndarra
     return out
 
 
-TILE_W, TILE_H = 32, 8  # the mask entry point's workgroup: one word on 8 rows
 SOLID_HEAD, SOLID_BOX = 1 << 7, 1 << 8  # a tile's solids bits beside capsule c's bit 1 << c
+ALL_SOLIDS = (1 << N_CAPSULES) - 1 | SOLID_HEAD | SOLID_BOX  # every solid: the label entry point's
 MASK_TILES = 8  # tiles per workgroup of the mask entry point
 
 
 def _near_segments(px, py, reach, ends: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """(n, blocks, words, k): tile centres (px, py) within ``reach`` of each of k 2D stadiums.
+    """(..., k): points (px, py) (...) within ``reach`` (...) of each of k 2D stadiums.
 
-    ``ends`` (n, k, 4) holds each stadium's a.xy, b.xy and ``radii`` (n, k) its radius in pixels."""
-    ax, ay = ends[:, None, None, :, 0], ends[:, None, None, :, 1]
-    bx, by = ends[:, None, None, :, 2] - ax, ends[:, None, None, :, 3] - ay
+    ``ends`` (..., k, 4) holds each stadium's a.xy, b.xy and ``radii`` (..., k) its radius in
+    pixels, both broadcast against the points' shape."""
+    ax, ay = ends[..., 0], ends[..., 1]
+    bx, by = ends[..., 2] - ax, ends[..., 3] - ay
     qx, qy = px[..., None] - ax, py[..., None] - ay
     t = np.clip((qx * bx + qy * by) / np.maximum(bx * bx + by * by, 1e-6), 0.0, 1.0)
-    return np.hypot(qx - t * bx, qy - t * by) <= radii[:, None, None, :] + reach[..., None]
+    dx, dy = qx - t * bx, qy - t * by
+    return dx * dx + dy * dy <= (radii + reach[..., None]) ** 2  # squared: no square roots
 
 
 def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -> np.ndarray:
@@ -79,20 +82,21 @@ def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -
     pixel of the wanted arm, and for each the solids whose image can reach it.
 
     A tile is listed when it lies within ``image`` and the 2D stadium of one of the wanted arm's
-    capsules (:func:`capsule_stadiums`) reaches it; ``solids`` has bit c for each capsule whose stadium reaches it,
-    SOLID_HEAD and SOLID_BOX for the head's and the torso's bounds. "Reaches" is conservative: the
-    tile's centre within the bound's radius plus the tile's half-diagonal and half a pixel (float32),
-    so a tile or solid left out is one that the kernel would test and find missed by every pixel,
-    and the output is the same as testing every solid on every tile.
+    capsules (:func:`capsule_stadiums`) reaches it; ``solids`` has bit c for each capsule whose
+    stadium reaches it, SOLID_HEAD and SOLID_BOX for the head's and the torso's bounds. "Reaches" is
+    conservative: the tile's centre within the bound's radius plus the tile's half-diagonal and half
+    a pixel (float32), so a tile or solid left out is one that the kernel would test and find missed
+    by every pixel, and the output is the same as testing every solid on every tile. The solids are
+    found for the listed tiles only.
     """
     w, h = int(size[0]), int(size[1])
     n = len(rows)
-    words, blocks = -(-w // TILE_W), -(-h // TILE_H)
+    words, blocks = -(-w // WORD_BITS), -(-h // TILE_ROWS)
     off = rows[:, 14, :2].astype(np.float64)  # (n, 2)
-    x0 = off[:, 0, None] + TILE_W * np.arange(words)[None]  # (n, words) first pixel of each tile
-    y0 = off[:, 1, None] + TILE_H * np.arange(blocks)[None]
-    x1 = np.minimum(x0 + TILE_W, off[:, 0, None] + w) - 1  # last pixel, the window's edge included
-    y1 = np.minimum(y0 + TILE_H, off[:, 1, None] + h) - 1
+    x0 = off[:, 0, None] + WORD_BITS * np.arange(words)[None]  # (n, words) first pixel of each tile
+    y0 = off[:, 1, None] + TILE_ROWS * np.arange(blocks)[None]
+    x1 = np.minimum(x0 + WORD_BITS, off[:, 0, None] + w) - 1  # last pixel, the window's edge included
+    y1 = np.minimum(y0 + TILE_ROWS, off[:, 1, None] + h) - 1
     # pixels outside the image are background: clip each tile to it (empty when it lies outside)
     x0, x1 = np.maximum(x0, 0), np.minimum(x1, image[0] - 1)
     y0, y1 = np.maximum(y0, 0), np.minimum(y1, image[1] - 1)
@@ -104,10 +108,16 @@ def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -
     inside = ((x1 >= x0)[:, None, :]) & ((y1 >= y0)[:, :, None])
     caps = rows[:, : 2 * N_CAPSULES].astype(np.float64).reshape(n, N_CAPSULES, 8)
     ends, radii = capsule_stadiums(camera, caps)
-    near = _near_segments(px, py, reach, ends, np.minimum(radii, 1e18))  # (n, blocks, words, 7)
+    radii = np.minimum(radii, 1e18)
+    # the listed tiles: those the wanted arm's three stadiums reach
+    own = np.where(rows[:, 15, 0] == 2, 4, 1)[:, None] + np.arange(3)[None]  # (n, 3) its capsules
+    sel = np.arange(n)[:, None]
+    arm = _near_segments(px, py, reach, ends[sel, own][:, None, None], radii[sel, own][:, None, None])
+    pose, block, word = np.nonzero(arm.any(axis=-1) & inside)
+    # their solids: every capsule's stadium, the head's bounding sphere and the torso box's outline
+    tx, ty, tr = px[pose, block, word], py[pose, block, word], reach[pose, block, word]
+    near = _near_segments(tx, ty, tr, ends[pose], radii[pose])  # (T, 7)
     solids = (near.astype(np.uint32) << np.arange(N_CAPSULES, dtype=np.uint32)).sum(axis=-1, dtype=np.uint32)
-    first = np.where(rows[:, 15, 0] == 2, 4, 1)
-    arm = near[np.arange(n), ..., first] | near[np.arange(n), ..., first + 1] | near[np.arange(n), ..., first + 2]
     st = static_solids(body)
     head_c = np.asarray(st.head_centre, np.float64)[None]
     head_r = float(np.max(st.head_radii))
@@ -116,7 +126,7 @@ def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -
         solids |= SOLID_HEAD
     else:
         hp = camera.project(head_c)[0]
-        solids |= np.where(np.hypot(px - hp[0], py - hp[1]) <= hr + reach, SOLID_HEAD, 0).astype(np.uint32)
+        solids |= np.where(np.hypot(tx - hp[0], ty - hp[1]) <= hr + tr, SOLID_HEAD, 0).astype(np.uint32)
     corners = np.array(np.meshgrid(*zip(st.box_min, st.box_max), indexing="ij")).reshape(3, -1).T
     if camera.depth(corners).min() <= 1e-2:
         solids |= SOLID_BOX
@@ -124,13 +134,11 @@ def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -
         c = camera.project(corners)
         bx0, by0 = c.min(axis=0) - 0.5
         bx1, by1 = c.max(axis=0) + 0.5
-        over = (x1 >= bx0) & (x0 <= bx1)  # (n, words)
-        under = (y1 >= by0) & (y0 <= by1)  # (n, blocks)
-        solids |= np.where(over[:, None, :] & under[:, :, None], SOLID_BOX, 0).astype(np.uint32)
-    pose, block, word = np.nonzero(arm & inside)
+        over = (x1[pose, word] >= bx0) & (x0[pose, word] <= bx1)
+        under = (y1[pose, block] >= by0) & (y0[pose, block] <= by1)
+        solids |= np.where(over & under, SOLID_BOX, 0).astype(np.uint32)
     tiles = np.zeros((len(pose), 4), np.uint32)
-    tiles[:, 0], tiles[:, 1], tiles[:, 2] = pose, word, block
-    tiles[:, 3] = solids[pose, block, word]
+    tiles[:, 0], tiles[:, 1], tiles[:, 2], tiles[:, 3] = pose, word, block, solids
     return tiles
 
 
