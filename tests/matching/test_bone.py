@@ -236,3 +236,58 @@ def test_link_visibility_memo_answers_as_computed_and_keeps_cameras_apart():
     np.testing.assert_array_equal(
         bone.link_visibility(CAMERA, wide, poses, sides), bone._link_visibility(CAMERA, wide, poses, sides)
     )
+
+
+def test_link_visibility_is_each_sample_against_each_solid():
+    """link_visibility's rays in one batch against a sample-by-sample loop over the solids (box, head,
+    neck and the other arm's three capsules, each its own call), on poses where the torso, the head,
+    the neck and the other arm hide links, for a camera in front and one behind, and two bodies."""
+    from armpose_gpu.matching import bone
+    from armpose_gpu.model.raycast import box_t, capsule_t, ellipsoid_t
+    from armpose_gpu.model.solids import static_solids
+
+    from conftest import random_poses
+
+    rng = np.random.default_rng(7)
+    # the pose set's, and rotations of every kind (that reach behind the neck and the head)
+    poses = np.concatenate([ap.PoseSet.default().poses[rng.choice(4796, 200, replace=False)], random_poses(200, 3)])
+    sides = rng.integers(0, 2, len(poses))
+    cams = [CAMERA, ap.Camera.look_at(eye=(0.3, 1.9, -2.0), target=(0.0, 0.45, 0.0), image_size=(640, 480))]
+    hidden = 0
+    for cam in cams:
+        for body in (BODY, ap.BodyModel(shoulder_width=0.3, forearm_radius=0.05, hand_radius=0.05)):
+            got = bone._link_visibility(cam, body, poses, sides)
+            j = ap.forward_kinematics(body, poses)
+            st, o = static_solids(body), cam.center
+            ts = np.linspace(0.0, 1.0, bone.SAMPLES_PER_LINK)
+            radii = (body.upper_arm_radius, body.forearm_radius, body.hand_radius)
+            for i, s in enumerate(sides):
+                world = bone._bone_world(body, j[i : i + 1, s])[0]
+                ob = j[i, 1 - s]
+                hand_end = ob[3] - body.hand_radius * ((ob[3] - ob[2]) / body.hand_length)
+                caps = [(st.neck_a, st.neck_b, st.neck_radius)] + list(zip(ob[:3], [ob[1], ob[2], hand_end], radii))
+                want = np.zeros((3, 2))
+                want[:, 1] = 1.0
+                for link in range(3):
+                    pts = world[link] + (world[link + 1] - world[link]) * ts[:, None]
+                    d = pts - o
+                    dist = np.linalg.norm(d, axis=1)
+                    rd = d / dist[:, None]
+                    t = np.minimum(
+                        box_t(o, rd, st.box_min, st.box_max), ellipsoid_t(o, rd, st.head_centre, st.head_radii)
+                    )
+                    for a, b, r in caps:
+                        t = np.minimum(t, capsule_t(o, rd, a, b, r))
+                    seen = t >= dist - radii[link]
+                    if not seen.any():
+                        want[link] = np.nan
+                        continue
+                    first, last = np.argmax(seen), len(ts) - 1 - np.argmax(seen[::-1])
+                    step = ts[1] - ts[0]
+                    want[link] = (
+                        ts[first] - step / 2 if first else 0.0,
+                        ts[last] + step / 2 if last < len(ts) - 1 else 1.0,
+                    )
+                np.testing.assert_allclose(got[i], want, atol=1e-12)
+            hidden += int(np.isnan(got[..., 0]).sum() + ((got[..., 0] > 0) | (got[..., 1] < 1)).sum())
+    assert hidden > 50  # the poses do hide links: the test reaches the occluders

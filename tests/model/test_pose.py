@@ -135,3 +135,22 @@ def test_shoulder_angles_read_as_a_person_would():
     missing[4:8] = np.nan
     got = shoulder_angles(missing)
     assert np.isfinite(got[0, 0, 0]) and np.isnan(got[0, 1]).all()
+
+
+def test_forward_kinematics_is_the_rotation_of_the_rest_arm():
+    """The two columns of R the arm uses, for both arms at once, against R = quat.to_matrix(q) per side
+    applied to the rest direction and to the bent forearm (unnormalised quaternions too)."""
+    p = random_poses(300, seed=4)
+    p[:, :8] *= np.random.default_rng(4).uniform(0.2, 3.0, (300, 1))
+    body = ap.BodyModel(shoulder_width=0.41, shoulder_height=0.5, upper_arm_length=0.31, forearm_length=0.24)
+    got = ap.forward_kinematics(body, p)
+    for s, side in enumerate(SIDES):
+        rot = quat.to_matrix(p[:, 4 * s : 4 * s + 4])
+        e = p[:, 8 + s]
+        upper = rot @ np.array([0.0, -1.0, 0.0])
+        fore = np.einsum("nij,nj->ni", rot, np.stack([np.zeros_like(e), -np.cos(e), np.sin(e)], axis=1))
+        shoulder = np.array(body.shoulder_position(side))
+        elbow = shoulder + body.upper_arm_length * upper
+        wrist = elbow + body.forearm_length * fore
+        want = np.stack([np.broadcast_to(shoulder, elbow.shape), elbow, wrist, wrist + body.hand_length * fore], axis=1)
+        np.testing.assert_allclose(got[:, s], want, atol=1e-12)

@@ -132,32 +132,31 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     n = len(world)
     out = np.zeros((n, 3, 2))
     out[..., 1] = 1.0
+    k = _ray_constants(camera, body)
     a, b = world[:, :3], world[:, 1:]  # (M, 3, 3) link ends
-    ts = np.linspace(0.0, 1.0, SAMPLES_PER_LINK)
-    pts = a[:, :, None] + (b - a)[:, :, None] * ts[None, None, :, None]  # (M, 3, S, 3)
-    radii = np.array([body.upper_arm_radius, body.forearm_radius, body.hand_radius])
-    o = camera.center
-    d = pts.reshape(-1, 3) - o
-    dist = np.linalg.norm(d, axis=1)
+    pts = a[:, :, None] + (b - a)[:, :, None] * k.ts[:, None]  # (M, 3, S, 3)
+    d = pts.reshape(-1, 3) - k.o
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
     rd = d / np.maximum(dist, 1e-9)[:, None]
-    front = dist - np.broadcast_to(radii[None, :, None], pts.shape[:3]).reshape(-1)
-    solids = static_solids(body)
+    front = dist - np.tile(k.link_radii, n)
+    solids = k.solids
     nearest = np.minimum(
-        box_t(o, rd, solids.box_min, solids.box_max), ellipsoid_t(o, rd, solids.head_centre, solids.head_radii)
+        box_t(k.o, rd, solids.box_min, solids.box_max), ellipsoid_t(k.o, rd, solids.head_centre, solids.head_radii)
     )
-    nearest = np.minimum(nearest, capsule_t(o, rd, solids.neck_a, solids.neck_b, solids.neck_radius))
-    per_ray = 3 * len(ts)
-    fore = (ob[:, 3] - ob[:, 2]) / body.hand_length
-    hand_end = ob[:, 3] - body.hand_radius * fore
-    # the other arm's three capsules in one call: every ray against each, one capsule per ray
-    ca = np.concatenate([np.repeat(e, per_ray, axis=0) for e in (ob[:, 0], ob[:, 1], ob[:, 2])])
-    cb = np.concatenate([np.repeat(e, per_ray, axis=0) for e in (ob[:, 1], ob[:, 2], hand_end)])
-    cr = np.repeat([body.upper_arm_radius, body.forearm_radius, body.hand_radius], len(rd))
-    arm_t = capsule_t(o, np.tile(rd, (3, 1)), ca, cb, cr).reshape(3, len(rd))
-    nearest = np.minimum(nearest, arm_t.min(axis=0))
-    seen = (nearest >= front).reshape(n, 3, len(ts))
+    # the neck and the other arm's three capsules in one call: every ray against each, one capsule per ray
+    rays = len(rd)
+    hand_end = ob[:, 3] - body.hand_radius * ((ob[:, 3] - ob[:, 2]) / body.hand_length)
+    ends = np.empty((2, 4, n, 3))
+    ends[:, 0] = k.neck[:, None]
+    ends[0, 1:] = ob[:, 0:3].transpose(1, 0, 2)
+    ends[1, 1], ends[1, 2], ends[1, 3] = ob[:, 1], ob[:, 2], hand_end
+    ends = np.repeat(ends.reshape(2, 4 * n, 3), 3 * SAMPLES_PER_LINK, axis=1)  # (2, 4 x rays, 3): by capsule
+    hits = capsule_t(k.o, np.tile(rd, (4, 1)), ends[0], ends[1], np.repeat(k.capsule_radii, rays))
+    nearest = np.minimum(nearest, hits.reshape(4, rays).min(axis=0))
+    seen = (nearest >= front).reshape(n, 3, SAMPLES_PER_LINK)
     if seen.all():
         return out
+    ts = k.ts
     first = np.argmax(seen, axis=2)
     last = len(ts) - 1 - np.argmax(seen[:, :, ::-1], axis=2)
     step = ts[1] - ts[0]
@@ -166,6 +165,38 @@ def _visibility_by_rays(camera: Camera, body: BodyModel, world: np.ndarray, ob: 
     out[..., 1] = np.where(last < len(ts) - 1, ts[last] + step / 2, 1.0)
     out[~seen.any(axis=2)] = np.nan
     return out
+
+
+class _RayConstants:
+    """What :func:`_visibility_by_rays` needs of a camera and a body, made once per pair: a frame asks
+    for the visibility of one or a few poses many times, where the count of NumPy calls (about 1 us
+    each) is the cost."""
+
+    def __init__(self, camera: Camera, body: BodyModel) -> None:
+        self.camera, self.body = camera, body  # held, so that their ids stay theirs
+        self.o = camera.center
+        self.ts = np.linspace(0.0, 1.0, SAMPLES_PER_LINK)
+        radii = np.array([body.upper_arm_radius, body.forearm_radius, body.hand_radius])
+        self.link_radii = np.repeat(radii, SAMPLES_PER_LINK)  # per sample of one bone
+        self.solids = static_solids(body)
+        self.neck = np.array([self.solids.neck_a, self.solids.neck_b])  # (2, 3)
+        self.capsule_radii = np.concatenate([[self.solids.neck_radius], radii])  # the neck, the other arm's links
+
+
+def _ray_constants(camera: Camera, body: BodyModel) -> _RayConstants:
+    key = (id(camera), id(body))
+    k = _RAY_CONSTANTS.get(key)
+    if k is None or k.camera is not camera or k.body is not body:
+        k = _RayConstants(camera, body)
+        with _MEMO_LOCK:
+            _RAY_CONSTANTS[key] = k
+            while len(_RAY_CONSTANTS) > RAY_CONSTANTS_KEPT:
+                _RAY_CONSTANTS.pop(next(iter(_RAY_CONSTANTS)))
+    return k
+
+
+RAY_CONSTANTS_KEPT = 16  # (camera, body) pairs whose constants are kept
+_RAY_CONSTANTS: dict = {}
 
 
 def bone_segments(

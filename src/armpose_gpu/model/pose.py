@@ -119,11 +119,11 @@ def as_pose_array(poses) -> np.ndarray:
         arr = arr[None]
     arr = as_array(arr, "poses", (None, POSE_WIDTH))
     out = arr.copy()
-    for k in (0, 4):
-        n = np.linalg.norm(out[:, k : k + 4], axis=1, keepdims=True)
-        if np.any(n < 1e-6):
-            raise ValueError("poses contain a zero shoulder quaternion; each must be a unit (w, x, y, z)")
-        out[:, k : k + 4] /= n
+    q = out[:, :8].reshape(len(out), 2, 4)  # a view: both shoulders normalised in place
+    n = np.sqrt(np.einsum("nsk,nsk->ns", q, q))[..., None]
+    if np.any(n < 1e-6):
+        raise ValueError("poses contain a zero shoulder quaternion; each must be a unit (w, x, y, z)")
+    q /= n
     return out
 
 
@@ -254,23 +254,32 @@ def forward_kinematics(body: BodyModel, poses) -> np.ndarray:
 
     Returns an array ``(N, 2, 4, 3)``: pose, side (``SIDES``: left, right),
     joint (``JOINTS``: shoulder, elbow, wrist, hand_tip), xyz in metres.
+
+    Both arms at once, from the two columns of each shoulder's rotation that the arm uses: the
+    upper arm lies along R (0, -1, 0) (``REST_DIRECTION``) and the forearm along
+    R (0, -cos e, sin e). A frame asks this for one or a few poses at a time, many times, where
+    the count of NumPy calls is the cost (about 1 us each): 3.5x fewer than a rotation matrix
+    per side.
     """
     p = as_pose_array(poses)
     n = len(p)
+    q = p[:, :8].reshape(n, 2, 4)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]  # (N, 2)
+    ry = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], axis=-1)  # R (0, 1, 0)
+    rz = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)  # R (0, 0, 1)
+    flex = p[:, 8:10, None]
     out = np.empty((n, 2, 4, 3))
-    for s, side in enumerate(SIDES):
-        q = p[:, SHOULDER[s]]
-        flex = p[:, ELBOW[s]]
-        shoulder = np.broadcast_to(np.asarray(body.shoulder_position(side)), (n, 3))
-        rot = quat.to_matrix(q)
-        upper = rot @ REST_DIRECTION
-        local_fore = np.stack([np.zeros(n), -np.cos(flex), np.sin(flex)], axis=-1)
-        fore = np.einsum("nij,nj->ni", rot, local_fore)
-        elbow = shoulder + body.upper_arm_length * upper
-        wrist = elbow + body.forearm_length * fore
-        tip = wrist + body.hand_length * fore
-        out[:, s] = np.stack([shoulder, elbow, wrist, tip], axis=1)
+    out[:, :, 0] = _shoulders(body)
+    out[:, :, 1] = out[:, :, 0] - body.upper_arm_length * ry
+    fore = np.sin(flex) * rz - np.cos(flex) * ry
+    out[:, :, 2] = out[:, :, 1] + body.forearm_length * fore
+    out[:, :, 3] = out[:, :, 2] + body.hand_length * fore
     return out
+
+
+def _shoulders(body: BodyModel) -> np.ndarray:
+    """(2, 3) the shoulder joints of ``body`` in SIDES' order."""
+    return np.array([body.shoulder_position(side) for side in SIDES])
 
 
 def mirror_poses(poses) -> np.ndarray:
