@@ -154,3 +154,12 @@ def test_forward_kinematics_is_the_rotation_of_the_rest_arm():
         wrist = elbow + body.forearm_length * fore
         want = np.stack([np.broadcast_to(shoulder, elbow.shape), elbow, wrist, wrist + body.hand_length * fore], axis=1)
         np.testing.assert_allclose(got[:, s], want, atol=1e-12)
+
+
+def test_as_pose_array_twice_is_once():
+    """A pose passed through twice is the same pose to the last bit (the visibility memo keys on its bytes)."""
+    p = np.random.default_rng(5).normal(size=(2000, 10))
+    once = as_pose_array(p)
+    np.testing.assert_array_equal(as_pose_array(once), once)
+    np.testing.assert_allclose(np.linalg.norm(once[:, :4], axis=1), 1.0, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(once[:, 4:8], axis=1), 1.0, atol=1e-15)

@@ -123,8 +123,14 @@ def as_pose_array(poses) -> np.ndarray:
     n = np.sqrt(np.einsum("nsk,nsk->ns", q, q))[..., None]
     if np.any(n < 1e-6):
         raise ValueError("poses contain a zero shoulder quaternion; each must be a unit (w, x, y, z)")
-    q /= n
+    # rows already unit to the last bits are left as they are: dividing again would move those bits,
+    # and a pose that passes through here twice must stay the same pose (link_visibility's memo keys
+    # on its bytes)
+    q /= np.where(np.abs(n - 1.0) <= UNIT_TOLERANCE, 1.0, n)
     return out
+
+
+UNIT_TOLERANCE = 4 * np.finfo(np.float64).eps  # |norm - 1| of a quaternion as_pose_array leaves unchanged
 
 
 @dataclass(frozen=True, kw_only=True)
