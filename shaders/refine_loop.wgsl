@@ -23,14 +23,14 @@
 // after it are the ungated run's, step for step.
 //
 // Several views: one LoopParams and one table per view (perturb_main and bones_main once per view),
-// the state, the poses and the scores (view v's at v x 34, copied there after its bones_main) shared.
+// the state, the poses and the scores (view v's from VIEW_STRIDE x v, where its bones_main writes them) shared.
 //
 // Bindings (group 0):
 //   0  uniform            lp     : LoopParams (this view's camera and visibility, the body, the schedule)
 //   1  storage            arms   : array<Arm, 2>, the state of each arm (read and written)
 //   2  storage            table  : array<vec4<i32>>, 5 per candidate: [box], [arm, R, 0, 0], 3 x segment
 //   3  storage            poses  : array<vec4<f32>>, 2 per candidate: quaternion (w, x, y, z), (elbow, 0, 0, 0)
-//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate, view after view
+//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate, view v's from VIEW_STRIDE x v
 // Workgroup: 64 x 1 x 1; dispatch (1, 1, 1) for both entry points.
 
 struct LoopParams {
@@ -65,6 +65,7 @@ struct Arm {
 @group(0) @binding(4) var<storage, read> scores: array<f32>;
 
 const PER_ARM: u32 = 17u;
+const VIEW_STRIDE: u32 = 64u;  // scores between one view's and the next's (256 bytes: bones_main writes there)
 const EMPTY: f32 = -1.0e6;  // both ends of a hidden link (reference/bone.py EMPTY)
 
 fn qmul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
@@ -191,7 +192,7 @@ fn mean_score(s: u32, c: u32) -> f32 {
     var count = 0.0;
     for (var v = 0u; v < u32(lp.views.x); v = v + 1u) {
         if ((sees & (1u << v)) != 0u) {
-            total = total + scores[2u * PER_ARM * v + c];
+            total = total + scores[VIEW_STRIDE * v + c];
             count = count + 1.0;
         }
     }

@@ -64,6 +64,7 @@ CONSTANTS = {
     ("grade", "MAX_ROWS"): morphology.GRADE_TILE_H
     + 2 * morphology.MAX_RADIUS,  # rows a tile reads, radius <= MAX_RADIUS
     ("refine_loop", "PER_ARM"): refine_loop.PER_ARM,  # candidates per arm and iteration, as run() sizes them
+    ("refine_loop", "VIEW_STRIDE"): refine_loop.VIEW_STRIDE,  # scores per view in the lead's buffer
     ("refine_loop", "EMPTY"): float(EMPTY[0]),  # a hidden link's ends, as reference.bone draws them
 }
 

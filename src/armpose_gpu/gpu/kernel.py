@@ -185,10 +185,12 @@ class Kernel:
         )
         self.pipeline = self.pipelines[self.entry_points[0]]
         self._bind_cache: dict = {}
+        self._max_groups = self.device.limits["max-compute-workgroups-per-dimension"]
 
     def _bind(self, key, buffers: list) -> object:
-        """A bind group for ``buffers`` (GrowBuffer, GPUBuffer or GPUTextureView), rebuilt only when one changed."""
-        stamp = tuple((id(b), b.generation) if isinstance(b, GrowBuffer) else (id(b), 0) for b in buffers)
+        """A bind group for ``buffers`` (GrowBuffer, GPUBuffer or GPUTextureView, or (GrowBuffer or
+        GPUBuffer, offset, size) for a range of a buffer), rebuilt only when one changed."""
+        stamp = tuple(_stamp(b) for b in buffers)
         hit = self._bind_cache.get(key)
         if hit is not None and hit[0] == stamp:
             return hit[1]
@@ -197,24 +199,49 @@ class Kernel:
             if self.bindings[i] in _TEXTURES:
                 entries.append({"binding": i, "resource": b})
                 continue
+            offset, size = 0, None
+            if isinstance(b, tuple):
+                b, offset, size = b
             buf = b.buffer if isinstance(b, GrowBuffer) else b
-            entries.append({"binding": i, "resource": {"buffer": buf, "offset": 0, "size": buf.size}})
+            size = buf.size - offset if size is None else size
+            entries.append({"binding": i, "resource": {"buffer": buf, "offset": offset, "size": size}})
         group = self.device.create_bind_group(layout=self.layout, entries=entries)
         self._bind_cache[key] = (stamp, group)
         return group
 
-    def _dispatch(self, encoder, group, x: int, y: int = 1, z: int = 1, *, entry: str | None = None) -> None:
-        limit = self.device.limits["max-compute-workgroups-per-dimension"]
+    def _dispatch(self, encoder, group, x: int, y: int = 1, z: int = 1, *, entry: str | None = None, into=None) -> None:
+        """Record one dispatch into a compute pass of its own, or into the open pass ``into`` (see
+        :func:`open_pass`)."""
+        limit = self._max_groups
         if max(x, y, z) > limit:
             raise ValueError(
                 f"{self.shader}: dispatch ({x}, {y}, {z}) exceeds the adapter's limit {limit}; use smaller batches"
             )
-        timer = Kernel.timer
-        if timer is not None and timer.device is self.device:
-            pass_ = encoder.begin_compute_pass(label=self.shader, timestamp_writes=timer.writes(self.shader))
-        else:
-            pass_ = encoder.begin_compute_pass(label=self.shader)
+        pass_ = into if into is not None else self._begin(encoder)
         pass_.set_pipeline(self.pipeline if entry is None else self.pipelines[entry])
         pass_.set_bind_group(0, group)
         pass_.dispatch_workgroups(x, y, z)
-        pass_.end()
+        if into is None:
+            pass_.end()
+
+    def _begin(self, encoder):
+        timer = Kernel.timer
+        if timer is not None and timer.device is self.device:
+            return encoder.begin_compute_pass(label=self.shader, timestamp_writes=timer.writes(self.shader))
+        return encoder.begin_compute_pass(label=self.shader)
+
+
+def open_pass(encoder, label: str):
+    """One compute pass for many dispatches (``Kernel._dispatch(..., into=pass)``; the caller ends it),
+    or None while a GpuTimer is active, which times each dispatch in a pass of its own. WebGPU orders
+    the dispatches of a pass as it does passes (each dispatch is its own usage scope); on lavapipe a
+    pass costs the host about 10 us to record and a dispatch in an open pass a third of that."""
+    if Kernel.timer is not None:
+        return None
+    return encoder.begin_compute_pass(label=label)
+
+
+def _stamp(b) -> tuple:
+    if isinstance(b, tuple):
+        return (*_stamp(b[0]), b[1], b[2])
+    return (id(b), b.generation) if isinstance(b, GrowBuffer) else (id(b), 0)

@@ -22,11 +22,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import wgpu
 
-from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback, submit
+from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback, open_pass, submit
 
-__all__ = ["RefineLoop", "LoopRun", "run_views", "run_and_search", "PER_ARM"]
+__all__ = ["RefineLoop", "LoopRun", "run_views", "run_and_search", "PER_ARM", "VIEW_STRIDE"]
 
 PER_ARM = 17  # candidates per arm and iteration: the current pose, 8 shoulder and 8 elbow perturbations
+# f32 scores between one view's and the next's in the lead's scores buffer: 256 bytes, the largest
+# storage-buffer offset alignment WebGPU allows, so that each view's bones_main writes there itself
+VIEW_STRIDE = 64
 
 LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
     "cam0", "cam1", "cam2", "shoulder0", "shoulder1", "lengths", "bone", "steps", "limits"
@@ -35,6 +38,7 @@ LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
 # score (the first iteration's) and the gate of a search recorded after the loop (score.wgsl main)
 ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4)])
 CANDIDATES = 2 * PER_ARM
+assert CANDIDATES <= VIEW_STRIDE
 
 
 class RefineLoop(Kernel):
@@ -175,7 +179,7 @@ def run_and_search(
         # the arm stops when its shoulder step is below stop[s, 0]
         state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], stop[s, 0], 0.0)
     lead.state.write(state)
-    lead.scores.ensure(4 * CANDIDATES * len(loops))
+    lead.scores.ensure(4 * VIEW_STRIDE * len(loops))
     searches = [(kernel, np.ascontiguousarray(c, dtype=np.uint32)) for kernel, c in searches]
     for kernel, c in searches:  # every buffer the search writes made before any pass is recorded
         kernel.prepare_templates(max(len(c), CANDIDATES))
@@ -192,14 +196,20 @@ def run_and_search(
     passes = config.refine_iterations
     if gated:  # a first pass that scores the starts; without refine the only one
         passes = 1 + (config.refine_iterations if refine else 0)
+    # every iteration of every view in one compute pass, each view's bones_main writing its scores
+    # into the lead's buffer (view v's from VIEW_STRIDE x v), which choose_main reads
+    bones = [
+        loop.score.bones_group((lead.scores, 4 * VIEW_STRIDE * v, 4 * CANDIDATES), ("loop", id(lead), v))
+        for v, loop in enumerate(loops)
+    ]
+    pass_ = open_pass(enc, "refine_loop")
     for _ in range(passes):
         for v, loop in enumerate(loops):
-            loop._dispatch(enc, groups[v], 1, entry="perturb_main")
-            loop.score.encode_bones_table(enc, CANDIDATES)
-            enc.copy_buffer_to_buffer(
-                loop.score.scores.buffer, 0, lead.scores.buffer, 4 * CANDIDATES * v, 4 * CANDIDATES
-            )
-        lead._dispatch(enc, groups[0], 1, entry="choose_main")
+            loop._dispatch(enc, groups[v], 1, entry="perturb_main", into=pass_)
+            loop.score.encode_bones_table(enc, CANDIDATES, group=bones[v], into=pass_)
+        lead._dispatch(enc, groups[0], 1, entry="choose_main", into=pass_)
+    if pass_ is not None:
+        pass_.end()
     nbytes = 2 * ARM_STATE.itemsize
     sizes = []
     for kernel, c in searches:

@@ -423,12 +423,23 @@ class ScoreKernel(Kernel):
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
         self.scores.ensure(4 * n)
 
-    def encode_bones_table(self, encoder, n: int, *, entry: str = "bones_main") -> None:
+    def encode_bones_table(
+        self, encoder, n: int, *, entry: str = "bones_main", scores=None, key="bones", into=None, group=None
+    ) -> None:
         """Record ``entry`` over the first ``n`` bones of :attr:`bone_table` as it will be when the
         dispatch runs (written by the host, or on the GPU by :mod:`.refine_loop`); :meth:`prepare_bones`
-        first."""
-        group = self._bind(
-            "bones",
+        first. ``scores``: (buffer, offset, size) to write the scores to instead of :attr:`scores` (its
+        bind group kept under ``key``), or ``group``, the :meth:`bones_group` made for them;
+        ``into``: an open compute pass (:func:`~.kernel.open_pass`)."""
+        group = group if group is not None else self.bones_group(scores, key)
+        groups = -(-n // BONES_PER_GROUP) if entry == "bones_main" else n
+        self._dispatch(encoder, group, *self._groups(groups), entry=entry, into=into)
+
+    def bones_group(self, scores=None, key="bones"):
+        """The bind group of a bones dispatch (:meth:`encode_bones_table`), its scores to :attr:`scores` or
+        to ``scores`` ((buffer, offset, size)), kept under ``key``."""
+        return self._bind(
+            key,
             [
                 self.params,
                 self._input_view,
@@ -436,15 +447,13 @@ class ScoreKernel(Kernel):
                 self.bone_table,
                 self.dummy,
                 self.dummy,
-                self.scores,
+                self.scores if scores is None else scores,
                 self.dummy,
                 self._input4_view,
                 self._input16_view,
                 self.dummy,
             ],
         )
-        groups = -(-n // BONES_PER_GROUP) if entry == "bones_main" else n
-        self._dispatch(encoder, group, *self._groups(groups), entry=entry)
 
 
 PAIR_SEGMENTS = 6  # pairs_main: both arms' bones, 3 links each
