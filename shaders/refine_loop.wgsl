@@ -56,6 +56,9 @@ struct Arm {
                             // arm is tracked and a template search recorded after the loop skips it
                             // (score.wgsl main), above it no arm is refined; the smallest shoulder
                             // step (below it the arm stops: a fraction of its first), 0
+    views: vec4<f32>,       // eq.(2) of the best pose so far in each of the first MAX_VIEW_SCORES views (the terms of
+                            // e.w's mean; a view that does not see the arm scores the arm's bone
+                            // against nothing there, which the host leaves out)
 };
 
 @group(0) @binding(0) var<uniform> lp: LoopParams;
@@ -67,6 +70,7 @@ struct Arm {
 const PER_ARM: u32 = 17u;
 const VIEW_STRIDE: u32 = 64u;  // scores between one view's and the next's (256 bytes: bones_main writes there)
 const EMPTY: f32 = -1.0e6;  // both ends of a hidden link (reference/bone.py EMPTY)
+const MAX_VIEW_SCORES: u32 = 4u;  // the views whose eq.(2) an arm's state keeps (Arm.views)
 
 fn qmul(a: vec4<f32>, b: vec4<f32>) -> vec4<f32> {
     return vec4<f32>(
@@ -202,6 +206,15 @@ fn mean_score(s: u32, c: u32) -> f32 {
     return total / count;
 }
 
+// candidate c's eq.(2) in each of the first MAX_VIEW_SCORES views (0 past the last)
+fn view_scores(c: u32) -> vec4<f32> {
+    var out = vec4<f32>(0.0);
+    for (var v = 0u; v < min(u32(lp.views.x), MAX_VIEW_SCORES); v = v + 1u) {
+        out[v] = scores[VIEW_STRIDE * v + c];
+    }
+    return out;
+}
+
 // a gated run's first pass (refine_loop.py run_and_search): only the arms' starts are scored
 fn gated_start(arm: Arm) -> bool {
     return arm.flags.x != 0 && arm.flags.z != 0 && arm.start.y >= 0.0;
@@ -217,6 +230,7 @@ fn choose(s: u32, state: Arm) -> Arm {
     let base = PER_ARM * s;
     if (arm.flags.z != 0) {
         arm.e.w = mean_score(s, base);
+        arm.views = view_scores(base);
         arm.start.x = arm.e.w;
         arm.flags.z = 0;
     }
@@ -232,6 +246,7 @@ fn choose(s: u32, state: Arm) -> Arm {
     arm.flags.y = arm.flags.y + 1;
     if (lowest < arm.e.w - 1.0e-7) {
         arm.e.w = lowest;
+        arm.views = view_scores(base + k);
         arm.q = poses[2u * (base + k)];
         arm.e.x = poses[2u * (base + k) + 1u].x;
         arm.flags.w = 1;
@@ -262,12 +277,14 @@ fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
         var fails = false;
         if (g0) {
             a0.e.w = mean_score(0u, 0u);
+            a0.views = view_scores(0u);
             a0.start.x = a0.e.w;
             a0.flags.z = 0;
             fails = fails || a0.start.x > a0.start.y;
         }
         if (g1) {
             a1.e.w = mean_score(1u, PER_ARM);
+            a1.views = view_scores(PER_ARM);
             a1.start.x = a1.e.w;
             a1.flags.z = 0;
             fails = fails || a1.start.x > a1.start.y;

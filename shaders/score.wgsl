@@ -71,7 +71,7 @@ struct Params {
 @group(0) @binding(9) var inputs16: texture_2d<u32>;
 @group(0) @binding(10) var<storage, read> gate: array<vec4<f32>>;
 
-const GATE_STRIDE: u32 = 4u;  // vec4s per arm of the gate (refine_loop.wgsl's Arm: q, e, flags, start)
+const GATE_STRIDE: u32 = 5u;  // vec4s per arm of the gate (refine_loop.wgsl's Arm: q, e, flags, start, views)
 const GATE_AT: u32 = 3u;      // the one holding (the start's score, the gate)
 const SKIPPED: f32 = 2.0;     // the score of a candidate the gate skipped (eq.(2) is at most 1)
 

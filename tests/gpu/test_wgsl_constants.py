@@ -66,6 +66,8 @@ CONSTANTS = {
     ("refine_loop", "PER_ARM"): refine_loop.PER_ARM,  # candidates per arm and iteration, as run() sizes them
     ("refine_loop", "VIEW_STRIDE"): refine_loop.VIEW_STRIDE,  # scores per view in the lead's buffer
     ("refine_loop", "EMPTY"): float(EMPTY[0]),  # a hidden link's ends, as reference.bone draws them
+    # the views whose eq.(2) an arm's state keeps, as run_and_search reads them back
+    ("refine_loop", "MAX_VIEW_SCORES"): refine_loop.ARM_STATE["views"].shape[0],
 }
 
 
@@ -74,6 +76,7 @@ def test_gate_layout_is_the_loop_state():
     assert GATE_STRIDE == refine_loop.ARM_STATE.itemsize // 16
     assert GATE_AT == refine_loop.ARM_STATE.names.index("start")
     assert refine_loop.ARM_STATE["start"].shape == (4,)
+    assert refine_loop.ARM_STATE["views"].shape == (refine_loop.MAX_VIEW_SCORES,)
 
 
 # (shader, entry point) -> workgroup size that the wrapper's dispatch counts assume

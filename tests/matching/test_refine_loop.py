@@ -140,3 +140,50 @@ def test_two_views_refine_in_one_submit_as_the_host_does(gpu):
         np.testing.assert_array_equal(got[2], want[2])
         np.testing.assert_allclose(got[1], want[1], atol=2e-6)
         np.testing.assert_allclose(got[0], want[0], atol=1e-5)
+
+
+def test_the_loops_view_scores_are_what_each_view_measures_of_the_refined_pose(gpu):
+    """The loop keeps each view's eq.(2) of each arm's best pose (Arm.views): where every view's visibility
+    of the refined pose is the one the loop held, they are view_scores' answer, the matcher's per-view
+    scores, without a submit of their own; where it is not, loop_view_scores gives None (view_scores
+    then measures)."""
+    from armpose_gpu.eval.multiview import MultiViewScene
+    from armpose_gpu.eval.rigs import rig
+    from armpose_gpu.matching.multiview import CombinedScorer, loop_view_scores, view_scores
+
+    cams = rig("front+45", (320, 240)).cameras
+    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=2)
+    frames = [scene.render(q).frames for q in procedural_motion(6, seed=9)]
+    m = ap.Matcher(list(cams), BODY, track=False)
+    m.set_background(scene.backgrounds)
+    cfg, limits = MatchConfig(), JointLimits()
+    compared = 0
+    for fr in frames:
+        r = m.match_frame(fr)
+        inputs = [v.last_segmentation.arms for v in m.views]
+        sees = np.array([[a.usable for a in inp] for inp in inputs])
+        combined = CombinedScorer([v.refiner.scorer for v in m.views], sees)
+        start = r.pose_array()
+        start = np.where(np.isnan(start), ap.Pose.rest().to_array(), start)
+        start[8:10] += 0.1
+        out = {}
+        pose, scores, _ = combined.refine_on_gpu(start, list(sees.any(axis=0)), cfg, limits, out=out)
+        known = loop_view_scores(m.views, sees, pose, out)
+        assert known is not None  # no arm moves behind another here: the held visibility is the pose's
+        m.views[0]._last_view_scores = None
+        measured = view_scores(m.views, pose, inputs, sees, m._backend)
+        for v in range(len(m.views)):
+            for s in (0, 1):
+                assert (known[v][s] is None) == (not sees[v, s])
+                if sees[v, s]:
+                    assert known[v][s] == pytest.approx(measured[v][s], abs=2e-6)
+                    compared += 1
+        for s in np.flatnonzero(sees.any(axis=0)):  # the loop's score is their mean
+            assert scores[s] == pytest.approx(
+                np.mean([known[v][s] for v in range(len(m.views)) if sees[v, s]]), abs=1e-6
+            )
+        # a visibility other than the pose's: measured again, not taken
+        other = dict(out, visibles=[np.zeros((2, 3, 2))] * len(m.views))
+        assert loop_view_scores(m.views, sees, pose, other) is None
+        assert loop_view_scores(m.views, sees, pose, {}) is None
+    assert compared >= 12

@@ -24,7 +24,7 @@ import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback, open_pass, submit
 
-__all__ = ["RefineLoop", "LoopRun", "run_views", "run_and_search", "PER_ARM", "VIEW_STRIDE"]
+__all__ = ["RefineLoop", "LoopRun", "run_views", "run_and_search", "PER_ARM", "VIEW_STRIDE", "MAX_VIEW_SCORES"]
 
 PER_ARM = 17  # candidates per arm and iteration: the current pose, 8 shoulder and 8 elbow perturbations
 # f32 scores between one view's and the next's in the lead's scores buffer: 256 bytes, the largest
@@ -35,8 +35,10 @@ LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
     "cam0", "cam1", "cam2", "shoulder0", "shoulder1", "lengths", "bone", "steps", "limits"
 )] + [("image", "<i4", 4), ("views", "<i4", 4), ("vis", "<f4", (6, 4))])  # fmt: skip
 # per arm: shoulder quaternion; elbow, steps, best score; active, iterations, rescore, moved; the start's
-# score (the first iteration's) and the gate of a search recorded after the loop (score.wgsl main)
-ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4)])
+# score (the first iteration's) and the gate of a search recorded after the loop (score.wgsl main); the
+# best score's terms, eq.(2) in each of the first MAX_VIEW_SCORES views
+ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4), ("views", "<f4", 4)])
+MAX_VIEW_SCORES = 4
 CANDIDATES = 2 * PER_ARM
 assert CANDIDATES <= VIEW_STRIDE
 
@@ -126,13 +128,16 @@ class LoopRun:
     """What :func:`run_and_search` found: the refined ``pose`` (10,), ``scores`` (2,) (inf for an arm not
     refined) and ``iterations`` (2,), as ``refine``; ``start`` (2,) the start pose's score per arm (its
     first iteration's, the mean over the views that see the arm; inf for an arm not refined);
-    ``searched`` each search's eq.(2) per candidate (float64; SKIPPED for a gated arm's)."""
+    ``searched`` each search's eq.(2) per candidate (float64; SKIPPED for a gated arm's); ``views`` (V, 2)
+    each view's eq.(2) of the refined arm, the terms of its score's mean (float64; meaningful where the view
+    sees the arm and the arm was refined; None with more than MAX_VIEW_SCORES views)."""
 
     pose: np.ndarray
     scores: np.ndarray
     iterations: np.ndarray
     start: np.ndarray
     searched: list = field(default_factory=list)
+    views: np.ndarray | None = None
 
 
 def run_and_search(
@@ -233,10 +238,12 @@ def run_and_search(
         if found[s] and out["flags"][s, 3]:  # an arm that took no step keeps its pose exactly
             result[SHOULDER[s]] = out["q"][s]
             result[ELBOW[s]] = out["e"][s, 0]
+    n_views = len(loops)
     return LoopRun(
         result,
         out["e"][:, 3].astype(np.float64),
         out["flags"][:, 1].astype(int),
         out["start"][:, 0].astype(np.float64),
         searched,
+        out["views"][:, :n_views].T.astype(np.float64) if n_views <= MAX_VIEW_SCORES else None,
     )

@@ -56,7 +56,7 @@ BONES_LANES = 64 // BONES_PER_GROUP
 # search 16 (rgba32uint, as the atlas)
 SHIFTED_FORMATS = {4: wgpu.TextureFormat.rgba8uint, ATLAS_PIXELS: wgpu.TextureFormat.rgba32uint}
 MAX_GROUPS_X = 65535
-GATE_STRIDE = 4  # the gate of `main`: vec4s per arm, entry GATE_AT holding (the start's score, the gate)
+GATE_STRIDE = 5  # the gate of `main`: vec4s per arm, entry GATE_AT holding (the start's score, the gate)
 GATE_AT = 3
 SKIPPED = 2.0  # the score `main` gives a candidate whose arm the gate skipped
 

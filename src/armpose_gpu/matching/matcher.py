@@ -471,12 +471,13 @@ class Matcher:
             elif source[s] is None:
                 source[s] = "tracking"
         iterations = np.zeros(2, dtype=int)
-        refined = None
+        refined, refined_views = None, None
         if fused is not None and "template" not in source and np.all(fused.refined[2][found] > 0):
             # no arm took a template, so the start is the previous pose, and the shared submit refined it
             # (it does where it kept every arm and the refinement was recorded; else every arm stopped
             # there with 0 iterations and is refined below, from the same start)
             refined = tuple(np.array(x) for x in fused.refined)
+            refined_views = fused.refined_views
         if self.refine and any(found):
             if one:
                 if refined is not None:
@@ -486,7 +487,17 @@ class Matcher:
                     pose, scores, iterations = view.refiner.refine(pose, scores, found, inputs[0], tracked)
             else:
                 pose, scores, iterations = refine_from_starts(
-                    self.views, sees, pose, scores, inputs, self.config, self._backend, starts, source, refined=refined
+                    self.views,
+                    sees,
+                    pose,
+                    scores,
+                    inputs,
+                    self.config,
+                    self._backend,
+                    starts,
+                    source,
+                    refined=refined,
+                    refined_views=refined_views,
                 )
                 if self.config.refine_model == "bone":
                     pose, scores, extra = prefer_hidden(

@@ -33,6 +33,7 @@ __all__ = [
     "prefilter_jobs",
     "refine_from_starts",
     "view_scores",
+    "loop_view_scores",
     "prefer_hidden",
     "missing_views",
     "DISAGREE",
@@ -92,18 +93,24 @@ class CombinedScorer:
         for scorer in self.scorers:
             scorer.hold_visibility(pose)
 
-    def refine_on_gpu(self, pose, found, config, limits, tracked=(False, False)):
+    def refine_on_gpu(self, pose, found, config, limits, tracked=(False, False), out: dict | None = None):
         """Bones of every view on the GPU: the whole refinement in one submit
         (:func:`~armpose_gpu.gpu.refine_loop.run_views`, each step's score the mean over the views
-        that see the arm, as :meth:`score`); None where a view's scorer cannot (then the host refines)."""
-        from ..gpu.refine_loop import run_views
+        that see the arm, as :meth:`score`); None where a view's scorer cannot (then the host refines).
+        ``out``: a dict that gets ``views`` (V, 2), each view's eq.(2) of the refined arms (None with
+        more views than the loop keeps), and ``visibles``, each view's visibility the loop held (the
+        start's), for :func:`loop_view_scores`."""
+        from ..gpu.refine_loop import run_and_search
 
         loops = gpu_loops(self.scorers)
         if loops is None:
             return None
         visibles = [s.start_visibility(pose) for s in self.scorers]
         radii = [s.radius for s in self.scorers]
-        return run_views(loops, pose, self.sees, visibles, config, limits, radii, tracked=tracked)
+        got = run_and_search(loops, pose, self.sees, visibles, config, limits, radii, tracked=tracked)
+        if out is not None:
+            out.update(views=got.views, visibles=visibles)
+        return got.pose, got.scores, got.iterations
 
 
 def search_views(
@@ -222,14 +229,15 @@ def _own_best(scored: list, arms: list) -> list:
     return out
 
 
-def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=None) -> list:
+def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=None, known=None) -> list:
     """eq.(2) of ``pose`` in each view, per arm (None where the view does not see the arm), on the
     scorer each view tracks with (drawn bones when it refines with them).
 
     The last answer is kept on the first view: the refinement asks for the refined pose's scores
     (DISAGREE) and the matcher again for its result, the same question of the same frame where no
     second start moved the pose. The key holds the views, the pose, the arms each view sees and the
-    inputs' identities (the inputs are kept with it, so that their ids stay theirs)."""
+    inputs' identities (the inputs are kept with it, so that their ids stay theirs). ``known``: the answer
+    already measured (:func:`loop_view_scores`), kept as this one's."""
     arms_of = [
         tuple(s for s in (0, 1) if (inp[s].usable if sees is None else sees[v, s])) for v, inp in enumerate(inputs)
     ]
@@ -237,6 +245,9 @@ def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=
     last = getattr(views[0], "_last_view_scores", None)
     if last is not None and last[0] == key:
         return [list(row) for row in last[2]]
+    if known is not None:
+        views[0]._last_view_scores = (key, inputs, [list(row) for row in known])
+        return [list(row) for row in known]
     out = [[None, None] for _ in views]
     busy = [v for v, arms in enumerate(arms_of) if arms]
     scorers = [views[v].track_scorer for v in busy]
@@ -253,24 +264,48 @@ def view_scores(views: list, pose: np.ndarray, inputs: list, sees=None, backend=
     return out
 
 
-def refine_from_starts(views, sees, pose, scores, inputs, config, backend, starts, source, refined=None):
+def loop_view_scores(views: list, sees, pose, out: dict) -> list | None:
+    """Each view's eq.(2) of ``pose`` per arm (as :func:`view_scores` gives it: None where the view does not
+    see the arm), taken from the GPU refinement that ended at ``pose`` (``out``, filled by
+    :meth:`CombinedScorer.refine_on_gpu`) where that is what :func:`view_scores` would measure: where every
+    view's visibility of ``pose`` is the one the loop held (the start's). None where it is not, or where the
+    loop kept no view scores (the host's refinement; more views than it keeps)."""
+    measured = out.get("views")
+    if measured is None or np.shape(measured)[0] != len(views):
+        return None
+    for view, held in zip(views, out["visibles"]):
+        fresh = view.track_scorer.start_visibility(pose)
+        if (fresh is None) != (held is None) or (fresh is not None and not np.array_equal(fresh, held, equal_nan=True)):
+            return None
+    sees = np.asarray(sees, dtype=bool)
+    return [[float(measured[v, s]) if sees[v, s] else None for s in (0, 1)] for v in range(len(views))]
+
+
+def refine_from_starts(
+    views, sees, pose, scores, inputs, config, backend, starts, source, refined=None, refined_views=None
+):
     """Refinement over the views, from the search's pose and, for an arm the search chose
     (``source[s] == "template"``) that some view disagrees with, also from the search's other
     starts of the arm (``starts[s]``, pose indices: each view's own best template and the runners-up
     of :func:`search_views`): the views' silhouettes can favour different depth branches, and a
     start that fits one view badly can hold the refinement in the wrong one. The best final score
     per arm is kept (see DISAGREE, RUNNERS_UP). ``refined``: the refinement of ``pose`` already run
-    (pose, scores, iterations). An arm whose source is "tracking" is refined from the previous frame's
-    pose, with the finer first steps (MatchConfig.first_steps). Returns (pose, scores, iterations)."""
+    (pose, scores, iterations), ``refined_views`` its GPU loop's view scores (Tracked.refined_views).
+    An arm whose source is "tracking" is refined from the previous frame's pose, with the finer
+    first steps (MatchConfig.first_steps). Returns (pose, scores, iterations)."""
     from .refinement import refine_views
 
     found = np.asarray(sees).any(axis=0)
     library_poses = views[0].library.poses
+    out = refined_views or {}
     if refined is None:
         tracked = [src == "tracking" for src in source]
-        refined = refine_views(views, sees, pose, scores, inputs, config, backend, tracked)
+        out = {}
+        refined = refine_views(views, sees, pose, scores, inputs, config, backend, tracked, out=out)
+    # each view's eq.(2) of the refined pose as the loop measured it, where that is what view_scores measures
+    known = loop_view_scores(views, sees, refined[0], out)
     pose, scores, iterations = (np.array(x) for x in refined)
-    per_view = view_scores(views, pose, inputs, sees, backend)
+    per_view = view_scores(views, pose, inputs, sees, backend, known=known)
     for s in (0, 1):
         if not (found[s] and source[s] == "template"):
             continue

@@ -203,18 +203,20 @@ def refine_bones(bones, pose, found, config, limits, tracked=(False, False)):
 
 
 def run_schedule(
-    config, limits, pose, scores, found, *, bones, coarse, set_coarse_inputs, fine, tracked=(False, False)
+    config, limits, pose, scores, found, *, bones, coarse, set_coarse_inputs, fine, tracked=(False, False), out=None
 ):
     """Section 2.6's schedule: with ``bones`` (a scorer of drawn bones) every iteration at the working
     resolution; otherwise the first iterations on ``coarse`` (after ``set_coarse_inputs()``), the rest
     on ``fine``. ``tracked``: the arms that start from the previous frame's pose (see :func:`refine`).
+    ``out``: a dict that the GPU's loop of several views fills (``CombinedScorer.refine_on_gpu``).
     Returns (pose, scores, iterations per arm)."""
     cfg = config
     if bones is not None:
         # bones: every iteration at the working resolution, on the GPU in one submit where the
         # scorer can (gpu.refine_loop, one view or several), else refine_bones from the host
         on_gpu = getattr(bones, "refine_on_gpu", None)
-        got = on_gpu(pose, found, cfg, limits, tracked) if on_gpu is not None else None
+        extra = {} if out is None else {"out": out}
+        got = on_gpu(pose, found, cfg, limits, tracked, **extra) if on_gpu is not None else None
         return got if got is not None else refine_bones(bones, pose, found, cfg, limits, tracked)
     n_coarse = min(cfg.coarse_iterations, cfg.refine_iterations) if coarse is not None else 0
     iterations = np.zeros(2, dtype=int)
@@ -250,11 +252,13 @@ def refine_views(
     config,
     backend=None,
     tracked=(False, False),
+    out: dict | None = None,
 ):
     """The schedule over several views (each view's :class:`Refiner`): every step's poses are scored
     in each view that sees the arm, and the mean decides (matching.multiview). ``sees[v][s]``: view
     ``v`` found arm ``s``; ``inputs[v]``: its arm inputs, already set in its scoring; ``tracked``: the
-    arms that start from the previous frame's pose (see :func:`refine`)."""
+    arms that start from the previous frame's pose (see :func:`refine`); ``out``: a dict that gets the
+    GPU loop's per-view scores (:func:`~armpose_gpu.matching.multiview.loop_view_scores`)."""
     from .multiview import CombinedScorer
 
     refiners = [v.refiner for v in views]
@@ -276,6 +280,7 @@ def refine_views(
         set_coarse_inputs=coarse_inputs,
         fine=CombinedScorer([r.fine for r in refiners], sees),
         tracked=tracked,
+        out=out,
     )
 
 

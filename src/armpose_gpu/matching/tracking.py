@@ -16,7 +16,7 @@ refinement; where it failed, the search.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -54,13 +54,16 @@ class Tracked:
     ``jobs``: the search's (view, arms, candidates per arm) and ``scores``: their eq.(2) (the
     tracked arms' not scored; both None where the search was left out); ``refined``: (pose, scores,
     iterations) of the refinement of the previous pose where every arm is tracked and the refinement
-    was recorded (the frame's), else the previous pose with 0 iterations."""
+    was recorded (the frame's), else the previous pose with 0 iterations; ``refined_views``: its views'
+    scores and held visibility (as ``CombinedScorer.refine_on_gpu`` gives them for
+    :func:`~armpose_gpu.matching.multiview.loop_view_scores`)."""
 
     start: np.ndarray
     tracked: np.ndarray
     jobs: list
     scores: list
     refined: tuple
+    refined_views: dict = field(default_factory=dict)
 
 
 def track_and_search(
@@ -110,4 +113,5 @@ def track_and_search(
     )
     tracked = np.array([s in arms and got.start[s] <= gates[s] for s in (0, 1)])
     scores = None if jobs is None else got.searched
-    return Tracked(got.start, tracked, jobs, scores, (got.pose, got.scores, got.iterations))
+    views = {"views": got.views, "visibles": visibles}
+    return Tracked(got.start, tracked, jobs, scores, (got.pose, got.scores, got.iterations), views)
