@@ -114,7 +114,10 @@ def test_the_matcher_gives_the_same_poses_either_way(gpu, scene_frames):
     np.testing.assert_allclose(np.array(out[True]), np.array(out[False]), atol=1e-5)
 
 
-def test_two_views_refine_in_one_submit_as_the_host_does(gpu):
+def _two_view_starts():
+    """Per frame of a front+45 clip, matched without tracking: (matcher, inputs, sees, combined scorer,
+    start): each view's arm inputs (set in its scorers), the arms each view's segmentation found, the
+    views' refinement scorers combined, and the frame's pose moved off the input (elbows + 0.1)."""
     from armpose_gpu.eval.multiview import MultiViewScene
     from armpose_gpu.eval.rigs import rig
     from armpose_gpu.matching.multiview import CombinedScorer
@@ -124,15 +127,20 @@ def test_two_views_refine_in_one_submit_as_the_host_does(gpu):
     frames = [scene.render(q).frames for q in procedural_motion(6, seed=9)]
     m = ap.Matcher(list(cams), BODY, track=False)
     m.set_background(scene.backgrounds)
-    cfg, limits = MatchConfig(), JointLimits()
     for fr in frames:
         r = m.match_frame(fr)
-        # the arms each view's segmentation found (their inputs are set in the views' scorers)
-        sees = np.array([[v.last_segmentation.arms[s].usable for s in (0, 1)] for v in m.views])
+        inputs = [v.last_segmentation.arms for v in m.views]
+        sees = np.array([[a.usable for a in inp] for inp in inputs])
         combined = CombinedScorer([v.refiner.scorer for v in m.views], sees)
         start = r.pose_array()
         start = np.where(np.isnan(start), ap.Pose.rest().to_array(), start)
         start[8:10] += 0.1
+        yield m, inputs, sees, combined, start
+
+
+def test_two_views_refine_in_one_submit_as_the_host_does(gpu):
+    cfg, limits = MatchConfig(), JointLimits()
+    for _, _, sees, combined, start in _two_view_starts():
         want = refine_bones(combined, start, list(sees.any(axis=0)), cfg, limits)
         n0 = submits()
         got = combined.refine_on_gpu(start, list(sees.any(axis=0)), cfg, limits)
@@ -147,25 +155,11 @@ def test_the_loops_view_scores_are_what_each_view_measures_of_the_refined_pose(g
     of the refined pose is the one the loop held, they are view_scores' answer, the matcher's per-view
     scores, without a submit of their own; where it is not, loop_view_scores gives None (view_scores
     then measures)."""
-    from armpose_gpu.eval.multiview import MultiViewScene
-    from armpose_gpu.eval.rigs import rig
-    from armpose_gpu.matching.multiview import CombinedScorer, loop_view_scores, view_scores
+    from armpose_gpu.matching.multiview import loop_view_scores, view_scores
 
-    cams = rig("front+45", (320, 240)).cameras
-    scene = MultiViewScene.capsules(cams, BODY, noise_sigma=2.0, seed=2)
-    frames = [scene.render(q).frames for q in procedural_motion(6, seed=9)]
-    m = ap.Matcher(list(cams), BODY, track=False)
-    m.set_background(scene.backgrounds)
     cfg, limits = MatchConfig(), JointLimits()
     compared = 0
-    for fr in frames:
-        r = m.match_frame(fr)
-        inputs = [v.last_segmentation.arms for v in m.views]
-        sees = np.array([[a.usable for a in inp] for inp in inputs])
-        combined = CombinedScorer([v.refiner.scorer for v in m.views], sees)
-        start = r.pose_array()
-        start = np.where(np.isnan(start), ap.Pose.rest().to_array(), start)
-        start[8:10] += 0.1
+    for m, inputs, sees, combined, start in _two_view_starts():
         out = {}
         pose, scores, _ = combined.refine_on_gpu(start, list(sees.any(axis=0)), cfg, limits, out=out)
         known = loop_view_scores(m.views, sees, pose, out)

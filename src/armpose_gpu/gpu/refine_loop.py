@@ -34,11 +34,13 @@ VIEW_STRIDE = 64
 LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
     "cam0", "cam1", "cam2", "shoulder0", "shoulder1", "lengths", "bone", "steps", "limits"
 )] + [("image", "<i4", 4), ("views", "<i4", 4), ("vis", "<f4", (6, 4))])  # fmt: skip
+MAX_VIEW_SCORES = 4  # the views whose eq.(2) an arm's state keeps
 # per arm: shoulder quaternion; elbow, steps, best score; active, iterations, rescore, moved; the start's
 # score (the first iteration's) and the gate of a search recorded after the loop (score.wgsl main); the
 # best score's terms, eq.(2) in each of the first MAX_VIEW_SCORES views
-ARM_STATE = np.dtype([("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4), ("views", "<f4", 4)])
-MAX_VIEW_SCORES = 4
+ARM_STATE = np.dtype(
+    [("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4), ("views", "<f4", MAX_VIEW_SCORES)]
+)
 CANDIDATES = 2 * PER_ARM
 assert CANDIDATES <= VIEW_STRIDE
 

@@ -8,7 +8,7 @@ import wgpu
 from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.solids import N_CAPSULES, capsules, static_solids
-from .bitmask import TILE_ROWS, WORD_BITS
+from .bitmask import TILE_ROWS, WORD_BITS, words_for
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback
 
 __all__ = ["SilhouetteKernel", "PARAMS_DTYPE", "mask_tiles", "capsule_stadiums", "ALL_SOLIDS"]
@@ -91,7 +91,7 @@ def mask_tiles(camera: Camera, body: BodyModel, rows: np.ndarray, size, image) -
     """
     w, h = int(size[0]), int(size[1])
     n = len(rows)
-    words, blocks = -(-w // WORD_BITS), -(-h // TILE_ROWS)
+    words, blocks = words_for(w), -(-h // TILE_ROWS)
     off = rows[:, 14, :2].astype(np.float64)  # (n, 2)
     x0 = off[:, 0, None] + WORD_BITS * np.arange(words)[None]  # (n, words) first pixel of each tile
     y0 = off[:, 1, None] + TILE_ROWS * np.arange(blocks)[None]

@@ -297,11 +297,12 @@ def refine_from_starts(
 
     found = np.asarray(sees).any(axis=0)
     library_poses = views[0].library.poses
-    out = refined_views or {}
     if refined is None:
         tracked = [src == "tracking" for src in source]
         out = {}
         refined = refine_views(views, sees, pose, scores, inputs, config, backend, tracked, out=out)
+    else:
+        out = refined_views or {}
     # each view's eq.(2) of the refined pose as the loop measured it, where that is what view_scores measures
     known = loop_view_scores(views, sees, refined[0], out)
     pose, scores, iterations = (np.array(x) for x in refined)
