@@ -6,12 +6,16 @@
 // perturbations, forward kinematics (model/pose.py), bones (matching/bone.py: _bone_world, the held
 // visibility, bone_boxes) and acceptance rule this file follows step for step, in f32.
 //
+// Several starts (refine_loop.py run_starts): P poses refined side by side, each its own pair of arms in
+// the state (chain a = 2 p + s: start p, arm s), its own held visibility, its candidates after the last
+// start's; every chain's steps are those of a run of its start alone.
+//
 // Entry points:
-//   perturb_main  candidate i of 2 x 17 (arm i / 17; k = i % 17: 0 the current pose, 1..8 the shoulder
+//   perturb_main  candidate i of 2 P x 17 (chain a = i / 17, arm s = a % 2; k = i % 17: 0 the current pose, 1..8 the shoulder
 //                 rotated about the sign combinations of its own axes, 9..16 the elbow by -4..-1, +1..+4
 //                 elbow steps): its pose into `poses`, its bone in this view (3 visible stretches) and
 //                 box into this view's `table` in bones_main's layout
-//   choose_main   per arm (one lane for both): a candidate's score is the mean of its eq.(2) over the
+//   choose_main   per arm (lane p for start p's two): a candidate's score is the mean of its eq.(2) over the
 //                 views that see the arm (matching/multiview.py CombinedScorer); the first iteration
 //                 takes the current pose's (kept in the arm's `start` too: the tracking score); the best
 //                 perturbation is taken when it beats it by 1e-7, else the arm's steps shrink, and it
@@ -23,15 +27,16 @@
 // after it are the ungated run's, step for step.
 //
 // Several views: one LoopParams and one table per view (perturb_main and bones_main once per view),
-// the state, the poses and the scores (view v's from VIEW_STRIDE x v, where its bones_main writes them) shared.
+// the state, the poses and the scores (view v's from the stride lp.views.w x v, where its bones_main writes
+// them) shared.
 //
 // Bindings (group 0):
 //   0  uniform            lp     : LoopParams (this view's camera and visibility, the body, the schedule)
-//   1  storage            arms   : array<Arm, 2>, the state of each arm (read and written)
+//   1  storage            arms   : array<Arm>, the state of each chain, 2 per start (read and written)
 //   2  storage            table  : array<vec4<i32>>, 5 per candidate: [box], [arm, R, 0, 0], 3 x segment
 //   3  storage            poses  : array<vec4<f32>>, 2 per candidate: quaternion (w, x, y, z), (elbow, 0, 0, 0)
-//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate, view v's from VIEW_STRIDE x v
-// Workgroup: 64 x 1 x 1; dispatch (1, 1, 1) for both entry points.
+//   4  read-only storage  scores : array<f32>, bones_main's eq.(2) per candidate, view v's from lp.views.w x v
+// Workgroup: 64 x 1 x 1; dispatch (ceil(2 P x 17 / 64), 1, 1) for perturb_main, (1, 1, 1) for choose_main.
 
 struct LoopParams {
     cam0: vec4<f32>,        // the working camera's C (eq.(1)), row 0
@@ -43,9 +48,9 @@ struct LoopParams {
     bone: vec4<f32>,        // where the bone starts along the upper arm, how far short of the tips it ends
     steps: vec4<f32>,       // step_shrink, 0, 0, 0
     limits: vec4<f32>,      // elbow min, elbow max, 0, 0
-    image: vec4<i32>,       // width, height, grade radius R, 0
-    views: vec4<i32>,       // views, a bit per view that sees arm 0, the same for arm 1, 0
-    vis: array<vec4<f32>, 6>,  // per arm and link (upper arm's skin, forearm, hand): t0, t1, hidden (1), 0
+    image: vec4<i32>,       // width, height, grade radius R, the starts P
+    views: vec4<i32>,       // views, a bit per view that sees arm 0, the same for arm 1, the scores' stride per view
+    vis: array<vec4<f32>, 48>,  // per chain (6 x MAX_STARTS) and link (upper arm's skin, forearm, hand): t0, t1, hidden (1), 0
 };
 
 struct Arm {
@@ -62,13 +67,13 @@ struct Arm {
 };
 
 @group(0) @binding(0) var<uniform> lp: LoopParams;
-@group(0) @binding(1) var<storage, read_write> arms: array<Arm, 2>;
+@group(0) @binding(1) var<storage, read_write> arms: array<Arm>;
 @group(0) @binding(2) var<storage, read_write> table: array<vec4<i32>>;
 @group(0) @binding(3) var<storage, read_write> poses: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> scores: array<f32>;
 
 const PER_ARM: u32 = 17u;
-const VIEW_STRIDE: u32 = 64u;  // scores between one view's and the next's (256 bytes: bones_main writes there)
+const MAX_STARTS: u32 = 8u;  // the starts of one run: LoopParams.vis holds 3 links of 2 arms each
 const EMPTY: f32 = -1.0e6;  // both ends of a hidden link (reference/bone.py EMPTY)
 const MAX_VIEW_SCORES: u32 = 4u;  // the views whose eq.(2) an arm's state keeps (Arm.views)
 
@@ -101,14 +106,15 @@ fn project(p: vec3<f32>) -> vec2<f32> {
 
 
 @compute @workgroup_size(64, 1, 1)
-fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = lid.x;
-    if (i >= 2u * PER_ARM) {
+fn perturb_main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= 2u * PER_ARM * u32(lp.image.w)) {
         return;
     }
-    let s = i / PER_ARM;
+    let a = i / PER_ARM;
+    let s = a % 2u;
     let k = i % PER_ARM;
-    let arm = arms[s];
+    let arm = arms[a];
     if (arm.flags.x == 0 || (k == 0u && arm.flags.z == 0) || (k > 0u && gated_start(arm))) {
         // an arm that stopped (or was never refined), the current pose once scored, and the
         // perturbations of a gated run's first pass (its starts only): an empty box, which bones_main
@@ -159,7 +165,7 @@ fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
     var hi = vec2<f32>(-1.0e30, -1.0e30);
     var any_seen = false;
     for (var j = 0u; j < 3u; j = j + 1u) {
-        let v = lp.vis[3u * s + j];
+        let v = lp.vis[3u * a + j];
         var seg = vec4<f32>(EMPTY, EMPTY, EMPTY, EMPTY);
         if (v.z < 0.5) {
             let a = pts[j];
@@ -191,12 +197,13 @@ fn perturb_main(@builtin(local_invocation_id) lid: vec3<u32>) {
 
 // candidate c's score: the mean of its eq.(2) over the views that see arm s (1 where none does)
 fn mean_score(s: u32, c: u32) -> f32 {
+    let stride = u32(lp.views.w);
     let sees = u32(select(lp.views.y, lp.views.z, s == 1u));
     var total = 0.0;
     var count = 0.0;
     for (var v = 0u; v < u32(lp.views.x); v = v + 1u) {
         if ((sees & (1u << v)) != 0u) {
-            total = total + scores[VIEW_STRIDE * v + c];
+            total = total + scores[stride * v + c];
             count = count + 1.0;
         }
     }
@@ -210,7 +217,7 @@ fn mean_score(s: u32, c: u32) -> f32 {
 fn view_scores(c: u32) -> vec4<f32> {
     var out = vec4<f32>(0.0);
     for (var v = 0u; v < min(u32(lp.views.x), MAX_VIEW_SCORES); v = v + 1u) {
-        out[v] = scores[VIEW_STRIDE * v + c];
+        out[v] = scores[u32(lp.views.w) * v + c];
     }
     return out;
 }
@@ -220,14 +227,15 @@ fn gated_start(arm: Arm) -> bool {
     return arm.flags.x != 0 && arm.flags.z != 0 && arm.start.y >= 0.0;
 }
 
-// one iteration's choice for arm s: its start's score taken in the first, then the best perturbation
-// when it beats the current score by 1e-7, else the steps shrink
-fn choose(s: u32, state: Arm) -> Arm {
+// one iteration's choice for chain a (arm a % 2): its start's score taken in the first, then the best
+// perturbation when it beats the current score by 1e-7, else the steps shrink
+fn choose(a: u32, state: Arm) -> Arm {
     var arm = state;
     if (arm.flags.x == 0) {
         return arm;
     }
-    let base = PER_ARM * s;
+    let s = a % 2u;
+    let base = PER_ARM * a;
     if (arm.flags.z != 0) {
         arm.e.w = mean_score(s, base);
         arm.views = view_scores(base);
@@ -262,12 +270,15 @@ fn choose(s: u32, state: Arm) -> Arm {
 
 @compute @workgroup_size(64, 1, 1)
 fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
-    // one lane for both arms: a gated start decides for both
-    if (lid.x != 0u) {
+    // lane p for start p's two arms: a gated start decides for both
+    let p = lid.x;
+    if (p >= u32(lp.image.w)) {
         return;
     }
-    var a0 = arms[0];
-    var a1 = arms[1];
+    let c0 = 2u * p;
+    let c1 = c0 + 1u;
+    var a0 = arms[c0];
+    var a1 = arms[c1];
     let g0 = gated_start(a0);
     let g1 = gated_start(a1);
     if (g0 || g1) {
@@ -276,15 +287,15 @@ fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
         // start the search gives (which the other arm's occlusion depends on)
         var fails = false;
         if (g0) {
-            a0.e.w = mean_score(0u, 0u);
-            a0.views = view_scores(0u);
+            a0.e.w = mean_score(0u, PER_ARM * c0);
+            a0.views = view_scores(PER_ARM * c0);
             a0.start.x = a0.e.w;
             a0.flags.z = 0;
             fails = fails || a0.start.x > a0.start.y;
         }
         if (g1) {
-            a1.e.w = mean_score(1u, PER_ARM);
-            a1.views = view_scores(PER_ARM);
+            a1.e.w = mean_score(1u, PER_ARM * c1);
+            a1.views = view_scores(PER_ARM * c1);
             a1.start.x = a1.e.w;
             a1.flags.z = 0;
             fails = fails || a1.start.x > a1.start.y;
@@ -294,9 +305,9 @@ fn choose_main(@builtin(local_invocation_id) lid: vec3<u32>) {
             a1.flags.x = 0;
         }
     } else {
-        a0 = choose(0u, a0);
-        a1 = choose(1u, a1);
+        a0 = choose(c0, a0);
+        a1 = choose(c1, a1);
     }
-    arms[0] = a0;
-    arms[1] = a1;
+    arms[c0] = a0;
+    arms[c1] = a1;
 }

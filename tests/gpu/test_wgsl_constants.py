@@ -64,7 +64,8 @@ CONSTANTS = {
     ("grade", "MAX_ROWS"): morphology.GRADE_TILE_H
     + 2 * morphology.MAX_RADIUS,  # rows a tile reads, radius <= MAX_RADIUS
     ("refine_loop", "PER_ARM"): refine_loop.PER_ARM,  # candidates per arm and iteration, as run() sizes them
-    ("refine_loop", "VIEW_STRIDE"): refine_loop.VIEW_STRIDE,  # scores per view in the lead's buffer
+    # the starts one run refines side by side: LoopParams.vis has room for each one's arms
+    ("refine_loop", "MAX_STARTS"): refine_loop.LOOP_PARAMS["vis"].shape[0] // 6,
     ("refine_loop", "EMPTY"): float(EMPTY[0]),  # a hidden link's ends, as reference.bone draws them
     # the views whose eq.(2) an arm's state keeps, as run_and_search reads them back
     ("refine_loop", "MAX_VIEW_SCORES"): refine_loop.ARM_STATE["views"].shape[0],

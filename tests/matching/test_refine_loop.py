@@ -14,7 +14,7 @@ from armpose_gpu.gpu.kernel import submits
 from armpose_gpu.matching import BoneScorer, MatchConfig
 from armpose_gpu.matching.refinement import refine_bones
 from armpose_gpu.model import JointLimits
-from armpose_gpu.model.pose import ARM
+from armpose_gpu.model.pose import ARM, ELBOW, SHOULDER
 
 CAMERA = default_camera((320, 240))
 BODY = ap.BodyModel()
@@ -181,3 +181,37 @@ def test_the_loops_view_scores_are_what_each_view_measures_of_the_refined_pose(g
         assert loop_view_scores(m.views, sees, pose, other) is None
         assert loop_view_scores(m.views, sees, pose, {}) is None
     assert compared >= 12
+
+
+def test_several_starts_refine_side_by_side_each_as_it_would_alone(gpu):
+    """run_starts (the second starts of refine_from_starts): P poses in one submit, each chain's steps those
+    of its run alone and of the host's loop, each start with its own held visibility; past MAX_STARTS
+    in a second submit."""
+    from armpose_gpu.gpu.refine_loop import MAX_STARTS
+
+    cfg, limits = MatchConfig(), JointLimits()
+    rng = np.random.default_rng(5)
+    checked = 0
+    for i, (_, _, sees, combined, start) in enumerate(_two_view_starts()):
+        found = list(sees.any(axis=0))
+        n = MAX_STARTS + 2 if i == 0 else 5
+        starts = np.repeat(start[None], n, axis=0)
+        elbows = list(ELBOW)
+        starts[:, elbows] += rng.uniform(-0.6, 0.6, (n, 2))  # elbows apart: each chain its own way
+        starts[:, elbows] = np.clip(starts[:, elbows], limits.elbow_min, limits.elbow_max)
+        # a different visibility per start: the left arm in the right one's shoulder rotation
+        starts[1::2, SHOULDER[0]] = starts[1::2, SHOULDER[1]]
+        n0 = submits()
+        got = combined.refine_starts_on_gpu(starts, cfg, limits)
+        assert submits() - n0 == -(-n // MAX_STARTS)
+        assert len(got) == n
+        for p, row in zip(starts, got):
+            alone = combined.refine_on_gpu(p, found, cfg, limits)
+            for a, b in zip(row, alone):
+                np.testing.assert_array_equal(a, b)  # the same f32 steps, side by side or alone
+            want = refine_bones(combined, p, found, cfg, limits)
+            np.testing.assert_array_equal(row[2], want[2])
+            np.testing.assert_allclose(row[1], want[1], atol=2e-6)
+            np.testing.assert_allclose(row[0], want[0], atol=1e-5)
+            checked += 1
+    assert checked >= 20

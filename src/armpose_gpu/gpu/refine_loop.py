@@ -24,16 +24,27 @@ import wgpu
 
 from .kernel import STORAGE_RO, STORAGE_RW, UNIFORM, GrowBuffer, Kernel, Readback, open_pass, submit
 
-__all__ = ["RefineLoop", "LoopRun", "run_views", "run_and_search", "PER_ARM", "VIEW_STRIDE", "MAX_VIEW_SCORES"]
+__all__ = [
+    "RefineLoop",
+    "LoopRun",
+    "run_views",
+    "run_and_search",
+    "run_starts",
+    "PER_ARM",
+    "VIEW_STRIDE",
+    "MAX_VIEW_SCORES",
+    "MAX_STARTS",
+]
 
 PER_ARM = 17  # candidates per arm and iteration: the current pose, 8 shoulder and 8 elbow perturbations
-# f32 scores between one view's and the next's in the lead's scores buffer: 256 bytes, the largest
+# each view's f32 scores in the lead's scores buffer start at a multiple of this: 256 bytes, the largest
 # storage-buffer offset alignment WebGPU allows, so that each view's bones_main writes there itself
 VIEW_STRIDE = 64
+MAX_STARTS = 8  # the poses one run refines side by side (run_starts; LoopParams.vis has room for their arms)
 
 LOOP_PARAMS = np.dtype([(name, "<f4", 4) for name in (
     "cam0", "cam1", "cam2", "shoulder0", "shoulder1", "lengths", "bone", "steps", "limits"
-)] + [("image", "<i4", 4), ("views", "<i4", 4), ("vis", "<f4", (6, 4))])  # fmt: skip
+)] + [("image", "<i4", 4), ("views", "<i4", 4), ("vis", "<f4", (6 * MAX_STARTS, 4))])  # fmt: skip
 MAX_VIEW_SCORES = 4  # the views whose eq.(2) an arm's state keeps
 # per arm: shoulder quaternion; elbow, steps, best score; active, iterations, rescore, moved; the start's
 # score (the first iteration's) and the gate of a search recorded after the loop (score.wgsl main); the
@@ -41,8 +52,12 @@ MAX_VIEW_SCORES = 4  # the views whose eq.(2) an arm's state keeps
 ARM_STATE = np.dtype(
     [("q", "<f4", 4), ("e", "<f4", 4), ("flags", "<i4", 4), ("start", "<f4", 4), ("views", "<f4", MAX_VIEW_SCORES)]
 )
-CANDIDATES = 2 * PER_ARM
-assert CANDIDATES <= VIEW_STRIDE
+CANDIDATES = 2 * PER_ARM  # per start
+
+
+def view_stride(starts: int) -> int:
+    """Scores between one view's and the next's in the lead's buffer for a run of ``starts`` poses."""
+    return -(-CANDIDATES * starts // VIEW_STRIDE) * VIEW_STRIDE
 
 
 class RefineLoop(Kernel):
@@ -102,17 +117,21 @@ class RefineLoop(Kernel):
         sees = np.array([found], dtype=bool)
         return run_views([self], pose, sees, [visible], config, limits, [radius], tracked=tracked)
 
-    def _write_params(self, sees: np.ndarray, visible, config, limits, radius: int) -> None:
+    def _write_params(self, sees: np.ndarray, visibles: list, config, limits, radius: int) -> None:
+        """This view's uniform for a run of ``len(visibles)`` starts, ``visibles[p]`` start p's (2, 3, 2)
+        visible stretches in this view (None: all of every link)."""
         p = self._base.copy()
+        n = len(visibles)
         p["steps"][:2] = (config.step_shrink, 0.0)  # each arm's smallest step is in its state
         p["limits"][:2] = (limits.elbow_min, limits.elbow_max)
-        p["image"][:3] = (*self.camera.image_size, int(radius))
+        p["image"] = (*self.camera.image_size, int(radius), n)
         bits = [int(sum(1 << u for u in range(len(sees)) if sees[u, s])) for s in (0, 1)]
-        p["views"][:3] = (len(sees), *bits)
-        vis = np.tile([0.0, 1.0], (2, 3, 1)) if visible is None else np.asarray(visible, dtype=np.float64)
-        hidden = np.isnan(vis[..., 0])
-        p["vis"][:, :2] = np.where(hidden[..., None], 0.0, vis).reshape(6, 2)
-        p["vis"][:, 2] = hidden.reshape(6)
+        p["views"] = (len(sees), *bits, view_stride(n))
+        for k, visible in enumerate(visibles):
+            vis = np.tile([0.0, 1.0], (2, 3, 1)) if visible is None else np.asarray(visible, dtype=np.float64)
+            hidden = np.isnan(vis[..., 0])
+            p["vis"][6 * k : 6 * k + 6, :2] = np.where(hidden[..., None], 0.0, vis).reshape(6, 2)
+            p["vis"][6 * k : 6 * k + 6, 2] = hidden.reshape(6)
         self.device.queue.write_buffer(self.params, 0, p.tobytes())
 
 
@@ -172,29 +191,81 @@ def run_and_search(
     ``tracked[s]``: arm ``s`` starts from the previous frame's pose, with MatchConfig.first_steps's
     finer first steps; each arm stops once its shoulder step falls below min_step_fraction of its
     first."""
+    runs = _run(
+        loops,
+        np.asarray(pose, dtype=np.float64)[None],
+        sees,
+        [[vis] for vis in visibles],
+        config,
+        limits,
+        radii,
+        gates=gates,
+        searches=searches,
+        refine=refine,
+        tracked=tracked,
+    )
+    return runs[0]
+
+
+def run_starts(loops: list, poses, sees, visibles: list, config, limits, radii: list) -> list:
+    """The refinement of each of ``poses`` (P, 10) over the views, side by side in one submit (several
+    submits past MAX_STARTS): the same steps as :func:`run_views` of each pose alone, from scratch (no
+    arm tracked). ``visibles[v][p]``: pose p's (2, 3, 2) visible stretches in view v (None: all of every
+    link). Returns one :class:`LoopRun` per pose, in order."""
+    poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+    runs: list = []
+    for at in range(0, len(poses), MAX_STARTS):
+        part = slice(at, at + MAX_STARTS)
+        runs += _run(loops, poses[part], sees, [list(vis[part]) for vis in visibles], config, limits, radii)
+    return runs
+
+
+def _run(
+    loops: list,
+    poses: np.ndarray,
+    sees,
+    visibles: list,
+    config,
+    limits,
+    radii: list,
+    *,
+    gates=None,
+    searches=(),
+    refine: bool = True,
+    tracked=(False, False),
+) -> list:
+    """The loop of :func:`run_and_search` over P = len(``poses``) <= MAX_STARTS starts, chain 2 p + s the
+    state of start p's arm s (``gates`` and ``tracked`` apply to every start); one LoopRun per start."""
     from ..model.pose import ELBOW, SHOULDER
 
+    n = len(poses)
+    if not 1 <= n <= MAX_STARTS:
+        raise ValueError(f"a run refines 1 to {MAX_STARTS} starts, got {n}")
     lead = loops[0]
     sees = np.asarray(sees, dtype=bool)
     found = sees.any(axis=0)
-    state = np.zeros(2, ARM_STATE)
+    state = np.zeros(2 * n, ARM_STATE)
     first, stop = config.first_steps(tracked), config.stop_steps(tracked)
-    for s in (0, 1):
-        state["q"][s] = pose[SHOULDER[s]]
-        state["e"][s] = (pose[ELBOW[s]], first[s, 0], first[s, 1], np.inf)
-        state["flags"][s] = (int(found[s]), 0, 1, 0)
-        # the arm stops when its shoulder step is below stop[s, 0]
-        state["start"][s] = (np.inf, -1.0 if gates is None else gates[s], stop[s, 0], 0.0)
+    for p, pose in enumerate(poses):
+        for s in (0, 1):
+            a = 2 * p + s
+            state["q"][a] = pose[SHOULDER[s]]
+            state["e"][a] = (pose[ELBOW[s]], first[s, 0], first[s, 1], np.inf)
+            state["flags"][a] = (int(found[s]), 0, 1, 0)
+            # the arm stops when its shoulder step is below stop[s, 0]
+            state["start"][a] = (np.inf, -1.0 if gates is None else gates[s], stop[s, 0], 0.0)
     lead.state.write(state)
-    lead.scores.ensure(4 * VIEW_STRIDE * len(loops))
+    candidates, stride = CANDIDATES * n, view_stride(n)
+    lead.poses.ensure(32 * candidates)
+    lead.scores.ensure(4 * stride * len(loops))
     searches = [(kernel, np.ascontiguousarray(c, dtype=np.uint32)) for kernel, c in searches]
     for kernel, c in searches:  # every buffer the search writes made before any pass is recorded
-        kernel.prepare_templates(max(len(c), CANDIDATES))
+        kernel.prepare_templates(max(len(c), candidates))
     groups = []
     for v, loop in enumerate(loops):
         loop._write_params(sees, visibles[v], config, limits, radii[v])
-        loop.score.bone_table.ensure(5 * 16 * CANDIDATES)
-        loop.score.prepare_bones(CANDIDATES)  # its uniform and its scores' room, before any pass
+        loop.score.bone_table.ensure(5 * 16 * candidates)
+        loop.score.prepare_bones(candidates)  # its uniform and its scores' room, before any pass
         groups.append(
             loop._bind(("run", id(lead)), [loop.params, lead.state, loop.score.bone_table, lead.poses, lead.scores])
         )
@@ -204,20 +275,21 @@ def run_and_search(
     if gated:  # a first pass that scores the starts; without refine the only one
         passes = 1 + (config.refine_iterations if refine else 0)
     # every iteration of every view in one compute pass, each view's bones_main writing its scores
-    # into the lead's buffer (view v's from VIEW_STRIDE x v), which choose_main reads
+    # into the lead's buffer (view v's from stride x v), which choose_main reads
     bones = [
-        loop.score.bones_group((lead.scores, 4 * VIEW_STRIDE * v, 4 * CANDIDATES), ("loop", id(lead), v))
+        loop.score.bones_group((lead.scores, 4 * stride * v, 4 * candidates), ("loop", id(lead), v))
         for v, loop in enumerate(loops)
     ]
+    lanes = -(-candidates // 64)  # perturb_main's workgroups of 64 lanes
     pass_ = open_pass(enc, "refine_loop")
     for _ in range(passes):
         for v, loop in enumerate(loops):
-            loop._dispatch(enc, groups[v], 1, entry="perturb_main", into=pass_)
-            loop.score.encode_bones_table(enc, CANDIDATES, group=bones[v], into=pass_)
+            loop._dispatch(enc, groups[v], lanes, entry="perturb_main", into=pass_)
+            loop.score.encode_bones_table(enc, candidates, group=bones[v], into=pass_)
         lead._dispatch(enc, groups[0], 1, entry="choose_main", into=pass_)
     if pass_ is not None:
         pass_.end()
-    nbytes = 2 * ARM_STATE.itemsize
+    nbytes = 2 * n * ARM_STATE.itemsize
     sizes = []
     for kernel, c in searches:
         sizes.append(kernel.encode_templates(enc, c, gate=lead.state) if len(c) else 0)
@@ -230,22 +302,27 @@ def run_and_search(
         offset += size
     submit(lead.device, [enc.finish()])
     data = lead.readback.read(offset)
-    out = np.frombuffer(data[:nbytes], ARM_STATE)
+    states = np.frombuffer(data[:nbytes], ARM_STATE).reshape(n, 2)
     searched, at = [], nbytes
     for size in sizes:
         searched.append(np.frombuffer(data[at : at + size], np.float32).astype(np.float64))
         at += size
-    result = np.array(pose, dtype=np.float64)
-    for s in (0, 1):
-        if found[s] and out["flags"][s, 3]:  # an arm that took no step keeps its pose exactly
-            result[SHOULDER[s]] = out["q"][s]
-            result[ELBOW[s]] = out["e"][s, 0]
     n_views = len(loops)
-    return LoopRun(
-        result,
-        out["e"][:, 3].astype(np.float64),
-        out["flags"][:, 1].astype(int),
-        out["start"][:, 0].astype(np.float64),
-        searched,
-        out["views"][:, :n_views].T.astype(np.float64) if n_views <= MAX_VIEW_SCORES else None,
-    )
+    runs = []
+    for pose, out in zip(poses, states):
+        result = np.array(pose, dtype=np.float64)
+        for s in (0, 1):
+            if found[s] and out["flags"][s, 3]:  # an arm that took no step keeps its pose exactly
+                result[SHOULDER[s]] = out["q"][s]
+                result[ELBOW[s]] = out["e"][s, 0]
+        runs.append(
+            LoopRun(
+                result,
+                out["e"][:, 3].astype(np.float64),
+                out["flags"][:, 1].astype(int),
+                out["start"][:, 0].astype(np.float64),
+                searched,
+                out["views"][:, :n_views].T.astype(np.float64) if n_views <= MAX_VIEW_SCORES else None,
+            )
+        )
+    return runs

@@ -112,6 +112,21 @@ class CombinedScorer:
             out.update(views=got.views, visibles=visibles)
         return got.pose, got.scores, got.iterations
 
+    def refine_starts_on_gpu(self, poses, config, limits) -> list | None:
+        """:meth:`refine_on_gpu` of each of ``poses`` (P, 10) from scratch, side by side in one submit
+        (:func:`~armpose_gpu.gpu.refine_loop.run_starts`: each the steps of its run alone); a list of
+        (pose, scores, iterations) per start, or None where a view's scorer cannot (then the host refines)."""
+        from ..gpu.refine_loop import run_starts
+
+        loops = gpu_loops(self.scorers)
+        if loops is None:
+            return None
+        poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
+        visibles = [[s.start_visibility(p) for p in poses] for s in self.scorers]
+        radii = [s.radius for s in self.scorers]
+        runs = run_starts(loops, poses, self.sees, visibles, config, limits, radii)
+        return [(r.pose, r.scores, r.iterations) for r in runs]
+
 
 def search_views(
     views: list,
@@ -293,7 +308,7 @@ def refine_from_starts(
     (pose, scores, iterations), ``refined_views`` its GPU loop's view scores (Tracked.refined_views).
     An arm whose source is "tracking" is refined from the previous frame's pose, with the finer
     first steps (MatchConfig.first_steps). Returns (pose, scores, iterations)."""
-    from .refinement import refine_views
+    from .refinement import refine_views, refine_views_from
 
     found = np.asarray(sees).any(axis=0)
     library_poses = views[0].library.poses
@@ -312,11 +327,12 @@ def refine_from_starts(
             continue
         if not any(row[s] is not None and row[s] > DISAGREE for row in per_view):
             continue
-        only = sees & (np.arange(2) == s)  # refine this arm alone
-        for k in starts[s]:
-            start = pose.copy()
-            start[ARM[s]] = library_poses[k, ARM[s]]
-            alt_pose, alt_scores, alt_iterations = refine_views(views, only, start, np.ones(2), inputs, config, backend)
+        if not len(starts[s]):
+            continue
+        only = sees & (np.arange(2) == s)  # refine this arm alone, from each start (the other arm's as it is)
+        alts = np.repeat(pose[None], len(starts[s]), axis=0)
+        alts[:, ARM[s]] = library_poses[np.asarray(starts[s], dtype=int)][:, ARM[s]]
+        for alt_pose, alt_scores, alt_iterations in refine_views_from(views, only, alts, inputs, config, backend):
             iterations[s] += alt_iterations[s]
             if alt_scores[s] < scores[s]:
                 pose[ARM[s]] = alt_pose[ARM[s]]

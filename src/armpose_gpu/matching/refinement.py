@@ -38,6 +38,7 @@ __all__ = [
     "refine_bones",
     "run_schedule",
     "refine_views",
+    "refine_views_from",
     "Refiner",
     "SHOULDER_SIGNS",
     "ELBOW_STEPS",
@@ -282,6 +283,23 @@ def refine_views(
         tracked=tracked,
         out=out,
     )
+
+
+def refine_views_from(views: list, sees: np.ndarray, starts, inputs: list, config, backend=None) -> list:
+    """:func:`refine_views` of each of ``starts`` (P, 10) from scratch (no arm tracked), with the same
+    results: on the GPU side by side in one submit where every view's bones can refine there
+    (:meth:`~armpose_gpu.matching.multiview.CombinedScorer.refine_starts_on_gpu`), else one after
+    another. Returns (pose, scores, iterations per arm) per start, in order."""
+    from .multiview import CombinedScorer
+
+    starts = np.atleast_2d(np.asarray(starts, dtype=np.float64))
+    refiners = [v.refiner for v in views]
+    if refiners[0].with_bones:
+        combined = CombinedScorer([r.scorer for r in refiners], sees, backend)
+        got = combined.refine_starts_on_gpu(starts, config, refiners[0].limits)
+        if got is not None:
+            return got
+    return [refine_views(views, sees, start, np.ones(2), inputs, config, backend) for start in starts]
 
 
 @dataclass
