@@ -47,6 +47,24 @@ def test_counts_and_sizes_of_backgrounds_and_frames_fit_the_cameras(tmp_path):
         m.match_frame([bg, bg[::2, ::2]])
 
 
+def test_a_bad_frame_of_one_camera_is_refused_before_any_view_segments(tmp_path, monkeypatch):
+    """The views are prepared side by side (Matcher._prepare); a frame one camera cannot take stops the
+    frame before any view's segmentation learns from it, and the error is that camera's."""
+    m = small_matcher(tmp_path, [FRONT, SIDE, FRONT])
+    bg = np.zeros((240, 320, 3), np.uint8)
+    m.set_background([bg, bg, bg])
+    prepared = []
+    for v in m.views:
+        real = v.segmenter.prepare
+        monkeypatch.setattr(v.segmenter, "prepare", lambda f, real=real, v=v: prepared.append(v) or real(f))
+    for bad in (bg[::2, ::2], bg[..., 0], bg.astype(np.float32)):
+        with pytest.raises(ValueError, match="frame of camera 2"):
+            m.match_frame([bg, bg, bad])
+    assert prepared == []
+    r = m.match_frame([bg, bg, bg])
+    assert sorted(map(id, prepared)) == sorted(map(id, m.views)) and len(r.left.joints2d_views) == 3
+
+
 def test_one_camera_in_a_list_is_the_multi_view_form(tmp_path):
     m = small_matcher(tmp_path, [FRONT])
     bg = np.zeros((240, 320, 3), np.uint8)

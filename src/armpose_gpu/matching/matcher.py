@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import check_backend
+from .._checks import check_backend, check_image
 from ..backend import make_backend
 from ..camera.camera import Camera
 from ..model.body import BodyModel
@@ -97,6 +97,7 @@ class Matcher:
         self._previous: np.ndarray | None = None
         self._tracking_held = True  # every arm was tracked in the last frame that tracked (a guess, no result)
         self._frame_index = 0
+        self._view_pool: ThreadPoolExecutor | None = None  # several cameras: the views after the first prepared there
         self.views: list[View] = []
         if all(c.image_size is not None for c in cameras):
             self._setup([c.image_size for c in cameras])
@@ -217,8 +218,7 @@ class Matcher:
         several cameras a list of synchronised frames, one per camera in the cameras' order."""
         t0 = time.perf_counter()
         self._check_ready()
-        pending = [view.prepare(f, name) for view, (f, name) in zip(self.views, self._frames(frame))]
-        return self._match_prepared(pending, t0)
+        return self._match_prepared(self._prepare(frame), t0)
 
     def match_frames(self, frames: Iterable) -> Iterator[FrameResult]:
         """:meth:`match_frame` of each frame of ``frames`` (an iterable of what match_frame takes), in
@@ -238,7 +238,7 @@ class Matcher:
             except StopIteration:
                 return None
             t0 = time.perf_counter()
-            pending = [view.prepare(f, name) for view, (f, name) in zip(self.views, self._frames(frame))]
+            pending = self._prepare(frame)
             return pending, time.perf_counter() - t0
 
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="armpose-prepare") as pool:
@@ -251,6 +251,25 @@ class Matcher:
                 pending, prepare_s = got
                 # the frame's timings count its preparation, as match_frame's do
                 yield self._match_prepared(pending, time.perf_counter() - prepare_s)
+
+    def _prepare(self, frame) -> list:
+        """Each view's frame prepared (:meth:`View.prepare`: its segmentation up to the grading). With
+        several cameras every frame is checked first, then the views after the first are prepared on
+        worker threads beside the first (OpenCV and NumPy release the GIL there; each view's segmenter
+        is its own). The results are those of one view after another."""
+        frames = self._frames(frame)
+        if len(frames) == 1:
+            return [self.views[0].prepare(*frames[0])]
+        for view, (f, name) in zip(self.views, frames):
+            check_image(f, name, size=view.frame_size)  # a bad frame changes no view's models
+        if self._view_pool is None:
+            self._view_pool = ThreadPoolExecutor(max_workers=len(frames) - 1, thread_name_prefix="armpose-view")
+        ahead = [self._view_pool.submit(v.prepare, f, name) for v, (f, name) in zip(self.views[1:], frames[1:])]
+        try:
+            first = self.views[0].prepare(*frames[0])
+        finally:
+            rest = [a.result() for a in ahead]  # waited for even where the first fails
+        return [first, *rest]
 
     def _check_ready(self) -> None:
         if not self._ready or any(v.segmenter.background is None for v in self.views):
