@@ -50,7 +50,7 @@ struct LoopParams {
     limits: vec4<f32>,      // elbow min, elbow max, 0, 0
     image: vec4<i32>,       // width, height, grade radius R, the starts P
     views: vec4<i32>,       // views, a bit per view that sees arm 0, the same for arm 1, the scores' stride per view
-    vis: array<vec4<f32>, 48>,  // per chain (6 x MAX_STARTS) and link (upper arm's skin, forearm, hand): t0, t1, hidden (1), 0
+    vis: array<vec4<f32>, 6u * MAX_STARTS>,  // per start, arm and link (upper arm's skin, forearm, hand): t0, t1, hidden (1), 0
 };
 
 struct Arm {
@@ -168,10 +168,10 @@ fn perturb_main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let v = lp.vis[3u * a + j];
         var seg = vec4<f32>(EMPTY, EMPTY, EMPTY, EMPTY);
         if (v.z < 0.5) {
-            let a = pts[j];
-            let d = pts[j + 1u] - a;
-            let p0 = project(a + d * v.x);
-            let p1 = project(a + d * v.y);
+            let head = pts[j];
+            let d = pts[j + 1u] - head;
+            let p0 = project(head + d * v.x);
+            let p1 = project(head + d * v.y);
             seg = vec4<f32>(p0, p1);
             lo = min(lo, min(p0, p1));
             hi = max(hi, max(p0, p1));

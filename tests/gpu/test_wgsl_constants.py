@@ -90,8 +90,8 @@ WORKGROUPS = {
     ("score", "windows_main"): (8, 8, 1),
     ("score", "bones_main"): (8, 8, 1),
     ("score", "pairs_main"): (8, 8, 1),
-    ("refine_loop", "perturb_main"): (64, 1, 1),  # (1, 1, 1): 2 x PER_ARM candidates in one workgroup
-    ("refine_loop", "choose_main"): (64, 1, 1),  # (1, 1, 1): lanes 0 and 1, one per arm
+    ("refine_loop", "perturb_main"): (64, 1, 1),  # (ceil(2 x PER_ARM x starts / 64), 1, 1): a lane a candidate
+    ("refine_loop", "choose_main"): (64, 1, 1),  # (1, 1, 1): lane p for start p's two arms
     ("ceiling_flops", "main"): (64, 1, 1),  # (ceil(n / 64),)
     ("ceiling_copy", "main"): (64, 1, 1),  # (ceil(n_vec4 / 64), ...)
 }

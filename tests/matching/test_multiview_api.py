@@ -57,9 +57,12 @@ def test_a_bad_frame_of_one_camera_is_refused_before_any_view_segments(tmp_path,
     for v in m.views:
         real = v.segmenter.prepare
         monkeypatch.setattr(v.segmenter, "prepare", lambda f, real=real, v=v: prepared.append(v) or real(f))
-    for bad in (bg[::2, ::2], bg[..., 0], bg.astype(np.float32)):
-        with pytest.raises(ValueError, match="frame of camera 2"):
-            m.match_frame([bg, bg, bad])
+    for at in (0, 1, 2):
+        for bad in (bg[::2, ::2], bg[..., 0], bg.astype(np.float32)):
+            frames = [bg, bg, bg]
+            frames[at] = bad
+            with pytest.raises(ValueError, match=f"frame of camera {at}"):
+                m.match_frame(frames)
     assert prepared == []
     r = m.match_frame([bg, bg, bg])
     assert sorted(map(id, prepared)) == sorted(map(id, m.views)) and len(r.left.joints2d_views) == 3

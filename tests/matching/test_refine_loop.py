@@ -185,15 +185,16 @@ def test_the_loops_view_scores_are_what_each_view_measures_of_the_refined_pose(g
 
 def test_several_starts_refine_side_by_side_each_as_it_would_alone(gpu):
     """run_starts (the second starts of refine_from_starts): P poses in one submit, each chain's steps those
-    of its run alone and of the host's loop, each start with its own held visibility; past MAX_STARTS
-    in a second submit."""
+    of its run alone and of the host's loop, each start with its own held visibility; both arms, or one
+    (the second starts' case: the other arm's chains idle between the refined ones); past MAX_STARTS in a
+    second submit."""
     from armpose_gpu.gpu.refine_loop import MAX_STARTS
+    from armpose_gpu.matching.multiview import CombinedScorer
 
     cfg, limits = MatchConfig(), JointLimits()
     rng = np.random.default_rng(5)
-    checked = 0
-    for i, (_, _, sees, combined, start) in enumerate(_two_view_starts()):
-        found = list(sees.any(axis=0))
+    checked, differing = 0, 0
+    for i, (m, _, sees, _, start) in enumerate(_two_view_starts()):
         n = MAX_STARTS + 2 if i == 0 else 5
         starts = np.repeat(start[None], n, axis=0)
         elbows = list(ELBOW)
@@ -201,17 +202,24 @@ def test_several_starts_refine_side_by_side_each_as_it_would_alone(gpu):
         starts[:, elbows] = np.clip(starts[:, elbows], limits.elbow_min, limits.elbow_max)
         # a different visibility per start: the left arm in the right one's shoulder rotation
         starts[1::2, SHOULDER[0]] = starts[1::2, SHOULDER[1]]
-        n0 = submits()
-        got = combined.refine_starts_on_gpu(starts, cfg, limits)
-        assert submits() - n0 == -(-n // MAX_STARTS)
-        assert len(got) == n
-        for p, row in zip(starts, got):
-            alone = combined.refine_on_gpu(p, found, cfg, limits)
-            for a, b in zip(row, alone):
-                np.testing.assert_array_equal(a, b)  # the same f32 steps, side by side or alone
-            want = refine_bones(combined, p, found, cfg, limits)
-            np.testing.assert_array_equal(row[2], want[2])
-            np.testing.assert_allclose(row[1], want[1], atol=2e-6)
-            np.testing.assert_allclose(row[0], want[0], atol=1e-5)
-            checked += 1
-    assert checked >= 20
+        scorers = [v.refiner.scorer for v in m.views]
+        seen = [scorer.start_visibility(p) for scorer in scorers for p in starts]
+        differing += any(not np.array_equal(seen[0], x, equal_nan=True) for x in seen[1:n])
+        for case in (sees, sees & np.array([True, False])):
+            combined = CombinedScorer(scorers, case)
+            found = list(case.any(axis=0))
+            n0 = submits()
+            got = combined.refine_starts_on_gpu(starts, cfg, limits)
+            assert submits() - n0 == -(-n // MAX_STARTS)
+            assert len(got) == n
+            for p, row in zip(starts, got):
+                alone = combined.refine_on_gpu(p, found, cfg, limits)
+                for a, b in zip(row, alone):
+                    np.testing.assert_array_equal(a, b)  # the same f32 steps, side by side or alone
+                want = refine_bones(combined, p, found, cfg, limits)
+                np.testing.assert_array_equal(row[2], want[2])
+                np.testing.assert_allclose(row[1], want[1], atol=2e-6)
+                np.testing.assert_allclose(row[0], want[0], atol=1e-5)
+                checked += 1
+    assert checked >= 40
+    assert differing >= 3  # the starts of most frames are held with visibilities of their own

@@ -63,6 +63,24 @@ def test_adaptation_follows_the_light_but_not_the_subject():
     assert np.all(still.image == 100)  # adapt_rate 0: fixed
 
 
+def test_each_segmenter_adapts_its_own_copy_and_the_callers_model_stays_as_given(gpu):
+    """An adaptive model given to several cameras' segmenters (or kept by the caller) is not blended with
+    any camera's frames: each segmenter adapts a copy of its own."""
+    import armpose_gpu as ap
+    from armpose_gpu.segmentation import Segmenter
+
+    camera = default_camera((80, 60))
+    given = BackgroundModel(np.full((60, 80, 3), 100, np.uint8), adapt_rate=0.5)
+    segs = [Segmenter(camera, ap.BodyModel()) for _ in range(2)]
+    for seg in segs:
+        seg.set_background(given)
+    segs[0].segment(np.full((60, 80, 3), 103, np.uint8))  # a little brighter, in the first camera only
+    assert np.all(given.image == 100) and np.all(given._float == 100)
+    assert segs[0]._bg_work.image.mean() > 100 and np.all(segs[1]._bg_work.image == 100)
+    copy = given.copy()
+    assert copy.image is not given.image and (copy.noise_sigma, copy.adapt_rate) == (given.noise_sigma, 0.5)
+
+
 def test_bad_backgrounds_are_refused_clearly():
     with pytest.raises(ValueError, match="None"):
         BackgroundModel(None)

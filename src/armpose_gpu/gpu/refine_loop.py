@@ -241,6 +241,8 @@ def _run(
     n = len(poses)
     if not 1 <= n <= MAX_STARTS:
         raise ValueError(f"a run refines 1 to {MAX_STARTS} starts, got {n}")
+    if n > 1 and (gates is not None or len(searches)):
+        raise ValueError("gates and searches go with one start: score.wgsl's gate reads start 0's arms")
     lead = loops[0]
     sees = np.asarray(sees, dtype=bool)
     found = sees.any(axis=0)
@@ -277,7 +279,7 @@ def _run(
     # every iteration of every view in one compute pass, each view's bones_main writing its scores
     # into the lead's buffer (view v's from stride x v), which choose_main reads
     bones = [
-        loop.score.bones_group((lead.scores, 4 * stride * v, 4 * candidates), ("loop", id(lead), v))
+        loop.score.bones_group((lead.scores, 4 * stride * v, 4 * candidates), ("loop", id(lead), v, n))
         for v, loop in enumerate(loops)
     ]
     lanes = -(-candidates // 64)  # perturb_main's workgroups of 64 lanes

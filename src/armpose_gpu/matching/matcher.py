@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -255,8 +255,10 @@ class Matcher:
     def _prepare(self, frame) -> list:
         """Each view's frame prepared (:meth:`View.prepare`: its segmentation up to the grading). With
         several cameras every frame is checked first, then the views after the first are prepared on
-        worker threads beside the first (OpenCV and NumPy release the GIL there; each view's segmenter
-        is its own). The results are those of one view after another."""
+        worker threads beside the first (OpenCV and NumPy release the GIL there; each view's segmenter,
+        its colour models and its working background are its own). The results are those of one view
+        after another; the stage timings of the views (``skin_ms``, ``regions_ms``) add up each one's
+        own time, which may exceed the wall time the frame spent in them."""
         frames = self._frames(frame)
         if len(frames) == 1:
             return [self.views[0].prepare(*frames[0])]
@@ -268,8 +270,8 @@ class Matcher:
         try:
             first = self.views[0].prepare(*frames[0])
         finally:
-            rest = [a.result() for a in ahead]  # waited for even where the first fails
-        return [first, *rest]
+            wait(ahead)  # every view done before the frame ends, even where one fails (the first's error first)
+        return [first, *(a.result() for a in ahead)]
 
     def _check_ready(self) -> None:
         if not self._ready or any(v.segmenter.background is None for v in self.views):

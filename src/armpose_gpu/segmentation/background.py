@@ -114,6 +114,16 @@ class BackgroundModel:
         out._derived = {}
         return out
 
+    def copy(self) -> BackgroundModel:
+        """An independent model: the same image, noise and rate, its own blend state (what
+        :meth:`update` changes)."""
+        out = BackgroundModel.__new__(BackgroundModel)
+        out.__dict__.update(self.__dict__)
+        out.image = self.image.copy()
+        out._float = self._float.copy()
+        out._derived = dict(self._derived)  # replaced, never changed in place, by update
+        return out
+
     def undistorted(self, lens) -> BackgroundModel:
         """The model of the ideal camera: its image undistorted by the remap table of ``lens``
         (a :class:`~armpose_gpu.camera.camera.Camera` with distortion); the noise and rate kept."""

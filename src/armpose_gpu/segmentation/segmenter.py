@@ -206,7 +206,10 @@ class Segmenter:
         """One frame (H, W, 3) uint8 BGR without the subject, a list of them, or a BackgroundModel."""
         bg = background if isinstance(background, BackgroundModel) else BackgroundModel(background)
         self.background = bg
-        self._bg_work = bg.resized(self.camera.image_size)
+        work = bg.resized(self.camera.image_size)
+        # an adaptive model learns the light of this camera's frames: its own copy, so that the caller's
+        # model is left as given and cameras given one model do not blend each other's frames into it
+        self._bg_work = work.copy() if work is bg and bg.adapt_rate > 0 else work
         self.skin_model.reset()
 
     def reset_scene(self) -> None:
