@@ -32,6 +32,10 @@ view sees the arm). An arm counts where any view sees it. The default, front,
 runs exactly what one camera always did (the depth-branch oracle is one view's,
 so it is left out for more views). ``--touching`` also runs each scenario on
 the held-out frames where the forearms or hands touch ("<scenario>_touching").
+Each mode also gives ("wrist_seen") the wrist 2D error per arm apart for the
+frames whose true wrist shows in view 0 (the renderer's label at the projected
+wrist is the arm's) and for those where the torso, the head or the other arm
+hides it: no silhouette shows a hidden wrist, so the second is a guess's error.
 """
 
 from __future__ import annotations
@@ -122,6 +126,41 @@ def visible(labels) -> tuple[bool, bool]:
     return tuple(bool((labels == lab).sum() >= 30) for lab in (Label.LEFT, Label.RIGHT))
 
 
+def wrist_seen(labels: np.ndarray, truth2d: np.ndarray) -> tuple[bool, bool]:
+    """Per arm: its true wrist shows in the image (``truth2d`` (2, 4, 2) the true joints): the renderer's
+    label within a pixel of the projected wrist is the arm's, not the torso's, the head's or the other
+    arm's in front of it (hands behind the back hide it from a frontal camera)."""
+    h, w = labels.shape
+    out = []
+    for s, lab in enumerate((Label.LEFT, Label.RIGHT)):
+        x, y = (int(v) for v in np.rint(truth2d[s, JOINTS.index("wrist")]))
+        win = labels[max(y - 1, 0) : y + 2, max(x - 1, 0) : x + 2]
+        out.append(bool(0 <= x < w and 0 <= y < h and (win == int(lab)).any()))
+    return out[0], out[1]
+
+
+def seen_summary(rows: list) -> dict:
+    """The wrist 2D error (px, median and p90; NaN where the arm was not found) of each arm's frames whose
+    true wrist shows in view 0 and of those where it is hidden: ``rows`` per arm, (seen, error) pairs."""
+
+    def stats(errs):
+        e = np.asarray(errs, dtype=np.float64)
+        e = e[~np.isnan(e)]
+        return {
+            "n": int(len(errs)),
+            "median": float(np.median(e)) if len(e) else None,
+            "p90": float(np.percentile(e, 90)) if len(e) else None,
+        }
+
+    return {
+        side: {
+            kind: stats([err for seen, err in rows[s] if seen == want])
+            for kind, want in (("seen", True), ("hidden", False))
+        }
+        for s, side in enumerate(("left", "right"))
+    }
+
+
 def view_errors(errs, r, fr) -> None:
     """Append to ``errs[v][s]`` the elbow and wrist 2D errors of ``r.<arm>.joints2d_views[v]`` against
     view v's truth, for every view that sees the arm (NaN where the arm was not found)."""
@@ -210,6 +249,7 @@ def run(args) -> dict:
             oracle = [ArmErrors(), ArmErrors()]
             per_view = [[ArmErrors(), ArmErrors()] for _ in cameras]
             trust = []  # (confidence, wrist 2D error in view 0) per found arm
+            seen_rows = [[], []]  # per arm (its true wrist shows in view 0, wrist 2D error there)
             times = []
             for seq, frames in zip(job_seqs, rendered):
                 m.reset_tracking()
@@ -221,9 +261,14 @@ def run(args) -> dict:
                     est = r.pose_array()
                     arm_errors(errs, truth, est, model, cam, vis)
                     truth2d = cam.project(forward_kinematics(model, truth)[0])  # as arm_errors measures
+                    seen = wrist_seen(fr.labels[0] if multi else fr.labels, truth2d)
                     for s_, a in enumerate(r.arms):
+                        if vis[s_]:
+                            err = (
+                                np.linalg.norm(np.asarray(a.joints2d["wrist"]) - truth2d[s_, 2]) if a.found else np.nan
+                            )
+                            seen_rows[s_].append((seen[s_], float(err)))
                         if a.found and vis[s_]:
-                            err = np.linalg.norm(np.asarray(a.joints2d["wrist"]) - truth2d[s_, 2])
                             trust.append((a.confidence, float(err)))
                     if multi:
                         view_errors(per_view, r, fr)
@@ -231,6 +276,7 @@ def run(args) -> dict:
                         arm_errors(oracle, truth, nearest_branch(model, cam, est, truth), model, cam, vis)
             res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
             res[mode]["confidence"] = confidence_summary(trust)
+            res[mode]["wrist_seen"] = seen_summary(seen_rows)
             res[mode]["fps"] = float(1.0 / np.median(times))
             res[mode]["ms_median"] = float(np.median(times) * 1e3)
             if multi:
@@ -320,6 +366,13 @@ def main() -> int:
                         f"      {'':15s} confidence < {c['cut']}: {c['doubtful_share']:.0%} of the arms, wrist2d "
                         f"{fmt(c['doubtful']['median'])}/{fmt(c['doubtful']['p90'])}; the others "
                         f"{fmt(c['kept']['median'])}/{fmt(c['kept']['p90'])}"
+                    )
+                ws = r.get("wrist_seen", {}).get(side)
+                if ws and ws["hidden"]["n"]:
+                    print(
+                        f"      {'':15s} {side:5s}  wrist2d med/p90 where the true wrist shows in view 0: "
+                        f"{fmt(ws['seen']['median'])}/{fmt(ws['seen']['p90'])} ({ws['seen']['n']} frames); "
+                        f"hidden: {fmt(ws['hidden']['median'])}/{fmt(ws['hidden']['p90'])} ({ws['hidden']['n']})"
                     )
                 if "views" in r:
                     per_view = "  ".join(
