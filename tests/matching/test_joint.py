@@ -201,3 +201,32 @@ def test_every_found_arm_reports_a_confidence(contact):
     # arms hanging at the sides: nothing hides them
     hanging = np.array([1.0, 0, 0, 0, 1.0, 0, 0, 0, 0.1, 0.1])
     np.testing.assert_allclose(view.visible_fraction(hanging), 1.0)
+
+
+# three held-out frames (cmu motion capture, tools/bench_accuracy.py --touching): the left forearm
+# crosses the body to the right elbow while the right arm hangs straight
+CROSSING_TO_THE_ELBOW = np.array(
+    [
+        [0.8305, -0.15901, -0.48213, 0.2292, 0.97325, -0.22279, 0.05515, 0.00996, 1.98922, 1.85867],
+        [0.83997, -0.13757, -0.4925, 0.18155, 0.97688, -0.20131, 0.07186, -0.00434, 1.95479, 1.91838],
+        [0.84891, -0.11595, -0.49597, 0.14117, 0.98073, -0.17624, 0.08103, -0.02336, 1.91975, 1.98869],
+    ]
+)
+
+
+def test_a_forearm_across_to_the_other_elbow_leaves_the_hanging_arm_its_own(gpu):
+    """The split gives the crossing forearm to the hanging arm, whose prefilter (by its part's box) then
+    passes almost none of its templates as it is; the templates that lie within the shared region's box
+    bring them (JointStage.shared_candidates). Before, the hanging arm's wrist stayed 40 px off."""
+    from armpose_gpu.eval.scene import SceneRenderer
+
+    camera = default_camera((640, 480))
+    scene = SceneRenderer(camera, BODY, noise_sigma=2.0, seed=1)
+    m = ap.Matcher(camera, BODY)
+    m.set_background(scene.background)
+    for q in CROSSING_TO_THE_ELBOW:
+        shot = scene.render(q)
+        r = m.match_frame(shot.frame)
+        assert [a.status for a in r.arms] == ["merged", "merged"]
+    errors = [np.linalg.norm(np.asarray(r.arms[s].joints2d["wrist"]) - shot.joints2d[s, 2]) for s in (0, 1)]
+    assert errors[1] < 10.0 and errors[0] < 15.0, errors

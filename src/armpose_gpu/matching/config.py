@@ -45,7 +45,10 @@ class MatchConfig:
     # of tools/bench_accuracy.py --touching, with tracking, the wrist 2D median fell in 9 of 10
     # arm-scenes (mesh body: 12.5 / 7.6 -> 8.3 / 4.6 px) at about 2.4x a merged frame's time; frames
     # with the arms apart are not touched (docs/benchmarks.md, "Joint matching"). With several cameras,
-    # wherever a view has the arms in one region, over every view (matching.joint_views)
+    # wherever a view has the arms in one region, over every view (matching.joint_views). With one
+    # camera each arm also gets joint_candidates of its templates that lie within the shared region's
+    # box (a split can give one arm the other's forearm): contact frames' right-arm wrist p90 where the
+    # wrist shows 35.5 -> 13.1 px (clean), 28.1 -> 12.3 (mesh), at about 1.2x the joint stage's time
     joint: bool = True
     joint_candidates: int = 4
     joint_finalists: int = 1  # pairs after the refined one rendered for the last word (matching.joint)

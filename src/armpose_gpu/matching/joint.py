@@ -9,14 +9,19 @@ graded as one, against the shared region graded as the input is.
 
 The stage runs after the per-arm estimate (:meth:`JointStage.improve`):
 
-1. candidates per arm: the per-arm estimate, the previous frame's arm, and the
+1. candidates per arm: the per-arm estimate, the previous frame's arm, the
    ``MatchConfig.joint_candidates`` templates of that arm that score best
-   against the shared region (its prefilter's candidates, the per-arm search's);
+   against the shared region among its prefilter's candidates (by its part's
+   box, the per-arm search's), and as many among its templates that lie
+   within the shared region's box (the split that made the parts can give
+   one arm the other's forearm);
 2. every pair of one left and one right candidate, scored in one dispatch;
-3. the best pair refined jointly: each step perturbs each joint of either arm
-   (16 poses per arm, 32 in one dispatch, every pose scored with both arms),
-   and takes the best one when it beats the current pose;
-4. the last word: the refined pair, the per-arm estimate and the next
+3. the best pair refined jointly (and, where it is another, the best pair of
+   the candidates without those within the region's box): each step perturbs
+   each joint of either arm (16 poses per arm, 32 in one dispatch, every pose
+   scored with both arms), and takes the best one when it beats the current
+   pose;
+4. the last word: the refined pairs, the per-arm estimate and the next
    ``MatchConfig.joint_finalists`` pairs, rendered together (what one arm
    hides of the other left out), less the expected face, thinned and graded
    as the input is, and scored against the shared region
@@ -172,16 +177,24 @@ class JointStage:
         if shared is None:
             return None
         per_arm = first_rows(pose, previous)
-        for s, rows in enumerate(self.shared_candidates(inputs, use_prefilter)):
-            per_arm[s] += rows
+        rows, inside = self.shared_candidates(inputs, use_prefilter, shared)
+        for s in (0, 1):
+            per_arm[s] += rows[s]
+        first = [len(_unique_rows(r)) for r in per_arm]  # the pairs of these rows: the first set
+        for s in (0, 1):
+            per_arm[s] += inside[s]
+        pairs = pair_up(pose, per_arm)
+        width = len(_unique_rows(per_arm[1]))
+        of_first = np.array([i // width < first[0] and i % width < first[1] for i in range(len(pairs))])
         # the last word is the rendered union's, the model the bones stand for
         out, score, iterations = search_pairs(
             self.scorer,
-            pair_up(pose, per_arm),
+            pairs,
             pose,
             lambda p: self.rendered_scores(p, shared),
             self.config,
             self.limits,
+            first=of_first,
         )
         return out, score, iterations, (time.perf_counter() - t0) * 1e3
 
@@ -197,12 +210,28 @@ class JointStage:
         self.scorer.cut = self.view.segmenter.projected.face_mask  # the shared region leaves the face out
         return shared
 
-    def shared_candidates(self, inputs, use_prefilter: bool = True) -> list:
+    def shared_candidates(
+        self, inputs, use_prefilter: bool = True, shared: ArmInput | None = None
+    ) -> tuple[list, list]:
         """Per arm the ``MatchConfig.joint_candidates`` template poses (arm rows, (5,) each) of this view's
         library that score best against the shared region (set by :meth:`set_shared`), from each
-        arm's prefilter candidates (its part's bounding box); one call for both arms."""
+        arm's prefilter candidates (its part's bounding box); and, with ``shared`` (that region's input),
+        as many more per arm from its templates that lie within the region's box (:func:`contained`):
+        (per arm rows, per arm more rows), all in one submit.
+
+        The part's box comes from a split that can be wrong: a forearm that crosses to the other arm's
+        elbow goes to that arm, and its prefilter then passes almost no template of the other arm as it
+        is (on a held-out stretch 0-3 of 107-254 had the wrist within 8 px, ranked 38-101), while among
+        the templates within the region's box they rank 2-9."""
         job = (self.view, self.scorer.scoring, [0, 1], inputs)
-        return best_templates([job], self.config, self.backend, use_prefilter)[0]
+        if shared is None or not use_prefilter:
+            return best_templates([job], self.config, self.backend, use_prefilter)[0], [[], []]
+        lib = self.view.library
+        parts = [prefilter(lib, s, inputs[s].bbox, self.config)[0] for s in (0, 1)]
+        inside = [contained(lib, s, shared.bbox) for s in (0, 1)]
+        both = (self.view, self.scorer.scoring, [0, 1, 0, 1], [*inputs, *inputs])  # one submit for both sets
+        got = best_templates([both], self.config, self.backend, candidates=[parts + inside])[0]
+        return got[:2], got[2:]
 
     def rendered_scores(self, poses: np.ndarray, shared: ArmInput) -> np.ndarray:
         """eq.(2) of each pose's two arms rendered together (what one arm hides of the other left out), less
@@ -233,12 +262,15 @@ class JointStage:
         return out
 
 
-def best_templates(jobs: list, config: MatchConfig, backend=None, use_prefilter: bool = True) -> list:
+def best_templates(
+    jobs: list, config: MatchConfig, backend=None, use_prefilter: bool = True, candidates: list | None = None
+) -> list:
     """Per job (view, scoring, arms, inputs) and arm of its ``arms``, the ``config.joint_candidates`` template
     poses (arm rows, (5,) each) of the view's library that score best on ``scoring``'s input of that arm,
-    from the arm's prefilter candidates (the bounding box of ``inputs[s]``); every job in one submit with
-    ``backend`` (:meth:`~armpose_gpu.backend.Backend.templates_of_views`)."""
-    cands = [
+    from the arm's prefilter candidates (the bounding box of ``inputs[s]``), or from ``candidates[j][i]``
+    (template indices) for job j's i-th arm; every job in one submit with ``backend``
+    (:meth:`~armpose_gpu.backend.Backend.templates_of_views`)."""
+    cands = candidates or [
         [prefilter(view.library, s, inputs[s].bbox, config, enabled=use_prefilter)[0] for s in arms]
         for view, _, arms, inputs in jobs
     ]
@@ -256,27 +288,56 @@ def best_templates(jobs: list, config: MatchConfig, backend=None, use_prefilter:
     return out
 
 
+CONTAINED_MARGIN = 4  # px: a template's box may reach this far past the shared region's (graded) box
+
+
+def contained(library, s: int, bbox, margin: int = CONTAINED_MARGIN) -> np.ndarray:
+    """Indices of arm ``s``'s templates whose (graded) box lies within ``bbox`` grown by ``margin``: the arm
+    wholly inside a region the arms share."""
+    b = library.bbox
+    x0, y0, x1, y1 = bbox
+    keep = (library.arm == s) & (b[:, 0] >= x0 - margin) & (b[:, 1] >= y0 - margin)
+    keep &= (b[:, 2] <= x1 + margin) & (b[:, 3] <= y1 + margin)
+    return np.flatnonzero(keep)
+
+
 def first_rows(pose: np.ndarray, previous) -> list:
     """Per arm the first candidate rows of a pair search: the per-arm estimate ``pose``'s arm, then the
     previous frame's (``previous``, or None)."""
     return [[pose[ARM[s]]] + ([previous[ARM[s]]] if previous is not None else []) for s in (0, 1)]
 
 
-def search_pairs(scorer, pairs: np.ndarray, pose: np.ndarray, last_word, config: MatchConfig, limits):
+def search_pairs(scorer, pairs: np.ndarray, pose: np.ndarray, last_word, config: MatchConfig, limits, first=None):
     """The pairs' search: ``pairs`` (from :func:`pair_up`, the first being the per-arm estimate ``pose``)
     scored by ``scorer`` in one call, the best refined on both arms (:func:`refine_joint`, its occlusion
     held), and the last word ``last_word(poses)`` (N,) among the refined pair, ``pose`` and the next
-    ``config.joint_finalists`` pairs. Returns (pose, its last-word score, iterations)."""
+    ``config.joint_finalists`` pairs. ``first`` (N,) bool: the pairs of the first candidate set (the
+    per-arm estimate, the previous pose, the part-prefiltered templates); where the best pair is not
+    one of them, the best of them is refined too and is a finalist (a pair of the templates within the
+    region's box that bones rank first can render worse than the refinement the first set would give).
+    Returns (pose, its last-word score, iterations)."""
     sc = scorer.score(pairs)
     best = int(np.argmin(sc))
-    scorer.hold_visibility(pairs[best])
-    try:
-        out, _, iterations = refine_joint(scorer, pairs[best], float(sc[best]), config, limits)
-    finally:
-        scorer.hold_visibility(None)
-    order = np.argsort(sc, kind="stable")
+    seeds = [best]
+    if first is not None and first.any() and not first[best]:
+        seeds.append(int(np.flatnonzero(first)[np.argmin(sc[first])]))  # the first set's best, refined too
+    refined, iterations = [], 0
+    for k in seeds:
+        scorer.hold_visibility(pairs[k])
+        try:
+            out, _, done = refine_joint(scorer, pairs[k], float(sc[k]), config, limits)
+        finally:
+            scorer.hold_visibility(None)
+        refined.append(out)
+        iterations += done
+    order = [k for k in np.argsort(sc, kind="stable") if k not in seeds]
     finalists = np.concatenate(
-        [out[None], np.asarray(pose, np.float64)[None], pairs[order[1 : 1 + config.joint_finalists]]]
+        [
+            np.array(refined[:1]),
+            np.asarray(pose, np.float64)[None],
+            pairs[order[: config.joint_finalists]],
+            np.array(refined[1:]).reshape(-1, pairs.shape[1]),
+        ]
     )
     final = last_word(finalists)
     k = int(np.argmin(final))
