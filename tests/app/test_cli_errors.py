@@ -353,6 +353,22 @@ def test_an_error_after_a_progress_bar_starts_on_its_own_line(capsys):
     assert err.splitlines()[-1] == "armpose-gpu: error: something"
 
 
+def test_a_bar_used_again_after_it_finished_times_the_new_run_from_there(capsys, monkeypatch):
+    """Two cameras' libraries through one bar: the second's rate and time are its own."""
+    from armpose_gpu.app import progress
+
+    clock = iter([0.0, 20.0, 30.0, 40.0])
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: next(clock))
+    bar = progress.ProgressBar("building templates", "templates", interval=0.0)  # starts at 0
+    bar(100, 100)  # done at 20 s
+    bar(50, 100)  # the next library: 50 in 10 s
+    bar(100, 100)
+    lines = [x for x in capsys.readouterr().err.replace("\r", "\n").split("\n") if x]
+    assert "done in 20.0 s" in lines[0]
+    assert "5 templates/s" in lines[1] and "10 s left" in lines[1]
+    assert "done in 20.0 s" in lines[2]
+
+
 # -- 6. help -----------------------------------------------------------------------------------------------------------
 def test_every_subcommand_has_help_with_a_description_an_example_and_its_defaults(capsys):
     commands = build_parser()._subparsers._group_actions[0].choices

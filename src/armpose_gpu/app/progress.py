@@ -12,7 +12,9 @@ class ProgressBar:
     """Call with (done, total); redraws at most every ``interval`` seconds.
 
     A bar that has drawn but not finished leaves its line open; :func:`end_line`
-    closes it, so that an error printed after it stands on its own line.
+    closes it, so that an error printed after it stands on its own line. A bar
+    called again after it finished (the next camera's library, say) starts a
+    new run, timed from when the last one finished.
     """
 
     _open: list = []  # streams with an unfinished bar line
@@ -25,9 +27,12 @@ class ProgressBar:
         self.width = width
         self.start = time.perf_counter()
         self._last = 0.0
+        self._finished: float | None = None  # when the last run finished
 
     def __call__(self, done: int, total: int) -> None:
         now = time.perf_counter()
+        if self._finished is not None and done < total:
+            self.start, self._finished = self._finished, None  # a new run
         if done < total and now - self._last < self.interval:
             return
         self._last = now
@@ -39,6 +44,8 @@ class ProgressBar:
         eta = f"{left:5.0f} s left" if done < total else f"done in {elapsed:.1f} s"
         line = f"\r{self.label} [{bar:<{self.width}}] {done}/{total} {self.unit} {rate:7.0f} {self.unit}/s {eta}"
         print(line, end="" if done < total else "\n", file=self.file, flush=True)
+        if done >= total:
+            self._finished = now
         if done < total:
             if self.file not in ProgressBar._open:
                 ProgressBar._open.append(self.file)
