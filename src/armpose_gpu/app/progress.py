@@ -44,13 +44,13 @@ class ProgressBar:
         eta = f"{left:5.0f} s left" if done < total else f"done in {elapsed:.1f} s"
         line = f"\r{self.label} [{bar:<{self.width}}] {done}/{total} {self.unit} {rate:7.0f} {self.unit}/s {eta}"
         print(line, end="" if done < total else "\n", file=self.file, flush=True)
-        if done >= total:
-            self._finished = now
         if done < total:
             if self.file not in ProgressBar._open:
                 ProgressBar._open.append(self.file)
-        elif self.file in ProgressBar._open:
-            ProgressBar._open.remove(self.file)
+        else:
+            self._finished = now
+            if self.file in ProgressBar._open:
+                ProgressBar._open.remove(self.file)
 
 
 def end_line() -> None:

@@ -235,7 +235,8 @@ def _run(
     tracked=(False, False),
 ) -> list:
     """The loop of :func:`run_and_search` over P = len(``poses``) <= MAX_STARTS starts, chain 2 p + s the
-    state of start p's arm s (``gates`` and ``tracked`` apply to every start); one LoopRun per start."""
+    state of start p's arm s (``tracked`` applies to every start; ``gates`` and ``searches`` only to a run
+    of one start, whose arms score.wgsl's gate reads); one LoopRun per start."""
     from ..model.pose import ELBOW, SHOULDER
 
     n = len(poses)

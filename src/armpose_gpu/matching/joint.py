@@ -180,12 +180,11 @@ class JointStage:
         rows, inside = self.shared_candidates(inputs, use_prefilter, shared)
         for s in (0, 1):
             per_arm[s] += rows[s]
-        first = [len(_unique_rows(r)) for r in per_arm]  # the pairs of these rows: the first set
+        first = [list(r) for r in per_arm]  # the first set: without the templates within the region's box
         for s in (0, 1):
             per_arm[s] += inside[s]
         pairs = pair_up(pose, per_arm)
-        width = len(_unique_rows(per_arm[1]))
-        of_first = np.array([i // width < first[0] and i % width < first[1] for i in range(len(pairs))])
+        of_first = pairs_of(per_arm, first)
         # the last word is the rendered union's, the model the bones stand for
         out, score, iterations = search_pairs(
             self.scorer,
@@ -353,6 +352,15 @@ def pair_up(pose: np.ndarray, per_arm: list) -> np.ndarray:
         pairs[i, ARM[0]] = a
         pairs[i, ARM[1]] = b
     return pairs
+
+
+def pairs_of(per_arm: list, subset: list) -> np.ndarray:
+    """(N,) bool over :func:`pair_up`'s pairs of ``per_arm``: the pairs both of whose rows are among the
+    first rows of ``subset`` (per arm a leading part of ``per_arm``'s list), in pair_up's order."""
+    counts = [len(_unique_rows(rows)) for rows in subset]
+    n_left, n_right = (len(_unique_rows(rows)) for rows in per_arm)
+    left, right = np.divmod(np.arange(n_left * n_right), n_right)  # left-major, as pair_up
+    return (left < counts[0]) & (right < counts[1])
 
 
 def _unique_rows(rows: list) -> list:

@@ -105,34 +105,29 @@ class BackgroundModel:
     def resized(self, size: tuple[int, int]) -> BackgroundModel:
         if size == self.size:
             return self
-        out = BackgroundModel.__new__(BackgroundModel)
-        out.image = cv2.resize(self.image, size, interpolation=cv2.INTER_AREA)
+        out = self._with(cv2.resize(self.image, size, interpolation=cv2.INTER_AREA))
         scale = np.sqrt((self.size[0] * self.size[1]) / (size[0] * size[1]))
         out.noise_sigma = self.noise_sigma / max(scale, 1.0)
-        out.adapt_rate = self.adapt_rate
-        out._float = out.image.astype(np.float32)
+        return out
+
+    def _with(self, image: np.ndarray, blend: np.ndarray | None = None) -> BackgroundModel:
+        """This model's noise and rate with ``image`` (its blend state ``blend``, else the image's own)."""
+        out = BackgroundModel.__new__(BackgroundModel)
+        out.__dict__.update(self.__dict__)
+        out.image = image
+        out._float = image.astype(np.float32) if blend is None else blend
         out._derived = {}
         return out
 
     def copy(self) -> BackgroundModel:
         """An independent model: the same image, noise and rate, its own blend state (what
         :meth:`update` changes)."""
-        out = BackgroundModel.__new__(BackgroundModel)
-        out.__dict__.update(self.__dict__)
-        out.image = self.image.copy()
-        out._float = self._float.copy()
-        out._derived = dict(self._derived)  # replaced, never changed in place, by update
-        return out
+        return self._with(self.image.copy(), self._float.copy())
 
     def undistorted(self, lens) -> BackgroundModel:
         """The model of the ideal camera: its image undistorted by the remap table of ``lens``
         (a :class:`~armpose_gpu.camera.camera.Camera` with distortion); the noise and rate kept."""
-        out = BackgroundModel.__new__(BackgroundModel)
-        out.__dict__.update(self.__dict__)
-        out.image = lens.undistort_image(self.image)
-        out._float = out.image.astype(np.float32)
-        out._derived = {}
-        return out
+        return self._with(lens.undistort_image(self.image))
 
     @property
     def top(self) -> int:
