@@ -45,13 +45,13 @@ import time
 import numpy as np
 
 from ..model.pose import ARM
-from ..model.solids import Label
 from ..segmentation.config import Status
 from ..segmentation.regions import ArmInput
 from .bone import bone_boxes, bone_segments, link_visibility
 from .config import MatchConfig
 from .prefilter import prefilter
 from .refinement import perturbations
+from .union import union_scores
 
 __all__ = ["JointScorer", "JointStage", "refine_joint", "best_templates", "first_rows", "pair_up", "search_pairs"]
 
@@ -235,30 +235,11 @@ class JointStage:
     def rendered_scores(self, poses: np.ndarray, shared: ArmInput) -> np.ndarray:
         """eq.(2) of each pose's two arms rendered together (what one arm hides of the other left out), less
         the expected face, thinned and graded as the input is, against the shared region ``shared``."""
-        from ..reference.score import cross_term, eq2, sum_sq
-        from ..templates.chain import crop_nonzero
-
-        view, backend = self.view, self.backend
-        params = view.segmenter.params
-        w, h = view.work_camera.image_size
-        boxes = bone_boxes(self.scorer.segments(poses), params.margin + params.grade_radius, (w, h))
-        x0, y0 = np.minimum(boxes[:, :2].min(axis=0), shared.bbox[:2]) - params.margin
-        x1, y1 = np.maximum(boxes[:, 2:].max(axis=0), shared.bbox[2:]) + params.margin
-        x0, y0, x1, y1 = max(int(x0), 0), max(int(y0), 0), min(int(x1), w), min(int(y1), h)
-        n = len(poses)
-        both = np.concatenate([poses, poses])
-        labels = np.repeat([int(Label.LEFT), int(Label.RIGHT)], n)
-        offsets = np.tile([x0, y0], (2 * n, 1))
-        masks = backend.label_masks(view.work_camera, view.body, both, labels, offsets, (x1 - x0, y1 - y0))
-        union = (masks[:n] | masks[n:]) & ~view.segmenter.projected.face_mask[None, y0:y1, x0:x1]
-        graded = backend.graded_chain(union, dilate_radius=params.dilate_radius, grade_radius=params.grade_radius)
-        out = np.ones(n)
-        for i, g in enumerate(graded):
-            crop = crop_nonzero(g, x0, y0)
-            if crop.image.size:
-                cross = cross_term(shared.graded, shared.bbox, crop.image, crop.bbox)
-                out[i] = eq2(cross, shared.sum_p2, sum_sq(crop.image))
-        return out
+        params = self.view.segmenter.params
+        size = self.view.work_camera.image_size
+        boxes = bone_boxes(self.scorer.segments(poses), params.margin + params.grade_radius, size)
+        cut = self.view.segmenter.projected.face_mask
+        return union_scores(self.view, self.backend, poses, (0, 1), shared, boxes, cut=cut)
 
 
 def best_templates(
