@@ -36,6 +36,13 @@ Each mode also gives ("wrist_seen") the wrist 2D error per arm apart for the
 frames whose true wrist shows in view 0 (the renderer's label at the projected
 wrist is the arm's) and for those where the torso, the head or the other arm
 hides it: no silhouette shows a hidden wrist, so the second is a guess's error.
+``--face N`` also runs each scenario on N poses with one hand on the face
+("<scenario>_face", armpose_gpu.eval.face_contact: inverse kinematics, the other
+arm from the held-out frames, within 5 cm of the pose set as held-out motion is),
+each alone, and reports ("on_face") the wrist 2D error of the arm on the face.
+Each mode also counts ("lr_swaps") the arm-frames whose estimate lies on the
+other arm (its elbow and wrist nearer the other arm's, and more than 15 px from
+its own), and the longest run of frames an arm stayed there.
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ import numpy as np
 
 import armpose_gpu as ap
 from armpose_gpu.eval.depth_branches import depth_branches
+from armpose_gpu.eval.face_contact import hand_on_face_poses
 from armpose_gpu.eval.metrics import ArmErrors, arm_errors, pose_set_floor, summarise
 from armpose_gpu.eval.multiview import MultiViewScene
 from armpose_gpu.eval.rigs import RIG_NAMES, rig
@@ -161,6 +169,56 @@ def seen_summary(rows: list) -> dict:
     }
 
 
+SWAP_PX = 15.0  # an arm that far from its own forearm is a gross error (issue 16's measure)
+
+
+def swapped(est2d: np.ndarray, truth2d: np.ndarray, found) -> list[bool]:
+    """Per arm: its estimate lies on the other arm (a left/right exchange): the estimated elbow and wrist
+    (``est2d`` (2, 2, 2), per arm) lie nearer the other arm's true elbow and wrist than its own, and
+    more than SWAP_PX from its own (mean of the two joints); ``truth2d`` (2, 4, 2) the true joints."""
+    out = []
+    for s in (0, 1):
+        if not found[s]:
+            out.append(False)
+            continue
+        own = np.linalg.norm(est2d[s] - truth2d[s, 1:3], axis=-1).mean()
+        other = np.linalg.norm(est2d[s] - truth2d[1 - s, 1:3], axis=-1).mean()
+        out.append(bool(other < own and own > SWAP_PX))
+    return out
+
+
+def swap_summary(rows: list) -> dict:
+    """``rows``: per stretch, per frame the two arms' :func:`swapped`. How many arm-frames were exchanged,
+    and the longest run of frames one arm stayed so (tracking can hold a wrong arm)."""
+    count, longest = [0, 0], [0, 0]
+    for stretch in rows:
+        run = [0, 0]
+        for frame in stretch:
+            for s in (0, 1):
+                run[s] = run[s] + 1 if frame[s] else 0
+                count[s] += int(frame[s])
+                longest[s] = max(longest[s], run[s])
+    return {
+        "arm_frames": int(sum(len(st) for st in rows)),
+        "left": count[0],
+        "right": count[1],
+        "longest_run": {"left": longest[0], "right": longest[1]},
+    }
+
+
+def on_face_summary(errors: list) -> dict:
+    """The wrist 2D error (px) of the arm on the face, one per frame (NaN where it was not found): how
+    many, the share found, the median and p90 of those found."""
+    e = np.asarray(errors, dtype=np.float64)
+    found = e[~np.isnan(e)]
+    return {
+        "n": int(len(e)),
+        "found_rate": float(len(found) / len(e)) if len(e) else 0.0,
+        "median": float(np.median(found)) if len(found) else None,
+        "p90": float(np.percentile(found, 90)) if len(found) else None,
+    }
+
+
 def view_errors(errs, r, fr) -> None:
     """Append to ``errs[v][s]`` the elbow and wrist 2D errors of ``r.<arm>.joints2d_views[v]`` against
     view v's truth, for every view that sees the arm (NaN where the arm was not found)."""
@@ -225,6 +283,14 @@ def run(args) -> dict:
     if args.touching:
         out["touching_frames"] = int(sum(len(s) for s in touching))
         out["touching_stretches"] = len(touching)
+    on_face = {}  # job name -> the arm on the face of each one-frame stretch
+    if args.face:
+        base = np.concatenate(seqs)[::7]
+        poses, sides = hand_on_face_poses(model, args.face, seed=5, base=base, library_poses=ap.PoseSet.default().poses)
+        for name in args.scenarios:
+            jobs.append((name + "_face", name, [p[None] for p in poses]))
+            on_face[name + "_face"] = sides
+        out["face_frames"] = len(poses)
     matchers = {m: ap.Matcher(cameras if multi else cam, model, **MODES[m]) for m in args.modes}
     first = next(iter(matchers.values()))
     lib_poses = first.poses.poses if multi else first.library.poses
@@ -250,9 +316,12 @@ def run(args) -> dict:
             per_view = [[ArmErrors(), ArmErrors()] for _ in cameras]
             trust = []  # (confidence, wrist 2D error in view 0) per found arm
             seen_rows = [[], []]  # per arm (its true wrist shows in view 0, wrist 2D error there)
+            face_rows = []  # the wrist 2D error of the arm on the face (the face stretch)
+            swap_rows = []  # per stretch, per frame: each arm's estimate on the other arm
             times = []
-            for seq, frames in zip(job_seqs, rendered):
+            for k, (seq, frames) in enumerate(zip(job_seqs, rendered)):
                 m.reset_tracking()
+                swap_rows.append([])
                 for truth, fr in zip(seq, frames):
                     t = time.perf_counter()
                     r = m.match_frame(fr.frames if multi else fr.frame)
@@ -262,6 +331,10 @@ def run(args) -> dict:
                     arm_errors(errs, truth, est, model, cam, vis)
                     truth2d = cam.project(forward_kinematics(model, truth)[0])  # as arm_errors measures
                     seen = wrist_seen(fr.labels[0] if multi else fr.labels, truth2d)
+                    est2d = np.array(
+                        [[a.joints2d[j] if a.found else (np.nan, np.nan) for j in ("elbow", "wrist")] for a in r.arms]
+                    )
+                    swap_rows[-1].append(swapped(est2d, truth2d, [a.found and v for a, v in zip(r.arms, vis)]))
                     for s_, a in enumerate(r.arms):
                         if vis[s_]:
                             err = (
@@ -270,6 +343,12 @@ def run(args) -> dict:
                             seen_rows[s_].append((seen[s_], float(err)))
                         if a.found and vis[s_]:
                             trust.append((a.confidence, float(err)))
+                        if job_name in on_face and s_ == on_face[job_name][k]:
+                            face_rows.append(
+                                float(np.linalg.norm(np.asarray(a.joints2d["wrist"]) - truth2d[s_, 2]))
+                                if a.found
+                                else np.nan
+                            )
                     if multi:
                         view_errors(per_view, r, fr)
                     elif mode == "refine":
@@ -277,6 +356,9 @@ def run(args) -> dict:
             res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
             res[mode]["confidence"] = confidence_summary(trust)
             res[mode]["wrist_seen"] = seen_summary(seen_rows)
+            if face_rows:
+                res[mode]["on_face"] = on_face_summary(face_rows)
+            res[mode]["lr_swaps"] = swap_summary(swap_rows)
             res[mode]["fps"] = float(1.0 / np.median(times))
             res[mode]["ms_median"] = float(np.median(times) * 1e3)
             if multi:
@@ -333,6 +415,7 @@ def main() -> int:
     p.add_argument("--modes", default="template,refine,track,silhouette")
     p.add_argument("--rig", default="front", choices=RIG_NAMES, help="cameras (armpose_gpu.eval.rigs)")
     p.add_argument("--touching", action="store_true", help="also the held-out frames where the arms touch")
+    p.add_argument("--face", type=int, default=0, metavar="N", help="also N poses with a hand on the face")
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     args.scenarios = args.scenarios.split(",")
@@ -344,6 +427,8 @@ def main() -> int:
         print(f"rig {res['rig']}: {len(res['cameras'])} views, cameras at {eyes} m; 2D columns: view 0")
     if "touching_frames" in res:
         print(f"*_touching: {res['touching_frames']} held-out frames where the arms touch")
+    if "face_frames" in res:
+        print(f"*_face: {res['face_frames']} poses with one hand on the face (inverse kinematics)")
     for sc, rows in res["scenarios"].items():
         print(
             f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  "
@@ -373,6 +458,19 @@ def main() -> int:
                         f"      {'':15s} {side:5s}  wrist2d med/p90 where the true wrist shows in view 0: "
                         f"{fmt(ws['seen']['median'])}/{fmt(ws['seen']['p90'])} ({ws['seen']['n']} frames); "
                         f"hidden: {fmt(ws['hidden']['median'])}/{fmt(ws['hidden']['p90'])} ({ws['hidden']['n']})"
+                    )
+                if side == "right" and r.get("lr_swaps"):
+                    w = r["lr_swaps"]
+                    print(
+                        f"      {'':15s} on the other arm (left/right exchanged): left {w['left']}, right "
+                        f"{w['right']} of {w['arm_frames']} frames; longest run {w['longest_run']['left']}, "
+                        f"{w['longest_run']['right']}"
+                    )
+                if side == "right" and r.get("on_face"):
+                    f = r["on_face"]
+                    print(
+                        f"      {'':15s} the arm on the face: found {f['found_rate']:.2f}, wrist2d med/p90 "
+                        f"{fmt(f['median'])}/{fmt(f['p90'])} ({f['n']} frames)"
                     )
                 if "views" in r:
                     per_view = "  ".join(
