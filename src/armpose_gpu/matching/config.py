@@ -52,6 +52,14 @@ class MatchConfig:
     joint: bool = True
     joint_candidates: int = 4
     joint_finalists: int = 1  # pairs after the refined one rendered for the last word (matching.joint)
+    # an arm on the face (its skin and the face in one region), with one camera: matched again on the
+    # whole region with the face in the model (matching.face), from face_candidates templates, the
+    # rendered last word among the per-arm estimate and face_finalists refined candidates. On 24 poses
+    # with a hand on the face the wrist 2D median fell from 14-15 px to 4-7 (docs/benchmarks.md,
+    # "The face in the model"); 2 finalists measured as well as all 7 at 0.75x the stage's time
+    face: bool = True
+    face_candidates: int = 4
+    face_finalists: int = 2
 
     def __post_init__(self) -> None:
         if self.refine_model not in ("bone", "silhouette"):
@@ -76,6 +84,8 @@ class MatchConfig:
             raise ValueError("MatchConfig.refine_iterations must be >= 0")
         if self.joint_candidates < 0:
             raise ValueError("MatchConfig.joint_candidates must be >= 0")
+        if self.face_candidates < 0 or self.face_finalists < 0:
+            raise ValueError("MatchConfig.face_candidates and face_finalists must be >= 0")
         if self.coarse_iterations < 0:
             raise ValueError("MatchConfig.coarse_iterations must be >= 0")
 

@@ -306,6 +306,7 @@ class Matcher:
             est.source = [f if s == "tracking" else s for s, f in zip(est.source, first.source)]
             est.timings = {k: v + first.timings[k] for k, v in est.timings.items()}
         self._match_jointly(est, segs, inputs, previous)
+        self._match_face(est, segs, inputs, previous)
         visible = np.max([v.visible_fraction(est.pose) for v in self.views], axis=0)
         if len(self.views) == 1:
             result = frame_result(est, inputs[0], self.body, self.views[0].frame_camera, visible)
@@ -367,6 +368,22 @@ class Matcher:
         est.scores = np.array([score, score])
         est.iterations = est.iterations + iterations
         est.timings["joint_ms"] = ms
+
+    def _match_face(self, est, segs, inputs, previous) -> None:
+        """One camera, an arm on the face: that arm matched again with the face in the model
+        (matching.face), in place of its per-arm estimate (whose score by that model it never exceeds)."""
+        view = self.views[0]
+        if len(self.views) > 1 or view.face is None or not view.face.applies(segs[0], inputs[0]):
+            return
+        got = view.face.improve(est.pose, previous, segs[0], inputs[0], use_prefilter=self.use_prefilter)
+        if got is None:
+            return
+        pose, s, score, iterations, ms = got
+        est.pose = pose
+        est.scores = np.array(est.scores, dtype=np.float64)
+        est.scores[s] = score
+        est.iterations = est.iterations + iterations
+        est.timings["face_ms"] = ms
 
     def _frames(self, frame) -> list:
         """(frame, name for errors) per view, the count checked against the cameras."""

@@ -93,6 +93,12 @@ class View:
             from .joint import JointStage
 
             self.joint = JointStage(self, backend, config, limits)
+        # an arm on the face: matched again with the face in the model (one camera)
+        self.face = None
+        if refine and config.face and config.refine_model == "bone":
+            from .face import FaceStage
+
+            self.face = FaceStage(self, backend, config, limits)
         self.last_segmentation = None
 
     def set_background(self, background) -> None:

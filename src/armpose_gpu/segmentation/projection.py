@@ -24,8 +24,8 @@ class ProjectedBody:
       (``reach_factor`` x the sleeve's end, plus the chain's dilation);
     - ``face_area_px``, ``arm_area_px``: the skin of the face and neck, and of
       a whole arm below the sleeve;
-    - ``face_mask`` (H, W) bool: where the face and neck are seen, grown by the
-      dilation radius plus 3 px;
+    - ``face_seen`` (H, W) bool: where the face and neck are seen (the model's face in a model image);
+    - ``face_mask`` (H, W) bool: ``face_seen`` grown by the dilation radius plus 3 px;
     - ``face_core`` (H, W) bool: the face between the hair and the chin, where the skin's colour is learnt;
     - ``clothes_mask`` (H, W) bool: the inner part of the torso, and the hips below it, where the
       clothes' colour is learnt; ``person_core``: the two together, what the subject's foreground
@@ -63,6 +63,7 @@ class ProjectedBody:
         )
         self.arm_area_px = (self.focal_px / depth) ** 2 * skin
         face = self._face_labels()
+        self.face_seen = face > 0
         g = self.params.dilate_radius + 3
         self.face_mask = cv2.dilate(face, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1))) > 0
         # the face below the hair and above the chin (a collar may hide the neck)
