@@ -188,8 +188,8 @@ def swapped(est2d: np.ndarray, truth2d: np.ndarray, found) -> list[bool]:
 
 
 def swap_summary(rows: list) -> dict:
-    """``rows``: per stretch, per frame the two arms' :func:`swapped`. How many arm-frames were exchanged,
-    and the longest run of frames one arm stayed so (tracking can hold a wrong arm)."""
+    """``rows``: per stretch, per frame the two arms' :func:`swapped`. The frames, how many of them each
+    arm was exchanged in, and the longest run of frames one arm stayed so (tracking can hold a wrong arm)."""
     count, longest = [0, 0], [0, 0]
     for stretch in rows:
         run = [0, 0]
@@ -199,7 +199,7 @@ def swap_summary(rows: list) -> dict:
                 count[s] += int(frame[s])
                 longest[s] = max(longest[s], run[s])
     return {
-        "arm_frames": int(sum(len(st) for st in rows)),
+        "frames": int(sum(len(st) for st in rows)),
         "left": count[0],
         "right": count[1],
         "longest_run": {"left": longest[0], "right": longest[1]},
@@ -463,7 +463,7 @@ def main() -> int:
                     w = r["lr_swaps"]
                     print(
                         f"      {'':15s} on the other arm (left/right exchanged): left {w['left']}, right "
-                        f"{w['right']} of {w['arm_frames']} frames; longest run {w['longest_run']['left']}, "
+                        f"{w['right']} of {w['frames']} frames; longest run {w['longest_run']['left']}, "
                         f"{w['longest_run']['right']}"
                     )
                 if side == "right" and r.get("on_face"):

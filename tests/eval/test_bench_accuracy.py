@@ -60,4 +60,4 @@ def test_an_arm_placed_on_the_other_arm_counts_as_exchanged():
     near[1] += (30, 0)  # 30 px toward the left arm, but still nearer its own forearm
     assert swapped(near, truth, [True, True]) == [False, False]
     got = swap_summary([[[False, True], [False, True], [False, False]], [[True, False]]])
-    assert got == {"arm_frames": 4, "left": 1, "right": 2, "longest_run": {"left": 1, "right": 2}}
+    assert got == {"frames": 4, "left": 1, "right": 2, "longest_run": {"left": 1, "right": 2}}

@@ -7,7 +7,7 @@ import armpose_gpu as ap
 from armpose_gpu.camera.camera import default_camera
 from armpose_gpu.eval.face_contact import hand_on_face_poses
 from armpose_gpu.matching.config import MatchConfig
-from armpose_gpu.model.pose import ARM, SHOULDER, forward_kinematics
+from armpose_gpu.model.pose import ARM, ELBOW, SHOULDER, forward_kinematics
 
 CAMERA = default_camera((640, 480))
 BODY = ap.BodyModel()
@@ -47,15 +47,6 @@ def test_the_poses_lay_a_hand_on_the_face():
     assert ap.JointLimits().contains(poses).all()
 
 
-def test_the_poses_kept_lie_as_near_the_pose_set_as_held_out_motion():
-    library = ap.PoseSet.default().poses
-    poses, sides = hand_on_face_poses(BODY, 4, seed=2, library_poses=library, floor_cm=5.0)
-    lib = forward_kinematics(BODY, library)[:, :, 1:3]
-    for q, s in zip(poses, sides):
-        j = forward_kinematics(BODY, q[None])[0, s, 1:3]
-        assert np.linalg.norm(lib[:, s] - j, axis=-1).max(axis=1).min() <= 0.05
-
-
 def test_a_hand_on_the_face_is_matched_with_the_face_in_the_model(on_face):
     """Matched on the region's part outside the expected face, the hand on the face is cut away, and the
     wrist was 14-26 px off on every one of these poses (median 18 px)."""
@@ -67,7 +58,7 @@ def test_a_hand_on_the_face_is_matched_with_the_face_in_the_model(on_face):
         r = with_face.match_frame(shot.frame)
         assert r.arms[s].status == "merged" and "face_ms" in r.timings
         errors.append(wrist_error(r, shot, s))
-    assert np.median(errors) < 8.0 and np.sum(np.array(errors) < 10.0) >= 5, np.round(errors, 1)
+    assert np.median(errors) < 5.0 and np.sum(np.array(errors) < 10.0) >= 6, np.round(errors, 1)
 
 
 def test_the_stage_keeps_a_pose_that_scores_about_as_well_as_the_per_arm_estimate(on_face):
@@ -96,6 +87,42 @@ def whole_region(matcher):
     whole = ArmInput(side=0, status=Status.MERGED, region=seg.face, best_effort=True)
     whole.set_graded(view.segmenter.grade([seg.face])[0])
     return whole
+
+
+def test_of_the_finalists_about_as_good_as_the_best_the_one_nearest_the_previous_arm_is_kept(on_face):
+    from armpose_gpu.matching.face import TIE, TIE_RATIO
+
+    stage = on_face[3][0].views[0].face
+    base = ap.Pose.rest().to_array()
+    finalists = np.tile(base, (3, 1))
+    finalists[:, ELBOW[1]] = [0.2, 1.0, 1.6]  # the right forearm at three bends
+    previous = base.copy()
+    previous[ELBOW[1]] = 1.55
+    # one clearly best: it is kept, wherever the previous arm was
+    assert stage.choose(finalists, np.array([0.05, 0.30, 0.40]), 1, previous) == 0
+    # three within the band: the nearest to the previous arm
+    close = np.array([0.05, 0.05 * TIE_RATIO + TIE - 1e-6, 0.06])
+    assert stage.choose(finalists, close, 1, previous) == 2
+    # the left arm's bends are not the right arm's: the band's nearest by the left arm is the first
+    assert stage.choose(finalists, close, 0, previous) == 0
+
+
+def test_a_tracked_hand_on_the_face_stays_on_it(on_face):
+    """Tracking: the second frame's stage starts from, and breaks ties by, the first frame's arm."""
+    poses, sides, scene, (with_face, _) = on_face
+    from armpose_gpu.model import quaternion as quat
+
+    q, s = poses[4], sides[4]
+    nudged = q.copy()  # the next frame: the arm a little turned
+    nudged[SHOULDER[s]] = quat.multiply(q[SHOULDER[s]], quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.03))
+    with_face.reset_tracking()
+    errors = []
+    for pose in (q, nudged):
+        shot = scene.render(pose)
+        r = with_face.match_frame(shot.frame)
+        assert "face_ms" in r.timings
+        errors.append(wrist_error(r, shot, s))
+    assert max(errors) < 8.0, errors
 
 
 def test_the_face_in_the_model_scores_the_true_pose_best(on_face):

@@ -20,11 +20,12 @@ So the face belongs to the model here. After the per-arm estimate (:meth:`FaceSt
 3. the last word, among the per-arm estimate and the ``MatchConfig.face_finalists`` refined
    candidates that the drawn bones rank best: each one's arm rendered together with the model's face
    and neck as seen (an arm in front of the face hides it, and what it hides stays skin), thinned and
-   graded as the input is, and scored against the whole region (:func:`~.union.union_scores`). Of
-   the finalists that score about as well as the best (``TIE_RATIO``, ``TIE``), the one nearest the
-   previous frame's arm is kept, and the arm reports its score.
+   graded as the input is, and scored against the whole region (:func:`~.union.union_scores`). The
+   best is kept, or, with a previous frame's arm, of the finalists that score about as well as the
+   best (``TIE_RATIO``, ``TIE``), the one nearest it; the arm reports its score.
 
-With several cameras the stage is not run (each view matches such an arm on its part, as before).
+It runs with the drawn-bone refinement (``MatchConfig.refine_model="bone"``, the default) and one
+camera; with several cameras each view matches such an arm on its part, as before.
 """
 
 from __future__ import annotations
@@ -48,8 +49,10 @@ __all__ = ["FaceStage", "face_side"]
 # silhouette does not tell a forearm toward the camera from one away from it, and the finalists that
 # fit the region about equally differ most in that depth. On the 40 held-out arm-frames on the face
 # (tracking; capsule scene, mesh body, slim mesh body) the elbow-angle median was 7.9, 9.8, 10.7 degrees
-# before the stage, 10.2, 11.5, 9.0 with the best finalist alone, and 8.3, 8.4, 8.2 with this band
-# (the wrist 2D p90 13.2, 13.2, 11.8 px before, 8.4, 8.1, 8.8 now)
+# before the stage, 10.2, 11.5, 9.0 with the best finalist alone, and 7.9, 8.8, 8.4 with this band
+# (the wrist 2D p90 13.2, 13.2, 11.8 px before, 8.9, 8.1, 9.7 now). Without a previous arm the best is
+# kept: the per-arm estimate kept among equals left the arm on the face at 3.8-6.4 px (median, 24
+# poses) against 3.0-4.4 (docs/benchmarks.md, "the face in the model")
 TIE_RATIO = 1.25
 TIE = 0.01
 
@@ -77,7 +80,8 @@ class FaceStage:
         projected = view.segmenter.projected
         self.face = projected.face_seen  # (H, W) bool: the model's face and neck as seen, arms hanging
         ys, xs = np.nonzero(self.face)
-        self.face_box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]) if len(xs) else np.zeros(4, np.int64)
+        # the window the face needs in a rendered model image; none where the model's face is not seen
+        self.face_box = np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]] if len(xs) else np.zeros((0, 4)))
 
     def applies(self, seg, inputs) -> bool:
         return face_side(seg, inputs) is not None
@@ -119,9 +123,10 @@ class FaceStage:
             view.scoring.set_inputs(inputs)
         # the rendered model judges the per-arm estimate and the refined starts that the bones rank best
         order = np.argsort([float(np.asarray(r[1])[s]) for r in refined], kind="stable")[: config.face_finalists]
-        finalists = np.concatenate([np.asarray(pose, np.float64)[None], np.stack([refined[i][0] for i in order])])
+        more = np.array([refined[i][0] for i in order], dtype=np.float64).reshape(-1, len(pose))
+        finalists = np.concatenate([np.asarray(pose, np.float64)[None], more])
         final = self.rendered_scores(finalists, s, whole)
-        k = self.choose(finalists, final, s, pose if previous is None else previous)
+        k = int(np.argmin(final)) if previous is None else self.choose(finalists, final, s, previous)
         iterations = np.zeros(2, dtype=int)
         iterations[s] = int(sum(np.asarray(r[2])[s] for r in refined))
         out = np.array(pose, dtype=np.float64)
@@ -130,7 +135,7 @@ class FaceStage:
 
     def choose(self, finalists: np.ndarray, final: np.ndarray, s: int, near: np.ndarray) -> int:
         """The finalist to keep: of those that score within TIE_RATIO x the best score + TIE, the one whose
-        elbow and wrist lie nearest to ``near``'s (the previous frame's pose, else the per-arm estimate)."""
+        arm ``s`` has its elbow and wrist nearest to ``near``'s (the previous frame's pose)."""
         band = np.flatnonzero(final <= TIE_RATIO * float(final.min()) + TIE)
         if len(band) == 1:
             return int(band[0])
@@ -146,5 +151,5 @@ class FaceStage:
         size = self.view.work_camera.image_size
         seg = bone_segments(self.view.work_camera, self.view.body, poses, np.full(len(poses), s))
         boxes = bone_boxes(seg, params.margin + params.grade_radius, size)
-        boxes = np.vstack([boxes, self.face_box[None]])
+        boxes = np.vstack([boxes, self.face_box])
         return union_scores(self.view, self.backend, poses, (s,), whole, boxes, add=self.face)

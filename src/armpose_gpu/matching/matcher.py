@@ -371,7 +371,8 @@ class Matcher:
 
     def _match_face(self, est, segs, inputs, previous) -> None:
         """One camera, an arm on the face: that arm matched again with the face in the model
-        (matching.face), in place of its per-arm estimate (whose score by that model it never exceeds)."""
+        (matching.face), in place of its per-arm estimate (a finalist: the arm kept scores by that model
+        at most the tie band above the best finalist's)."""
         view = self.views[0]
         if len(self.views) > 1 or view.face is None or not view.face.applies(segs[0], inputs[0]):
             return

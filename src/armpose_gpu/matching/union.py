@@ -20,7 +20,7 @@ def union_scores(view, backend, poses: np.ndarray, sides, target, boxes: np.ndar
     """(N,) eq.(2) of each pose's union against ``target`` (a graded input): the skin of the arms
     ``sides`` (what one part hides of another left out), with the pixels of ``add`` ((H, W) bool,
     the model's face) and without those of ``cut`` ((H, W) bool, the expected face), rendered in
-    one window that holds ``boxes`` (N, 4) and the target's box, thinned and graded as the input is."""
+    one window that holds ``boxes`` (M, 4) and the target's box, thinned and graded as the input is."""
     from ..reference.score import cross_term, eq2, sum_sq
     from ..templates.chain import crop_nonzero
 
