@@ -147,22 +147,23 @@ def wrist_seen(labels: np.ndarray, truth2d: np.ndarray) -> tuple[bool, bool]:
     return out[0], out[1]
 
 
+def error_stats(errors: list) -> dict:
+    """How many errors (px; NaN where the arm was not found), and the median and p90 of those found."""
+    e = np.asarray(errors, dtype=np.float64)
+    e = e[~np.isnan(e)]
+    return {
+        "n": int(len(errors)),
+        "median": float(np.median(e)) if len(e) else None,
+        "p90": float(np.percentile(e, 90)) if len(e) else None,
+    }
+
+
 def seen_summary(rows: list) -> dict:
     """The wrist 2D error (px, median and p90; NaN where the arm was not found) of each arm's frames whose
     true wrist shows in view 0 and of those where it is hidden: ``rows`` per arm, (seen, error) pairs."""
-
-    def stats(errs):
-        e = np.asarray(errs, dtype=np.float64)
-        e = e[~np.isnan(e)]
-        return {
-            "n": int(len(errs)),
-            "median": float(np.median(e)) if len(e) else None,
-            "p90": float(np.percentile(e, 90)) if len(e) else None,
-        }
-
     return {
         side: {
-            kind: stats([err for seen, err in rows[s] if seen == want])
+            kind: error_stats([err for seen, err in rows[s] if seen == want])
             for kind, want in (("seen", True), ("hidden", False))
         }
         for s, side in enumerate(("left", "right"))
@@ -209,14 +210,8 @@ def swap_summary(rows: list) -> dict:
 def on_face_summary(errors: list) -> dict:
     """The wrist 2D error (px) of the arm on the face, one per frame (NaN where it was not found): how
     many, the share found, the median and p90 of those found."""
-    e = np.asarray(errors, dtype=np.float64)
-    found = e[~np.isnan(e)]
-    return {
-        "n": int(len(e)),
-        "found_rate": float(len(found) / len(e)) if len(e) else 0.0,
-        "median": float(np.median(found)) if len(found) else None,
-        "p90": float(np.percentile(found, 90)) if len(found) else None,
-    }
+    found = int(np.count_nonzero(~np.isnan(np.asarray(errors, dtype=np.float64))))
+    return {**error_stats(errors), "found_rate": found / len(errors) if len(errors) else 0.0}
 
 
 def view_errors(errs, r, fr) -> None:

@@ -80,13 +80,9 @@ def test_the_stage_keeps_a_pose_that_scores_about_as_well_as_the_per_arm_estimat
 
 
 def whole_region(matcher):
-    from armpose_gpu.segmentation import ArmInput, Status
-
+    """The graded face region (face included) of ``matcher``'s last frame."""
     view = matcher.views[0]
-    seg = view.last_segmentation
-    whole = ArmInput(side=0, status=Status.MERGED, region=seg.face, best_effort=True)
-    whole.set_graded(view.segmenter.grade([seg.face])[0])
-    return whole
+    return view.segmenter.region_input(view.last_segmentation.face)
 
 
 def test_of_the_finalists_about_as_good_as_the_best_the_one_nearest_the_previous_arm_is_kept(on_face):

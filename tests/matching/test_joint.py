@@ -113,10 +113,7 @@ def contact(gpu, tmp_path_factory):
 def shared_input(matcher) -> ArmInput:
     """The graded region both arms shared in ``matcher``'s last frame."""
     view = matcher.views[0]
-    seg = view.last_segmentation
-    shared = ArmInput(side=0, status=Status.MERGED, region=seg.shared, best_effort=True)
-    shared.set_graded(view.segmenter.grade([seg.shared])[0])
-    return shared
+    return view.segmenter.region_input(view.last_segmentation.shared)
 
 
 def test_the_joint_stage_runs_on_a_shared_region_and_never_scores_worse(contact):

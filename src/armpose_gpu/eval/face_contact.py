@@ -33,7 +33,7 @@ def _candidate(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLimi
     g = normal / semi**2
     g /= np.linalg.norm(g)  # the surface's normal there
     reach = body.forearm_length + (body.hand_length if rng.random() < 0.4 else body.hand_length / 2)
-    shoulder = forward_kinematics(body, base[None])[0, s, 0]
+    shoulder = np.array(body.shoulder_position("left" if s == 0 else "right"))
     target = point + g * body.hand_radius - shoulder  # the hand's touching point, from the shoulder
     dist = np.linalg.norm(target)
     # the forearm's direction d: |target - reach d| = upper arm, a cone about the target's direction

@@ -97,11 +97,9 @@ class FaceStage:
         t0 = time.perf_counter()
         s = face_side(seg, inputs)
         view, config = self.view, self.config
-        graded = view.segmenter.grade([seg.face])[0]
-        if s is None or graded is None:
+        whole = None if s is None else view.segmenter.region_input(seg.face, s)
+        if whole is None:
             return None
-        whole = ArmInput(side=s, status=Status.MERGED, region=seg.face, best_effort=True)
-        whole.set_graded(graded)
         on_whole = list(inputs)
         on_whole[s] = whole
         lib = view.library

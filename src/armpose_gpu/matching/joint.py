@@ -45,7 +45,6 @@ import time
 import numpy as np
 
 from ..model.pose import ARM
-from ..segmentation.config import Status
 from ..segmentation.regions import ArmInput
 from .bone import bone_boxes, bone_segments, link_visibility
 from .config import MatchConfig
@@ -200,11 +199,9 @@ class JointStage:
     def set_shared(self, seg) -> ArmInput | None:
         """The shared region of ``seg``, graded as the input is, set as the joint scorer's input (the
         expected face cut from the bones, as the region leaves it out); None where it grades to nothing."""
-        graded = self.view.segmenter.grade([seg.shared])[0]
-        if graded is None:
+        shared = self.view.segmenter.region_input(seg.shared)
+        if shared is None:
             return None
-        shared = ArmInput(side=0, status=Status.MERGED, region=seg.shared, best_effort=True)
-        shared.set_graded(graded)
         self.scorer.set_input(shared)
         self.scorer.cut = self.view.segmenter.projected.face_mask  # the shared region leaves the face out
         return shared

@@ -273,6 +273,16 @@ class Segmenter:
             return [None] * len(regions)
         return self.grade_finish(plan, self._graded_chain(plan.masks, plan.params, dilated=plan.dilated))
 
+    def region_input(self, region: Region, side: int = 0) -> ArmInput | None:
+        """``region`` (one that holds more than one arm alone: both arms, or an arm and the face) graded as
+        the input is, as a MERGED best effort of arm ``side``; None where it grades to nothing."""
+        graded = self.grade([region])[0]
+        if graded is None:
+            return None
+        out = ArmInput(side=side, status=Status.MERGED, region=region, best_effort=True)
+        out.set_graded(graded)
+        return out
+
     def grade_plan(
         self,
         regions: list[Region | None],
