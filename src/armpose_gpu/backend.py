@@ -50,6 +50,13 @@ class Backend:
     def render_graded(self, camera, body, poses, labels, offsets, size, params) -> np.ndarray:
         raise NotImplementedError
 
+    def start_graded(self, camera, body, poses, labels, offsets, size, params):
+        """:meth:`render_graded` begun: returns a function that gives its result. On the GPU the batch
+        runs while the host prepares the next one (at most two begun and not yet finished); here the
+        work is done at once."""
+        out = self.render_graded(camera, body, poses, labels, offsets, size, params)
+        return lambda: out
+
     def label_masks(self, camera, body, poses, labels, offsets, size) -> np.ndarray:
         """(n, h, w) bool: pose i's pixels of label ``labels[i]`` in the window of ``size`` at ``offsets[i]``."""
         raise NotImplementedError
@@ -191,6 +198,8 @@ class WgpuBackend(Backend):
         self.gpu = gpu or get_gpu()
         self.silhouette = SilhouetteKernel(self.gpu)
         self.chain = GradedChain(self.gpu)
+        self._staging = None  # start_graded's two staging buffers, made on its first call
+        self._in_flight: list = []  # those of batches begun and not finished
 
     def graded_chain(self, masks, *, dilate_radius, grade_radius):
         from .gpu.bitmask import words_for
@@ -225,6 +234,37 @@ class WgpuBackend(Backend):
         n, buf, nbytes, stride = self.encode_graded(enc, camera, body, poses, labels, offsets, size, params)
         data = self.chain.readback.submit_and_read(enc, buf, nbytes)
         return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]
+
+    def start_graded(self, camera, body, poses, labels, offsets, size, params):
+        """:meth:`render_graded` submitted, read back by the function returned. The next batch's
+        encoding (queue writes, ordered after this submit) and submit may come before that read: the
+        GPU then runs them back to back while the host crops one and encodes the other (the template
+        build: host work about 1 s of a 640x480 library's 19 s). Two staging buffers alternate, so at
+        most two may be begun and not yet finished."""
+        from .gpu.kernel import GrowBuffer, Readback, submit
+
+        if self._staging is None:
+            self._staging = [Readback(self.gpu.device, label="graded.staging") for _ in range(2)]
+        busy = [r for r in self._staging if r in self._in_flight]
+        if len(busy) == 2:
+            raise RuntimeError("start_graded: two batches are begun and not finished; finish one first")
+        readback = next(r for r in self._staging if r not in self._in_flight)
+        w, h = size
+        enc = self.gpu.device.create_command_encoder()
+        n, buf, nbytes, stride = self.encode_graded(enc, camera, body, poses, labels, offsets, size, params)
+        readback.prepare(nbytes)
+        readback.copy(enc, buf.buffer if isinstance(buf, GrowBuffer) else buf, nbytes)
+        submit(self.gpu.device, [enc.finish()])
+        self._in_flight.append(readback)
+
+        def finish() -> np.ndarray:
+            try:
+                data = readback.read(nbytes)
+            finally:
+                self._in_flight.remove(readback)
+            return np.frombuffer(data, np.uint8).reshape(n, h, stride * 4)[:, :, :w]
+
+        return finish
 
     def label_masks(self, camera, body, poses, labels, offsets, size):
         from .gpu.bitmask import unpack

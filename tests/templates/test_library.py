@@ -128,3 +128,27 @@ def test_the_suite_caches_in_a_temporary_folder():
     from armpose_gpu.templates.library import default_cache_dir
 
     assert Path(default_cache_dir()).resolve().is_relative_to(Path(tempfile.gettempdir()).resolve())
+
+
+def test_batches_rendered_back_to_back_are_those_rendered_one_at_a_time(gpu, poses):
+    """render_batches (the next batch submitted before this one is read) gives what render gives; a
+    loop left early frees the batch it had begun, so the next renders still run."""
+    from armpose_gpu.templates.renderer import ModelImageRenderer
+
+    r = ModelImageRenderer(CAMERA, BODY, gpu=gpu)
+    jobs = [(poses.poses[k : k + 3], np.array([0, 1, 0])[: len(poses.poses[k : k + 3])]) for k in range(0, 10, 3)]
+    together = list(r.render_batches(jobs))
+    assert len(together) == len(jobs)
+    for (p, s), got in zip(jobs, together):
+        for a, b in zip(got, r.render(p, s)):
+            assert a.bbox == b.bbox
+            np.testing.assert_array_equal(a.image, b.image)
+    for _ in range(3):
+        for _got in r.render_batches(jobs):
+            break  # left with the second batch begun
+    assert len(r.render(*jobs[0])) == 3
+
+
+def test_a_saved_library_is_compressed(lib, tmp_path):
+    path = lib.save(tmp_path / "lib.npz")
+    assert path.stat().st_size < lib.data.nbytes / 4

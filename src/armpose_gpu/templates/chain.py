@@ -15,7 +15,15 @@ from ..model.body import BodyModel
 from ..model.pose import as_pose_array
 from ..model.solids import capsules
 
-__all__ = ["ChainParams", "GradedCrop", "arm_windows", "crop_nonzero", "fit_working_scale", "REFERENCE_WIDTH"]
+__all__ = [
+    "ChainParams",
+    "GradedCrop",
+    "arm_windows",
+    "crop_nonzero",
+    "crops_in_windows",
+    "fit_working_scale",
+    "REFERENCE_WIDTH",
+]
 
 REFERENCE_WIDTH = 640
 
@@ -107,3 +115,27 @@ def crop_nonzero(graded: np.ndarray, x0: int, y0: int) -> GradedCrop:
         return GradedCrop(np.zeros((0, 0), np.uint8), x0, y0)
     xs = np.flatnonzero(graded.any(axis=0))
     return GradedCrop(graded[ys[0] : ys[-1] + 1, xs[0] : xs[-1] + 1].copy(), x0 + int(xs[0]), y0 + int(ys[0]))
+
+
+def crops_in_windows(graded: np.ndarray, win: np.ndarray) -> list[GradedCrop]:
+    """:func:`crop_nonzero` of each of ``graded`` (N, h, w) cut to its window ``win[i]`` (x0, y0, x1, y1,
+    placed at the batch's top left): the nonzero rows and columns of the whole batch found in two calls
+    (one call per template took 0.4 s of a library's build). An item with values beyond its window (a
+    window clipped at the image's edge, the batch's larger) is cut and cropped alone."""
+    n, h, w = graded.shape
+    wh = np.maximum(win[:, 2:] - win[:, :2], 0)
+    rows, cols = graded.any(axis=2), graded.any(axis=1)  # (N, h), (N, w)
+    seen = rows.any(axis=1)
+    top, bottom = rows.argmax(axis=1), h - 1 - rows[:, ::-1].argmax(axis=1)
+    left, right = cols.argmax(axis=1), w - 1 - cols[:, ::-1].argmax(axis=1)
+    out = []
+    for i in range(n):
+        x0, y0 = int(win[i, 0]), int(win[i, 1])
+        if seen[i] and (bottom[i] >= wh[i, 1] or right[i] >= wh[i, 0]):
+            out.append(crop_nonzero(graded[i, : wh[i, 1], : wh[i, 0]], x0, y0))
+        elif not seen[i]:
+            out.append(GradedCrop(np.zeros((0, 0), np.uint8), x0, y0))
+        else:
+            t, b, lft, r = int(top[i]), int(bottom[i]), int(left[i]), int(right[i])
+            out.append(GradedCrop(graded[i, t : b + 1, lft : r + 1].copy(), x0 + lft, y0 + t))
+    return out

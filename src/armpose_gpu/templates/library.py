@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -133,6 +134,20 @@ def default_cache_dir() -> Path:
     return Path(base)
 
 
+# zlib level of the library file: np.savez_compressed's 6 took 0.80 s of a 640x480 library's start-up
+# (56.6 MB of templates -> 4.4 MB); 3 takes 0.34 s (5.7 MB), 1 0.27 s (6.8 MB)
+NPZ_COMPRESS_LEVEL = 3
+
+
+def _write_npz(f, arrays: dict) -> None:
+    """``arrays`` into the open file ``f`` as an .npz that np.load reads (as np.savez_compressed, at
+    :data:`NPZ_COMPRESS_LEVEL`)."""
+    with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=NPZ_COMPRESS_LEVEL) as z:
+        for name, arr in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as out:
+                np.lib.format.write_array(out, np.asanyarray(arr), allow_pickle=False)
+
+
 @dataclass
 class TemplateLibrary:
     """Graded, cropped templates of both arms for a pose set (see module docstring)."""
@@ -201,7 +216,8 @@ class TemplateLibrary:
 
     def template(self, i: int) -> np.ndarray:
         """The graded crop (h, w) uint8 of template ``i``."""
-        w, h = self.size[i]
+        x0, y0, x1, y1 = self.bbox[i]  # (not self.size[i]: the whole (T, 2) a call, 1 s a library)
+        w, h = x1 - x0, y1 - y0
         o = self.offset[i]
         return self.data[o : o + w * h].reshape(h, w)
 
@@ -242,9 +258,10 @@ class TemplateLibrary:
         total = len(order)
         crops = [None] * total
         done = 0
-        for start in range(0, total, batch):
-            sel = order[start : start + batch]
-            for i, crop in zip(sel, renderer.render(poses.poses[pose_idx[sel]], arm[sel])):
+        sels = [order[start : start + batch] for start in range(0, total, batch)]
+        batches = renderer.render_batches((poses.poses[pose_idx[sel]], arm[sel]) for sel in sels)
+        for sel, got in zip(sels, batches):
+            for i, crop in zip(sel, got):
                 crops[i] = crop
             done += len(sel)
             if progress is not None:
@@ -290,18 +307,18 @@ class TemplateLibrary:
         }
         from .._files import OutputFile
 
+        arrays = {
+            "meta": np.array(json.dumps(meta)),
+            "arm": self.arm,
+            "pose_index": self.pose_index,
+            "bbox": self.bbox,
+            "sum_m2": self.sum_m2,
+            "offset": self.offset,
+            "data": self.data,
+            "poses": self.poses,
+        }
         with OutputFile(path) as temp, open(temp, "wb") as f:  # a failed write leaves no temporary file behind
-            np.savez_compressed(
-                f,
-                meta=np.array(json.dumps(meta)),
-                arm=self.arm,
-                pose_index=self.pose_index,
-                bbox=self.bbox,
-                sum_m2=self.sum_m2,
-                offset=self.offset,
-                data=self.data,
-                poses=self.poses,
-            )
+            _write_npz(f, arrays)
         return path
 
     @classmethod

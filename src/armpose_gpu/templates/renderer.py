@@ -10,6 +10,8 @@ runs the whole batch in one submit, NumPy the reference kernels (the oracle).
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+
 import numpy as np
 
 from .._checks import check_working_camera
@@ -18,7 +20,7 @@ from ..camera.camera import Camera
 from ..model.body import BodyModel
 from ..model.pose import as_pose_array
 from ..model.solids import Label
-from .chain import ChainParams, GradedCrop, arm_windows, crop_nonzero
+from .chain import ChainParams, GradedCrop, arm_windows, crops_in_windows
 
 __all__ = ["ModelImageRenderer"]
 
@@ -54,6 +56,27 @@ class ModelImageRenderer:
         All (pose, arm) pairs are rendered in windows of one size (the largest
         of the batch), in one GPU submit.
         """
+        return self._start(poses, sides)()
+
+    def render_batches(self, batches) -> Iterator[list[GradedCrop]]:
+        """:meth:`render` of each (poses, sides) of ``batches`` in turn, the next batch submitted before
+        this one is read back and cropped (the GPU is not left idle while the host works)."""
+        pending = None
+        try:
+            for poses, sides in batches:
+                done, pending = pending, self._start(poses, sides)
+                if done is not None:
+                    yield done()
+            if pending is not None:
+                done, pending = pending, None
+                yield done()
+        finally:
+            if pending is not None:  # left before the end (an error, a cancelled build): its staging freed
+                pending()
+
+    def _start(self, poses, sides) -> Callable[[], list[GradedCrop]]:
+        """:meth:`render` begun (:meth:`Backend.start_graded <armpose_gpu.backend.Backend.start_graded>`);
+        the function returned gives its crops."""
         p = as_pose_array(poses)
         sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
         win = np.empty((len(p), 4), dtype=np.int64)
@@ -64,10 +87,5 @@ class ModelImageRenderer:
         size = np.maximum(win[:, 2:] - win[:, :2], 1).max(axis=0)
         w, h = int(size[0]), int(size[1])
         labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
-        graded = self.backend.render_graded(self.camera, self.body, p, labels, win[:, :2], (w, h), self.params)
-        out = []
-        for i in range(len(p)):
-            x0, y0, x1, y1 = win[i]
-            g = graded[i, : max(y1 - y0, 0), : max(x1 - x0, 0)]
-            out.append(crop_nonzero(g, int(x0), int(y0)))
-        return out
+        finish = self.backend.start_graded(self.camera, self.body, p, labels, win[:, :2], (w, h), self.params)
+        return lambda: crops_in_windows(finish(), win)
