@@ -122,7 +122,7 @@ class CombinedScorer:
         if loops is None:
             return None
         poses = np.atleast_2d(np.asarray(poses, dtype=np.float64))
-        visibles = [[s.start_visibility(p) for p in poses] for s in self.scorers]
+        visibles = [s.start_visibilities(poses) for s in self.scorers]
         radii = [s.radius for s in self.scorers]
         runs = run_starts(loops, poses, self.sees, visibles, config, limits, radii)
         return [(r.pose, r.scores, r.iterations) for r in runs]

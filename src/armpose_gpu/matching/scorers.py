@@ -103,6 +103,15 @@ class BoneScorer:
             return None
         return link_visibility(self.camera, self.body, np.repeat(as_pose_array(pose), 2, axis=0), np.array([0, 1]))
 
+    def start_visibilities(self, poses) -> list:
+        """:meth:`start_visibility` of each of ``poses`` (P, 10), in one cast (the rays' NumPy calls,
+        about 0.5 ms a cast of one pose on the 2-core VM, are its cost); a list of P (2, 3, 2) or Nones."""
+        p = as_pose_array(poses)
+        if not self.occlusion:
+            return [None] * len(p)
+        both = link_visibility(self.camera, self.body, np.repeat(p, 2, axis=0), np.tile([0, 1], len(p)))
+        return list(both.reshape(len(p), 2, 3, 2))
+
     def gpu_refine_loop(self):
         """The :class:`~armpose_gpu.gpu.refine_loop.RefineLoop` of this scorer's kernel (made and warmed
         up on the first call), or None where the scoring is not a GPU kernel's."""
