@@ -37,9 +37,14 @@ frames whose true wrist shows in view 0 (the renderer's label at the projected
 wrist is the arm's) and for those where the torso, the head or the other arm
 hides it: no silhouette shows a hidden wrist, so the second is a guess's error.
 ``--face N`` also runs each scenario on N poses with one hand on the face
-("<scenario>_face", armpose_gpu.eval.face_contact: inverse kinematics, the other
+("<scenario>_face", armpose_gpu.eval.contact: inverse kinematics, the other
 arm from the held-out frames, within 5 cm of the pose set as held-out motion is),
 each alone, and reports ("on_face") the wrist 2D error of the arm on the face.
+``--contact N`` adds N poses each of a hand on the front of the other shoulder
+("<scenario>_shoulder"), a forearm across the torso ("_across") and both
+forearms across it, folded or crossed ("_crossed"), made and kept as the face's,
+and reports ("on_contact") the wrist 2D error of the arm in contact (both arms
+where they cross).
 Each mode also counts ("lr_swaps") the arm-frames whose estimate lies on the
 other arm (its elbow and wrist nearer the other arm's, and more than 15 px from
 its own), and the longest run of frames an arm stayed there.
@@ -56,8 +61,13 @@ from pathlib import Path
 import numpy as np
 
 import armpose_gpu as ap
+from armpose_gpu.eval.contact import (
+    crossed_arms_poses,
+    forearm_across_poses,
+    hand_on_face_poses,
+    hand_on_shoulder_poses,
+)
 from armpose_gpu.eval.depth_branches import depth_branches
-from armpose_gpu.eval.face_contact import hand_on_face_poses
 from armpose_gpu.eval.metrics import ArmErrors, arm_errors, pose_set_floor, summarise
 from armpose_gpu.eval.multiview import MultiViewScene
 from armpose_gpu.eval.rigs import RIG_NAMES, rig
@@ -77,9 +87,10 @@ MODES = {
     "track": dict(refine=True, track=True),
     # the refinement with rendered silhouettes instead of drawn bones (MatchConfig.refine_model)
     "silhouette": dict(refine=True, track=False, config=ap.MatchConfig(refine_model="silhouette")),
-    # each arm matched alone on its part of a region both arms share (before MatchConfig.joint)
-    "per_arm": dict(refine=True, track=False, config=ap.MatchConfig(joint=False)),
-    "per_arm_track": dict(refine=True, track=True, config=ap.MatchConfig(joint=False)),
+    # each arm matched alone on its part of a region both arms share, or of a region it shares with the
+    # face (before MatchConfig.joint and MatchConfig.face: issue 16)
+    "per_arm": dict(refine=True, track=False, config=ap.MatchConfig(joint=False, face=False)),
+    "per_arm_track": dict(refine=True, track=True, config=ap.MatchConfig(joint=False, face=False)),
 }
 
 
@@ -208,8 +219,8 @@ def swap_summary(rows: list) -> dict:
 
 
 def on_face_summary(errors: list) -> dict:
-    """The wrist 2D error (px) of the arm on the face, one per frame (NaN where it was not found): how
-    many, the share found, the median and p90 of those found."""
+    """The wrist 2D error (px) of the arm on the face (or of the arms in contact), one per arm-frame (NaN
+    where it was not found): how many, the share found, the median and p90 of those found."""
     found = int(np.count_nonzero(~np.isnan(np.asarray(errors, dtype=np.float64))))
     return {**error_stats(errors), "found_rate": found / len(errors) if len(errors) else 0.0}
 
@@ -278,14 +289,31 @@ def run(args) -> dict:
     if args.touching:
         out["touching_frames"] = int(sum(len(s) for s in touching))
         out["touching_stretches"] = len(touching)
-    on_face = {}  # job name -> the arm on the face of each one-frame stretch
+    contact = {}  # job name -> (its summary's key, the arms in contact in each one-frame stretch)
+    base = np.concatenate(seqs)[::7]
+    library_poses = ap.PoseSet.default().poses
+    made = []
     if args.face:
-        base = np.concatenate(seqs)[::7]
-        poses, sides = hand_on_face_poses(model, args.face, seed=5, base=base, library_poses=ap.PoseSet.default().poses)
+        made.append(
+            ("face", "on_face", hand_on_face_poses(model, args.face, seed=5, base=base, library_poses=library_poses))
+        )
+    if args.contact:
+        n = args.contact
+        made += [
+            (
+                "shoulder",
+                "on_contact",
+                hand_on_shoulder_poses(model, n, seed=6, base=base, library_poses=library_poses),
+            ),
+            ("across", "on_contact", forearm_across_poses(model, n, seed=7, base=base, library_poses=library_poses)),
+            ("crossed", "on_contact", crossed_arms_poses(model, n, seed=8, library_poses=library_poses)),
+        ]
+    for kind, key, (poses, sides) in made:
+        arms = [(0, 1) if kind == "crossed" else (int(s),) for s in sides]
         for name in args.scenarios:
-            jobs.append((name + "_face", name, [p[None] for p in poses]))
-            on_face[name + "_face"] = sides
-        out["face_frames"] = len(poses)
+            jobs.append((f"{name}_{kind}", name, [p[None] for p in poses]))
+            contact[f"{name}_{kind}"] = (key, arms)
+        out[f"{kind}_frames"] = len(poses)
     matchers = {m: ap.Matcher(cameras if multi else cam, model, **MODES[m]) for m in args.modes}
     first = next(iter(matchers.values()))
     lib_poses = first.poses.poses if multi else first.library.poses
@@ -311,7 +339,7 @@ def run(args) -> dict:
             per_view = [[ArmErrors(), ArmErrors()] for _ in cameras]
             trust = []  # (confidence, wrist 2D error in view 0) per found arm
             seen_rows = [[], []]  # per arm (its true wrist shows in view 0, wrist 2D error there)
-            face_rows = []  # the wrist 2D error of the arm on the face (the face stretch)
+            contact_rows = []  # the wrist 2D error of the arms in contact (the contact stretches)
             swap_rows = []  # per stretch, per frame: each arm's estimate on the other arm
             times = []
             for k, (seq, frames) in enumerate(zip(job_seqs, rendered)):
@@ -338,8 +366,8 @@ def run(args) -> dict:
                             seen_rows[s_].append((seen[s_], float(err)))
                         if a.found and vis[s_]:
                             trust.append((a.confidence, float(err)))
-                        if job_name in on_face and s_ == on_face[job_name][k]:
-                            face_rows.append(
+                        if job_name in contact and s_ in contact[job_name][1][k]:
+                            contact_rows.append(
                                 float(np.linalg.norm(np.asarray(a.joints2d["wrist"]) - truth2d[s_, 2]))
                                 if a.found
                                 else np.nan
@@ -351,8 +379,8 @@ def run(args) -> dict:
             res[mode] = {side: summarise(errs[s]) for s, side in enumerate(("left", "right"))}
             res[mode]["confidence"] = confidence_summary(trust)
             res[mode]["wrist_seen"] = seen_summary(seen_rows)
-            if face_rows:
-                res[mode]["on_face"] = on_face_summary(face_rows)
+            if contact_rows:
+                res[mode][contact[job_name][0]] = on_face_summary(contact_rows)
             res[mode]["lr_swaps"] = swap_summary(swap_rows)
             res[mode]["fps"] = float(1.0 / np.median(times))
             res[mode]["ms_median"] = float(np.median(times) * 1e3)
@@ -411,6 +439,13 @@ def main() -> int:
     p.add_argument("--rig", default="front", choices=RIG_NAMES, help="cameras (armpose_gpu.eval.rigs)")
     p.add_argument("--touching", action="store_true", help="also the held-out frames where the arms touch")
     p.add_argument("--face", type=int, default=0, metavar="N", help="also N poses with a hand on the face")
+    p.add_argument(
+        "--contact",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also N poses each with a hand on the other shoulder, a forearm across the torso, the arms crossed",
+    )
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     args.scenarios = args.scenarios.split(",")
@@ -424,6 +459,12 @@ def main() -> int:
         print(f"*_touching: {res['touching_frames']} held-out frames where the arms touch")
     if "face_frames" in res:
         print(f"*_face: {res['face_frames']} poses with one hand on the face (inverse kinematics)")
+    if "shoulder_frames" in res:
+        print(
+            f"*_shoulder, *_across, *_crossed: {res['shoulder_frames']}, {res['across_frames']}, "
+            f"{res['crossed_frames']} poses with a hand on the other shoulder, a forearm across the torso, "
+            "both forearms across it (inverse kinematics)"
+        )
     for sc, rows in res["scenarios"].items():
         print(
             f"\n[{sc}]  {'mode':15s} arm    found  elbow2d med/p90  wrist2d med/p90  "
@@ -461,12 +502,13 @@ def main() -> int:
                         f"{w['right']} of {w['frames']} frames; longest run {w['longest_run']['left']}, "
                         f"{w['longest_run']['right']}"
                     )
-                if side == "right" and r.get("on_face"):
-                    f = r["on_face"]
-                    print(
-                        f"      {'':15s} the arm on the face: found {f['found_rate']:.2f}, wrist2d med/p90 "
-                        f"{fmt(f['median'])}/{fmt(f['p90'])} ({f['n']} frames)"
-                    )
+                for key, what in (("on_face", "the arm on the face"), ("on_contact", "the arms in contact")):
+                    if side == "right" and r.get(key):
+                        f = r[key]
+                        print(
+                            f"      {'':15s} {what}: found {f['found_rate']:.2f}, wrist2d med/p90 "
+                            f"{fmt(f['median'])}/{fmt(f['p90'])} ({f['n']} arm-frames)"
+                        )
                 if "views" in r:
                     per_view = "  ".join(
                         f"v{v} {fmt(pv[side]['wrist_2d_px']['median'])}/{fmt(pv[side]['wrist_2d_px']['p90'])}"

@@ -5,7 +5,7 @@ import pytest
 
 import armpose_gpu as ap
 from armpose_gpu.camera.camera import default_camera
-from armpose_gpu.eval.face_contact import hand_on_face_poses
+from armpose_gpu.eval.contact import hand_on_face_poses
 from armpose_gpu.matching.config import MatchConfig
 from armpose_gpu.model.pose import ARM, ELBOW, SHOULDER, forward_kinematics
 
