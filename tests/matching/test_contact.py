@@ -73,14 +73,15 @@ def test_the_poses_are_the_contacts():
 
 
 def test_a_hand_on_the_other_shoulder_is_found_on_it(matchers):
-    """Jointly: the wrist 3.6 px median, 6 of 8 within 10 px. Each arm alone on its part: 18.5 px median,
-    2 of 8 (the hand's part goes to the face, or the crossing forearm to the other arm)."""
+    """Jointly: the wrist 1.9 px median, 8 of 8 within 10 px (3.6 px, 6 of 8, while the assignment gave
+    both arms to the face region where the hand touched the neck). Each arm alone on its part: 6.3 px
+    median, 5 of 8 (18.5 px, 2 of 8, with that assignment)."""
     scene, (staged, alone) = matchers
     poses, sides = hand_on_shoulder_poses(BODY, 8, seed=3, library_poses=POSE_SET)
     arms = [(int(s),) for s in sides]
 
     def holds(e):
-        return np.median(e) < 6.0 and np.sum(e < 10.0) >= 5
+        return np.median(e) < 4.0 and np.sum(e < 10.0) >= 7
 
     e = wrist_errors(scene, staged, poses, arms)
     assert holds(e), np.round(e, 1)

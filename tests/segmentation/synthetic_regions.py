@@ -31,6 +31,17 @@ def box(x0: int, y0: int, x1: int, y1: int, mask: np.ndarray | None = None) -> n
     return m
 
 
+def bar(p: tuple[int, int], q: tuple[int, int], width: int, mask: np.ndarray | None = None) -> np.ndarray:
+    """A straight limb from pixel ``p`` to ``q``, ``width`` px thick (OpenCV's line)."""
+    import cv2
+
+    m = canvas() if mask is None else mask
+    u = m.astype(np.uint8)
+    cv2.line(u, p, q, 1, width)
+    m |= u.astype(bool)
+    return m
+
+
 def ellipse(cx: float, cy: float, ax: float, ay: float, mask: np.ndarray | None = None) -> np.ndarray:
     m = canvas() if mask is None else mask
     yy, xx = np.mgrid[: SIZE[1], : SIZE[0]]

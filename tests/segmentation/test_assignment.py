@@ -1,7 +1,7 @@
 """Which region is the face, the left arm and the right arm, on synthetic blobs around the projected body."""
 
 import numpy as np
-from synthetic_regions import box, ellipse, projected_body, region
+from synthetic_regions import bar, box, ellipse, projected_body, region
 
 from armpose_gpu.segmentation import SegmentationConfig, Status
 from armpose_gpu.segmentation.assignment import assign_regions, face_holds_arm, find_face, take_face_away
@@ -81,3 +81,24 @@ def test_the_face_holding_one_arm_does_not_take_the_other_arm_whose_skin_is_fart
     assert face_and_arm.distance_to(VIEW.shoulder_px[1]) < right.distance_to(VIEW.shoulder_px[1]) < VIEW.reach_px[1]
     a = assign_regions([face_and_arm, right], VIEW, CONFIG)
     assert a.status == [Status.MERGED, Status.FOUND] and a.regions[0] is face_and_arm and a.regions[1] is right
+
+
+NECK = box(312, 200, 328, 250)
+
+
+def test_a_hand_on_the_other_shoulder_leaves_the_arm_under_it_its_own_region():
+    # the left forearm up across the chest, its hand at the right shoulder touching the neck: the face
+    # region's skin lies nearer to both shoulders than the right arm's (raised, its skin past the sleeve);
+    # before, both arms were MERGED with the face and the raised arm's region left unused
+    face_and_arm = region(bar((375, 300), (282, 244), 16, ellipse(*VIEW.head_px, 22, 30, NECK.copy())))
+    raised = region(bar((262, 224), (150, 110), 16))
+    a = assign_regions([face_and_arm, raised], VIEW, CONFIG)
+    assert a.status == [Status.MERGED, Status.FOUND] and a.regions[0] is face_and_arm and a.regions[1] is raised
+    # the right forearm up to the left shoulder, the right upper arm's skin a speck beside the torso, the left
+    # arm hanging with its forearm across the belly: the left arm keeps its own region, the face holds the
+    # right arm even where the speck lies nearer to the right shoulder (before: the left arm on the face)
+    face_and_arm = region(bar((290, 300), (356, 246), 16, ellipse(*VIEW.head_px, 22, 30, NECK.copy())))
+    speck = region(box(264, 258, 274, 276))
+    left = region(bar((396, 330), (325, 362), 16, box(380, 252, 398, 332)))
+    a = assign_regions([face_and_arm, speck, left], VIEW, CONFIG)
+    assert a.status == [Status.FOUND, Status.MERGED] and a.regions[0] is left and a.regions[1] is face_and_arm

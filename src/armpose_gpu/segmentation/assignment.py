@@ -10,8 +10,10 @@ best for both shoulders is both arms MERGED, unless another region (or the
 face, holding one arm) can take one side; a face region holding more than a
 face, reaching toward a shoulder, is that arm MERGED with the face (how near
 it reaches is measured on its skin outside the expected face: seen from the
-side, the face itself lies near the far shoulder); no region near a shoulder
-is MISSING.
+side, the face itself lies near the far shoulder), but where that skin comes
+nearest to a shoulder whose arm has a region of its own and the other arm has
+none, it is the other arm's (a hand on the other shoulder); no region near a
+shoulder is MISSING.
 """
 
 from __future__ import annotations
@@ -61,7 +63,34 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
             status[1 - s], arm_regions[1 - s] = Status.FOUND, arms.regions[k]
             return Assignment(face, status, arm_regions)
         best = shared
-    return _by_side(face, face_merged, face_arm, best, arms)
+    if holds_arm:
+        face_merged, forced = _face_arm_across(face_merged, face_arm, best, arms, view, config)
+    else:
+        forced = [False, False]
+    return _by_side(face, face_merged, face_arm, best, arms, forced)
+
+
+def _face_arm_across(
+    face_merged: list, face_arm: list, best: list, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig
+) -> tuple[list, list]:
+    """The face region's arm is the other arm's where its skin comes nearest to a shoulder whose own arm
+    has a region (not a speck) and the other shoulder's has none: a hand laid on the other shoulder,
+    touching the neck. The arm with the region takes it, and the face holds the other (``forced``: even
+    where a speck lies nearer to that shoulder). Given the face, the arm under the hand was lost, its
+    region unused, and matched on the face region's part (the wrist 100-210 px off, on the other arm).
+    Returns (face_merged, forced) per arm."""
+    merged, forced = list(face_merged), [False, False]
+
+    def own(s):
+        k = int(best[s])
+        return k >= 0 and arms.regions[k].area >= config.split_area_fraction * view.arm_area_px
+
+    for s in range(2):
+        o = 1 - s
+        if merged[s] and own(s) and not own(o) and face_arm[o] <= view.reach_px[o]:
+            merged[s], merged[o], forced[o] = False, True, True
+            break
+    return merged, forced
 
 
 def _face_arm_distances(face: Region, view: ProjectedBody) -> list[float]:
@@ -186,14 +215,20 @@ def _share_out(
 
 
 def _by_side(
-    face: Region | None, face_merged: list[bool], face_arm: list | None, best: list[int], arms: _Candidates
+    face: Region | None,
+    face_merged: list[bool],
+    face_arm: list | None,
+    best: list[int],
+    arms: _Candidates,
+    forced: list[bool] = (False, False),
 ) -> Assignment:
     """Each arm its best region, or the face region if that holds it and its arm (``face_arm``: distances
-    to the shoulders) is nearer to the arm's shoulder."""
+    to the shoulders) is nearer to the arm's shoulder, or is the arm's by :func:`_face_arm_across`
+    (``forced``)."""
     status = [Status.MISSING, Status.MISSING]
     arm_regions: list[Region | None] = [None, None]
     for s in range(2):
-        if face_merged[s] and (best[s] < 0 or arms.dist[best[s], s] > face_arm[s]):
+        if face_merged[s] and (forced[s] or best[s] < 0 or arms.dist[best[s], s] > face_arm[s]):
             status[s] = Status.MERGED
             arm_regions[s] = face
         elif best[s] >= 0:
