@@ -185,7 +185,9 @@ class WgpuBackend(Backend):
     ``silhouette`` (:class:`~armpose_gpu.gpu.silhouette.SilhouetteKernel`) and ``chain``
     (:class:`~armpose_gpu.gpu.morphology.GradedChain`) are the kernel wrappers the
     stages share, made (and warmed up) here; each call of a stage ends in one
-    blocking readback, so sharing their buffers is safe.
+    blocking readback, so sharing their buffers is safe (and :meth:`start_graded`'s
+    batch in flight is safe too: queue writes are ordered after its submit, and its
+    result is in a staging buffer of its own).
     """
 
     name = "wgpu"
@@ -258,6 +260,8 @@ class WgpuBackend(Backend):
         self._in_flight.append(readback)
 
         def finish() -> np.ndarray:
+            if readback not in self._in_flight:
+                raise RuntimeError("start_graded: this batch was finished already")
             try:
                 data = readback.read(nbytes)
             finally:

@@ -92,6 +92,7 @@ def test_a_hand_on_the_other_shoulder_leaves_the_arm_under_it_its_own_region():
     # before, both arms were MERGED with the face and the raised arm's region left unused
     face_and_arm = region(bar((375, 300), (282, 244), 16, ellipse(*VIEW.head_px, 22, 30, NECK.copy())))
     raised = region(bar((262, 224), (150, 110), 16))
+    assert face_and_arm.distance_to(VIEW.shoulder_px[1]) < raised.distance_to(VIEW.shoulder_px[1])  # the case
     a = assign_regions([face_and_arm, raised], VIEW, CONFIG)
     assert a.status == [Status.MERGED, Status.FOUND] and a.regions[0] is face_and_arm and a.regions[1] is raised
     # the right forearm up to the left shoulder, the right upper arm's skin a speck beside the torso, the left
@@ -100,5 +101,19 @@ def test_a_hand_on_the_other_shoulder_leaves_the_arm_under_it_its_own_region():
     face_and_arm = region(bar((290, 300), (356, 246), 16, ellipse(*VIEW.head_px, 22, 30, NECK.copy())))
     speck = region(box(264, 258, 274, 276))
     left = region(bar((396, 330), (325, 362), 16, box(380, 252, 398, 332)))
+    assert face_and_arm.distance_to(VIEW.shoulder_px[0]) < left.distance_to(VIEW.shoulder_px[0])  # the case
+    assert speck.area < CONFIG.split_area_fraction * VIEW.arm_area_px
+    assert speck.distance_to(VIEW.shoulder_px[1]) < VIEW.without_face(face_and_arm).distance_to(VIEW.shoulder_px[1])
     a = assign_regions([face_and_arm, speck, left], VIEW, CONFIG)
     assert a.status == [Status.FOUND, Status.MERGED] and a.regions[0] is left and a.regions[1] is face_and_arm
+
+
+def test_a_hand_on_its_own_face_keeps_its_arm_where_a_piece_of_it_lies_apart():
+    # the left forearm raised to the face (and the neck), a piece of the left upper arm's skin apart from it,
+    # the right arm a speck: the piece is no whole arm, so the face region's arm stays the left one (taking
+    # the piece for the left arm gave the left forearm to the right arm)
+    face_and_arm = region(ellipse(*VIEW.head_px, 22, 30, box(348, 195, 420, 215, NECK.copy())))
+    piece, speck = region(box(385, 275, 400, 300)), region(box(264, 258, 274, 276))
+    assert CONFIG.split_area_fraction * VIEW.arm_area_px < piece.area < 0.5 * VIEW.arm_area_px
+    a = assign_regions([face_and_arm, piece, speck], VIEW, CONFIG)
+    assert a.status == [Status.MERGED, Status.FOUND] and a.regions[0] is face_and_arm and a.regions[1] is speck

@@ -7,10 +7,11 @@ head), so they are made: a point to touch is drawn on the body (the head ellipso
 side, mostly below the eyes; the front of the other shoulder; the front of the torso across the
 midline), the hand or the wrist laid on it, and the elbow put on the circle of points that reach it
 (:func:`_elbow_for`); draws whose arm is not natural (the elbow above the shoulder or behind the
-body, the forearm through the head, beyond the joint limits) are dropped. The other arm comes from
-``base``. Of these, only poses whose elbow and wrist lie within ``floor_cm`` of some pose of the pose
-set are kept: held-out motion is that far from the set (the nearest pose gives 3.8 cm at the wrist,
-median), and a pose far beyond it measures the refinement's reach, not the contact.
+body, the forearm through the head, a limb through the torso, beyond the joint limits) are dropped.
+The other arm comes from ``base``. Of these, only poses whose elbow and wrist lie within ``floor_cm``
+of some pose of the pose set are kept: held-out motion is that far from the set (the nearest pose
+gives 3.8 cm at the wrist, median), and a pose far beyond it measures the refinement's reach, not
+the contact.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ __all__ = [
     "forearm_across_poses",
     "crossed_arms_poses",
     "forearm_gap",
+    "segment_distance",
 ]
 
 REST = np.array([1.0, 0, 0, 0, 1.0, 0, 0, 0, 0.2, 0.2])
@@ -75,6 +77,25 @@ def _through_head(body: BodyModel, pose: np.ndarray, s: int) -> bool:
     return bool((np.linalg.norm((fore - centre) / semi, axis=1) < 1.05).any())
 
 
+def _through_torso(body: BodyModel, pose: np.ndarray, s: int) -> bool:
+    """Does arm ``s`` pass through the torso: an axis point of its forearm or hand, or of its upper arm
+    past the shoulder's end (a third of the way to the elbow), inside the torso box grown by half the
+    link's radius?"""
+    solids = static_solids(body)
+    j = forward_kinematics(body, pose[None])[0, s]
+    t = np.linspace(0.0, 1.0, 16)[:, None]
+    links = [
+        (j[0] + (0.35 + 0.65 * t) * (j[1] - j[0]), body.upper_arm_radius),
+        (j[1] + t * (j[2] - j[1]), body.forearm_radius),
+        (j[2] + t * (j[3] - j[2]), body.hand_radius),
+    ]
+    for pts, r in links:
+        lo, hi = solids.box_min - r / 2, solids.box_max + r / 2
+        if np.all((pts > lo) & (pts < hi), axis=1).any():
+            return True
+    return False
+
+
 def _on_face(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLimits):
     """One pose with arm ``s``'s hand on the face, or None where the draw gives no natural arm."""
     sign = 1.0 if s == 0 else -1.0  # +X is the subject's left
@@ -118,7 +139,7 @@ def _on_shoulder(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLi
     if elbow[1] > shoulder[1] - 0.04 or elbow[2] < 0.06 or d[1] < 0.1 or -sign * d[0] < 0.2:
         return None  # the elbow low and in front, the forearm rising across the chest
     pose = _posed(body, base, s, d, elbow, limits)
-    return None if pose is None or _through_head(body, pose, s) else pose
+    return None if pose is None or _through_head(body, pose, s) or _through_torso(body, pose, s) else pose
 
 
 def _across(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLimits, height=None, depth: float = 0.0):
@@ -136,7 +157,8 @@ def _across(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLimits,
     shoulder = _shoulder(body, s)
     if abs(d[1]) > 0.35 or -sign * d[0] < 0.7 or elbow[2] < 0.04 or elbow[1] > shoulder[1] - 0.1:
         return None  # level, across, the elbow in front and below the shoulder
-    return _posed(body, base, s, d, elbow, limits)
+    pose = _posed(body, base, s, d, elbow, limits)
+    return None if pose is None or _through_torso(body, pose, s) else pose
 
 
 def _crossed(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLimits):
@@ -157,12 +179,21 @@ def _crossed(body: BodyModel, base: np.ndarray, s: int, rng, limits: JointLimits
 
 def forearm_gap(body: BodyModel, pose: np.ndarray) -> float:
     """The least distance (m) between the surfaces of the two forearms and hands of ``pose`` (10,) (their
-    capsules' axes, elbow to hand tip, less both forearm radii): below 0 where they pass through each other."""
+    axes, elbow to hand tip, less both forearm radii): below 0 where they pass through each other."""
     j = forward_kinematics(body, pose[None])[0]
-    t = np.linspace(0.0, 1.0, 24)[:, None]
-    a = j[0, 1] + t * (j[0, 3] - j[0, 1])
-    b = j[1, 1] + t * (j[1, 3] - j[1, 1])
-    return float(np.linalg.norm(a[:, None] - b[None], axis=-1).min() - 2 * body.forearm_radius)
+    return segment_distance(j[0, 1], j[0, 3], j[1, 1], j[1, 3]) - 2 * body.forearm_radius
+
+
+def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> float:
+    """The least distance between the segments a0-a1 and b0-b1 (3D): the closest points' parameters
+    clamped to the segments (each in turn given the other's)."""
+    u, v, w = a1 - a0, b1 - b0, a0 - b0
+    a, b, c, d, e = u @ u, u @ v, v @ v, u @ w, v @ w
+    den = a * c - b * b
+    s = np.clip((b * e - c * d) / den, 0.0, 1.0) if den > 1e-12 else 0.0
+    t = np.clip((b * s + e) / c, 0.0, 1.0) if c > 1e-12 else 0.0
+    s = np.clip((b * t - d) / a, 0.0, 1.0) if a > 1e-12 else 0.0
+    return float(np.linalg.norm(a0 + s * u - (b0 + t * v)))
 
 
 def _draw(
@@ -177,7 +208,7 @@ def _draw(
     lib = None if library_poses is None else forward_kinematics(body, np.asarray(library_poses))[:, :, 1:3]
     both = make is _crossed
     out, sides = [], []
-    for _ in range((2000 if both else 400) * max(count, 1)):  # crossed: two arms to draw, and to keep
+    for _ in range((6000 if both else 400) * max(count, 1)):  # crossed: two arms to draw, and to keep
         if len(out) >= count:
             break
         s = int(rng.integers(2))

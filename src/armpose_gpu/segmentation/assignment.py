@@ -70,24 +70,29 @@ def assign_regions(regions: list[Region], view: ProjectedBody, config: Segmentat
     return _by_side(face, face_merged, face_arm, best, arms, forced)
 
 
+WHOLE_ARM = 0.5  # a region this share of the model's arm area is taken for a whole arm (_face_arm_across)
+
+
 def _face_arm_across(
     face_merged: list, face_arm: list, best: list, arms: _Candidates, view: ProjectedBody, config: SegmentationConfig
 ) -> tuple[list, list]:
     """The face region's arm is the other arm's where its skin comes nearest to a shoulder whose own arm
-    has a region (not a speck) and the other shoulder's has none: a hand laid on the other shoulder,
-    touching the neck. The arm with the region takes it, and the face holds the other (``forced``: even
-    where a speck lies nearer to that shoulder). Given the face, the arm under the hand was lost, its
-    region unused, and matched on the face region's part (the wrist 100-210 px off, on the other arm).
-    Returns (face_merged, forced) per arm."""
+    has a region of a whole arm (:data:`WHOLE_ARM`) and the other shoulder's has none but a speck: a hand
+    laid on the other shoulder, touching the neck. The arm with the region takes it, and the face holds
+    the other (``forced``: even where a speck lies nearer to that shoulder). Given the face, the arm
+    under the hand was lost, its region unused, and matched on the face region's part (the wrist 88-211
+    px off, on the other arm). Returns (face_merged, forced) per arm."""
     merged, forced = list(face_merged), [False, False]
 
-    def own(s):
-        k = int(best[s])
-        return k >= 0 and arms.regions[k].area >= config.split_area_fraction * view.arm_area_px
+    def area(s) -> float:
+        return arms.regions[int(best[s])].area / view.arm_area_px if int(best[s]) >= 0 else 0.0
 
     for s in range(2):
         o = 1 - s
-        if merged[s] and own(s) and not own(o) and face_arm[o] <= view.reach_px[o]:
+        # a whole arm's region of its own (not a piece of it split off, such as its upper arm's skin below
+        # the sleeve while its hand is on the face), and nothing but a speck for the other arm
+        whole, speck = area(s) >= WHOLE_ARM, area(o) < config.split_area_fraction
+        if merged[s] and whole and speck and face_arm[o] <= view.reach_px[o]:
             merged[s], merged[o], forced[o] = False, True, True
             break
     return merged, forced

@@ -14,6 +14,7 @@ pose set and one set of operator radii; its ``key`` hashes all of them, and
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -259,13 +260,14 @@ class TemplateLibrary:
         crops = [None] * total
         done = 0
         sels = [order[start : start + batch] for start in range(0, total, batch)]
-        batches = renderer.render_batches((poses.poses[pose_idx[sel]], arm[sel]) for sel in sels)
-        for sel, got in zip(sels, batches):
-            for i, crop in zip(sel, got):
-                crops[i] = crop
-            done += len(sel)
-            if progress is not None:
-                progress(done, total)
+        # closed on any exit (a progress callback that cancels): the batch it had begun is finished
+        with contextlib.closing(renderer.render_batches((poses.poses[pose_idx[sel]], arm[sel]) for sel in sels)) as it:
+            for sel, got in zip(sels, it):
+                for i, crop in zip(sel, got):
+                    crops[i] = crop
+                done += len(sel)
+                if progress is not None:
+                    progress(done, total)
         sizes = np.array([(c.image.shape[1], c.image.shape[0]) for c in crops], dtype=np.int64)
         offset = np.concatenate([[0], np.cumsum(sizes[:, 0] * sizes[:, 1])[:-1]]).astype(np.int64)
         data = np.concatenate([c.image.ravel() for c in crops]) if total else np.zeros(0, np.uint8)

@@ -72,7 +72,10 @@ class ModelImageRenderer:
                 yield done()
         finally:
             if pending is not None:  # left before the end (an error, a cancelled build): its staging freed
-                pending()
+                try:
+                    pending.release()
+                except Exception:  # noqa: BLE001 - the error that ended the loop is the one to report
+                    pass
 
     def _start(self, poses, sides) -> Callable[[], list[GradedCrop]]:
         """:meth:`render` begun (:meth:`Backend.start_graded <armpose_gpu.backend.Backend.start_graded>`);
@@ -88,4 +91,9 @@ class ModelImageRenderer:
         w, h = int(size[0]), int(size[1])
         labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
         finish = self.backend.start_graded(self.camera, self.body, p, labels, win[:, :2], (w, h), self.params)
-        return lambda: crops_in_windows(finish(), win)
+
+        def crops() -> list[GradedCrop]:
+            return crops_in_windows(finish(), win)
+
+        crops.release = finish  # the batch finished, its crops not made
+        return crops
