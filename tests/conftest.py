@@ -120,6 +120,27 @@ def touching_hands_pose() -> np.ndarray:
     return np.concatenate([q_l, q_r, [1.9, 1.9]])
 
 
+def frames_apart_agree(staged, plain, scene, timing: str) -> int:
+    """Match every 400th default pose, rendered by ``scene``, from scratch with ``staged`` (a matcher
+    with a stage on) and ``plain`` (without it); on each frame where no arm is merged, the stage did not
+    run (``timing`` not in the staged result's timings) and both give the same pose bit for bit.
+    Returns how many frames were compared."""
+    import armpose_gpu as ap
+
+    compared = 0
+    for pose in ap.PoseSet.default().poses[::400]:
+        shot = scene.render(pose)
+        staged.reset_tracking()
+        plain.reset_tracking()
+        a, b = staged.match_frame(shot.frame), plain.match_frame(shot.frame)
+        if any(x.status == "merged" for x in a.arms):
+            continue
+        assert timing not in a.timings
+        np.testing.assert_array_equal(a.pose_array(), b.pose_array())
+        compared += 1
+    return compared
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     union = np.logical_or(a, b).sum()
     return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)

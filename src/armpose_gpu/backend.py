@@ -247,8 +247,7 @@ class WgpuBackend(Backend):
 
         if self._staging is None:
             self._staging = [Readback(self.gpu.device, label="graded.staging") for _ in range(2)]
-        busy = [r for r in self._staging if r in self._in_flight]
-        if len(busy) == 2:
+        if len(self._in_flight) == len(self._staging):
             raise RuntimeError("start_graded: two batches are begun and not finished; finish one first")
         readback = next(r for r in self._staging if r not in self._in_flight)
         w, h = size

@@ -47,6 +47,16 @@ def wrist_errors(scene, matcher, poses, arms) -> np.ndarray:
     return np.array(out)
 
 
+def holds_only_jointly(matchers, poses, arms, holds) -> None:
+    """The wrist errors of ``arms`` in ``poses`` meet ``holds`` with the joint and face stages, and not with
+    each arm matched alone."""
+    scene, (staged, alone) = matchers
+    e = wrist_errors(scene, staged, poses, arms)
+    assert holds(e), np.round(e, 1)
+    before = wrist_errors(scene, alone, poses, arms)
+    assert not holds(before), np.round(before, 1)
+
+
 def test_the_poses_are_the_contacts():
     body = BODY
     poses, sides = hand_on_shoulder_poses(body, 6, seed=2)
@@ -78,47 +88,22 @@ def test_the_poses_are_the_contacts():
 def test_a_hand_on_the_other_shoulder_is_found_on_it(matchers):
     """Jointly: the wrist 2.6 px median, 8 of 8 within 10 px. Each arm alone on its part: 8.2 px median,
     4 of 8 (the hand's part goes to the face, or the crossing forearm to the other arm)."""
-    scene, (staged, alone) = matchers
     poses, sides = hand_on_shoulder_poses(BODY, 8, seed=3, library_poses=POSE_SET)
     arms = [(int(s),) for s in sides]
-
-    def holds(e):
-        return np.median(e) < 4.0 and np.sum(e < 10.0) >= 7
-
-    e = wrist_errors(scene, staged, poses, arms)
-    assert holds(e), np.round(e, 1)
-    before = wrist_errors(scene, alone, poses, arms)
-    assert not holds(before), np.round(before, 1)
+    holds_only_jointly(matchers, poses, arms, lambda e: np.median(e) < 4.0 and np.sum(e < 10.0) >= 7)
 
 
 def test_a_forearm_across_the_torso_is_found_across_it(matchers):
     """Jointly: 8.1 px median, 8 of 8 within 16 px. Alone: 32.7 px, none (the forearm reaches the other
     arm, and the split gives the crossing part away)."""
-    scene, (staged, alone) = matchers
     poses, sides = forearm_across_poses(BODY, 8, seed=3, library_poses=POSE_SET)
     arms = [(int(s),) for s in sides]
-
-    def holds(e):
-        return np.median(e) < 12.0 and np.sum(e < 16.0) >= 6
-
-    e = wrist_errors(scene, staged, poses, arms)
-    assert holds(e), np.round(e, 1)
-    before = wrist_errors(scene, alone, poses, arms)
-    assert not holds(before), np.round(before, 1)
+    holds_only_jointly(matchers, poses, arms, lambda e: np.median(e) < 12.0 and np.sum(e < 16.0) >= 6)
 
 
 def test_crossed_forearms_are_both_found_nearer(matchers):
     """Both wrists of 8 poses: jointly 14.7 px median, alone 18.8 px. Nearer, barely: issue 16's 5 px
     median is far where the arms cross (each wrist lies at the other arm's elbow, in one region; 6 of 16
     wrists are 18-56 px off either way)."""
-    scene, (staged, alone) = matchers
     poses, _ = crossed_arms_poses(BODY, 8, seed=3, library_poses=POSE_SET)
-    arms = [(0, 1)] * len(poses)
-
-    def holds(e):
-        return np.median(e) < 17.0
-
-    e = wrist_errors(scene, staged, poses, arms)
-    assert holds(e), np.round(e, 1)
-    before = wrist_errors(scene, alone, poses, arms)
-    assert not holds(before), np.round(before, 1)
+    holds_only_jointly(matchers, poses, [(0, 1)] * len(poses), lambda e: np.median(e) < 17.0)

@@ -139,19 +139,10 @@ def test_the_face_in_the_model_scores_the_true_pose_best(on_face):
 
 
 def test_frames_without_an_arm_on_the_face_are_left_alone(on_face):
+    from conftest import frames_apart_agree
+
     _, _, scene, (with_face, without) = on_face
-    compared = 0
-    for pose in ap.PoseSet.default().poses[::400]:
-        shot = scene.render(pose)
-        with_face.reset_tracking()
-        without.reset_tracking()
-        a, b = with_face.match_frame(shot.frame), without.match_frame(shot.frame)
-        if any(x.status == "merged" for x in a.arms):
-            continue
-        assert "face_ms" not in a.timings
-        np.testing.assert_array_equal(a.pose_array(), b.pose_array())
-        compared += 1
-    assert compared >= 5
+    assert frames_apart_agree(with_face, without, scene, "face_ms") >= 5
 
 
 def test_face_candidates_and_finalists_must_not_be_negative():

@@ -134,19 +134,9 @@ def test_the_joint_stage_leaves_frames_with_the_arms_apart_alone(contact):
     (apart, joint), _, _ = contact
     from armpose_gpu.eval.scene import SceneRenderer
 
-    scene = SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=3)
-    compared = 0
-    for pose in ap.PoseSet.default().poses[::400]:
-        shot = scene.render(pose)
-        apart.reset_tracking()
-        joint.reset_tracking()
-        a, b = apart.match_frame(shot.frame), joint.match_frame(shot.frame)
-        if any(x.status == "merged" for x in a.arms):
-            continue
-        assert "joint_ms" not in b.timings
-        np.testing.assert_array_equal(a.pose_array(), b.pose_array())
-        compared += 1
-    assert compared >= 5
+    from conftest import frames_apart_agree
+
+    assert frames_apart_agree(joint, apart, SceneRenderer(CAMERA, BODY, noise_sigma=2.0, seed=3), "joint_ms") >= 5
 
 
 def test_label_masks_agree_between_backends(gpu):

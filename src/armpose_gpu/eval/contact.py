@@ -197,16 +197,23 @@ def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndar
 
 
 def _draw(
-    make: Callable, body: BodyModel, count: int, seed: int, base, library_poses, floor_cm: float
+    make: Callable,
+    body: BodyModel,
+    count: int,
+    seed: int,
+    base,
+    library_poses,
+    floor_cm: float,
+    *,
+    both: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``count`` poses of ``make`` (body, base, arm, rng, limits) -> pose or None, each arm drawn at
-    random, the bases in turn; kept where the arm lies within ``floor_cm`` of the pose set (both arms
-    where ``make`` moves both: ``_crossed``)."""
+    random, the bases in turn; kept where the arm lies within ``floor_cm`` of the pose set (``both``:
+    where ``make`` moves both arms, both arms, with more draws a pose)."""
     rng = np.random.default_rng(seed)
     limits = JointLimits()
     bases = np.atleast_2d(REST if base is None else np.asarray(base, dtype=np.float64))
     lib = None if library_poses is None else forward_kinematics(body, np.asarray(library_poses))[:, :, 1:3]
-    both = make is _crossed
     out, sides = [], []
     for _ in range((6000 if both else 400) * max(count, 1)):  # crossed: two arms to draw, and to keep
         if len(out) >= count:
@@ -256,4 +263,4 @@ def crossed_arms_poses(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Both forearms across the torso, folded or crossed (the arm returned is the one in front where
     they cross); both arms lie within ``floor_cm`` of the pose set."""
-    return _draw(_crossed, body, count, seed, None, library_poses, floor_cm)
+    return _draw(_crossed, body, count, seed, None, library_poses, floor_cm, both=True)

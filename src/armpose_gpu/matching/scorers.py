@@ -99,9 +99,7 @@ class BoneScorer:
     def start_visibility(self, pose) -> np.ndarray | None:
         """(2, 3, 2) what hides each arm of ``pose`` (10,), as :meth:`hold_visibility` holds it; None
         without occlusion."""
-        if not self.occlusion:
-            return None
-        return link_visibility(self.camera, self.body, np.repeat(as_pose_array(pose), 2, axis=0), np.array([0, 1]))
+        return self.start_visibilities(pose)[0]
 
     def start_visibilities(self, poses) -> list:
         """:meth:`start_visibility` of each of ``poses`` (P, 10), in one cast (the rays' NumPy calls,

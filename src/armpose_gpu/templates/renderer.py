@@ -56,30 +56,31 @@ class ModelImageRenderer:
         All (pose, arm) pairs are rendered in windows of one size (the largest
         of the batch), in one GPU submit.
         """
-        return self._start(poses, sides)()
+        finish, win = self._start(poses, sides)
+        return crops_in_windows(finish(), win)
 
     def render_batches(self, batches) -> Iterator[list[GradedCrop]]:
         """:meth:`render` of each (poses, sides) of ``batches`` in turn, the next batch submitted before
         this one is read back and cropped (the GPU is not left idle while the host works)."""
-        pending = None
+        pending = None  # (finish, windows) of the batch begun and not yet read back
         try:
             for poses, sides in batches:
                 done, pending = pending, self._start(poses, sides)
                 if done is not None:
-                    yield done()
+                    yield crops_in_windows(done[0](), done[1])
             if pending is not None:
                 done, pending = pending, None
-                yield done()
+                yield crops_in_windows(done[0](), done[1])
         finally:
             if pending is not None:  # left before the end (an error, a cancelled build): its staging freed
                 try:
-                    pending.release()
+                    pending[0]()
                 except Exception:  # noqa: BLE001 - the error that ended the loop is the one to report
                     pass
 
-    def _start(self, poses, sides) -> Callable[[], list[GradedCrop]]:
-        """:meth:`render` begun (:meth:`Backend.start_graded <armpose_gpu.backend.Backend.start_graded>`);
-        the function returned gives its crops."""
+    def _start(self, poses, sides) -> tuple[Callable[[], np.ndarray], np.ndarray]:
+        """:meth:`render` begun (:meth:`Backend.start_graded <armpose_gpu.backend.Backend.start_graded>`):
+        the function that gives the batch's graded windows, and the windows (N, 4)."""
         p = as_pose_array(poses)
         sides = np.broadcast_to(np.asarray(sides, dtype=np.int64), (len(p),))
         win = np.empty((len(p), 4), dtype=np.int64)
@@ -90,10 +91,4 @@ class ModelImageRenderer:
         size = np.maximum(win[:, 2:] - win[:, :2], 1).max(axis=0)
         w, h = int(size[0]), int(size[1])
         labels = np.where(sides == 0, int(Label.LEFT), int(Label.RIGHT))
-        finish = self.backend.start_graded(self.camera, self.body, p, labels, win[:, :2], (w, h), self.params)
-
-        def crops() -> list[GradedCrop]:
-            return crops_in_windows(finish(), win)
-
-        crops.release = finish  # the batch finished, its crops not made
-        return crops
+        return self.backend.start_graded(self.camera, self.body, p, labels, win[:, :2], (w, h), self.params), win
